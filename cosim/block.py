@@ -1,0 +1,184 @@
+"""Blocks: the units a diagram is made of, with declared, named, sized ports.
+
+A block fires every ``period`` master ticks starting at tick ``offset``.
+When it fires, the master calls ``output(t, u, y)`` (compute outputs from
+inputs and state, write them into ``y``; no state change), then, after every
+due block has produced its outputs and the recorder has sampled, ``update(t,
+u)`` (commit discrete state, or step a continuous block from t to t + dt).
+Outputs are held between firings (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from .errors import DiagramError
+
+PowerRole = Literal["effort", "flow"]
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Port:
+    """A named, sized port.
+
+    Parameters
+    ----------
+    name
+        Unique among the block's inputs (or outputs). May not start with ``_``.
+    size
+        Number of scalar elements.
+    unit
+        SI unit string (e.g. ``"N.m"``); ``""`` means unspecified and matches
+        any unit.
+    role
+        For power ports: ``"effort"`` or ``"flow"``; None otherwise.
+    initial
+        Value an output holds before its block first fires.
+    description
+        One line for reports and ``cosim fmu info``.
+    """
+
+    name: str
+    size: int = 1
+    unit: str = ""
+    role: PowerRole | None = None
+    initial: float | tuple[float, ...] = 0.0
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.name or self.name.startswith("_"):
+            raise DiagramError(f"invalid port name {self.name!r}")
+        if not isinstance(self.size, int) or self.size < 1:
+            raise DiagramError(f"port {self.name!r}: size must be a positive integer")
+        if self.role not in (None, "effort", "flow"):
+            raise DiagramError(f"port {self.name!r}: role must be 'effort', 'flow' or None")
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a block learns at the start of a run.
+
+    Attributes
+    ----------
+    t0
+        Start time (s).
+    h
+        The master's base step (s).
+    dt
+        This block's firing interval, ``period * h`` (s).
+    rng
+        A random generator seeded from the study seed and the block's name.
+    """
+
+    t0: float
+    h: float
+    dt: float
+    rng: np.random.Generator
+
+
+class Signals:
+    """Named views of a block's port values: ``u.force`` or ``u["force"]``.
+
+    The arrays are views into the master's signal memory, created once; a
+    block writes its outputs in place (``y.force[:] = ...``). Input views are
+    read-only.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], flat: np.ndarray | None = None):
+        self.__dict__.update(arrays)
+        self._names = tuple(arrays)
+        self._flat = flat
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.__dict__[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __repr__(self) -> str:
+        return "Signals(" + ", ".join(f"{n}={self[n]}" for n in self._names) + ")"
+
+
+class Block:
+    """Base class of every block.
+
+    Subclasses declare ``inputs`` and ``outputs`` (class attributes, or set on
+    the instance in ``__init__``), set ``feedthrough`` to False when no output
+    depends on the current inputs, and override the methods they need.
+
+    Parameters
+    ----------
+    name
+        The block's name in the diagram (a Python identifier: no dots).
+    period
+        Fires every ``period`` master ticks (>= 1).
+    offset
+        First firing tick (>= 0).
+    """
+
+    inputs: tuple[Port, ...] = ()
+    outputs: tuple[Port, ...] = ()
+    feedthrough: bool = True
+
+    def __init__(self, name: str, *, period: int = 1, offset: int = 0):
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise DiagramError(f"block name {name!r} must be an identifier (letters, digits, _)")
+        for label, value, low in (("period", period, 1), ("offset", offset, 0)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise DiagramError(f"block {name}: {label} must be an integer >= {low}, got {value!r}")
+        self.name = name
+        self.period = period
+        self.offset = offset
+
+    # --- life cycle; override as needed ---------------------------------
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        """Called once when the diagram is built, with this block's views."""
+
+    def reset(self, ctx: RunContext) -> None:
+        """Prepare for a run: restore initial state."""
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        """Write the outputs at time ``t`` into ``y`` (no state change)."""
+
+    def update(self, t: float, u: Signals) -> None:
+        """Commit state from ``t`` to ``t + dt`` with the inputs held at ``t``."""
+
+    def finish(self) -> None:
+        """Called after a run, also after a failed one."""
+
+    def close(self) -> None:
+        """Release resources for good (files, libraries)."""
+
+    def metadata(self) -> dict[str, Any]:
+        """Facts about this block worth recording with the log."""
+        return {"type": type(self).__name__, "period": self.period, "offset": self.offset}
+
+    # --- helpers --------------------------------------------------------
+
+    def input_port(self, name: str) -> Port:
+        """The input port called ``name``."""
+        return _find(self, self.inputs, name, "input")
+
+    def output_port(self, name: str) -> Port:
+        """The output port called ``name``."""
+        return _find(self, self.outputs, name, "output")
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, period={self.period}, offset={self.offset})"
+
+
+def _find(block: Block, ports: tuple[Port, ...], name: str, kind: str) -> Port:
+    from .errors import closest
+
+    for port in ports:
+        if port.name == name:
+            return port
+    raise DiagramError(
+        f"block '{block.name}' has no {kind} '{name}'" + closest(name, [p.name for p in ports])
+    )

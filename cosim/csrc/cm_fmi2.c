@@ -1,0 +1,225 @@
+/* FMI 2.0 Co-Simulation wrapper around the cm_model interface.
+ *
+ * Only Real variables exist (indexed by value reference); Integer, Boolean
+ * and String accessors accept empty requests and reject the rest. FMU state
+ * serialization is not offered (canGetAndSetFMUstate="false").
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "cm_model.h"
+
+static void fmi2_forward_log(cm_instance *inst, cm_status status,
+                             const char *category, const char *message) {
+    const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)inst->callbacks;
+    if (cb && cb->logger) {
+        cb->logger(cb->componentEnvironment, inst->name, (fmi2Status)status,
+                   category, "%s", message);
+    }
+}
+
+#define INST ((cm_instance *)c)
+#define CHECK_INSTANCE(c) if (!(c)) return fmi2Error
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                              fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    cm_instance *inst;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions || !functions->logger) return NULL;
+    inst = (cm_instance *)calloc(1, sizeof(cm_instance));
+    if (!inst) return NULL;
+    strncpy(inst->name, instanceName ? instanceName : "instance", sizeof inst->name - 1);
+    inst->callbacks = functions;
+    inst->env = functions->componentEnvironment;
+    inst->log = fmi2_forward_log;
+    inst->logging_on = loggingOn;
+    if (fmuType != fmi2CoSimulation) {
+        cm_log(inst, CM_ERROR, "logStatusError", "only Co-Simulation is supported");
+        free(inst);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, CM_GUID) != 0) {
+        cm_log(inst, CM_ERROR, "logStatusError", "GUID mismatch: expected %s, got %s",
+               CM_GUID, fmuGUID ? fmuGUID : "(null)");
+        free(inst);
+        return NULL;
+    }
+    cm_set_defaults(inst);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) { free(c); }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
+                               size_t nCategories, const fmi2String categories[]) {
+    (void)nCategories;
+    (void)categories;
+    CHECK_INSTANCE(c);
+    INST->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime;
+    CHECK_INSTANCE(c);
+    INST->time = startTime;
+    INST->r[VR_time] = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    CHECK_INSTANCE(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    cm_status status;
+    CHECK_INSTANCE(c);
+    status = cm_model_check(INST);
+    if (status > CM_WARNING) return (fmi2Status)status;
+    cm_model_start(INST);
+    INST->initialized = 1;
+    return (fmi2Status)cm_model_outputs(INST);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    CHECK_INSTANCE(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    CHECK_INSTANCE(c);
+    cm_set_defaults(INST);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    size_t i;
+    long bad;
+    CHECK_INSTANCE(c);
+    bad = cm_bad_reference(vr, nvr);
+    if (bad >= 0) {
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi2GetReal: unknown value reference %u",
+               vr[bad]);
+        return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) value[i] = INST->r[vr[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    size_t i;
+    long bad;
+    CHECK_INSTANCE(c);
+    bad = cm_bad_reference(vr, nvr);
+    if (bad >= 0) {
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi2SetReal: unknown value reference %u",
+               vr[bad]);
+        return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) INST->r[vr[i]] = value[i];
+    return fmi2OK;
+}
+
+#define NO_VARIABLES_OF_TYPE(fname, ctype)                                          \
+    fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,    \
+                     ctype value[]) {                                               \
+        (void)vr;                                                                   \
+        (void)value;                                                                \
+        CHECK_INSTANCE(c);                                                          \
+        if (nvr == 0) return fmi2OK;                                                \
+        cm_log(INST, CM_ERROR, "logStatusError", #fname ": this FMU has no such variables"); \
+        return fmi2Error;                                                           \
+    }
+
+NO_VARIABLES_OF_TYPE(fmi2GetInteger, fmi2Integer)
+NO_VARIABLES_OF_TYPE(fmi2GetBoolean, fmi2Boolean)
+NO_VARIABLES_OF_TYPE(fmi2GetString, fmi2String)
+NO_VARIABLES_OF_TYPE(fmi2SetInteger, const fmi2Integer)
+NO_VARIABLES_OF_TYPE(fmi2SetBoolean, const fmi2Boolean)
+NO_VARIABLES_OF_TYPE(fmi2SetString, const fmi2String)
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    CHECK_INSTANCE(c);
+    if (!INST->initialized) {
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi2DoStep called before initialization");
+        return fmi2Error;
+    }
+    return (fmi2Status)cm_step(INST, currentCommunicationPoint, communicationStepSize);
+}
+
+/* Not offered (the model description says so); each call is an error. */
+#define NOT_OFFERED(call)                                                             \
+    cm_log(INST, CM_ERROR, "logStatusError", call " is not supported by this FMU"); \
+    return fmi2Error
+
+fmi2Status fmi2CancelStep(fmi2Component c) { CHECK_INSTANCE(c); NOT_OFFERED("fmi2CancelStep"); }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    (void)s; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetFMUstate");
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    (void)s; CHECK_INSTANCE(c); NOT_OFFERED("fmi2SetFMUstate");
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    (void)s; CHECK_INSTANCE(c); NOT_OFFERED("fmi2FreeFMUstate");
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
+    (void)s; (void)n; CHECK_INSTANCE(c); NOT_OFFERED("fmi2SerializedFMUstateSize");
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) {
+    (void)s; (void)b; (void)n; CHECK_INSTANCE(c); NOT_OFFERED("fmi2SerializeFMUstate");
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n,
+                                   fmi2FMUstate *s) {
+    (void)b; (void)n; (void)s; CHECK_INSTANCE(c); NOT_OFFERED("fmi2DeSerializeFMUstate");
+}
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
+                                        size_t nu, const fmi2ValueReference z[], size_t nz,
+                                        const fmi2Real du[], fmi2Real dz[]) {
+    (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz;
+    CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetDirectionalDerivative");
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    CHECK_INSTANCE(c); NOT_OFFERED("fmi2SetRealInputDerivatives");
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetRealOutputDerivatives");
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetStatus");
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetRealStatus");
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetIntegerStatus");
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetBooleanStatus");
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetStringStatus");
+}

@@ -1,0 +1,349 @@
+/* FMI 3.0 Co-Simulation wrapper around the cm_model interface.
+ *
+ * Float64 scalars are the only variables (the independent variable `time`
+ * included); every other type accessor accepts empty requests and rejects
+ * the rest. Model Exchange, Scheduled Execution, clocks and FMU state are
+ * not offered; their entry points exist because importers resolve them all,
+ * and each one reports an error through the logger.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "cm_model.h"
+
+static void fmi3_forward_log(cm_instance *inst, cm_status status,
+                             const char *category, const char *message) {
+    fmi3LogMessageCallback log = (fmi3LogMessageCallback)inst->callbacks;
+    if (log) {
+        log(inst->env, (fmi3Status)status, category, message);
+    }
+}
+
+#define INST ((cm_instance *)instance)
+#define CHECK_INSTANCE() if (!instance) return fmi3Error
+#define NOT_OFFERED(call)                                                               \
+    CHECK_INSTANCE();                                                                   \
+    cm_log(INST, CM_ERROR, "logStatusError", call " is not supported by this FMU");   \
+    return fmi3Error
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
+                               size_t nCategories, const fmi3String categories[]) {
+    CHECK_INSTANCE();
+    INST->logging_on = loggingOn;
+    return fmi3OK;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    cm_instance *inst = (cm_instance *)calloc(1, sizeof(cm_instance));
+    if (!inst) return NULL;
+    strncpy(inst->name, instanceName ? instanceName : "instance", sizeof inst->name - 1);
+    inst->callbacks = (const void *)logMessage;
+    inst->env = instanceEnvironment;
+    inst->log = fmi3_forward_log;
+    inst->logging_on = loggingOn;
+    if (eventModeUsed) {
+        cm_log(inst, CM_ERROR, "logStatusError", "event mode is not supported");
+        free(inst);
+        return NULL;
+    }
+    if (!instantiationToken || strcmp(instantiationToken, CM_GUID) != 0) {
+        cm_log(inst, CM_ERROR, "logStatusError",
+               "instantiation token mismatch: expected %s, got %s", CM_GUID,
+               instantiationToken ? instantiationToken : "(null)");
+        free(inst);
+        return NULL;
+    }
+    cm_set_defaults(inst);
+    return inst;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage) {
+    if (logMessage) {
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "Model Exchange is not supported by this FMU");
+    }
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
+    if (logMessage) {
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "Scheduled Execution is not supported by this FMU");
+    }
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                       fmi3Float64 tolerance, fmi3Float64 startTime,
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    CHECK_INSTANCE();
+    INST->time = startTime;
+    INST->r[VR_time] = startTime;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    cm_status status;
+    CHECK_INSTANCE();
+    status = cm_model_check(INST);
+    if (status > CM_WARNING) return (fmi3Status)status;
+    cm_model_start(INST);
+    INST->initialized = 1;
+    return (fmi3Status)cm_model_outputs(INST);
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    CHECK_INSTANCE();
+    return fmi3OK;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    CHECK_INSTANCE();
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    CHECK_INSTANCE();
+    cm_set_defaults(INST);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float64 values[], size_t nValues) {
+    size_t i;
+    long bad;
+    CHECK_INSTANCE();
+    bad = cm_bad_reference(vr, nvr);
+    if (bad >= 0 || nValues != nvr) {
+        cm_log(INST, CM_ERROR, "logStatusError",
+               "fmi3GetFloat64: unknown value reference or nValues != nValueReferences");
+        return fmi3Error;
+    }
+    for (i = 0; i < nvr; i++) values[i] = INST->r[vr[i]];
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues) {
+    size_t i;
+    long bad;
+    CHECK_INSTANCE();
+    bad = cm_bad_reference(vr, nvr);
+    if (bad >= 0 || nValues != nvr) {
+        cm_log(INST, CM_ERROR, "logStatusError",
+               "fmi3SetFloat64: unknown value reference or nValues != nValueReferences");
+        return fmi3Error;
+    }
+    for (i = 0; i < nvr; i++) INST->r[vr[i]] = values[i];
+    return fmi3OK;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    cm_status status;
+    CHECK_INSTANCE();
+    if (!INST->initialized) {
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi3DoStep called before initialization");
+        return fmi3Error;
+    }
+    status = cm_step(INST, currentCommunicationPoint, communicationStepSize);
+    if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (earlyReturn) *earlyReturn = fmi3False;
+    if (lastSuccessfulTime) *lastSuccessfulTime = INST->time;
+    return (fmi3Status)status;
+}
+
+/* Accessors for the types this FMU has no variables of. */
+#define NO_VARIABLES_OF_TYPE(fname, ctype)                                              \
+    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
+                     ctype values[], size_t nValues) {                                  \
+        CHECK_INSTANCE();                                                               \
+        if (nvr == 0) return fmi3OK;                                                    \
+        cm_log(INST, CM_ERROR, "logStatusError", #fname ": this FMU has no such variables"); \
+        return fmi3Error;                                                               \
+    }
+
+NO_VARIABLES_OF_TYPE(fmi3GetFloat32, fmi3Float32)
+NO_VARIABLES_OF_TYPE(fmi3GetInt8, fmi3Int8)
+NO_VARIABLES_OF_TYPE(fmi3GetUInt8, fmi3UInt8)
+NO_VARIABLES_OF_TYPE(fmi3GetInt16, fmi3Int16)
+NO_VARIABLES_OF_TYPE(fmi3GetUInt16, fmi3UInt16)
+NO_VARIABLES_OF_TYPE(fmi3GetInt32, fmi3Int32)
+NO_VARIABLES_OF_TYPE(fmi3GetUInt32, fmi3UInt32)
+NO_VARIABLES_OF_TYPE(fmi3GetInt64, fmi3Int64)
+NO_VARIABLES_OF_TYPE(fmi3GetUInt64, fmi3UInt64)
+NO_VARIABLES_OF_TYPE(fmi3GetBoolean, fmi3Boolean)
+NO_VARIABLES_OF_TYPE(fmi3GetString, fmi3String)
+NO_VARIABLES_OF_TYPE(fmi3SetFloat32, const fmi3Float32)
+NO_VARIABLES_OF_TYPE(fmi3SetInt8, const fmi3Int8)
+NO_VARIABLES_OF_TYPE(fmi3SetUInt8, const fmi3UInt8)
+NO_VARIABLES_OF_TYPE(fmi3SetInt16, const fmi3Int16)
+NO_VARIABLES_OF_TYPE(fmi3SetUInt16, const fmi3UInt16)
+NO_VARIABLES_OF_TYPE(fmi3SetInt32, const fmi3Int32)
+NO_VARIABLES_OF_TYPE(fmi3SetUInt32, const fmi3UInt32)
+NO_VARIABLES_OF_TYPE(fmi3SetInt64, const fmi3Int64)
+NO_VARIABLES_OF_TYPE(fmi3SetUInt64, const fmi3UInt64)
+NO_VARIABLES_OF_TYPE(fmi3SetBoolean, const fmi3Boolean)
+NO_VARIABLES_OF_TYPE(fmi3SetString, const fmi3String)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         size_t valueSizes[], fmi3Binary values[], size_t nValues) {
+    NOT_OFFERED("fmi3GetBinary");
+}
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
+    NOT_OFFERED("fmi3SetBinary");
+}
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Clock values[]) {
+    NOT_OFFERED("fmi3GetClock");
+}
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[]) {
+    NOT_OFFERED("fmi3SetClock");
+}
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference vr,
+                                               size_t *nDependencies) {
+    NOT_OFFERED("fmi3GetNumberOfVariableDependencies");
+}
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[],
+                                       fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[],
+                                       fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies) {
+    NOT_OFFERED("fmi3GetVariableDependencies");
+}
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *s) { NOT_OFFERED("fmi3GetFMUState"); }
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState s) { NOT_OFFERED("fmi3SetFMUState"); }
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *s) { NOT_OFFERED("fmi3FreeFMUState"); }
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState s, size_t *size) {
+    NOT_OFFERED("fmi3SerializedFMUStateSize");
+}
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState s, fmi3Byte b[],
+                                 size_t size) {
+    NOT_OFFERED("fmi3SerializeFMUState");
+}
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte b[], size_t size,
+                                   fmi3FMUState *s) {
+    NOT_OFFERED("fmi3DeserializeFMUState");
+}
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference u[],
+                                        size_t nu, const fmi3ValueReference k[], size_t nk,
+                                        const fmi3Float64 seed[], size_t nSeed,
+                                        fmi3Float64 sensitivity[], size_t nSensitivity) {
+    NOT_OFFERED("fmi3GetDirectionalDerivative");
+}
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference u[],
+                                    size_t nu, const fmi3ValueReference k[], size_t nk,
+                                    const fmi3Float64 seed[], size_t nSeed,
+                                    fmi3Float64 sensitivity[], size_t nSensitivity) {
+    NOT_OFFERED("fmi3GetAdjointDerivative");
+}
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { NOT_OFFERED("fmi3EnterConfigurationMode"); }
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { NOT_OFFERED("fmi3ExitConfigurationMode"); }
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[]) {
+    NOT_OFFERED("fmi3GetIntervalDecimal");
+}
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                   fmi3IntervalQualifier qualifiers[]) {
+    NOT_OFFERED("fmi3GetIntervalFraction");
+}
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                               size_t nvr, fmi3Float64 shifts[]) {
+    NOT_OFFERED("fmi3GetShiftDecimal");
+}
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
+    NOT_OFFERED("fmi3GetShiftFraction");
+}
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, const fmi3Float64 intervals[]) {
+    NOT_OFFERED("fmi3SetIntervalDecimal");
+}
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, const fmi3UInt64 counters[],
+                                   const fmi3UInt64 resolutions[]) {
+    NOT_OFFERED("fmi3SetIntervalFraction");
+}
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                               size_t nvr, const fmi3Float64 shifts[]) {
+    NOT_OFFERED("fmi3SetShiftDecimal");
+}
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, const fmi3UInt64 counters[],
+                                const fmi3UInt64 resolutions[]) {
+    NOT_OFFERED("fmi3SetShiftFraction");
+}
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) { NOT_OFFERED("fmi3EvaluateDiscreteStates"); }
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    NOT_OFFERED("fmi3UpdateDiscreteStates");
+}
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) { NOT_OFFERED("fmi3EnterEventMode"); }
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) { NOT_OFFERED("fmi3EnterContinuousTimeMode"); }
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    NOT_OFFERED("fmi3CompletedIntegratorStep");
+}
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) { NOT_OFFERED("fmi3SetTime"); }
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
+    NOT_OFFERED("fmi3SetContinuousStates");
+}
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[], size_t nx) {
+    NOT_OFFERED("fmi3GetContinuousStateDerivatives");
+}
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 z[], size_t nz) {
+    NOT_OFFERED("fmi3GetEventIndicators");
+}
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
+    NOT_OFFERED("fmi3GetContinuousStates");
+}
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 n[], size_t nx) {
+    NOT_OFFERED("fmi3GetNominalsOfContinuousStates");
+}
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
+    NOT_OFFERED("fmi3GetNumberOfEventIndicators");
+}
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
+    NOT_OFFERED("fmi3GetNumberOfContinuousStates");
+}
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
+                                    size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues) {
+    NOT_OFFERED("fmi3GetOutputDerivatives");
+}
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime) {
+    NOT_OFFERED("fmi3ActivateModelPartition");
+}

@@ -1,0 +1,83 @@
+/* Integration and bookkeeping shared by every plant: defaults, logging and
+ * fixed-step RK4 with sub-steps (the FMU's internal solver). */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "cm_model.h"
+
+static const double cm_start_values[CM_NUM_REALS] = CM_START_VALUES;
+
+void cm_log(cm_instance *inst, cm_status status, const char *category,
+            const char *format, ...) {
+    char message[1024];
+    va_list args;
+    /* Errors are always reported; the rest only when the importer asked. */
+    if (!inst->log || (!inst->logging_on && status < CM_WARNING)) {
+        return;
+    }
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    inst->log(inst, status, category, message);
+}
+
+void cm_set_defaults(cm_instance *inst) {
+    memcpy(inst->r, cm_start_values, sizeof cm_start_values);
+    memset(inst->x, 0, sizeof inst->x);
+    inst->time = 0.0;
+    inst->initialized = 0;
+}
+
+long cm_bad_reference(const unsigned int *vr, size_t nvr) {
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= CM_NUM_REALS) {
+            return (long)i;
+        }
+    }
+    return -1;
+}
+
+static void rk4_substep(cm_instance *inst, double t, double dt) {
+    double *k1 = inst->work[0], *k2 = inst->work[1], *k3 = inst->work[2];
+    double *k4 = inst->work[3], *xs = inst->work[4];
+    double *x = inst->x;
+    int i;
+    cm_model_derivatives(inst, t, x, k1);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + 0.5 * dt * k1[i];
+    cm_model_derivatives(inst, t + 0.5 * dt, xs, k2);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + 0.5 * dt * k2[i];
+    cm_model_derivatives(inst, t + 0.5 * dt, xs, k3);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + dt * k3[i];
+    cm_model_derivatives(inst, t + dt, xs, k4);
+    for (i = 0; i < CM_NUM_STATES; i++) {
+        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
+
+cm_status cm_step(cm_instance *inst, double t, double h) {
+    long n, j;
+    double dt;
+    if (!(h > 0.0) || !isfinite(h)) {
+        cm_log(inst, CM_ERROR, "logStatusError",
+               "communication step size must be positive and finite, got %g", h);
+        return CM_ERROR;
+    }
+    /* The importer's time is authoritative: no drift from summing steps. */
+    if (fabs(t - inst->time) > 1e-9 * (1.0 + fabs(t))) {
+        cm_log(inst, CM_ERROR, "logStatusError",
+               "doStep at t=%.17g but the model is at t=%.17g", t, inst->time);
+        return CM_ERROR;
+    }
+    n = (long)ceil(h / CM_MAX_SUBSTEP - 1e-9);
+    if (n < 1) n = 1;
+    dt = h / (double)n;
+    for (j = 0; j < n; j++) {
+        rk4_substep(inst, t + j * dt, dt);
+    }
+    inst->time = t + h;
+    inst->r[VR_time] = inst->time;
+    return cm_model_outputs(inst);
+}

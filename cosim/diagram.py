@@ -1,0 +1,209 @@
+"""Diagrams: blocks wired by ``"block.port"`` strings, checked once at build.
+
+``Diagram.build()`` rejects duplicate names, unconnected or doubly
+connected inputs, size and unit mismatches and algebraic loops through
+feedthrough blocks, naming the blocks and ports involved; it then fixes the
+evaluation order and lays every output port out in one contiguous float64
+array (the signal memory the master, the blocks and the recorder share).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .block import Block, Port, Signals
+from .errors import DiagramError, closest
+
+
+def split_endpoint(text: str) -> tuple[str, str]:
+    """Split ``"block.port"`` into its block and port names."""
+    if not isinstance(text, str) or "." not in text:
+        raise DiagramError(f"'{text}' is not of the form 'block.port'")
+    block, port = text.split(".", 1)
+    if not block or not port:
+        raise DiagramError(f"'{text}' is not of the form 'block.port'")
+    return block, port
+
+
+@dataclass(frozen=True)
+class Wire:
+    """A connection from an output to an input."""
+
+    source: str
+    dest: str
+
+
+@dataclass
+class BuiltDiagram:
+    """A checked diagram, ready for the master.
+
+    Attributes
+    ----------
+    blocks
+        In evaluation order.
+    memory
+        Every output's current value, one float64 array.
+    slices
+        ``"block.port"`` -> slice of ``memory`` for every output.
+    inputs, outputs
+        Per block name, the :class:`Signals` views it reads and writes.
+    wires
+        Input endpoint -> output endpoint.
+    """
+
+    blocks: list[Block]
+    memory: np.ndarray
+    slices: dict[str, slice]
+    inputs: dict[str, Signals]
+    outputs: dict[str, Signals]
+    wires: dict[str, str]
+    ports: dict[str, Port]
+
+    def initialize_memory(self) -> None:
+        """Set every output to its port's initial value."""
+        for endpoint, sl in self.slices.items():
+            self.memory[sl] = self.ports[endpoint].initial
+
+    def locate(self, index: int) -> str:
+        """The output endpoint (with element) holding ``memory[index]``."""
+        for endpoint, sl in self.slices.items():
+            if sl.start <= index < sl.stop:
+                size = sl.stop - sl.start
+                return endpoint if size == 1 else f"{endpoint}[{index - sl.start}]"
+        raise IndexError(index)
+
+
+class Diagram:
+    """Blocks and the wires between them."""
+
+    def __init__(self) -> None:
+        self.blocks: dict[str, Block] = {}
+        self.wires: dict[str, str] = {}
+
+    def add(self, block: Block) -> Block:
+        """Add a block; its name must be new."""
+        if not isinstance(block, Block):
+            raise DiagramError(f"{block!r} is not a Block")
+        if block.name in self.blocks:
+            raise DiagramError(f"two blocks are named '{block.name}'")
+        self.blocks[block.name] = block
+        return block
+
+    def connect(self, source: str, dest: str) -> None:
+        """Wire output ``source`` ("block.port") to input ``dest``."""
+        split_endpoint(source)
+        split_endpoint(dest)
+        if dest in self.wires:
+            raise DiagramError(f"input {dest} is connected twice: to {self.wires[dest]} and {source}")
+        self.wires[dest] = source
+
+    def _block(self, name: str, endpoint: str) -> Block:
+        if name not in self.blocks:
+            raise DiagramError(f"wire endpoint {endpoint}: no block named '{name}'"
+                               + closest(name, self.blocks))
+        return self.blocks[name]
+
+    def _check_wires(self) -> dict[str, Port]:
+        ports: dict[str, Port] = {}
+        for dest, source in self.wires.items():
+            sb, sp = split_endpoint(source)
+            db, dp = split_endpoint(dest)
+            out = self._block(sb, source).output_port(sp)
+            inp = self._block(db, dest).input_port(dp)
+            if out.size != inp.size:
+                raise DiagramError(f"wire {source} -> {dest}: size {out.size} does not match size {inp.size}")
+            if out.unit and inp.unit and out.unit != inp.unit:
+                raise DiagramError(f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}'")
+            ports[dest] = inp
+        missing = [f"{b.name}.{p.name}" for b in self.blocks.values() for p in b.inputs
+                   if f"{b.name}.{p.name}" not in self.wires]
+        if missing:
+            raise DiagramError("unconnected inputs: " + ", ".join(missing))
+        return ports
+
+    def evaluation_order(self) -> list[Block]:
+        """Blocks sorted so that a feedthrough block comes after its sources.
+
+        Raises
+        ------
+        DiagramError
+            On an algebraic loop, naming the blocks on it.
+        """
+        # Edge source -> dest only where dest's output depends on its input now.
+        deps: dict[str, list[str]] = {name: [] for name in self.blocks}
+        for dest, source in self.wires.items():
+            db, sb = split_endpoint(dest)[0], split_endpoint(source)[0]
+            if self.blocks[db].feedthrough and sb not in deps[db]:
+                deps[db].append(sb)
+        order: list[str] = []
+        state: dict[str, int] = {}  # 1 visiting, 2 done
+
+        def visit(name: str, path: list[str]) -> None:
+            if state.get(name) == 2:
+                return
+            if state.get(name) == 1:
+                loop = path[path.index(name):] + [name]
+                raise DiagramError("algebraic loop through feedthrough blocks: " + " -> ".join(loop))
+            state[name] = 1
+            for src in deps[name]:
+                visit(src, path + [name])
+            state[name] = 2
+            order.append(name)
+
+        for name in self.blocks:
+            visit(name, [])
+        return [self.blocks[n] for n in order]
+
+    def build(self) -> BuiltDiagram:
+        """Check the diagram and lay out its signal memory.
+
+        Raises
+        ------
+        DiagramError
+            Naming every problem's blocks and ports.
+        """
+        if not self.blocks:
+            raise DiagramError("the diagram has no blocks")
+        for block in self.blocks.values():
+            for kind, ports in (("input", block.inputs), ("output", block.outputs)):
+                names = [p.name for p in ports]
+                if len(set(names)) != len(names):
+                    raise DiagramError(f"block '{block.name}' declares an {kind} name twice")
+        in_ports = self._check_wires()
+        order = self.evaluation_order()
+        slices: dict[str, slice] = {}
+        ports: dict[str, Port] = {}
+        offset = 0
+        for block in order:  # a block's outputs are contiguous, in declaration order
+            for port in block.outputs:
+                endpoint = f"{block.name}.{port.name}"
+                slices[endpoint] = slice(offset, offset + port.size)
+                ports[endpoint] = port
+                offset += port.size
+        memory = np.zeros(offset)
+        inputs: dict[str, Signals] = {}
+        outputs: dict[str, Signals] = {}
+        for block in order:
+            views = {}
+            for port in block.inputs:
+                view = memory[slices[self.wires[f"{block.name}.{port.name}"]]]
+                view.flags.writeable = False  # a block must not write its sources
+                views[port.name] = view
+            inputs[block.name] = Signals(views)
+            start = offset = None
+            outs = {}
+            for port in block.outputs:
+                sl = slices[f"{block.name}.{port.name}"]
+                start = sl.start if start is None else start
+                offset = sl.stop
+                outs[port.name] = memory[sl]
+            flat = memory[start:offset] if start is not None else memory[0:0]
+            outputs[block.name] = Signals(outs, flat)
+        del in_ports
+        built = BuiltDiagram(order, memory, slices, inputs, outputs, dict(self.wires), ports)
+        built.initialize_memory()
+        for block in order:
+            block.bind(inputs[block.name], outputs[block.name])
+        return built

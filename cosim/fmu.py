@@ -1,0 +1,552 @@
+"""The FMPy bridge: FMI 2.0 and 3.0 co-simulation FMUs as blocks.
+
+:func:`open_fmu` checks an FMU file before anything runs (a zip, safe entry
+paths, a valid model description, co-simulation, a binary for this
+platform). :class:`FmuBlock` exposes the FMU's Float64 inputs and outputs as
+ports (``q[1]``...``q[4]`` become one port ``q`` of size 4), sets parameters
+and start values from the study, and steps the FMU. Value references are
+resolved once; the per-tick path calls the FMU's C functions through FMPy's
+loaded library with preallocated buffers that alias the master's signal
+memory, so no value is copied in Python when ports are contiguous. Every
+status is checked: Warning is logged, Discard/Error/Fatal raise with the
+FMU's own log messages. The FMI version is handled here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import re
+import shutil
+import tempfile
+import weakref
+import zipfile
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+
+from .block import Block, Port, RunContext, Signals
+from .errors import FmuInitError, FmuLoadError, FmuStatusError, InputError, closest
+
+log = logging.getLogger("cosim.fmu")
+
+_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+_REAL_TYPES = ("Real", "Float64")
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+def sha256_file(path: Path) -> str:
+    """Hex SHA-256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass
+class FmuFile:
+    """An FMU that passed the pre-run checks, extracted to a private folder.
+
+    Attributes
+    ----------
+    path
+        The ``.fmu`` file.
+    sha256
+        Its hash, for the log's metadata.
+    model_description
+        FMPy's parsed model description.
+    unzip_dir
+        Where it was extracted (removed by :meth:`close`).
+    fmi_version
+        2 or 3.
+    """
+
+    path: Path
+    sha256: str
+    model_description: Any
+    unzip_dir: Path
+    fmi_version: int
+
+    @property
+    def identifier(self) -> str:
+        """The co-simulation model identifier."""
+        return self.model_description.coSimulation.modelIdentifier
+
+    @property
+    def variables(self) -> dict[str, Any]:
+        """Model variables by name."""
+        return {v.name: v for v in self.model_description.modelVariables}
+
+    def close(self) -> None:
+        """Remove the extracted files."""
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+def binary_platform(fmi_version: int) -> str:
+    """The ``binaries/`` folder name for this machine."""
+    import fmpy
+
+    return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
+
+
+def _safe_members(zf: zipfile.ZipFile, path: Path) -> list[zipfile.ZipInfo]:
+    members = zf.infolist()
+    for info in members:
+        name = info.filename
+        parts = PurePosixPath(name).parts
+        if (name.startswith(("/", "\\")) or "\\" in name or ":" in name or ".." in parts):
+            raise FmuLoadError(f"{path}: zip entry '{name}' would be extracted outside the "
+                               "extraction folder; refusing to extract this FMU")
+    return members
+
+
+def open_fmu(path: Path | str) -> FmuFile:
+    """Check and extract an FMU.
+
+    Parameters
+    ----------
+    path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    FmuFile
+
+    Raises
+    ------
+    FmuLoadError
+        For a missing file, a file that is not a zip, an unsafe entry path, a
+        missing or invalid model description, an FMU that is not
+        co-simulation FMI 2.0/3.0, or one without a binary for this platform.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    if not path.exists():
+        raise FmuLoadError(f"FMU not found: {path}")
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        raise FmuLoadError(f"{path} is not an FMU: it is not a zip archive")
+    unzip_dir = Path(tempfile.mkdtemp(prefix=f"cosim-{path.stem}-"))
+    try:
+        with zipfile.ZipFile(path) as zf:
+            members = _safe_members(zf, path)
+            if "modelDescription.xml" not in zf.namelist():
+                raise FmuLoadError(f"{path}: the archive has no modelDescription.xml")
+            zf.extractall(unzip_dir, members)
+        try:
+            md = read_model_description(str(unzip_dir), validate=True)
+        except Exception as exc:  # FMPy raises several types for a bad XML
+            raise FmuLoadError(f"{path}: invalid modelDescription.xml: {exc}") from exc
+        version = {"2.0": 2}.get(md.fmiVersion, 3 if str(md.fmiVersion).startswith("3.") else 0)
+        if not version:
+            raise FmuLoadError(f"{path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
+        if md.coSimulation is None:
+            raise FmuLoadError(f"{path}: not a co-simulation FMU (model exchange only)")
+        _check_binary(path, unzip_dir, version, md.coSimulation.modelIdentifier)
+        return FmuFile(path, sha256_file(path), md, unzip_dir, version)
+    except BaseException:
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+        raise
+
+
+def _check_binary(path: Path, unzip_dir: Path, version: int, identifier: str) -> None:
+    import fmpy
+
+    platform = binary_platform(version)
+    library = unzip_dir / "binaries" / platform / (identifier + fmpy.sharedLibraryExtension)
+    if library.is_file():
+        return
+    present = sorted(p.name for p in (unzip_dir / "binaries").glob("*") if p.is_dir())
+    have = ", ".join(present) if present else "none"
+    raise FmuLoadError(f"{path}: no binary for this platform ({platform}/{library.name}); "
+                       f"the FMU has binaries for: {have}. Rebuild it from its sources for {platform}.")
+
+
+# --- ports from variables ----------------------------------------------------
+
+
+def _unit(var: Any) -> str:
+    if getattr(var, "unit", None):
+        return var.unit
+    declared = getattr(var, "declaredType", None)
+    return getattr(declared, "unit", None) or ""
+
+
+def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[list[Any]]]:
+    """Group an FMU's Float64 variables of one causality into ports.
+
+    ``q[1]``...``q[n]`` become one port ``q`` of size n; other names stay
+    scalar ports.
+
+    Returns
+    -------
+    ports, members
+        The ports and, for each, its variables in element order.
+
+    Raises
+    ------
+    FmuLoadError
+        If array elements are not numbered 1..n or differ in unit.
+    """
+    groups: dict[str, list[tuple[int, Any]]] = {}
+    for var in variables:
+        if var.causality != causality or var.type not in _REAL_TYPES:
+            continue
+        match = _ELEMENT.match(var.name)
+        base, index = (match["base"], int(match["index"])) if match else (var.name, 0)
+        groups.setdefault(base, []).append((index, var))
+    ports, members = [], []
+    for base, items in groups.items():
+        items.sort(key=lambda item: item[0])
+        indices = [i for i, _ in items]
+        if indices != [0] and indices != list(range(1, len(items) + 1)):
+            raise FmuLoadError(f"variables of port '{base}' are not numbered 1..{len(items)}: {indices}")
+        units = {_unit(v) for _, v in items}
+        if len(units) > 1:
+            raise FmuLoadError(f"elements of port '{base}' have different units: {sorted(units)}")
+        ports.append(Port(base, size=len(items), unit=units.pop(),
+                          description=items[0][1].description or ""))
+        members.append([v for _, v in items])
+    return ports, members
+
+
+# --- the log callback --------------------------------------------------------
+
+# FMI 2 loggers are variadic and go through FMPy's native formatting proxy,
+# which is installed once per callback struct; one dispatcher routes every
+# message to its block by instance name.
+_BLOCKS_BY_INSTANCE: weakref.WeakValueDictionary[str, FmuBlock] = weakref.WeakValueDictionary()
+
+
+def _fmi2_dispatch(env, instance_name, status, category, message) -> None:
+    name = instance_name.decode("utf-8", "replace") if instance_name else ""
+    block = _BLOCKS_BY_INSTANCE.get(name)
+    if block is not None:
+        block._receive(status, category, message)
+
+
+_FMI2_CALLBACKS = None
+
+
+def _fmi2_callbacks():
+    global _FMI2_CALLBACKS
+    if _FMI2_CALLBACKS is None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_fmi2_dispatch)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        _FMI2_CALLBACKS = callbacks
+    return _FMI2_CALLBACKS
+
+
+# --- the block ---------------------------------------------------------------
+
+_instance_counter = 0
+
+
+class FmuBlock(Block):
+    """A co-simulation FMU as a block.
+
+    Parameters
+    ----------
+    name
+        Block name.
+    fmu
+        Path to the ``.fmu`` or an already opened :class:`FmuFile`.
+    parameters
+        FMU parameter values by variable name (an array port's base name
+        takes a list).
+    start
+        Start values of non-parameter variables (inputs, states).
+    period, offset
+        Firing in master ticks; the FMU steps ``period * h`` each firing.
+    logging
+        Ask the FMU for debug messages (errors and warnings always arrive).
+    feedthrough
+        Override the model structure's answer to whether an output depends on
+        an input at the same instant. Without dependency information
+        co-simulation outputs are taken to depend on the state only.
+
+    Raises
+    ------
+    FmuLoadError, InputError
+        For a bad FMU or an unknown variable (with the closest names).
+    """
+
+    def __init__(self, name: str, fmu: Path | str | FmuFile, *, parameters: dict | None = None,
+                 start: dict | None = None, period: int = 1, offset: int = 0,
+                 logging: bool = False, feedthrough: bool | None = None):
+        super().__init__(name, period=period, offset=offset)
+        self._owns_file = not isinstance(fmu, FmuFile)
+        self.file = open_fmu(fmu) if self._owns_file else fmu
+        self._logging = bool(logging)
+        self.messages: deque[str] = deque(maxlen=100)
+        self.warnings = 0
+        md = self.file.model_description
+        variables = list(md.modelVariables)
+        in_ports, in_members = group_ports(variables, "input")
+        out_ports, out_members = group_ports(variables, "output")
+        self.inputs, self.outputs = tuple(in_ports), tuple(out_ports)
+        self._in_vars = [v for group in in_members for v in group]
+        self._out_vars = [v for group in out_members for v in group]
+        self.feedthrough = self._model_feedthrough(md) if feedthrough is None else bool(feedthrough)
+        self._settings = self._resolve_settings(parameters or {}, start or {})
+        self._slave = None
+        self._initialized = False
+        self._terminated = False
+
+    # --- set-up (not per tick) --------------------------------------------
+
+    def _model_feedthrough(self, md: Any) -> bool:
+        inputs = {id(v) for v in self._in_vars}
+        return any(any(id(d) in inputs for d in (u.dependencies or [])) for u in md.outputs)
+
+    def _resolve_settings(self, parameters: dict, start: dict) -> list[tuple[Any, Any]]:
+        variables = self.file.variables
+        arrays: dict[str, list[str]] = {}
+        for vname in variables:
+            match = _ELEMENT.match(vname)
+            if match:
+                arrays.setdefault(match["base"], []).append(vname)
+        settings = []
+        for table, want_parameter in ((parameters, True), (start, False)):
+            label = "parameter" if want_parameter else "start value"
+            for key, value in table.items():
+                if key in variables:
+                    names, values = [key], [value]
+                elif key in arrays:
+                    names = sorted(arrays[key], key=lambda n: int(_ELEMENT.match(n)["index"]))
+                    if not isinstance(value, (list, tuple)) or len(value) != len(names):
+                        raise InputError(f"{label} '{key}' of FMU {self.file.path.name} is an array "
+                                         f"of {len(names)}: give a list of {len(names)} values")
+                    values = list(value)
+                else:
+                    raise InputError(f"FMU {self.file.path.name} has no variable '{key}'"
+                                     + closest(key, [*variables, *arrays]))
+                for vname, v in zip(names, values):
+                    var = variables[vname]
+                    is_parameter = var.causality == "parameter"
+                    if is_parameter != want_parameter or var.variability == "constant":
+                        kind = "a parameter" if is_parameter else f"a variable of causality {var.causality}"
+                        raise InputError(f"'{vname}' of FMU {self.file.path.name} is {kind}; "
+                                         + ("set it under parameters" if is_parameter
+                                            else "it cannot be set as a parameter"))
+                    settings.append((var, _checked_value(var, v, self.file.path.name)))
+        return settings
+
+    def _instantiate(self) -> None:
+        global _instance_counter
+        md, file = self.file.model_description, self.file
+        _instance_counter += 1
+        instance_name = f"{self.name}#{_instance_counter}"
+        kwargs = dict(guid=md.guid, unzipDirectory=str(file.unzip_dir),
+                      modelIdentifier=file.identifier, instanceName=instance_name)
+        try:
+            if file.fmi_version == 2:
+                from fmpy.fmi2 import FMU2Slave
+
+                self._slave = FMU2Slave(**kwargs)
+                _BLOCKS_BY_INSTANCE[instance_name] = self
+                self._slave.instantiate(callbacks=_fmi2_callbacks(), loggingOn=self._logging)
+            else:
+                from fmpy.fmi3 import FMU3Slave
+
+                self._slave = FMU3Slave(**kwargs)
+                self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
+        except Exception as exc:
+            raise FmuLoadError(f"FMU {file.path.name}: could not instantiate: {exc}"
+                               + self._log_tail()) from exc
+        self._bind_calls()
+
+    def _fmi3_log(self, env, status, category, message) -> None:
+        self._receive(status, category, message)
+
+    def _receive(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        text = (message or b"").decode("utf-8", "replace")
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append(f"[{label}] {text}")
+        if status == 1:
+            log.warning("FMU %s: %s", self.name, text)
+        elif status >= 2:
+            log.error("FMU %s: %s", self.name, text)
+        else:
+            log.debug("FMU %s: %s", self.name, text)
+
+    def _bind_calls(self) -> None:
+        """Resolve the per-tick C functions and their fixed arguments once."""
+        dll, version = self._slave.dll, self.file.fmi_version
+        prefix = "fmi2" if version == 2 else "fmi3"
+        kind = "Real" if version == 2 else "Float64"
+        self._comp = self._slave.component
+        self._set_fn = getattr(dll, f"{prefix}Set{kind}")
+        self._get_fn = getattr(dll, f"{prefix}Get{kind}")
+        self._step_fn = getattr(dll, f"{prefix}DoStep")
+        self._vr_in = (ctypes.c_uint * len(self._in_vars))(*[v.valueReference for v in self._in_vars])
+        self._vr_out = (ctypes.c_uint * len(self._out_vars))(*[v.valueReference for v in self._out_vars])
+        n_in, n_out = len(self._in_vars), len(self._out_vars)
+        # FMI 3 repeats the value count and reports step outcomes by pointer.
+        self._set_tail = () if version == 2 else (n_in,)
+        self._get_tail = () if version == 2 else (n_out,)
+        if version == 2:
+            self._terminate_flag = None
+            self._step_tail = (1,)
+        else:
+            flags = [ctypes.c_bool(False) for _ in range(3)]
+            self._terminate_flag = flags[1]
+            self._last_time = ctypes.c_double(0.0)
+            self._step_tail = (True, *[ctypes.pointer(f) for f in flags],
+                               ctypes.pointer(self._last_time))
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        """Point the FMU's value buffers at the master's signal memory."""
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._y_flat = y._flat
+        self._out_ptr = y._flat.ctypes.data_as(dp)
+        views = [u[p.name] for p in self.inputs]
+        contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:]))
+        if views and contiguous:
+            self._in_copies = []  # the sources already lie in FMU order
+            self._in_ptr = views[0].ctypes.data_as(dp)
+        else:
+            self._in_buffer = np.zeros(len(self._in_vars))
+            self._in_ptr = self._in_buffer.ctypes.data_as(dp)
+            offsets = np.cumsum([0] + [p.size for p in self.inputs])
+            self._in_copies = [(self._in_buffer[a:b], v) for a, b, v in zip(offsets, offsets[1:], views)]
+
+    def reset(self, ctx: RunContext) -> None:
+        """Instantiate (first run) or reset the FMU, apply settings, initialize."""
+        if self._slave is None:
+            self._instantiate()
+        elif self._initialized:
+            self._call_setup(self._slave.reset, "reset")
+        self._initialized = self._terminated = False
+        self._dt = ctx.dt
+        self.messages.clear()
+        for var, value in self._settings:
+            self._call_setup(lambda: self._setter(var)([var.valueReference], [value]),
+                             f"setting '{var.name}'")
+        if self.file.fmi_version == 2:
+            self._call_setup(lambda: self._slave.setupExperiment(startTime=ctx.t0), "setupExperiment")
+            self._call_setup(self._slave.enterInitializationMode, "enterInitializationMode")
+        else:
+            self._call_setup(lambda: self._slave.enterInitializationMode(startTime=ctx.t0),
+                             "enterInitializationMode")
+        self._call_setup(self._slave.exitInitializationMode, "exitInitializationMode")
+        self._initialized = True
+
+    def _setter(self, var: Any):
+        kind = var.type
+        if self.file.fmi_version == 2:
+            name = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
+                    "Boolean": "setBoolean", "String": "setString"}[kind]
+        else:
+            name = "setInt64" if kind == "Enumeration" else f"set{kind}"
+        return getattr(self._slave, name)
+
+    def _call_setup(self, call, what: str) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            call()
+        except FMICallException as exc:
+            raise FmuInitError(f"FMU {self.name} ({self.file.path.name}) failed at {what}: {exc}"
+                               + self._log_tail()) from exc
+
+    def _log_tail(self) -> str:
+        if not self.messages:
+            return ""
+        return "\nFMU log:\n  " + "\n  ".join(list(self.messages)[-20:])
+
+    # --- per tick -------------------------------------------------------------
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        """Read the FMU's outputs at ``t`` straight into the signal memory."""
+        status = self._get_fn(self._comp, self._vr_out, len(self._vr_out), self._out_ptr,
+                              *self._get_tail)
+        if status:
+            self._status(status, "get outputs", t)
+
+    def update(self, t: float, u: Signals) -> None:
+        """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
+        for dst, src in self._in_copies:
+            dst[:] = src
+        if self._vr_in:
+            status = self._set_fn(self._comp, self._vr_in, len(self._vr_in), self._in_ptr,
+                                  *self._set_tail)
+            if status:
+                self._status(status, "set inputs", t)
+        status = self._step_fn(self._comp, t, self._dt, *self._step_tail)
+        if status:
+            self._status(status, "doStep", t)
+        if self._terminate_flag is not None and self._terminate_flag.value:
+            raise FmuStatusError(f"FMU {self.name} requested termination at t={t:.6g} s"
+                                 + self._log_tail(), time=t)
+
+    def _status(self, status: int, what: str, t: float) -> None:
+        if status == 1:
+            self.warnings += 1
+            return  # the FMU's message was logged as a warning on arrival
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        raise FmuStatusError(f"FMU {self.name} returned {label} from {what} at t={t:.6g} s"
+                             + self._log_tail(), time=t)
+
+    # --- life cycle -----------------------------------------------------------
+
+    def finish(self) -> None:
+        """Terminate the FMU instance (it is reset on the next run)."""
+        if self._slave is not None and self._initialized and not self._terminated:
+            self._terminated = True
+            try:
+                self._slave.terminate()
+            except Exception as exc:  # noqa: BLE001 - report, do not mask the run's outcome
+                log.warning("FMU %s: terminate failed: %s", self.name, exc)
+
+    def close(self) -> None:
+        """Free the instance and the library; remove the extracted files."""
+        if self._slave is not None:
+            try:
+                self._slave.freeInstance()
+            finally:
+                self._slave = None
+        if self._owns_file:
+            self.file.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+    def metadata(self) -> dict[str, Any]:
+        """FMU file name, hash, FMI version and the settings applied."""
+        return {**super().metadata(), "fmu": str(self.file.path), "fmu_sha256": self.file.sha256,
+                "fmi_version": self.file.fmi_version,
+                "settings": {var.name: value for var, value in self._settings}}
+
+
+def _checked_value(var: Any, value: Any, fmu: str) -> Any:
+    kind = var.type
+    ok = {
+        "Boolean": isinstance(value, bool),
+        "String": isinstance(value, str),
+    }.get(kind)
+    if ok is None:
+        if kind in _REAL_TYPES or kind == "Float32":
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            value = float(value) if ok else value
+        else:  # integers and enumerations
+            ok = isinstance(value, int) and not isinstance(value, bool)
+    if not ok:
+        raise InputError(f"'{var.name}' of FMU {fmu} is {kind}; got {type(value).__name__} {value!r}")
+    return value

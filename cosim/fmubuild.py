@@ -1,0 +1,441 @@
+"""Build co-simulation FMUs (FMI 2.0 and 3.0) from a plant folder of C sources.
+
+A plant folder holds ``fmu.toml`` (the model's variables, sizes, units and
+start values) and ``sources/*.c`` implementing the model interface of
+``cosim/csrc/cm_model.h``. The builder generates the model description and
+``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
+adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
+system C compiler, zips, validates with FMPy's validator and caches the FMU
+under a hash of everything that went into it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import tomllib
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import BuildError, closest
+from .schema import check_table, key
+
+BUILDER_VERSION = "1"
+CSRC = Path(__file__).parent / "csrc"
+COMMON_SOURCES = ("cm_model.c", "cm_model.h")
+WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
+FMI_VERSIONS = (2, 3)
+
+_MODEL_KEYS = {
+    "identifier": key(str, required=True),
+    "description": key(str),
+    "states": key(int, required=True),
+    "max_substep": key(float, required=True),
+    "step_size": key(float),
+    "stop_time": key(float),
+    "sources": key(list, required=True),
+}
+_VARIABLE_KEYS = {
+    "name": key(str, required=True),
+    "causality": key(str, required=True),
+    "unit": key(str),
+    "start": key(float, list),
+    "size": key(int),
+    "description": key(str),
+}
+_CAUSALITIES = ("input", "output", "parameter")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class VariableSpec:
+    """A Float64 variable (or array of them) of a plant."""
+
+    name: str
+    causality: str
+    unit: str
+    start: tuple[float, ...]
+    size: int
+    description: str
+
+    def scalar_names(self) -> list[str]:
+        """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
+        if self.size == 1:
+            return [self.name]
+        return [f"{self.name}[{i}]" for i in range(1, self.size + 1)]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """A plant folder as read from its ``fmu.toml``."""
+
+    folder: Path
+    identifier: str
+    description: str
+    states: int
+    max_substep: float
+    step_size: float
+    stop_time: float
+    sources: tuple[str, ...]
+    variables: tuple[VariableSpec, ...]
+
+    def scalars(self) -> list[tuple[int, str, VariableSpec]]:
+        """Every scalar as (value reference, FMI name, its variable); 0 is time."""
+        out = []
+        vr = 1
+        for var in self.variables:
+            for name in var.scalar_names():
+                out.append((vr, name, var))
+                vr += 1
+        return out
+
+
+def load_plant_spec(folder: Path | str) -> PlantSpec:
+    """Read and check a plant folder's ``fmu.toml``.
+
+    Raises
+    ------
+    BuildError
+        If the file is missing, malformed, or names a source that is absent.
+    """
+    folder = Path(folder).resolve()
+    path = folder / "fmu.toml"
+    if not path.is_file():
+        raise BuildError(f"{folder} is not a plant folder: it has no fmu.toml")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise BuildError(f"{path}: {exc}") from exc
+    check_table(data, {"model": key(dict, required=True), "variable": key(list, required=True)},
+                path, "", BuildError)
+    model = check_table(data["model"], _MODEL_KEYS, path, "model", BuildError)
+    if not _NAME.match(model["identifier"]):
+        raise BuildError(f"{path}: model.identifier must be a C identifier")
+    if model["states"] < 0 or model["max_substep"] <= 0:
+        raise BuildError(f"{path}: model.states must be >= 0 and model.max_substep > 0")
+    for source in model["sources"]:
+        if not isinstance(source, str) or not (folder / "sources" / source).is_file():
+            raise BuildError(f"{path}: model.sources: no file sources/{source}")
+    variables = [_variable(v, path, i) for i, v in enumerate(data["variable"])]
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names) or "time" in names:
+        raise BuildError(f"{path}: variable names must be unique and not 'time'")
+    return PlantSpec(
+        folder=folder,
+        identifier=model["identifier"],
+        description=model.get("description", ""),
+        states=model["states"],
+        max_substep=float(model["max_substep"]),
+        step_size=float(model.get("step_size", 1e-3)),
+        stop_time=float(model.get("stop_time", 1.0)),
+        sources=tuple(model["sources"]),
+        variables=tuple(variables),
+    )
+
+
+def _variable(table: object, path: Path, index: int) -> VariableSpec:
+    where = f"variable[{index}]"
+    check_table(table, _VARIABLE_KEYS, path, where, BuildError)
+    assert isinstance(table, dict)
+    name, causality = table["name"], table["causality"]
+    if not _NAME.match(name):
+        raise BuildError(f"{path}: {where}.name: '{name}' is not a C identifier")
+    if causality not in _CAUSALITIES:
+        raise BuildError(f"{path}: {where}.causality: '{causality}'{closest(causality, _CAUSALITIES)}")
+    size = table.get("size", 1)
+    start = table.get("start", 0.0)
+    starts = tuple(float(s) for s in start) if isinstance(start, list) else (float(start),) * size
+    if size < 1 or len(starts) != size:
+        raise BuildError(f"{path}: {where}: start must have size {size} values")
+    if causality != "output" and "start" not in table:
+        raise BuildError(f"{path}: {where}: an {causality} needs a start value")
+    return VariableSpec(name, causality, table.get("unit", ""), starts, size,
+                        table.get("description", ""))
+
+
+# --- generated files -------------------------------------------------------
+
+
+def _guid(digest: str) -> str:
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "adaptive-cosim:" + digest)) + "}"
+
+
+def config_header(spec: PlantSpec, guid: str) -> str:
+    """``cm_config.h``: value references, sizes, start values, the GUID."""
+    scalars = spec.scalars()
+    starts = ["0.0"] + [repr(var.start[i % var.size]) for i, (_, _, var) in _indexed(scalars)]
+    lines = [
+        "/* Generated from fmu.toml by cosim.fmubuild; do not edit. */",
+        "#ifndef CM_CONFIG_H",
+        "#define CM_CONFIG_H",
+        f'#define CM_GUID "{guid}"',
+        f"#define CM_NUM_REALS {len(scalars) + 1}",
+        f"#define CM_NUM_STATES {spec.states}",
+        f"#define CM_STATE_STORAGE {max(spec.states, 1)}",
+        f"#define CM_MAX_SUBSTEP {spec.max_substep!r}",
+        "#define VR_time 0",
+    ]
+    seen = set()
+    for vr, _, var in scalars:
+        if var.name not in seen:
+            seen.add(var.name)
+            lines.append(f"#define VR_{var.name} {vr}")
+            if var.size > 1:
+                lines.append(f"#define SIZE_{var.name} {var.size}")
+    lines += [f"#define CM_START_VALUES {{{', '.join(starts)}}}", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _indexed(scalars):
+    """Each scalar with its element index within its variable."""
+    counts: dict[str, int] = {}
+    for item in scalars:
+        var = item[2]
+        i = counts.get(var.name, 0)
+        counts[var.name] = i + 1
+        yield i, item
+
+
+def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files: list[str]) -> str:
+    """The ``modelDescription.xml`` of a plant for FMI 2.0 or 3.0."""
+    scalars = spec.scalars()
+    units = sorted({var.unit for _, _, var in scalars if var.unit})
+    if fmi_version == 2:
+        root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=spec.identifier,
+                          guid=guid, description=spec.description,
+                          generationTool="adaptive-cosim", variableNamingConvention="structured",
+                          numberOfEventIndicators="0")
+        cs = ET.SubElement(root, "CoSimulation", modelIdentifier=spec.identifier,
+                           canHandleVariableCommunicationStepSize="true",
+                           canBeInstantiatedOnlyOncePerProcess="false",
+                           canGetAndSetFMUstate="false", canSerializeFMUstate="false")
+        files = ET.SubElement(cs, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", name=name)
+    else:
+        root = ET.Element("fmiModelDescription", fmiVersion="3.0", modelName=spec.identifier,
+                          instantiationToken=guid, description=spec.description,
+                          generationTool="adaptive-cosim", variableNamingConvention="structured")
+        ET.SubElement(root, "CoSimulation", modelIdentifier=spec.identifier,
+                      canHandleVariableCommunicationStepSize="true",
+                      canGetAndSetFMUState="false", canSerializeFMUState="false",
+                      providesIntermediateUpdate="false",
+                      canReturnEarlyAfterIntermediateUpdate="false", hasEventMode="false")
+    if units:
+        unit_defs = ET.SubElement(root, "UnitDefinitions")
+        for unit in units:
+            ET.SubElement(unit_defs, "Unit", name=unit)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=repr(spec.stop_time),
+                  stepSize=repr(spec.step_size))
+    variables = ET.SubElement(root, "ModelVariables")
+    _add_variable(variables, fmi_version, 0, "time", "independent", "", None, "simulation time")
+    outputs = []
+    for i, (vr, name, var) in _indexed(scalars):
+        start = None if var.causality == "output" else var.start[i]
+        _add_variable(variables, fmi_version, vr, name, var.causality, var.unit, start,
+                      var.description)
+        if var.causality == "output":
+            outputs.append(vr)
+    structure = ET.SubElement(root, "ModelStructure")
+    if fmi_version == 2:
+        # FMI 2 refers to variables by 1-based position; time is position 1.
+        if outputs:
+            out = ET.SubElement(structure, "Outputs")
+            for vr in outputs:
+                ET.SubElement(out, "Unknown", index=str(vr + 1), dependencies="")
+            init = ET.SubElement(structure, "InitialUnknowns")
+            for vr in outputs:
+                ET.SubElement(init, "Unknown", index=str(vr + 1))
+    else:
+        for vr in outputs:
+            ET.SubElement(structure, "Output", valueReference=str(vr), dependencies="")
+        for vr in outputs:
+            ET.SubElement(structure, "InitialUnknown", valueReference=str(vr))
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description):
+    variability = "fixed" if causality == "parameter" else "continuous"
+    attrs = {"name": name, "valueReference": str(vr), "causality": causality,
+             "variability": variability}
+    if description:
+        attrs["description"] = description
+    if causality == "output":
+        attrs["initial"] = "calculated"
+    if fmi_version == 2:
+        sv = ET.SubElement(parent, "ScalarVariable", attrs)
+        real = {"unit": unit} if unit else {}
+        if start is not None:
+            real["start"] = repr(start)
+        ET.SubElement(sv, "Real", real)
+    else:
+        if unit:
+            attrs["unit"] = unit
+        if start is not None:
+            attrs["start"] = repr(start)
+        ET.SubElement(parent, "Float64", attrs)
+
+
+def build_description(spec: PlantSpec, source_files: list[str]) -> str:
+    """FMI 3.0 ``sources/buildDescription.xml``."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.identifier)
+    files = ET.SubElement(config, "SourceFileSet", language="C99")
+    for name in source_files:
+        ET.SubElement(files, "SourceFile", name=name)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+# --- building and caching ---------------------------------------------------
+
+
+def cache_dir() -> Path:
+    """Where built FMUs are kept: ``$COSIM_CACHE_DIR`` or the user cache."""
+    if os.environ.get("COSIM_CACHE_DIR"):
+        return Path(os.environ["COSIM_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "adaptive-cosim" / "fmus"
+
+
+def source_digest(spec: PlantSpec, fmi_version: int) -> str:
+    """Hash of everything that determines the built FMU."""
+    h = hashlib.sha256(f"builder={BUILDER_VERSION};fmi={fmi_version}".encode())
+    files = [spec.folder / "fmu.toml"] + [spec.folder / "sources" / s for s in spec.sources]
+    files += [CSRC / name for name in (*COMMON_SOURCES, WRAPPERS[fmi_version])]
+    for path in files:
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def build_fmu(
+    folder: Path | str,
+    fmi_version: int = 3,
+    out_dir: Path | str | None = None,
+    force: bool = False,
+) -> Path:
+    """Build (or fetch from the cache) the FMU of a plant folder.
+
+    Parameters
+    ----------
+    folder
+        The plant folder (``fmu.toml`` and ``sources/``).
+    fmi_version
+        2 or 3.
+    out_dir
+        Also copy the FMU here (as ``<identifier>.fmu``).
+    force
+        Rebuild even if the cache has this exact build.
+
+    Returns
+    -------
+    Path
+        The FMU (the copy in ``out_dir`` if given, else the cached file).
+
+    Raises
+    ------
+    BuildError
+        On an invalid plant folder, a compiler error (its output attached) or
+        an FMU that FMPy's validator rejects.
+    """
+    if fmi_version not in FMI_VERSIONS:
+        raise BuildError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
+    spec = load_plant_spec(folder)
+    digest = source_digest(spec, fmi_version)
+    cached = cache_dir() / f"{spec.identifier}-fmi{fmi_version}-{digest[:16]}.fmu"
+    if force or not cached.is_file():
+        _build_into(spec, fmi_version, digest, cached)
+    if out_dir is None:
+        return cached
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{spec.identifier}.fmu"
+    shutil.copyfile(cached, target)
+    return target
+
+
+def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) -> None:
+    from fmpy.build import create_cmake_settings
+    from fmpy.validation import validate_fmu
+
+    guid = _guid(digest)
+    wrapper = WRAPPERS[fmi_version]
+    source_files = [*spec.sources, "cm_model.c", wrapper]
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"cosim-build-{spec.identifier}-") as tmp:
+        # FMPy's CMake project wants absolute paths throughout.
+        unzipdir = Path(tmp).resolve() / "fmu"
+        build_dir = Path(tmp).resolve() / "build"
+        sources = unzipdir / "sources"
+        sources.mkdir(parents=True)
+        build_dir.mkdir()
+        for name in spec.sources:
+            shutil.copyfile(spec.folder / "sources" / name, sources / name)
+        for name in (*COMMON_SOURCES, wrapper):
+            shutil.copyfile(CSRC / name, sources / name)
+        (sources / "cm_config.h").write_text(config_header(spec, guid))
+        (unzipdir / "modelDescription.xml").write_text(
+            model_description(spec, fmi_version, guid, source_files))
+        if fmi_version == 3:
+            (sources / "buildDescription.xml").write_text(build_description(spec, source_files))
+        # FMPy's CMakeLists does not link libm; the models need it.
+        create_cmake_settings(unzipdir, build_dir,
+                              cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+        _cmake(["-S", str(Path(__import__("fmpy").__file__).parent / "c-code"),
+                "-B", str(build_dir)], spec)
+        _cmake(["--build", str(build_dir), "--target", "install", "--config", "Release"], spec)
+        partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(unzipdir.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(unzipdir).as_posix())
+        problems = validate_fmu(str(partial))
+        if problems:
+            partial.unlink()
+            raise BuildError(f"built FMU of {spec.identifier} failed validation:\n  "
+                             + "\n  ".join(problems))
+        os.replace(partial, target)  # atomic: concurrent builders never see half a file
+
+
+def _cmake(args: list[str], spec: PlantSpec) -> None:
+    if shutil.which("cmake") is None:
+        raise BuildError("cmake is not installed; it is needed to build plant FMUs")
+    done = subprocess.run(["cmake", *args], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise BuildError(f"building {spec.identifier} failed (cmake {' '.join(args[:1])}):\n"
+                         + (done.stdout[-4000:] + done.stderr[-4000:]))
+
+
+def plant_search_path(extra: list[Path] | None = None) -> list[Path]:
+    """Folders searched for plant names: given folders, ``$COSIM_FMU_PATH``, the repo's ``fmus/``."""
+    paths = list(extra or [])
+    env = os.environ.get("COSIM_FMU_PATH", "")
+    paths += [Path(p) for p in env.split(os.pathsep) if p]
+    paths.append(Path(__file__).resolve().parent.parent / "fmus")
+    return paths
+
+
+def find_plant(name: str, extra: list[Path] | None = None) -> Path:
+    """Locate the plant folder called ``name``.
+
+    Raises
+    ------
+    BuildError
+        If no folder on the search path has ``name/fmu.toml``; the message
+        lists the plants that do exist.
+    """
+    found = []
+    for base in plant_search_path(extra):
+        if (base / name / "fmu.toml").is_file():
+            return base / name
+        if base.is_dir():
+            found += [p.parent.name for p in base.glob("*/fmu.toml")]
+    raise BuildError(f"no plant named '{name}'{closest(name, found)}")

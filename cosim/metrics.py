@@ -1,0 +1,68 @@
+"""Metrics: pure functions of a recorded log, and comparisons across cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import StudyError
+from .recorder import Log
+from .study import Comparison, MetricSpec
+
+_REDUCERS = {
+    "rms": lambda x: np.sqrt(np.mean(x * x, axis=0)),
+    "max_abs": lambda x: np.max(np.abs(x), axis=0),
+    "mean": lambda x: np.mean(x, axis=0),
+    "final": lambda x: x[-1],
+    "min": lambda x: np.min(x, axis=0),
+    "max": lambda x: np.max(x, axis=0),
+}
+
+
+def _plain(value: np.ndarray) -> float | list[float]:
+    value = np.asarray(value, dtype=float)
+    return float(value) if value.ndim == 0 else [float(v) for v in value]
+
+
+def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
+    """Evaluate one metric on a log.
+
+    The metric is of ``signal`` (minus ``minus`` if given) over the rows with
+    ``start <= t <= stop``; a vector signal gives one value per element.
+
+    Raises
+    ------
+    StudyError
+        If a signal was not recorded, the sizes differ or the window is empty.
+    """
+    for name in filter(None, (spec.signal, spec.minus)):
+        if name not in log:
+            raise StudyError(f"metrics.{spec.name}: signal '{name}' was not recorded")
+    x = log[spec.signal]
+    if spec.minus:
+        other = log[spec.minus]
+        if other.shape != x.shape:
+            raise StudyError(f"metrics.{spec.name}: '{spec.signal}' and '{spec.minus}' differ in size")
+        x = x - other
+    mask = np.ones(len(log), dtype=bool)
+    if spec.start is not None:
+        mask &= log.t >= spec.start - 1e-12
+    if spec.stop is not None:
+        mask &= log.t <= spec.stop + 1e-12
+    if not mask.any():
+        raise StudyError(f"metrics.{spec.name}: no recorded rows between start and stop")
+    return _plain(_REDUCERS[spec.kind](x[mask]))
+
+
+def compare(comparison: Comparison, metrics: dict[str, dict]) -> float | list[float] | None:
+    """Evaluate ``case.metric op case.metric``; None if a case has no value."""
+    try:
+        left = np.asarray(metrics[comparison.left[0]][comparison.left[1]], dtype=float)
+        right = np.asarray(metrics[comparison.right[0]][comparison.right[1]], dtype=float)
+    except KeyError:
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = left / right if comparison.op == "/" else left - right
+    out = _plain(value)
+    return out if not isinstance(out, float) or math.isfinite(out) else None

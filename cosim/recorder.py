@@ -1,0 +1,215 @@
+"""The recorder: a sink that streams sampled signals to disk in chunks.
+
+The log is a folder of Parquet files (``part-00000.parquet``, ...), one per
+chunk, each written to a hidden temporary name and renamed when complete, so
+a run that dies keeps every chunk it finished and readers never see half a
+file. Every part carries the same self-description: units as field
+metadata, and under the schema key ``cosim`` the signal layout and the run's
+metadata (study hash, FMU hashes, package versions, seed). ``pandas.read_parquet``
+reads the folder as one table; :func:`load_log` returns named arrays.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .diagram import BuiltDiagram
+from .errors import InputError, closest
+
+META_KEY = b"cosim"
+
+
+@dataclass(frozen=True)
+class Column:
+    """One recorded scalar: an element of an output port."""
+
+    name: str
+    signal: str
+    index: int
+    unit: str
+
+
+def select_signals(built: BuiltDiagram, patterns: list[str] | None) -> list[str]:
+    """Output endpoints matching ``patterns`` (``"plant.*"``, ``"ctrl.u"``; default all).
+
+    Raises
+    ------
+    InputError
+        For a pattern that matches nothing, with the closest signal names.
+    """
+    names = list(built.slices)
+    if not patterns:
+        return names
+    chosen: list[str] = []
+    for pattern in patterns:
+        matched = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        if not matched:
+            raise InputError(f"no recorded signal matches '{pattern}'" + closest(pattern, names))
+        chosen += [n for n in matched if n not in chosen]
+    return chosen
+
+
+class Recorder:
+    """Samples the master's signal memory and writes chunks.
+
+    Parameters
+    ----------
+    folder
+        The log folder (created; must not hold parts already).
+    built
+        The diagram whose memory is sampled.
+    signals
+        Patterns of output endpoints to record (default: every output).
+    decimation
+        Record every ``decimation``-th tick.
+    chunk_rows
+        Rows per part file.
+    metadata
+        JSON-serialisable facts stored with every part.
+    """
+
+    def __init__(self, folder: Path | str, built: BuiltDiagram, signals: list[str] | None = None,
+                 decimation: int = 1, chunk_rows: int = 10_000,
+                 metadata: dict[str, Any] | None = None):
+        import pyarrow as pa
+
+        if decimation < 1 or chunk_rows < 1:
+            raise InputError("record.decimation and record.chunk_rows must be >= 1")
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if any(self.folder.glob("part-*.parquet")):
+            raise InputError(f"{self.folder} already holds a log; choose another output folder")
+        self.decimation = decimation
+        self.chunk_rows = chunk_rows
+        self._memory = built.memory
+        self.columns: list[Column] = []
+        index: list[int] = []
+        layout = {}
+        for signal in select_signals(built, signals):
+            sl, port = built.slices[signal], built.ports[signal]
+            size = sl.stop - sl.start
+            names = [signal] if size == 1 else [f"{signal}[{i}]" for i in range(size)]
+            layout[signal] = {"unit": port.unit, "size": size, "columns": names,
+                              "role": port.role}
+            for i, name in enumerate(names):
+                self.columns.append(Column(name, signal, i, port.unit))
+                index.append(sl.start + i)
+        self._index = np.asarray(index, dtype=np.intp)
+        self._values = np.empty((chunk_rows, len(index)))
+        self._ticks = np.empty(chunk_rows, dtype=np.int64)
+        self._times = np.empty(chunk_rows)
+        self._row = 0
+        self._part = 0
+        self.rows_written = 0
+        self.closed = False
+        meta = {"signals": layout, **(metadata or {})}
+        fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
+        fields += [pa.field(c.name, pa.float64(), metadata={"unit": c.unit, "signal": c.signal})
+                   for c in self.columns]
+        self._schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, default=str)})
+
+    def sample(self, k: int, t: float) -> None:
+        """Copy the recorded signals at tick ``k`` into the current chunk."""
+        row = self._row
+        np.take(self._memory, self._index, out=self._values[row])
+        self._ticks[row] = k
+        self._times[row] = t
+        self._row = row + 1
+        if self._row == self.chunk_rows:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the rows sampled since the last flush as one part file."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        n = self._row
+        if n == 0:
+            return
+        arrays = [pa.array(self._ticks[:n]), pa.array(self._times[:n])]
+        arrays += [pa.array(self._values[:n, j]) for j in range(len(self.columns))]
+        table = pa.Table.from_arrays(arrays, schema=self._schema)
+        final = self.folder / f"part-{self._part:05d}.parquet"
+        partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
+        pq.write_table(table, partial)
+        os.replace(partial, final)
+        self._part += 1
+        self.rows_written += n
+        self._row = 0
+
+    def close(self) -> None:
+        """Flush what is left; the log is complete."""
+        if not self.closed:
+            self.flush()
+            self.closed = True
+
+
+class Log:
+    """A recorded run read back: named arrays, units and metadata.
+
+    ``log["plant.q"]`` is an array of shape (rows,) for a scalar signal and
+    (rows, size) for a vector one; ``log.t`` and ``log.tick`` are the times
+    and ticks of the rows.
+    """
+
+    def __init__(self, table: Any, meta: dict[str, Any]):
+        self._table = table
+        self.metadata = meta
+        self.layout: dict[str, dict[str, Any]] = meta.get("signals", {})
+        self.t = table.column("t").to_numpy()
+        self.tick = table.column("tick").to_numpy()
+
+    @property
+    def signals(self) -> list[str]:
+        """The recorded signal names."""
+        return list(self.layout)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """Unit of each signal."""
+        return {name: info["unit"] for name, info in self.layout.items()}
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def __contains__(self, signal: str) -> bool:
+        return signal in self.layout
+
+    def __getitem__(self, signal: str) -> np.ndarray:
+        if signal not in self.layout:
+            raise KeyError(f"signal '{signal}' was not recorded" + closest(signal, self.layout))
+        columns = self.layout[signal]["columns"]
+        if len(columns) == 1:
+            return self._table.column(columns[0]).to_numpy()
+        return np.column_stack([self._table.column(c).to_numpy() for c in columns])
+
+    def to_pandas(self):
+        """The whole log as a pandas DataFrame (one column per scalar)."""
+        return self._table.to_pandas()
+
+
+def load_log(folder: Path | str) -> Log:
+    """Read a log folder written by :class:`Recorder`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder holds no complete part.
+    """
+    import pyarrow.parquet as pq
+
+    folder = Path(folder)
+    parts = sorted(folder.glob("part-*.parquet"))
+    if not parts:
+        raise FileNotFoundError(f"{folder} holds no log parts")
+    table = pq.read_table(folder)
+    table = table.sort_by("tick")  # datasets do not promise file order
+    meta = json.loads(pq.read_schema(parts[0]).metadata[META_KEY])
+    return Log(table, meta)

@@ -1,0 +1,65 @@
+"""Block types by name, so that a study can say ``type = "PID"``.
+
+Types come from the engine's own library, from the ``adaptive_cosim.blocks``
+entry-point group (how ``controllers`` and third-party packages register
+theirs without the engine importing them), or from an import path
+``"package.module:Class"`` written in the study.
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import cache
+from importlib.metadata import entry_points
+
+from .block import Block
+from .errors import InputError, closest
+
+GROUP = "adaptive_cosim.blocks"
+
+
+@cache
+def _entry_points() -> dict:
+    return {ep.name: ep for ep in entry_points(group=GROUP)}
+
+
+def _builtin() -> dict[str, type[Block]]:
+    from . import library
+    from .fmu import FmuBlock
+
+    types: dict[str, type[Block]] = {"FMU": FmuBlock}
+    for name in ("Constant", "Step", "Sine", "Gain", "Sum", "PID"):
+        types[name] = getattr(library, name)
+    return types
+
+
+def available() -> list[str]:
+    """Every registered type name."""
+    return sorted({*_builtin(), *_entry_points()})
+
+
+def resolve(name: str) -> type[Block]:
+    """The block class for a type name or ``"module:Class"`` path.
+
+    Raises
+    ------
+    InputError
+        For an unknown name (with the closest registered names) or an import
+        path that does not lead to a Block subclass.
+    """
+    builtin = _builtin()
+    if name in builtin:
+        return builtin[name]
+    if name in _entry_points():
+        cls = _entry_points()[name].load()
+    elif ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise InputError(f"block type '{name}' could not be imported: {exc}") from exc
+    else:
+        raise InputError(f"unknown block type '{name}'" + closest(name, available()))
+    if not (isinstance(cls, type) and issubclass(cls, Block)):
+        raise InputError(f"block type '{name}' is not a cosim Block subclass")
+    return cls

@@ -1,0 +1,95 @@
+"""The run report: a Markdown (or HTML) page with tables and PNG plots."""
+
+from __future__ import annotations
+
+import fnmatch
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+from .recorder import Log, load_log
+from .study import Study
+
+MAX_PLOTS = 12
+MAX_ELEMENTS = 8
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return "n/a" if value is None else str(value)
+
+
+def _signals_to_plot(study: Study, logs: dict[str, Log]) -> list[str]:
+    recorded = list(dict.fromkeys(s for log in logs.values() for s in log.signals))
+    patterns = [p for c in study.cases for p in c.report_signals] or ["plant.*"]
+    chosen = [s for s in recorded if any(fnmatch.fnmatchcase(s, p) for p in patterns)]
+    return (chosen or recorded)[:MAX_PLOTS]
+
+
+def _plot(signal: str, logs: dict[str, Log], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = [log.layout[signal]["size"] for log in logs.values() if signal in log]
+    n = min(max(sizes), MAX_ELEMENTS)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.4 * n), sharex=True, squeeze=False)
+    unit = next(log.units[signal] for log in logs.values() if signal in log)
+    for case, log in logs.items():
+        if signal not in log:
+            continue
+        values = log[signal].reshape(len(log), -1)
+        for i in range(n):
+            axes[i, 0].plot(log.t, values[:, i], label=case, linewidth=1)
+    for i in range(n):
+        axes[i, 0].set_ylabel(f"[{i}] ({unit})" if n > 1 else f"({unit})" if unit else "")
+        axes[i, 0].grid(True, alpha=0.3)
+    axes[0, 0].set_title(signal)
+    axes[0, 0].legend(loc="best", fontsize="small")
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, Path], out: Path) -> Path:
+    """Write ``report.md`` (or ``report.html``) and its plots into ``out``."""
+    logs = {case: load_log(folder) for case, folder in log_folders.items()}
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    images = []
+    for signal in _signals_to_plot(study, logs):
+        path = plots / (signal.replace(".", "_").replace("/", "_") + ".png")
+        _plot(signal, logs, path)
+        images.append((signal, path.relative_to(out).as_posix()))
+    lines = [f"# {study.name}", "", study.description, "",
+             f"- status: **{summary['status']}**" + (f": {summary['error']}" if summary["error"] else ""),
+             f"- study file: `{study.path}`",
+             f"- simulated {summary['sim_time_s']:.6g} s in {summary['wall_time_s']:.3g} s of wall time", ""]
+    lines += ["## Cases", "", "| case | status | metric | value |", "|---|---|---|---|"]
+    for name, entry in summary["cases"].items():
+        metrics = entry.get("metrics") or {"": None}
+        for metric, value in metrics.items():
+            lines.append(f"| {name} | {entry['status']} | {metric} | {_fmt(value)} |")
+    if summary["metrics"]:
+        lines += ["", "## Comparisons", "", "| comparison | definition | value |", "|---|---|---|"]
+        for comp in study.comparisons:
+            definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
+            lines.append(f"| {comp.name} | {definition} | {_fmt(summary['metrics'].get(comp.name))} |")
+    lines += ["", "## Signals", ""] + [f"![{s}]({p})" for s, p in images]
+    lines += ["", "## Versions", "", "```", json.dumps(summary.get("versions", {}), indent=1), "```", ""]
+    text = "\n".join(lines)
+    if study.report_format == "md":
+        path = out / "report.md"
+        path.write_text(text)
+        return path
+    body = "\n".join(f"<pre>{html.escape(line)}</pre>" if not line.startswith("![") else
+                     f'<img src="{html.escape(line.split("(", 1)[1][:-1])}">' for line in lines)
+    path = out / "report.html"
+    path.write_text(f"<!doctype html><meta charset=utf-8><title>{html.escape(study.name)}</title>\n{body}\n")
+    return path

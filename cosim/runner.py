@@ -1,0 +1,253 @@
+"""Running a study: build each case's diagram, run it, compute its metrics,
+and write ``summary.json``, the logs and the report into one folder.
+
+The summary contract (other tools rely on it): ``status`` ("ok" or
+"failed"), ``study`` (path), ``error`` (null or the reason), ``sim_time_s``,
+``wall_time_s``, ``cases`` (name -> ``{"metrics": {...}, ...}``), ``metrics``
+(comparisons across cases) and ``audits`` (may be empty).
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+from . import registry
+from .diagram import Diagram
+from .errors import CosimError, DiagramError, InputError, RunError, StudyError
+from .fmu import FmuBlock, FmuFile, open_fmu
+from .fmubuild import build_fmu, find_plant
+from .master import Master, ticks_for
+from .metrics import compare, compute_metric
+from .progress import ProgressBar
+from .recorder import Recorder, load_log, select_signals
+from .study import BlockSpec, CaseConfig, Study
+
+_PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a result depends on."""
+    versions = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+class FmuFiles:
+    """Opened FMU files of one study, shared by its cases and closed together."""
+
+    def __init__(self, study: Study):
+        self.study = study
+        self._open: dict[Path, FmuFile] = {}
+
+    def path_for(self, spec: BlockSpec, dotted: str) -> Path:
+        """The ``.fmu`` a block names: a file, or a plant under ``fmus/`` built here."""
+        ref = spec.fmu or ""
+        if ref.endswith(".fmu") or "/" in ref:
+            path = Path(ref)
+            return path if path.is_absolute() else (self.study.folder / path)
+        try:
+            folder = find_plant(ref, [self.study.folder / "fmus", self.study.folder.parent / "fmus"])
+        except InputError as exc:
+            raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
+        return build_fmu(folder, spec.fmi_version)
+
+    def get(self, path: Path) -> FmuFile:
+        """Open ``path`` once per study."""
+        path = path.resolve() if path.exists() else path
+        if path not in self._open:
+            self._open[path] = open_fmu(path)
+        return self._open[path]
+
+    def close(self) -> None:
+        """Remove every extracted FMU."""
+        for file in self._open.values():
+            file.close()
+        self._open.clear()
+
+
+def _dotted(spec: BlockSpec) -> str:
+    return "plant" if spec.name == "plant" else f"blocks.{spec.name}"
+
+
+def make_block(spec: BlockSpec, fmus: FmuFiles):
+    """Construct one block of a study; errors name the study key."""
+    where = f"{fmus.study.path}: {_dotted(spec)}"
+    try:
+        cls = registry.resolve(spec.type)
+    except InputError as exc:
+        raise StudyError(f"{where}.type: {exc}") from None
+    try:
+        if issubclass(cls, FmuBlock):
+            file = fmus.get(fmus.path_for(spec, _dotted(spec)))
+            return cls(spec.name, file, parameters=dict(spec.parameters), start=dict(spec.start),
+                       period=spec.period, offset=spec.offset, logging=spec.logging,
+                       feedthrough=spec.feedthrough)
+        _check_parameters(cls, spec, where)
+        return cls(spec.name, period=spec.period, offset=spec.offset, **spec.parameters)
+    except StudyError:
+        raise
+    except InputError as exc:
+        raise StudyError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise StudyError(f"{where}.parameters: {exc}") from None
+
+
+def _check_parameters(cls: type, spec: BlockSpec, where: str) -> None:
+    from .errors import closest
+
+    params = inspect.signature(cls.__init__).parameters
+    if any(p.kind is p.VAR_KEYWORD and name != "kw" for name, p in params.items()):
+        return  # the class takes arbitrary keywords itself
+    accepted = [n for n, p in params.items() if p.kind is p.KEYWORD_ONLY and n not in ("period", "offset")]
+    for name in spec.parameters:
+        if name not in accepted:
+            raise StudyError(f"{where}.parameters.{name}: {spec.type} has no parameter '{name}'"
+                             + closest(name, accepted))
+
+
+def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
+    """The case's blocks wired into a checked diagram.
+
+    Returns
+    -------
+    blocks, built
+        The blocks (to close after the run) and the built diagram.
+    """
+    blocks = []
+    try:
+        diagram = Diagram()
+        for spec in case.blocks:
+            blocks.append(diagram.add(make_block(spec, fmus)))
+        for dest, source in case.wires.items():
+            diagram.connect(source, dest)
+        try:
+            built = diagram.build()
+        except DiagramError as exc:
+            raise StudyError(f"{study.path}: wires: {exc}") from None
+        ticks_for(case.duration, case.step)
+        recorded = select_signals(built, list(case.record.signals))
+        for metric in case.metrics:
+            for label, name in (("signal", metric.signal), ("minus", metric.minus)):
+                if name and name not in recorded:
+                    from .errors import closest
+
+                    raise StudyError(f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
+                                     "a recorded signal" + closest(name, recorded))
+    except BaseException:
+        for block in blocks:
+            block.close()
+        raise
+    return blocks, built
+
+
+@dataclass
+class StudyRun:
+    """The outcome of :func:`run_study`."""
+
+    summary: dict[str, Any]
+    out_dir: Path
+    error: CosimError | None = None
+    logs: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        """0 ok, 1 the run failed, 2 bad input."""
+        return 0 if self.error is None else self.error.exit_code
+
+
+def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
+              progress: bool = True, report: bool = True) -> StudyRun:
+    """Run a study's cases one after the other and write the result folder.
+
+    Never raises for a failed run: the error is in the returned
+    :class:`StudyRun` and in ``summary.json``, which is always written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wall = time.perf_counter()
+    summary: dict[str, Any] = {"status": "ok", "study": str(study.path), "error": None,
+                               "sim_time_s": 0.0, "wall_time_s": 0.0, "cases": {},
+                               "metrics": {}, "audits": {}, "settings": list(study.settings),
+                               "versions": package_versions()}
+    run = StudyRun(summary, out)
+    fmus = FmuFiles(study)
+    try:
+        selected = [study.case(n) for n in cases] if cases else list(study.cases)
+        for case in selected:
+            entry = _run_case(study, case, out, fmus, progress, run)
+            summary["cases"][case.name] = entry
+            summary["sim_time_s"] += entry.get("sim_time_s", 0.0)
+            if run.error is not None:
+                break
+    except CosimError as exc:
+        run.error = exc
+    finally:
+        fmus.close()
+    if run.error is not None:
+        summary["status"], summary["error"] = "failed", str(run.error)
+    case_metrics = {name: c["metrics"] for name, c in summary["cases"].items() if c.get("metrics")}
+    for comparison in study.comparisons:
+        summary["metrics"][comparison.name] = compare(comparison, case_metrics)
+    summary["wall_time_s"] = time.perf_counter() - wall
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if report and run.logs:
+        from .report import write_report
+
+        try:
+            summary["report"] = str(write_report(study, summary, run.logs, out))
+        except Exception as exc:  # noqa: BLE001 - a plotting problem must not lose the results
+            summary["report_error"] = f"{type(exc).__name__}: {exc}"
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return run
+
+
+def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progress: bool,
+              run: StudyRun) -> dict[str, Any]:
+    blocks, built = build_case(study, case, fmus)
+    folder = out / case.name / "log"
+    entry: dict[str, Any] = {"status": "ok", "description": case.description, "metrics": {},
+                             "log": str(folder.relative_to(out))}
+    try:
+        metadata = {"study": str(study.path), "study_sha256": study.sha256, "case": case.name,
+                    "seed": case.seed, "step": case.step, "start_time": case.start_time,
+                    "duration": case.duration, "settings": list(study.settings),
+                    "blocks": {b.name: b.metadata() for b in blocks},
+                    "versions": package_versions()}
+        recorder = Recorder(folder, built, list(case.record.signals), case.record.decimation,
+                            case.record.chunk_rows, metadata)
+        master = Master(built, case.step, case.start_time, case.seed)
+        n = ticks_for(case.duration, case.step)
+        bar = ProgressBar(case.name) if progress else None
+        start = time.perf_counter()
+        try:
+            result = master.run(case.duration, recorder, bar, max(1, n // 500))
+            entry["sim_time_s"] = result.t_end - case.start_time
+        except RunError as exc:
+            entry.update(status="failed", error=str(exc), stopped_at_s=exc.time)
+            entry["sim_time_s"] = (exc.time or case.start_time) - case.start_time
+            run.error = exc
+        finally:
+            if bar is not None:
+                bar.close()
+        entry["wall_time_s"] = time.perf_counter() - start
+        entry["rows"] = recorder.rows_written
+        if recorder.rows_written:
+            run.logs[case.name] = folder
+        if entry["status"] == "ok":
+            log = load_log(folder)
+            entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
+    finally:
+        for block in blocks:
+            block.close()
+    return entry

@@ -1,0 +1,321 @@
+"""Study files: TOML read into frozen dataclasses, strictly checked.
+
+A study names a plant and blocks with their rates, the wires between them,
+the run's length and step, what to record, metrics of the log, and cases:
+named variants that override some settings (e.g. ``pd`` and ``adaptive``)
+and are run one after the other, with comparisons across cases. Unknown
+keys, wrong types and references to cases or metrics that do not exist are
+errors naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import re
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from .errors import StudyError, closest
+from .schema import Key, check_table, key
+
+METRIC_KINDS = ("rms", "max_abs", "mean", "final", "min", "max")
+DEFAULT_CASE = "default"
+
+_STUDY = {
+    "name": key(str), "description": key(str), "duration": key(float, required=True),
+    "step": key(float, required=True), "start_time": key(float), "seed": key(int),
+}
+_BLOCK = {
+    "type": key(str), "period": key(int), "offset": key(int), "parameters": key(dict),
+    "fmu": key(str), "fmi_version": key(int), "start": key(dict), "feedthrough": key(bool),
+    "logging": key(bool), "description": key(str),
+}
+_FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging")
+_RECORD = {"signals": key(list), "decimation": key(int), "chunk_rows": key(int)}
+_METRIC = {
+    "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str),
+    "start": key(float), "stop": key(float), "description": key(str),
+}
+_REPORT = {"signals": key(list), "format": key(str)}
+_TOP = {
+    "study": key(dict, required=True), "plant": key(dict), "blocks": key(dict),
+    "wires": key(dict), "record": key(dict), "metrics": key(dict), "report": key(dict),
+    "cases": key(dict), "comparisons": key(dict),
+}
+_CASE = {k: Key(v.types) for k, v in _TOP.items() if k not in ("cases", "comparisons")}
+_CASE["description"] = key(str)
+_COMPARISON = re.compile(r"^\s*(\w+)\.(\w+)\s*([/\-])\s*(\w+)\.(\w+)\s*$")
+
+
+@dataclass(frozen=True)
+class BlockSpec:
+    """One block of a study: its type, rate and parameters."""
+
+    name: str
+    type: str
+    period: int = 1
+    offset: int = 0
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    fmu: str | None = None
+    fmi_version: int = 3
+    start: Mapping[str, Any] = field(default_factory=dict)
+    feedthrough: bool | None = None
+    logging: bool = False
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """A scalar (or per-element) figure computed from the log."""
+
+    name: str
+    kind: str
+    signal: str
+    minus: str | None = None
+    start: float | None = None
+    stop: float | None = None
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    """What to record and how often."""
+
+    signals: tuple[str, ...] = ()
+    decimation: int = 1
+    chunk_rows: int = 10_000
+
+
+@dataclass(frozen=True)
+class CaseConfig:
+    """A fully resolved case: everything one run needs."""
+
+    name: str
+    description: str
+    duration: float
+    step: float
+    start_time: float
+    seed: int
+    blocks: tuple[BlockSpec, ...]
+    wires: Mapping[str, str]
+    record: RecordSpec
+    metrics: tuple[MetricSpec, ...]
+    report_signals: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """``left op right`` over two cases' metrics (op: ``/`` or ``-``)."""
+
+    name: str
+    left: tuple[str, str]
+    op: str
+    right: tuple[str, str]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A loaded study file."""
+
+    path: Path
+    sha256: str
+    name: str
+    description: str
+    cases: tuple[CaseConfig, ...]
+    comparisons: tuple[Comparison, ...]
+    report_format: str = "md"
+    settings: tuple[str, ...] = ()
+
+    @property
+    def folder(self) -> Path:
+        """The folder of the study file (relative paths start here)."""
+        return self.path.parent
+
+    def case(self, name: str) -> CaseConfig:
+        """The case called ``name``."""
+        for case in self.cases:
+            if case.name == name:
+                return case
+        raise StudyError(f"{self.path}: no case named '{name}'" + closest(name, [c.name for c in self.cases]))
+
+
+# --- loading ---------------------------------------------------------------
+
+
+def parse_setting(text: str) -> tuple[list[str], Any]:
+    """Parse ``--set key.path=value``; the value is TOML, else a bare string."""
+    if "=" not in text:
+        raise StudyError(f"--set {text!r}: expected key=value (e.g. plant.parameters.m=2.0)")
+    path, _, raw = text.partition("=")
+    keys = [k.strip() for k in path.strip().split(".")]
+    if not all(keys):
+        raise StudyError(f"--set {text!r}: empty key in '{path}'")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return keys, value
+
+
+def _apply_setting(data: dict, keys: list[str], value: Any, text: str) -> None:
+    table = data
+    for k in keys[:-1]:
+        table = table.setdefault(k, {})
+        if not isinstance(table, dict):
+            raise StudyError(f"--set {text}: '{k}' is not a table")
+    table[keys[-1]] = value
+
+
+def _merge(base: dict, override: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in override.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
+    """Read and check a study file.
+
+    Parameters
+    ----------
+    path
+        The ``.toml`` file.
+    settings
+        ``key.path=value`` overrides applied before checking (``--set``).
+
+    Raises
+    ------
+    StudyError
+        Naming the file, the key and what was expected.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise StudyError(f"study file not found: {path}")
+    raw_bytes = path.read_bytes()
+    try:
+        data = tomllib.loads(raw_bytes.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: not valid TOML: {exc}") from exc
+    settings = tuple(settings)
+    for text in settings:
+        keys, value = parse_setting(text)
+        _apply_setting(data, keys, value, text)
+    check_table(data, _TOP, path, "")
+    cases_raw = data.pop("cases", {})
+    comparisons_raw = data.pop("comparisons", {})
+    report = check_table(data.get("report", {}), _REPORT, path, "report")
+    fmt = report.get("format", "md")
+    if fmt not in ("md", "html"):
+        raise StudyError(f"{path}: report.format: expected 'md' or 'html', got {fmt!r}")
+    if cases_raw:
+        cases = []
+        for name, override in cases_raw.items():
+            check_table(override, _CASE, path, f"cases.{name}")
+            merged = _merge(data, {k: v for k, v in override.items() if k != "description"})
+            cases.append(_case(merged, path, name, override.get("description", ""), f"cases.{name}"))
+    else:
+        cases = [_case(data, path, DEFAULT_CASE, "", "")]
+    study = data["study"]
+    comparisons = tuple(_comparison(n, t, path, cases) for n, t in comparisons_raw.items())
+    return Study(path=path.resolve(), sha256=hashlib.sha256(raw_bytes).hexdigest(),
+                 name=study.get("name", path.stem), description=study.get("description", ""),
+                 cases=tuple(cases), comparisons=comparisons, report_format=fmt, settings=settings)
+
+
+def _case(data: dict, path: Path, name: str, description: str, origin: str) -> CaseConfig:
+    where = f" (in {origin})" if origin else ""
+    try:
+        study = check_table(data["study"], _STUDY, path, "study")
+        blocks = _blocks(data, path)
+        wires = _wires(data.get("wires", {}), path)
+        record = check_table(data.get("record", {}), _RECORD, path, "record")
+        metrics = tuple(_metric(n, t, path) for n, t in data.get("metrics", {}).items())
+        report = data.get("report", {})
+    except StudyError as exc:
+        raise StudyError(f"{exc}{where}") from None
+    if study["step"] <= 0 or study["duration"] < 0:
+        raise StudyError(f"{path}: study.step must be > 0 and study.duration >= 0{where}")
+    signals = record.get("signals", [])
+    if not all(isinstance(s, str) for s in signals):
+        raise StudyError(f"{path}: record.signals: expected an array of strings{where}")
+    return CaseConfig(
+        name=name, description=description, duration=float(study["duration"]),
+        step=float(study["step"]), start_time=float(study.get("start_time", 0.0)),
+        seed=int(study.get("seed", 0)), blocks=blocks, wires=MappingProxyType(wires),
+        record=RecordSpec(tuple(signals), record.get("decimation", 1), record.get("chunk_rows", 10_000)),
+        metrics=metrics, report_signals=tuple(report.get("signals", [])),
+    )
+
+
+def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:
+    tables = {}
+    if "plant" in data:
+        tables["plant"] = ("plant", data["plant"])
+    for name, table in data.get("blocks", {}).items():
+        if name in tables:
+            raise StudyError(f"{path}: blocks.{name}: the name 'plant' is taken by [plant]")
+        tables[name] = (f"blocks.{name}", table)
+    specs = []
+    for name, (dotted, table) in tables.items():
+        check_table(table, _BLOCK, path, dotted)
+        kind = table.get("type", "FMU" if dotted == "plant" else None)
+        if kind is None:
+            raise StudyError(f"{path}: {dotted}.type: required key is missing")
+        if kind == "FMU" and "fmu" not in table:
+            raise StudyError(f"{path}: {dotted}.fmu: required for an FMU block (a plant name "
+                             "under fmus/ or a path to an .fmu file)")
+        if kind != "FMU":
+            extra = [k for k in _FMU_ONLY if k in table]
+            if extra:
+                raise StudyError(f"{path}: {dotted}.{extra[0]}: only FMU blocks take this key")
+        if table.get("fmi_version", 3) not in (2, 3):
+            raise StudyError(f"{path}: {dotted}.fmi_version: expected 2 or 3")
+        specs.append(BlockSpec(
+            name=name, type=kind, period=table.get("period", 1), offset=table.get("offset", 0),
+            parameters=MappingProxyType(dict(table.get("parameters", {}))), fmu=table.get("fmu"),
+            fmi_version=table.get("fmi_version", 3),
+            start=MappingProxyType(dict(table.get("start", {}))),
+            feedthrough=table.get("feedthrough"), logging=table.get("logging", False),
+        ))
+    if not specs:
+        raise StudyError(f"{path}: the study has neither [plant] nor [blocks]")
+    return tuple(specs)
+
+
+def _wires(table: dict, path: Path) -> dict[str, str]:
+    for dest, source in table.items():
+        if not isinstance(source, str):
+            raise StudyError(f"{path}: wires.\"{dest}\": expected a string 'block.port', got {source!r}")
+    return dict(table)
+
+
+def _metric(name: str, table: Any, path: Path) -> MetricSpec:
+    check_table(table, _METRIC, path, f"metrics.{name}")
+    if table["kind"] not in METRIC_KINDS:
+        raise StudyError(f"{path}: metrics.{name}.kind: '{table['kind']}'"
+                         + closest(table["kind"], METRIC_KINDS))
+    return MetricSpec(name, table["kind"], table["signal"], table.get("minus"),
+                      table.get("start"), table.get("stop"))
+
+
+def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Comparison:
+    where = f"{path}: comparisons.{name}"
+    match = _COMPARISON.match(text) if isinstance(text, str) else None
+    if not match:
+        raise StudyError(f"{where}: expected 'case.metric / case.metric' (or '-'), got {text!r}")
+    by_name = {c.name: c for c in cases}
+    left, op, right = (match[1], match[2]), match[3], (match[4], match[5])
+    for case_name, metric in (left, right):
+        if case_name not in by_name:
+            raise StudyError(f"{where}: no case named '{case_name}'" + closest(case_name, by_name))
+        metrics = [m.name for m in by_name[case_name].metrics]
+        if metric not in metrics:
+            raise StudyError(f"{where}: case '{case_name}' has no metric '{metric}'"
+                             + closest(metric, metrics))
+    return Comparison(name, left, op, right)
