@@ -159,6 +159,12 @@ class Block:
         """Facts about this block worth recording with the log."""
         return {"type": type(self).__name__, "period": self.period, "offset": self.offset}
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     # --- helpers --------------------------------------------------------
 
     def input_port(self, name: str) -> Port:

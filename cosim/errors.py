@@ -91,7 +91,8 @@ def closest(name: str, candidates: Iterable[str], n: int = 3) -> str:
     candidates = sorted(set(candidates))
     if not candidates:
         return ""
-    near = difflib.get_close_matches(name, candidates, n=n, cutoff=0.6)
+    folded = {c.lower(): c for c in candidates}
+    near = [folded[m] for m in difflib.get_close_matches(name.lower(), list(folded), n=n, cutoff=0.6)]
     if near:
         return "; did you mean " + " or ".join(f"'{c}'" for c in near) + "?"
     shown = ", ".join(candidates[:12]) + (", ..." if len(candidates) > 12 else "")

@@ -36,6 +36,7 @@ log = logging.getLogger("cosim.fmu")
 
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 _REAL_TYPES = ("Real", "Float64")
+MAX_LOGGED_WARNINGS = 20  # per run; a warning on every tick must not flood the terminal
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 
@@ -293,6 +294,7 @@ class FmuBlock(Block):
         self._logging = bool(logging)
         self.messages: deque[str] = deque(maxlen=100)
         self.warnings = 0
+        self._warnings_logged = 0
         md = self.file.model_description
         variables = list(md.modelVariables)
         in_ports, in_members = group_ports(variables, "input")
@@ -377,62 +379,82 @@ class FmuBlock(Block):
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         self.messages.append(f"[{label}] {text}")
         if status == 1:
-            log.warning("FMU %s: %s", self.name, text)
+            self._warnings_logged += 1
+            if self._warnings_logged <= MAX_LOGGED_WARNINGS:
+                log.warning("FMU %s: %s", self.name, text)
+            if self._warnings_logged == MAX_LOGGED_WARNINGS:
+                log.warning("FMU %s: further warnings this run are counted, not printed", self.name)
         elif status >= 2:
             log.error("FMU %s: %s", self.name, text)
         else:
             log.debug("FMU %s: %s", self.name, text)
 
     def _bind_calls(self) -> None:
-        """Resolve the per-tick C functions and their fixed arguments once."""
-        dll, version = self._slave.dll, self.file.fmi_version
-        prefix = "fmi2" if version == 2 else "fmi3"
-        kind = "Real" if version == 2 else "Float64"
-        self._comp = self._slave.component
-        self._set_fn = getattr(dll, f"{prefix}Set{kind}")
-        self._get_fn = getattr(dll, f"{prefix}Get{kind}")
-        self._step_fn = getattr(dll, f"{prefix}DoStep")
+        """Resolve the per-tick C functions once, from a private handle.
+
+        FMPy's function objects convert every argument through ``argtypes``;
+        the hot path instead calls fresh function objects of the same loaded
+        library with arguments converted once, which halves the call cost.
+        """
+        version = self.file.fmi_version
+        prefix, kind = ("fmi2", "Real") if version == 2 else ("fmi3", "Float64")
+        self._dll = ctypes.CDLL(self._slave.dll._name)  # same library, refcounted
+        self._set_fn, self._get_fn, self._step_fn = (
+            getattr(self._dll, f"{prefix}{name}") for name in (f"Set{kind}", f"Get{kind}", "DoStep"))
+        for fn in (self._set_fn, self._get_fn, self._step_fn):
+            fn.restype = ctypes.c_int
+        self._comp = ctypes.c_void_p(self._slave.component)
         self._vr_in = (ctypes.c_uint * len(self._in_vars))(*[v.valueReference for v in self._in_vars])
         self._vr_out = (ctypes.c_uint * len(self._out_vars))(*[v.valueReference for v in self._out_vars])
-        n_in, n_out = len(self._in_vars), len(self._out_vars)
-        # FMI 3 repeats the value count and reports step outcomes by pointer.
-        self._set_tail = () if version == 2 else (n_in,)
-        self._get_tail = () if version == 2 else (n_out,)
+        self._n_in = ctypes.c_size_t(len(self._in_vars))
+        self._n_out = ctypes.c_size_t(len(self._out_vars))
         if version == 2:
             self._terminate_flag = None
-            self._step_tail = (1,)
+            self._step_tail = (ctypes.c_int(1),)
         else:
             flags = [ctypes.c_bool(False) for _ in range(3)]
             self._terminate_flag = flags[1]
             self._last_time = ctypes.c_double(0.0)
-            self._step_tail = (True, *[ctypes.pointer(f) for f in flags],
-                               ctypes.pointer(self._last_time))
+            self._step_tail = (ctypes.c_bool(True), *[ctypes.byref(f) for f in flags],
+                               ctypes.byref(self._last_time))
 
     def bind(self, u: Signals, y: Signals) -> None:
         """Point the FMU's value buffers at the master's signal memory."""
-        dp = ctypes.POINTER(ctypes.c_double)
-        self._y_flat = y._flat
-        self._out_ptr = y._flat.ctypes.data_as(dp)
+        self._bound = (u, y)
+        if self._slave is not None:
+            self._bind_buffers()
+
+    def _bind_buffers(self) -> None:
+        u, y = self._bound
+        version = self.file.fmi_version
         views = [u[p.name] for p in self.inputs]
         contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:]))
         if views and contiguous:
             self._in_copies = []  # the sources already lie in FMU order
-            self._in_ptr = views[0].ctypes.data_as(dp)
+            in_address = views[0].ctypes.data
         else:
             self._in_buffer = np.zeros(len(self._in_vars))
-            self._in_ptr = self._in_buffer.ctypes.data_as(dp)
+            in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in self.inputs])
             self._in_copies = [(self._in_buffer[a:b], v) for a, b, v in zip(offsets, offsets[1:], views)]
+        # Whole argument lists, built once; FMI 3 repeats the value count.
+        in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
+        self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
+        self._get_args = (self._comp, self._vr_out, self._n_out, out_ptr) + ((self._n_out,) if version == 3 else ())
+        self._has_inputs = bool(self._in_vars)
 
     def reset(self, ctx: RunContext) -> None:
         """Instantiate (first run) or reset the FMU, apply settings, initialize."""
         if self._slave is None:
             self._instantiate()
+            if hasattr(self, "_bound"):
+                self._bind_buffers()
         elif self._initialized:
             self._call_setup(self._slave.reset, "reset")
         self._initialized = self._terminated = False
-        self._dt = ctx.dt
+        self._dt = ctypes.c_double(ctx.dt)
         self.messages.clear()
+        self.warnings = self._warnings_logged = 0
         for var, value in self._settings:
             self._call_setup(lambda: self._setter(var)([var.valueReference], [value]),
                              f"setting '{var.name}'")
@@ -472,8 +494,7 @@ class FmuBlock(Block):
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         """Read the FMU's outputs at ``t`` straight into the signal memory."""
-        status = self._get_fn(self._comp, self._vr_out, len(self._vr_out), self._out_ptr,
-                              *self._get_tail)
+        status = self._get_fn(*self._get_args)
         if status:
             self._status(status, "get outputs", t)
 
@@ -481,12 +502,11 @@ class FmuBlock(Block):
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
         for dst, src in self._in_copies:
             dst[:] = src
-        if self._vr_in:
-            status = self._set_fn(self._comp, self._vr_in, len(self._vr_in), self._in_ptr,
-                                  *self._set_tail)
+        if self._has_inputs:
+            status = self._set_fn(*self._set_args)
             if status:
                 self._status(status, "set inputs", t)
-        status = self._step_fn(self._comp, t, self._dt, *self._step_tail)
+        status = self._step_fn(self._comp, ctypes.c_double(t), self._dt, *self._step_tail)
         if status:
             self._status(status, "doStep", t)
         if self._terminate_flag is not None and self._terminate_flag.value:
@@ -519,6 +539,9 @@ class FmuBlock(Block):
                 self._slave.freeInstance()
             finally:
                 self._slave = None
+                from fmpy import freeLibrary
+
+                freeLibrary(self._dll._handle)  # our second reference to the library
         if self._owns_file:
             self.file.close()
 

@@ -137,7 +137,11 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
             raise StudyError(f"{study.path}: wires: {exc}") from None
         ticks_for(case.duration, case.step)
         recorded = select_signals(built, list(case.record.signals))
+        t_end = case.start_time + case.duration
         for metric in case.metrics:
+            if metric.start is not None and metric.start > t_end:
+                raise StudyError(f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after "
+                                 f"the end of the run ({t_end} s)")
             for label, name in (("signal", metric.signal), ("minus", metric.minus)):
                 if name and name not in recorded:
                     from .errors import closest

@@ -1,0 +1,56 @@
+"""Small blocks used by several tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.block import Block, Port
+
+
+class Clock(Block):
+    """Outputs its firing time; remembers the ticks and times it fired at."""
+
+    feedthrough = False
+    outputs = (Port("t", unit="s"),)
+
+    def __init__(self, name, **kw):
+        super().__init__(name, **kw)
+        self.fired: list[float] = []
+
+    def reset(self, ctx):
+        self.fired = []
+
+    def output(self, t, u, y):
+        y.t[0] = t
+        self.fired.append(t)
+
+
+class Probe(Block):
+    """Records every input value it is given when it fires (a feedthrough sink)."""
+
+    def __init__(self, name, size=1, unit="", **kw):
+        super().__init__(name, **kw)
+        self.inputs = (Port("u", size, unit),)
+        self.seen: list[np.ndarray] = []
+
+    def reset(self, ctx):
+        self.seen = []
+
+    def output(self, t, u, y):
+        self.seen.append(u.u.copy())
+
+
+class Raiser(Block):
+    """Raises once the time reaches ``at``."""
+
+    feedthrough = False
+    outputs = (Port("y"),)
+
+    def __init__(self, name, at, **kw):
+        super().__init__(name, **kw)
+        self.at = at
+
+    def output(self, t, u, y):
+        if t >= self.at - 1e-12:
+            raise RuntimeError(f"boom at {t}")
+        y.y[0] = t

@@ -1,0 +1,151 @@
+"""The ``cosim`` command end to end: outputs, exit codes, faults and interrupts."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from cosim import load_log
+
+from .conftest import ROOT, STUDIES
+
+
+def cosim(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], capture_output=True,
+                          text=True, cwd=ROOT, **kw)
+
+
+def test_run_writes_summary_logs_and_report(tmp_path):
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--set", "study.duration=3.0")
+    assert done.returncode == 0, done.stderr
+    assert "improvement = " in done.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert {"status", "study", "error", "sim_time_s", "wall_time_s", "cases", "metrics", "audits"} <= set(summary)
+    assert summary["status"] == "ok" and summary["error"] is None
+    assert summary["sim_time_s"] == pytest.approx(6.0)
+    assert set(summary["cases"]) == {"p", "pd"}
+    assert summary["metrics"]["improvement"] > 1.0
+    report = (tmp_path / "report.md").read_text()
+    assert "![plant.x](plots/plant_x.png)" in report and (tmp_path / "plots" / "plant_x.png").stat().st_size > 1000
+    log = load_log(tmp_path / "pd" / "log")
+    assert log.t[-1] == pytest.approx(3.0) and log.metadata["case"] == "pd"
+    assert log.metadata["blocks"]["plant"]["fmu_sha256"]
+
+
+def test_one_case_only_and_unknown_case(tmp_path):
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet",
+                 "--set", "study.duration=2.5")
+    assert done.returncode == 0, done.stderr
+    assert list(json.loads((tmp_path / "summary.json").read_text())["cases"]) == ["pd"]
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path / "x", "--case", "pdd", "--quiet")
+    assert done.returncode == 2 and "no case named 'pdd'; did you mean 'pd'" in done.stderr
+
+
+def test_metric_window_after_the_end_is_rejected_before_running(tmp_path):
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--quiet", "--set", "study.duration=1.0")
+    assert done.returncode == 2
+    assert "metrics.tracking_rms.start: 2.0 s is after the end of the run (1.0 s)" in done.stderr
+    assert not (tmp_path / "p" / "log").exists()
+
+
+def test_bad_study_is_exit_code_2(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text((STUDIES / "msd_pd.toml").read_text().replace("duration =", "duraton ="))
+    done = cosim("run", study, "--out", tmp_path / "out")
+    assert done.returncode == 2
+    assert "study.duraton: unknown key; did you mean 'duration'" in done.stderr
+
+
+def _faulty_study(tmp_path, fmu, duration=1.0, chunk_rows=100, **parameters):
+    params = ", ".join(f"{k} = {v}" for k, v in parameters.items())
+    path = tmp_path / "faulty.toml"
+    path.write_text(f"""
+[study]
+duration = {duration}
+step = 0.001
+[plant]
+fmu = "{fmu}"
+parameters = {{ {params} }}
+[blocks.u]
+type = "Constant"
+parameters = {{ value = 1.0 }}
+[wires]
+"plant.u" = "u.y"
+[record]
+chunk_rows = {chunk_rows}
+""")
+    return path
+
+
+@pytest.mark.parametrize("fault, message", [
+    ("nan_time", r"signal plant.y became nan at t=0.25 s \(tick 250\)"),
+    ("error_time", r"FMU plant returned Error from doStep at t=0.249 s"),
+])
+def test_fault_mid_run_is_exit_1_with_the_log_kept(tmp_path, faulty_fmu, fault, message):
+    import re
+
+    study = _faulty_study(tmp_path, faulty_fmu[3], **{fault: 0.25})
+    done = cosim("run", study, "--out", tmp_path / "out", "--quiet")
+    assert done.returncode == 1, done.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "failed" and re.search(message, summary["error"])
+    assert summary["cases"]["default"]["status"] == "failed"
+    log = load_log(tmp_path / "out" / "default" / "log")
+    last = 250 if fault == "nan_time" else 249
+    assert log.tick[-1] == last and len(log) == last + 1
+
+
+def _wait_for_parts(folder, timeout=60):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if len(list(folder.glob("part-*.parquet"))) >= 2:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the run wrote no log parts in time")
+
+
+def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path, faulty_fmu):
+    study = _faulty_study(tmp_path, faulty_fmu[3], duration=3600.0, chunk_rows=500)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_parts(tmp_path / "out" / "default" / "log")
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "interrupted by the user" in summary["error"]
+    log = load_log(tmp_path / "out" / "default" / "log")
+    assert len(log) >= 1000  # two full chunks at least, plus the partial one flushed on Ctrl-C
+    assert list(log.tick) == list(range(len(log)))  # nothing lost before the interrupt
+
+
+def test_a_killed_run_keeps_its_finished_chunks(tmp_path, faulty_fmu):
+    study = _faulty_study(tmp_path, faulty_fmu[2], duration=3600.0, chunk_rows=500)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _wait_for_parts(tmp_path / "out" / "default" / "log")
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    log = load_log(tmp_path / "out" / "default" / "log")
+    assert len(log) >= 1000 and len(log) % 500 == 0
+    assert list(log.tick) == list(range(len(log)))
+
+
+def test_fmu_info_build_and_validate(tmp_path, msd_fmu):
+    done = cosim("fmu", "info", msd_fmu[2], "--json")
+    assert done.returncode == 0, done.stderr
+    info = json.loads(done.stdout)
+    assert info["fmi_version"] == "2.0"
+    assert [(p["name"], p["unit"]) for p in info["inputs"]] == [("F", "N")]
+    assert {p["name"] for p in info["parameters"]} == {"m", "k", "c", "x0", "v0"}
+    assert "F                size 1   [N]" in cosim("fmu", "info", msd_fmu[3]).stdout
+    done = cosim("fmu", "build", "msd", "--out", tmp_path, "--fmi-version", "2")
+    assert done.returncode == 0, done.stderr
+    built = tmp_path / "msd.fmu"
+    assert cosim("fmu", "validate", built).stdout.strip().endswith("valid")

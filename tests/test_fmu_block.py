@@ -1,0 +1,173 @@
+"""FmuBlock against closed-form solutions of the mass-spring-damper, on FMI 2.0 and 3.0."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from cosim import Diagram, FmuBlock, Master
+from cosim.errors import FmuInitError, FmuStatusError, InputError, NonFiniteSignal
+from cosim.library import Constant, Sine
+
+VERSIONS = [2, 3]
+
+
+def free_response(t, m, k, c, x0, v0, force):
+    """Closed-form underdamped response to a constant force."""
+    w0 = np.sqrt(k / m)
+    zeta = c / (2 * np.sqrt(k * m))
+    wd = w0 * np.sqrt(1 - zeta**2)
+    xs = force / k
+    a = x0 - xs
+    b = (v0 + zeta * w0 * a) / wd
+    decay = np.exp(-zeta * w0 * t)
+    x = xs + decay * (a * np.cos(wd * t) + b * np.sin(wd * t))
+    v = decay * ((b * wd - zeta * w0 * a) * np.cos(wd * t) - (a * wd + zeta * w0 * b) * np.sin(wd * t))
+    return x, v
+
+
+def run_plant(fmu, force_block, duration, h=1e-3, parameters=None, period=1):
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", fmu, parameters=parameters or {}, period=period))
+    d.add(force_block)
+    d.connect(f"{force_block.name}.y", "plant.F")
+    master = Master(d, h)
+    trace = []
+
+    class Sampler:
+        decimation = 1
+
+        def sample(self, k, t):
+            trace.append((t, *master.built.outputs["plant"]._flat))
+
+        def close(self):
+            pass
+
+    master.run(duration, recorder=Sampler())
+    plant.close()
+    return np.array(trace)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_step_response_matches_closed_form(msd_fmu, version):
+    params = {"m": 2.0, "k": 8.0, "c": 0.8, "x0": 0.1, "v0": -0.3}
+    trace = run_plant(msd_fmu[version], Constant("f", value=1.5, unit="N"), 5.0, parameters=params)
+    t, x, v = trace[:, 0], trace[:, 1], trace[:, 2]
+    x_ref, v_ref = free_response(t, 2.0, 8.0, 0.8, 0.1, -0.3, 1.5)
+    assert np.max(np.abs(x - x_ref)) < 1e-9
+    assert np.max(np.abs(v - v_ref)) < 1e-9
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_sampled_input_matches_exact_zero_order_hold(msd_fmu, version):
+    """A sine force held for each 4 ms step: the exact ZOH discretization is the answer."""
+    m, k, c, h, period = 1.0, 4.0, 0.4, 1e-3, 4
+    A = np.array([[0, 1], [-k / m, -c / m]])
+    B = np.array([0, 1 / m])
+    dt = period * h
+    M = expm(np.block([[A, B[:, None]], [np.zeros((1, 3))]]) * dt)
+    Ad, Bd = M[:2, :2], M[:2, 2]
+    trace = run_plant(msd_fmu[version], Sine("f", amplitude=2.0, frequency=1.3, unit="N"), 2.0,
+                      h=h, period=period)
+    state = np.zeros(2)
+    for row in trace[::period]:
+        assert np.allclose(row[1:3], state, atol=1e-10)
+        state = Ad @ state + Bd * 2.0 * np.sin(2 * np.pi * 1.3 * row[0])
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_energy_balance_of_the_plant(msd_fmu, version):
+    trace = run_plant(msd_fmu[version], Sine("f", amplitude=3.0, frequency=0.7, unit="N"), 4.0,
+                      parameters={"x0": 0.2})
+    E, W, D = trace[:, 3], trace[:, 4], trace[:, 5]
+    assert D[-1] > 0.01 and abs(W[-1]) > 0.01  # the balance is not trivially zero
+    assert np.max(np.abs(E - E[0] - (W - D))) < 1e-10
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_ports_units_and_feedthrough_come_from_the_model_description(msd_fmu, version):
+    with FmuBlock("plant", msd_fmu[version]) as block:
+        assert [(p.name, p.unit) for p in block.inputs] == [("F", "N")]
+        assert [p.name for p in block.outputs] == ["x", "v", "E", "W", "D"]
+        assert block.outputs[1].unit == "m/s"
+        assert block.feedthrough is False
+
+
+def test_block_is_reusable_across_runs_with_identical_results(msd_fmu):
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", msd_fmu[3], parameters={"x0": 0.3}))
+    d.add(Sine("f", amplitude=1.0, frequency=2.0, unit="N"))
+    d.connect("f.y", "plant.F")
+    master = Master(d, 1e-3)
+    master.run(1.0)
+    first = master.built.memory.copy()
+    master.run(1.0)
+    assert np.array_equal(first, master.built.memory)
+    plant.close()
+
+
+def test_unknown_parameter_names_the_closest_variables(msd_fmu):
+    with pytest.raises(InputError, match="no variable 'mass'|no variable 'mm'"):
+        FmuBlock("plant", msd_fmu[2], parameters={"mm": 1.0})
+    with pytest.raises(InputError, match="did you mean 'm'"):
+        FmuBlock("plant", msd_fmu[2], parameters={"mm": 1.0})
+
+
+def test_parameter_of_the_wrong_type_is_rejected(msd_fmu):
+    with pytest.raises(InputError, match="'m' of FMU .* is Float64; got str"):
+        FmuBlock("plant", msd_fmu[3], parameters={"m": "heavy"})
+
+
+def test_output_cannot_be_set_as_a_parameter(msd_fmu):
+    with pytest.raises(InputError, match="'x' .* cannot be set as a parameter"):
+        FmuBlock("plant", msd_fmu[3], parameters={"x": 1.0})
+
+
+def _faulty(fmu, **parameters):
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters))
+    d.add(Constant("u", value=1.0, unit="1"))
+    d.connect("u.y", "plant.u")
+    return block, Master(d, 1e-3)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_fmu_error_mid_run_raises_with_the_fmus_own_message(faulty_fmu, version):
+    block, master = _faulty(faulty_fmu[version], error_time=0.05)
+    with pytest.raises(FmuStatusError) as info:
+        master.run(1.0)
+    assert "returned Error from doStep" in str(info.value)
+    assert "injected fault at t=0.05" in str(info.value)
+    assert info.value.tick == 49 and info.value.time == pytest.approx(0.049)
+    block.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_fmu_warning_is_logged_and_the_run_goes_on(faulty_fmu, version, caplog):
+    block, master = _faulty(faulty_fmu[version], warning_time=0.9)
+    with caplog.at_level(logging.WARNING, logger="cosim.fmu"):
+        master.run(1.0)
+    assert block.warnings == 101  # steps ending at t = 0.900, 0.901, ..., 1.000
+    shown = [r for r in caplog.records if "injected warning" in r.getMessage()]
+    assert len(shown) == 20  # then one note that the rest are counted, not printed
+    assert any("further warnings" in r.getMessage() for r in caplog.records)
+    block.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_non_finite_output_stops_the_run_naming_block_port_and_time(faulty_fmu, version):
+    block, master = _faulty(faulty_fmu[version], nan_time=0.25)
+    with pytest.raises(NonFiniteSignal, match=r"plant\.y became nan at t=0\.25 s \(tick 250\)"):
+        master.run(1.0)
+    block.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_rejected_parameter_at_initialization_is_bad_input(faulty_fmu, version):
+    block, master = _faulty(faulty_fmu[version], gain=-1.0)
+    with pytest.raises(FmuInitError, match="gain must be >= 0, got -1"):
+        master.run(1.0)
+    block.close()

@@ -1,0 +1,88 @@
+"""FMU files rejected before anything runs: each with its message and exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.errors import FmuLoadError
+from cosim.fmu import open_fmu
+
+
+def _rewrite(src: Path, dst: Path, drop=lambda name: False, replace=None, extra=()):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            if drop(item.filename):
+                continue
+            data = zin.read(item)
+            if replace and item.filename in replace:
+                data = replace[item.filename](data)
+            zout.writestr(item.filename, data)
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dst
+
+
+def _other_platform(src, dst):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            name = item.filename
+            if name.startswith("binaries/"):
+                name = "binaries/win64/" + name.rsplit("/", 1)[1].replace(".so", ".dll")
+            zout.writestr(name, zin.read(item))
+    return dst
+
+
+CASES = {
+    "missing": (lambda src, tmp: tmp / "absent.fmu", "FMU not found"),
+    "not a zip": (lambda src, tmp: _write(tmp / "text.fmu", b"hello"), "is not an FMU: it is not a zip archive"),
+    "no model description": (
+        lambda src, tmp: _rewrite(src, tmp / "nomd.fmu", drop=lambda n: n == "modelDescription.xml"),
+        "has no modelDescription.xml"),
+    "invalid model description": (
+        lambda src, tmp: _rewrite(src, tmp / "badmd.fmu",
+                                  replace={"modelDescription.xml": lambda d: d.replace(b"<ModelVariables>", b"<ModelVars>")}),
+        "invalid modelDescription.xml"),
+    "binary for another platform": (
+        lambda src, tmp: _other_platform(src, tmp / "win.fmu"),
+        r"no binary for this platform \(x86_64-linux/msd.so\); the FMU has binaries for: win64"),
+    "zip slip": (
+        lambda src, tmp: _rewrite(src, tmp / "slip.fmu", extra=[("../../evil.txt", b"x")]),
+        "zip entry '../../evil.txt' would be extracted outside the extraction folder"),
+    "absolute entry": (
+        lambda src, tmp: _rewrite(src, tmp / "abs.fmu", extra=[("/etc/evil.txt", b"x")]),
+        "zip entry '/etc/evil.txt' would be extracted outside"),
+}
+
+
+def _write(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_fmu_is_rejected_with_a_clear_message(case, msd_fmu, tmp_path):
+    make, message = CASES[case]
+    path = make(msd_fmu[3], tmp_path)
+    with pytest.raises(FmuLoadError, match=message):
+        open_fmu(path)
+    assert not (tmp_path.parent / "evil.txt").exists()
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_fmu_gives_exit_code_2_from_run_and_validate(case, msd_fmu, tmp_path):
+    make, message = CASES[case]
+    path = make(msd_fmu[3], tmp_path)
+    study = tmp_path / "study.toml"
+    study.write_text(f'[study]\nduration = 0.1\nstep = 0.001\n[plant]\nfmu = "{path}"\n'
+                     '[blocks.u]\ntype = "Constant"\nparameters = { value = 0.0 }\n'
+                     '[wires]\n"plant.F" = "u.y"\n')
+    for args in (["run", str(study), "--out", str(tmp_path / "out"), "--quiet"], ["fmu", "validate", str(path)]):
+        done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True)
+        assert done.returncode == 2, done.stderr
+        assert "cosim: error:" in done.stderr
+    assert not (tmp_path / "out" / "summary.json").exists() or "failed" in (tmp_path / "out" / "summary.json").read_text()

@@ -1,0 +1,69 @@
+"""The plant build path: generated model descriptions, validation, caching."""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from cosim.errors import BuildError
+from cosim.fmubuild import build_fmu, find_plant, load_plant_spec
+
+from .conftest import ROOT
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_built_fmu_is_valid_with_sources_and_binary(msd_fmu, version):
+    path = msd_fmu[version]
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.fmiVersion == f"{version}.0"
+    names = {v.name: v for v in md.modelVariables}
+    assert names["x"].causality == "output" and names["x"].unit == "m"
+    assert names["m"].causality == "parameter" and float(names["m"].start) == 1.0
+    with zipfile.ZipFile(path) as zf:
+        files = zf.namelist()
+    assert "sources/msd.c" in files and "sources/cm_config.h" in files
+    assert any(f.startswith("binaries/") and f.endswith("msd.so") for f in files)
+
+
+def test_cache_hit_returns_same_file_without_rebuilding(msd_fmu):
+    before = msd_fmu[3].stat().st_mtime_ns
+    again = build_fmu(ROOT / "fmus" / "msd", 3)
+    assert again == msd_fmu[3]
+    assert again.stat().st_mtime_ns == before
+
+
+def test_changed_source_changes_the_build(tmp_path, msd_fmu):
+    plant = tmp_path / "msd"
+    shutil.copytree(ROOT / "fmus" / "msd", plant)
+    source = plant / "sources" / "msd.c"
+    source.write_text(source.read_text() + "\n/* changed */\n")
+    rebuilt = build_fmu(plant, 3, out_dir=tmp_path / "out")
+    assert rebuilt.name == "msd.fmu"
+    assert rebuilt.read_bytes() != msd_fmu[3].read_bytes()
+
+
+def test_compiler_error_is_reported_with_its_output(tmp_path):
+    plant = tmp_path / "broken"
+    shutil.copytree(ROOT / "fmus" / "msd", plant)
+    (plant / "sources" / "msd.c").write_text("this is not C;\n")
+    with pytest.raises(BuildError, match="building msd failed"):
+        build_fmu(plant, 2)
+
+
+def test_plant_spec_errors_name_the_key(tmp_path):
+    plant = tmp_path / "p"
+    shutil.copytree(ROOT / "fmus" / "msd", plant)
+    text = (plant / "fmu.toml").read_text().replace('causality = "input"', 'causality = "inptu"')
+    (plant / "fmu.toml").write_text(text)
+    with pytest.raises(BuildError, match=r"variable\[0\]\.causality: 'inptu'; did you mean 'input'"):
+        load_plant_spec(plant)
+
+
+def test_unknown_plant_name_suggests_known_ones():
+    with pytest.raises(BuildError, match="no plant named 'mds'; did you mean 'msd'"):
+        find_plant("mds")

@@ -1,0 +1,180 @@
+"""Master timing, zero-order hold, evaluation order and build-time checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim import Diagram, Master
+from cosim.block import Block, Port
+from cosim.errors import DiagramError, RunError
+from cosim.library import Constant, Gain, Sum
+
+from .helpers import Clock, Probe, Raiser
+
+
+def test_period_3_offset_1_fires_at_1_4_7():
+    d = Diagram()
+    clock = d.add(Clock("c", period=3, offset=1))
+    master = Master(d, 0.01)
+    master.run(0.3)
+    ticks = [round(t / 0.01) for t in clock.fired]
+    assert ticks == list(range(1, 31, 3))
+
+
+def test_no_drift_after_a_million_ticks():
+    t0, h, n = 0.1, 1e-4, 1_000_000
+    d = Diagram()
+    clock = d.add(Clock("c", period=3, offset=1))
+    Master(d, h, t0=t0).run(n * h)
+    expected = [t0 + k * h for k in range(1, n + 1, 3)]
+    assert len(clock.fired) == len(expected) == 333_334
+    assert clock.fired == expected  # exactly t0 + k*h, bit for bit
+    accumulated = t0
+    for _ in range(n - 2):
+        accumulated += h
+    assert accumulated != clock.fired[-1]  # summing steps would have drifted
+
+
+def test_outputs_are_held_between_firings():
+    d = Diagram()
+    d.add(Clock("slow", period=5))
+    probe = d.add(Probe("p", unit="s"))
+    d.connect("slow.t", "p.u")
+    Master(d, 0.1).run(1.0)
+    seen = np.array(probe.seen).ravel()
+    expected = np.repeat(np.arange(0, 1.0, 0.5), 5)
+    assert np.allclose(seen[:10], expected)
+    assert len(seen) == 11
+
+
+def test_feedthrough_blocks_see_their_sources_in_the_same_tick():
+    d = Diagram()
+    last = d.add(Gain("g2", k=3.0))  # added first, must run last
+    d.add(Gain("g1", k=2.0))
+    d.add(Constant("c", value=1.5))
+    d.connect("g1.y", "g2.u")
+    d.connect("c.y", "g1.u")
+    master = Master(d, 0.1)
+    names = [b.name for b in master.built.blocks]
+    assert names.index("c") < names.index("g1") < names.index("g2")
+    master.run(0.0)
+    assert master.built.outputs["g2"].y[0] == 9.0  # 1.5 * 2 * 3 within tick 0
+    assert last.output_port("y").size == 1
+
+
+def test_algebraic_loop_is_rejected_naming_the_blocks():
+    d = Diagram()
+    d.add(Sum("s", signs=[1, 1]))
+    d.add(Gain("g", k=0.5))
+    d.add(Constant("c", value=1.0))
+    d.connect("c.y", "s.u0")
+    d.connect("g.y", "s.u1")
+    d.connect("s.y", "g.u")
+    with pytest.raises(DiagramError, match=r"algebraic loop through feedthrough blocks: (s -> g -> s|g -> s -> g)"):
+        d.build()
+
+
+class Integrator(Block):
+    """A non-feedthrough block: a loop through it is fine."""
+
+    feedthrough = False
+    inputs = (Port("u"),)
+    outputs = (Port("y"),)
+
+    def reset(self, ctx):
+        self.x, self.dt = 1.0, ctx.dt
+
+    def output(self, t, u, y):
+        y.y[0] = self.x
+
+    def update(self, t, u):
+        self.x += self.dt * u.u[0]
+
+
+def test_loop_through_a_stateful_block_runs_and_is_exact():
+    d = Diagram()
+    d.add(Integrator("i"))
+    d.add(Gain("g", k=-1.0))
+    d.connect("i.y", "g.u")
+    d.connect("g.y", "i.u")
+    master = Master(d, 0.01)
+    master.run(1.0)
+    assert master.built.outputs["i"].y[0] == pytest.approx(0.99**100, rel=1e-12)
+
+
+def test_unconnected_inputs_are_listed():
+    d = Diagram()
+    d.add(Sum("s", signs=[1, -1]))
+    with pytest.raises(DiagramError, match="unconnected inputs: s.u0, s.u1"):
+        d.build()
+
+
+def test_size_and_unit_mismatches_name_the_wire():
+    d = Diagram()
+    d.add(Constant("c", value=[1.0, 2.0], unit="m"))
+    d.add(Gain("g", size=1))
+    d.connect("c.y", "g.u")
+    with pytest.raises(DiagramError, match=r"wire c.y -> g.u: size 2 does not match size 1"):
+        d.build()
+    d = Diagram()
+    d.add(Constant("c", value=1.0, unit="m"))
+    d.add(Gain("g", unit_in="rad"))
+    d.connect("c.y", "g.u")
+    with pytest.raises(DiagramError, match="wire c.y -> g.u: unit 'm' does not match 'rad'"):
+        d.build()
+
+
+def test_misspelt_names_get_suggestions():
+    d = Diagram()
+    d.add(Constant("source", value=1.0))
+    d.add(Gain("g"))
+    d.connect("sourse.y", "g.u")
+    with pytest.raises(DiagramError, match="no block named 'sourse'; did you mean 'source'"):
+        d.build()
+    d = Diagram()
+    d.add(Constant("source", value=1.0))
+    d.add(Gain("g"))
+    d.connect("source.yy", "g.u")
+    with pytest.raises(DiagramError, match="block 'source' has no output 'yy'; did you mean 'y'"):
+        d.build()
+
+
+def test_an_input_cannot_be_connected_twice_and_names_must_be_unique():
+    d = Diagram()
+    d.add(Constant("a"))
+    d.connect("a.y", "g.u")
+    with pytest.raises(DiagramError, match="input g.u is connected twice"):
+        d.connect("a.y", "g.u")
+    with pytest.raises(DiagramError, match="two blocks are named 'a'"):
+        d.add(Constant("a"))
+
+
+def test_inputs_are_read_only_views():
+    class Vandal(Block):
+        inputs = (Port("u"),)
+
+        def output(self, t, u, y):
+            u.u[0] = 99.0
+
+    d = Diagram()
+    d.add(Constant("c", value=1.0))
+    d.add(Vandal("v"))
+    d.connect("c.y", "v.u")
+    with pytest.raises(RunError, match="read-only"):
+        Master(d, 0.1).run(0.1)
+
+
+def test_a_block_exception_becomes_a_run_error_with_the_tick():
+    d = Diagram()
+    d.add(Raiser("r", at=0.5))
+    with pytest.raises(RunError, match=r"RuntimeError at t=0.5 s \(tick 5\): boom") as info:
+        Master(d, 0.1).run(1.0)
+    assert info.value.tick == 5
+
+
+def test_duration_must_be_a_whole_number_of_steps():
+    d = Diagram()
+    d.add(Constant("c"))
+    with pytest.raises(Exception, match="not a whole number of steps"):
+        Master(d, 0.001).run(0.0105)

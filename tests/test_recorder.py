@@ -1,0 +1,95 @@
+"""Recorder round trip, decimation, chunking and survival of a failed run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim import Diagram, FmuBlock, Master, Recorder, load_log
+from cosim.errors import InputError, RunError
+from cosim.library import Sine
+
+from .helpers import Raiser
+
+
+def _diagram(msd_fmu):
+    d = Diagram()
+    d.add(FmuBlock("plant", msd_fmu[3], parameters={"x0": 0.1}))
+    d.add(Sine("f", amplitude=[1.0], frequency=1.0, unit="N"))
+    d.connect("f.y", "plant.F")
+    return d
+
+
+def test_round_trip_with_units_metadata_and_decimation(msd_fmu, tmp_path):
+    built = _diagram(msd_fmu).build()
+    recorder = Recorder(tmp_path / "log", built, ["plant.*", "f.y"], decimation=3, chunk_rows=7,
+                        metadata={"seed": 7, "study_sha256": "abc"})
+    master = Master(built, 1e-3)
+    expected = []
+    original = recorder.sample
+
+    def sample(k, t):
+        original(k, t)
+        expected.append((k, t, built.memory[built.slices["plant.x"]][0]))
+
+    recorder.sample = sample
+    master.run(0.1, recorder=recorder)
+    log = load_log(tmp_path / "log")
+    ks, ts, xs = map(np.array, zip(*expected))
+    assert list(log.tick) == list(range(0, 101, 3)) == list(ks)
+    assert np.array_equal(log.t, ts) and np.array_equal(log["plant.x"], xs)
+    assert log.units["plant.v"] == "m/s" and log.units["f.y"] == "N"
+    assert log.metadata["seed"] == 7 and log.metadata["study_sha256"] == "abc"
+    assert "f.dy" not in log
+    assert len(list((tmp_path / "log").glob("part-*.parquet"))) == 5  # 34 rows in chunks of 7
+    frame = pd.read_parquet(tmp_path / "log")
+    assert {"t", "tick", "plant.x", "plant.E", "f.y"} <= set(frame.columns)
+    assert len(frame) == 34
+
+
+def test_vector_signals_come_back_as_columns(tmp_path):
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Constant("c", value=[1.0, 2.0, 3.0], unit="rad"))
+    built = d.build()
+    Master(built, 0.1).run(0.2, recorder=Recorder(tmp_path / "log", built))
+    log = load_log(tmp_path / "log")
+    assert log["c.y"].shape == (3, 3)
+    assert np.array_equal(log["c.y"][0], [1.0, 2.0, 3.0])
+    schema_meta = json.loads(__import__("pyarrow.parquet").parquet.read_schema(
+        next((tmp_path / "log").glob("part-*.parquet"))).metadata[b"cosim"])
+    assert schema_meta["signals"]["c.y"]["columns"] == ["c.y[0]", "c.y[1]", "c.y[2]"]
+
+
+def test_log_survives_an_exception_mid_run(tmp_path):
+    d = Diagram()
+    d.add(Raiser("r", at=0.05))
+    built = d.build()
+    recorder = Recorder(tmp_path / "log", built, chunk_rows=16)
+    with pytest.raises(RunError):
+        Master(built, 1e-3).run(1.0, recorder=recorder)
+    log = load_log(tmp_path / "log")
+    assert list(log.tick) == list(range(50))  # every tick before the failing one
+    assert not list((tmp_path / "log").glob(".*tmp"))
+
+
+def test_unknown_signal_pattern_is_bad_input(tmp_path, msd_fmu):
+    built = _diagram(msd_fmu).build()
+    with pytest.raises(InputError, match="no recorded signal matches 'plant.xx'; did you mean 'plant.x'"):
+        Recorder(tmp_path / "log", built, ["plant.xx"])
+
+
+def test_recorder_does_not_overwrite_an_existing_log(tmp_path):
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Constant("c"))
+    built = d.build()
+    Master(built, 0.1).run(0.1, recorder=Recorder(tmp_path / "log", built))
+    with pytest.raises(InputError, match="already holds a log"):
+        Recorder(tmp_path / "log", built)
+    assert len(load_log(tmp_path / "log")) == 2

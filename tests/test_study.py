@@ -1,0 +1,150 @@
+"""Study files: strict validation with messages naming file, key and the fix."""
+
+from __future__ import annotations
+
+import pytest
+
+from cosim.errors import StudyError
+from cosim.runner import run_study
+from cosim.study import load_study
+
+from .conftest import STUDIES
+
+BASE = """
+[study]
+duration = 0.2
+step = 0.001
+
+[plant]
+fmu = "msd"
+parameters = { m = 1.0 }
+
+[blocks.ref]
+type = "Sine"
+parameters = { amplitude = 0.1, unit = "m" }
+
+[blocks.ctrl]
+type = "PID"
+period = 2
+parameters = { kp = 50.0, unit_in = "m", unit_out = "N" }
+
+[wires]
+"ctrl.r" = "ref.y"
+"ctrl.y" = "plant.x"
+"plant.F" = "ctrl.u"
+
+[metrics.err]
+kind = "rms"
+signal = "ctrl.e"
+"""
+
+
+def _study(tmp_path, text, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _rejects(tmp_path, text, message, build=False):
+    path = _study(tmp_path, text)
+    with pytest.raises(StudyError, match=message) as info:
+        study = load_study(path)
+        if build:
+            run = run_study(study, tmp_path / "out", progress=False)
+            raise run.error
+    assert str(path) in str(info.value)
+
+
+def test_the_base_study_runs(tmp_path):
+    run = run_study(load_study(_study(tmp_path, BASE)), tmp_path / "out", progress=False)
+    assert run.error is None and run.summary["status"] == "ok"
+    assert run.summary["cases"]["default"]["metrics"]["err"] > 0
+
+
+def test_unknown_key_names_the_closest(tmp_path):
+    _rejects(tmp_path, BASE.replace("duration =", "durration ="), r"study.durration: unknown key; did you mean 'duration'")
+
+
+def test_wrong_type_says_what_was_expected(tmp_path):
+    _rejects(tmp_path, BASE.replace("duration = 0.2", 'duration = "0.2"'), r"study.duration: expected a number, got str")
+
+
+def test_missing_required_key(tmp_path):
+    _rejects(tmp_path, BASE.replace("step = 0.001", ""), r"study.step: required key is missing")
+
+
+def test_wire_to_a_missing_block(tmp_path):
+    _rejects(tmp_path, BASE.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "reff.y"'),
+             r"wires: wire endpoint reff.y: no block named 'reff'; did you mean 'ref'", build=True)
+
+
+def test_wire_to_a_port_that_does_not_exist(tmp_path):
+    _rejects(tmp_path, BASE.replace('"plant.F" = "ctrl.u"', '"plant.f" = "ctrl.u"'),
+             r"block 'plant' has no input 'f'; did you mean 'F'", build=True)
+
+
+def test_fmu_variable_that_does_not_exist(tmp_path):
+    _rejects(tmp_path, BASE.replace("m = 1.0", "mass = 1.0"),
+             r"plant: FMU msd\S*.fmu has no variable 'mass'; valid names: ", build=True)
+
+
+def test_unknown_block_type_and_parameter(tmp_path):
+    _rejects(tmp_path, BASE.replace('type = "PID"', 'type = "PIDD"'),
+             r"blocks.ctrl.type: unknown block type 'PIDD'; did you mean 'PID'", build=True)
+    _rejects(tmp_path, BASE.replace("kp = 50.0", "kpp = 50.0"),
+             r"blocks.ctrl.parameters.kpp: PID has no parameter 'kpp'; did you mean 'kp'", build=True)
+
+
+def test_unknown_plant_name(tmp_path):
+    _rejects(tmp_path, BASE.replace('fmu = "msd"', 'fmu = "mds"'),
+             r"plant.fmu: no plant named 'mds'; did you mean 'msd'", build=True)
+
+
+def test_metric_on_a_signal_that_is_not_recorded(tmp_path):
+    _rejects(tmp_path, BASE.replace('signal = "ctrl.e"', 'signal = "ctrl.ee"'),
+             r"metrics.err.signal: 'ctrl.ee' is not a recorded signal; did you mean 'ctrl.e'", build=True)
+
+
+def test_fmu_only_keys_are_rejected_on_python_blocks(tmp_path):
+    _rejects(tmp_path, BASE.replace('type = "Sine"', 'type = "Sine"\nfmi_version = 2'),
+             r"blocks.ref.fmi_version: only FMU blocks take this key")
+
+
+def test_cases_override_settings_and_comparisons_are_checked(tmp_path):
+    text = BASE + """
+[cases.soft.blocks.ctrl.parameters]
+kp = 5.0
+[cases.stiff]
+description = "as given"
+[comparisons]
+ratio = "soft.err / stiff.err"
+"""
+    study = load_study(_study(tmp_path, text))
+    assert [c.name for c in study.cases] == ["soft", "stiff"]
+    soft = next(b for b in study.case("soft").blocks if b.name == "ctrl")
+    assert soft.parameters["kp"] == 5.0 and soft.parameters["unit_in"] == "m" and soft.period == 2
+    run = run_study(study, tmp_path / "out", progress=False)
+    m = run.summary["cases"]
+    assert run.summary["metrics"]["ratio"] == pytest.approx(m["soft"]["metrics"]["err"] / m["stiff"]["metrics"]["err"])
+    assert run.summary["metrics"]["ratio"] > 1.0
+    _rejects(tmp_path, text.replace("soft.err / stiff.err", "soft.err / stif.err"),
+             r"comparisons.ratio: no case named 'stif'; did you mean 'stiff'")
+    _rejects(tmp_path, text.replace("[cases.soft.blocks.ctrl.parameters]", "[cases.soft.blocs.ctrl.parameters]"),
+             r"cases.soft.blocs: unknown key; did you mean 'blocks'")
+
+
+def test_settings_from_the_command_line(tmp_path):
+    study = load_study(_study(tmp_path, BASE), ["plant.parameters.m=2.5", "study.duration=0.1"])
+    plant = next(b for b in study.cases[0].blocks if b.name == "plant")
+    assert plant.parameters["m"] == 2.5 and study.cases[0].duration == 0.1
+    with pytest.raises(StudyError, match="expected key=value"):
+        load_study(_study(tmp_path, BASE), ["plant.parameters.m"])
+
+
+def test_invalid_toml_names_the_file(tmp_path):
+    _rejects(tmp_path, BASE + "\n[study\n", r"not valid TOML")
+
+
+def test_the_shipped_studies_load():
+    for path in STUDIES.glob("*.toml"):
+        assert load_study(path).cases
