@@ -8,8 +8,16 @@ the other way round.
 
 from .block import Block, Port, RunContext, Signals
 from .diagram import BuiltDiagram, Diagram
-from .errors import (CosimError, DiagramError, FmuLoadError, FmuStatusError, InputError,
-                     NonFiniteSignal, RunError, StudyError)
+from .errors import (
+                     CosimError,
+                     DiagramError,
+                     FmuLoadError,
+                     FmuStatusError,
+                     InputError,
+                     NonFiniteSignal,
+                     RunError,
+                     StudyError,
+)
 from .fmu import FmuBlock, open_fmu
 from .master import Master
 from .recorder import Log, Recorder, load_log

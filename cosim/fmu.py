@@ -238,8 +238,12 @@ def _fmi2_callbacks():
     global _FMI2_CALLBACKS
     if _FMI2_CALLBACKS is None:
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         from fmpy.logging import addLoggerProxy
 
         callbacks = fmi2CallbackFunctions()
@@ -336,7 +340,7 @@ class FmuBlock(Block):
                 else:
                     raise InputError(f"FMU {self.file.path.name} has no variable '{key}'"
                                      + closest(key, [*variables, *arrays]))
-                for vname, v in zip(names, values):
+                for vname, v in zip(names, values, strict=True):
                     var = variables[vname]
                     is_parameter = var.causality == "parameter"
                     if is_parameter != want_parameter or var.variability == "constant":
@@ -428,7 +432,7 @@ class FmuBlock(Block):
         u, y = self._bound
         version = self.file.fmi_version
         views = [u[p.name] for p in self.inputs]
-        contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:]))
+        contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:], strict=False))
         if views and contiguous:
             self._in_copies = []  # the sources already lie in FMU order
             in_address = views[0].ctypes.data
@@ -436,7 +440,7 @@ class FmuBlock(Block):
             self._in_buffer = np.zeros(len(self._in_vars))
             in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in self.inputs])
-            self._in_copies = [(self._in_buffer[a:b], v) for a, b, v in zip(offsets, offsets[1:], views)]
+            self._in_copies = [(self._in_buffer[a:b], v) for a, b, v in zip(offsets, offsets[1:], views, strict=True)]
         # Whole argument lists, built once; FMI 3 repeats the value count.
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
         self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
@@ -456,7 +460,7 @@ class FmuBlock(Block):
         self.messages.clear()
         self.warnings = self._warnings_logged = 0
         for var, value in self._settings:
-            self._call_setup(lambda: self._setter(var)([var.valueReference], [value]),
+            self._call_setup(lambda var=var, value=value: self._setter(var)([var.valueReference], [value]),
                              f"setting '{var.name}'")
         if self.file.fmi_version == 2:
             self._call_setup(lambda: self._slave.setupExperiment(startTime=ctx.t0), "setupExperiment")

@@ -112,7 +112,7 @@ class Sum(Block):
         self.outputs = (Port("y", size, unit),)
 
     def bind(self, u: Signals, y: Signals) -> None:
-        self._terms = [(s, u[p.name]) for s, p in zip(self.signs, self.inputs)]
+        self._terms = [(s, u[p.name]) for s, p in zip(self.signs, self.inputs, strict=True)]
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         out = y.y

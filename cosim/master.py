@@ -111,7 +111,7 @@ class Master:
         built.initialize_memory()
         k = -1
         try:
-            for block, ctx in zip(built.blocks, self._contexts()):
+            for block, ctx in zip(built.blocks, self._contexts(), strict=True):
                 block.reset(ctx)
             decimation = recorder.decimation if recorder is not None else 0
             every = progress_every if progress is not None else 0

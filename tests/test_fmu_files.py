@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import zipfile
@@ -27,6 +28,10 @@ def _rewrite(src: Path, dst: Path, drop=lambda name: False, replace=None, extra=
     return dst
 
 
+def _break_xml(data: bytes) -> bytes:
+    return data.replace(b"<ModelVariables>", b"<ModelVars>")
+
+
 def _other_platform(src, dst):
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.infolist():
@@ -39,13 +44,13 @@ def _other_platform(src, dst):
 
 CASES = {
     "missing": (lambda src, tmp: tmp / "absent.fmu", "FMU not found"),
-    "not a zip": (lambda src, tmp: _write(tmp / "text.fmu", b"hello"), "is not an FMU: it is not a zip archive"),
+    "not a zip": (lambda src, tmp: _write(tmp / "text.fmu", b"hello"),
+                  "is not an FMU: it is not a zip archive"),
     "no model description": (
         lambda src, tmp: _rewrite(src, tmp / "nomd.fmu", drop=lambda n: n == "modelDescription.xml"),
         "has no modelDescription.xml"),
     "invalid model description": (
-        lambda src, tmp: _rewrite(src, tmp / "badmd.fmu",
-                                  replace={"modelDescription.xml": lambda d: d.replace(b"<ModelVariables>", b"<ModelVars>")}),
+        lambda src, tmp: _rewrite(src, tmp / "badmd.fmu", replace={"modelDescription.xml": _break_xml}),
         "invalid modelDescription.xml"),
     "binary for another platform": (
         lambda src, tmp: _other_platform(src, tmp / "win.fmu"),
@@ -81,8 +86,11 @@ def test_bad_fmu_gives_exit_code_2_from_run_and_validate(case, msd_fmu, tmp_path
     study.write_text(f'[study]\nduration = 0.1\nstep = 0.001\n[plant]\nfmu = "{path}"\n'
                      '[blocks.u]\ntype = "Constant"\nparameters = { value = 0.0 }\n'
                      '[wires]\n"plant.F" = "u.y"\n')
-    for args in (["run", str(study), "--out", str(tmp_path / "out"), "--quiet"], ["fmu", "validate", str(path)]):
+    run = ["run", str(study), "--out", str(tmp_path / "out"), "--quiet"]
+    for args in (run, ["fmu", "validate", str(path)]):
         done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True)
         assert done.returncode == 2, done.stderr
         assert "cosim: error:" in done.stderr
-    assert not (tmp_path / "out" / "summary.json").exists() or "failed" in (tmp_path / "out" / "summary.json").read_text()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["error"]
+    assert not (tmp_path / "out" / "default").exists()  # nothing ran

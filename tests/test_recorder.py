@@ -38,7 +38,7 @@ def test_round_trip_with_units_metadata_and_decimation(msd_fmu, tmp_path):
     recorder.sample = sample
     master.run(0.1, recorder=recorder)
     log = load_log(tmp_path / "log")
-    ks, ts, xs = map(np.array, zip(*expected))
+    ks, ts, xs = map(np.array, zip(*expected, strict=True))
     assert list(log.tick) == list(range(0, 101, 3)) == list(ks)
     assert np.array_equal(log.t, ts) and np.array_equal(log["plant.x"], xs)
     assert log.units["plant.v"] == "m/s" and log.units["f.y"] == "N"

@@ -62,11 +62,13 @@ def test_the_base_study_runs(tmp_path):
 
 
 def test_unknown_key_names_the_closest(tmp_path):
-    _rejects(tmp_path, BASE.replace("duration =", "durration ="), r"study.durration: unknown key; did you mean 'duration'")
+    _rejects(tmp_path, BASE.replace("duration =", "durration ="),
+             r"study.durration: unknown key; did you mean 'duration'")
 
 
 def test_wrong_type_says_what_was_expected(tmp_path):
-    _rejects(tmp_path, BASE.replace("duration = 0.2", 'duration = "0.2"'), r"study.duration: expected a number, got str")
+    _rejects(tmp_path, BASE.replace("duration = 0.2", 'duration = "0.2"'),
+             r"study.duration: expected a number, got str")
 
 
 def test_missing_required_key(tmp_path):
