@@ -105,8 +105,7 @@ class Diagram:
                                + closest(name, self.blocks))
         return self.blocks[name]
 
-    def _check_wires(self) -> dict[str, Port]:
-        ports: dict[str, Port] = {}
+    def _check_wires(self) -> None:
         for dest, source in self.wires.items():
             sb, sp = split_endpoint(source)
             db, dp = split_endpoint(dest)
@@ -116,12 +115,10 @@ class Diagram:
                 raise DiagramError(f"wire {source} -> {dest}: size {out.size} does not match size {inp.size}")
             if out.unit and inp.unit and out.unit != inp.unit:
                 raise DiagramError(f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}'")
-            ports[dest] = inp
         missing = [f"{b.name}.{p.name}" for b in self.blocks.values() for p in b.inputs
                    if f"{b.name}.{p.name}" not in self.wires]
         if missing:
             raise DiagramError("unconnected inputs: " + ", ".join(missing))
-        return ports
 
     def evaluation_order(self) -> list[Block]:
         """Blocks sorted so that a feedthrough block comes after its sources.
@@ -171,17 +168,20 @@ class Diagram:
                 names = [p.name for p in ports]
                 if len(set(names)) != len(names):
                     raise DiagramError(f"block '{block.name}' declares an {kind} name twice")
-        in_ports = self._check_wires()
+        self._check_wires()
         order = self.evaluation_order()
         slices: dict[str, slice] = {}
         ports: dict[str, Port] = {}
         offset = 0
+        extent: dict[str, slice] = {}
         for block in order:  # a block's outputs are contiguous, in declaration order
+            first = offset
             for port in block.outputs:
                 endpoint = f"{block.name}.{port.name}"
                 slices[endpoint] = slice(offset, offset + port.size)
                 ports[endpoint] = port
                 offset += port.size
+            extent[block.name] = slice(first, offset)
         memory = np.zeros(offset)
         inputs: dict[str, Signals] = {}
         outputs: dict[str, Signals] = {}
@@ -192,16 +192,8 @@ class Diagram:
                 view.flags.writeable = False  # a block must not write its sources
                 views[port.name] = view
             inputs[block.name] = Signals(views)
-            start = offset = None
-            outs = {}
-            for port in block.outputs:
-                sl = slices[f"{block.name}.{port.name}"]
-                start = sl.start if start is None else start
-                offset = sl.stop
-                outs[port.name] = memory[sl]
-            flat = memory[start:offset] if start is not None else memory[0:0]
-            outputs[block.name] = Signals(outs, flat)
-        del in_ports
+            outs = {port.name: memory[slices[f"{block.name}.{port.name}"]] for port in block.outputs}
+            outputs[block.name] = Signals(outs, memory[extent[block.name]])
         built = BuiltDiagram(order, memory, slices, inputs, outputs, dict(self.wires), ports)
         built.initialize_memory()
         for block in order:

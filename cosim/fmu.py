@@ -538,14 +538,19 @@ class FmuBlock(Block):
 
     def close(self) -> None:
         """Free the instance and the library; remove the extracted files."""
-        if self._slave is not None:
-            try:
-                self._slave.freeInstance()
-            finally:
-                self._slave = None
-                from fmpy import freeLibrary
+        slave, self._slave = self._slave, None
+        if slave is not None:
+            from fmpy import freeLibrary
 
-                freeLibrary(self._dll._handle)  # our second reference to the library
+            try:
+                if getattr(slave, "component", None):
+                    slave.freeInstance()  # frees the instance and FMPy's library handle
+                else:
+                    slave.freeLibrary()  # instantiation had failed
+            finally:
+                dll = self.__dict__.pop("_dll", None)
+                if dll is not None:
+                    freeLibrary(dll._handle)  # our second reference to the library
         if self._owns_file:
             self.file.close()
 

@@ -171,3 +171,19 @@ def test_rejected_parameter_at_initialization_is_bad_input(faulty_fmu, version):
     with pytest.raises(FmuInitError, match="gain must be >= 0, got -1"):
         master.run(1.0)
     block.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_log_messages_reach_the_block_whose_fmu_sent_them(faulty_fmu, version):
+    d = Diagram()
+    quiet = d.add(FmuBlock("quiet", faulty_fmu[version]))
+    loud = d.add(FmuBlock("loud", faulty_fmu[version], parameters={"error_time": 0.01}))
+    d.add(Constant("u", value=1.0, unit="1"))
+    d.connect("u.y", "quiet.u")
+    d.connect("u.y", "loud.u")
+    with pytest.raises(FmuStatusError, match="FMU loud returned Error"):
+        Master(d, 1e-3).run(0.1)
+    assert any("injected fault" in m for m in loud.messages)
+    assert not quiet.messages
+    quiet.close()
+    loud.close()
