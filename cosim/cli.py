@@ -65,6 +65,7 @@ def _fmu_info(args: argparse.Namespace) -> int:
             "generation_tool": md.generationTool, "description": md.description,
             "default_step": getattr(md.defaultExperiment, "stepSize", None),
             "feedthrough": block.feedthrough,
+            "not_ports": block.ignored,
             "inputs": [_port(p) for p in block.inputs],
             "outputs": [_port(p) for p in block.outputs],
             "parameters": [{"name": v.name, "type": v.type, "start": v.start,
@@ -84,6 +85,8 @@ def _fmu_info(args: argparse.Namespace) -> int:
         print(f"  {kind}:")
         for p in info[kind]:
             print(f"    {p['name']:<16} size {p['size']:<3} [{p['unit']}]  {p['description']}")
+    if info["not_ports"]:
+        print("  inputs/outputs not exposed as ports (not Float64): " + ", ".join(info["not_ports"]))
     print("  parameters:")
     for p in info["parameters"]:
         print(f"    {p['name']:<16} = {p['start']:<10} [{p['unit']}]  {p['description']}")

@@ -198,6 +198,9 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
     for var in variables:
         if var.causality != causality or var.type not in _REAL_TYPES:
             continue
+        if getattr(var, "dimensions", None):
+            raise FmuLoadError(f"{causality} '{var.name}' is an FMI 3 array variable; array variables "
+                               f"are not supported yet (scalars named '{var.name}[1]', ... are)")
         match = _ELEMENT.match(var.name)
         base, index = (match["base"], int(match["index"])) if match else (var.name, 0)
         groups.setdefault(base, []).append((index, var))
@@ -304,6 +307,8 @@ class FmuBlock(Block):
         in_ports, in_members = group_ports(variables, "input")
         out_ports, out_members = group_ports(variables, "output")
         self.inputs, self.outputs = tuple(in_ports), tuple(out_ports)
+        self.ignored = [v.name for v in variables if v.causality in ("input", "output")
+                        and v.type not in _REAL_TYPES]  # only Float64 signals become ports
         self._in_vars = [v for group in in_members for v in group]
         self._out_vars = [v for group in out_members for v in group]
         self.feedthrough = self._model_feedthrough(md) if feedthrough is None else bool(feedthrough)
@@ -496,20 +501,29 @@ class FmuBlock(Block):
 
     # --- per tick -------------------------------------------------------------
 
+    def _set_inputs(self, t: float) -> None:
+        for dst, src in self._in_copies:
+            dst[:] = src
+        status = self._set_fn(*self._set_args)
+        if status:
+            self._status(status, "set inputs", t)
+
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        """Read the FMU's outputs at ``t`` straight into the signal memory."""
+        """Read the FMU's outputs at ``t`` straight into the signal memory.
+
+        A feedthrough FMU is given its inputs at ``t`` first; its sources have
+        already fired this tick, so those inputs also hold for the step.
+        """
+        if self.feedthrough and self._has_inputs:
+            self._set_inputs(t)
         status = self._get_fn(*self._get_args)
         if status:
             self._status(status, "get outputs", t)
 
     def update(self, t: float, u: Signals) -> None:
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
-        for dst, src in self._in_copies:
-            dst[:] = src
-        if self._has_inputs:
-            status = self._set_fn(*self._set_args)
-            if status:
-                self._status(status, "set inputs", t)
+        if self._has_inputs and not self.feedthrough:
+            self._set_inputs(t)
         status = self._step_fn(self._comp, ctypes.c_double(t), self._dt, *self._step_tail)
         if status:
             self._status(status, "doStep", t)

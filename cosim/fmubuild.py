@@ -49,6 +49,7 @@ _VARIABLE_KEYS = {
     "start": key(float, list),
     "size": key(int),
     "description": key(str),
+    "feedthrough": key(bool),
 }
 _CAUSALITIES = ("input", "output", "parameter")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -64,6 +65,7 @@ class VariableSpec:
     start: tuple[float, ...]
     size: int
     description: str
+    feedthrough: bool = False  # an output that depends on the inputs at the same instant
 
     def scalar_names(self) -> list[str]:
         """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
@@ -156,8 +158,10 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         raise BuildError(f"{path}: {where}: start must have size {size} values")
     if causality != "output" and "start" not in table:
         raise BuildError(f"{path}: {where}: an {causality} needs a start value")
+    if table.get("feedthrough") and causality != "output":
+        raise BuildError(f"{path}: {where}.feedthrough: only outputs can have it")
     return VariableSpec(name, causality, table.get("unit", ""), starts, size,
-                        table.get("description", ""))
+                        table.get("description", ""), table.get("feedthrough", False))
 
 
 # --- generated files -------------------------------------------------------
@@ -237,26 +241,29 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     variables = ET.SubElement(root, "ModelVariables")
     _add_variable(variables, fmi_version, 0, "time", "independent", "", None, "simulation time")
     outputs = []
+    inputs = [vr for vr, _, var in scalars if var.causality == "input"]
     for i, (vr, name, var) in _indexed(scalars):
         start = None if var.causality == "output" else var.start[i]
         _add_variable(variables, fmi_version, vr, name, var.causality, var.unit, start,
                       var.description)
         if var.causality == "output":
-            outputs.append(vr)
+            outputs.append((vr, var.feedthrough))
     structure = ET.SubElement(root, "ModelStructure")
     if fmi_version == 2:
         # FMI 2 refers to variables by 1-based position; time is position 1.
         if outputs:
             out = ET.SubElement(structure, "Outputs")
-            for vr in outputs:
-                ET.SubElement(out, "Unknown", index=str(vr + 1), dependencies="")
+            direct = " ".join(str(vr + 1) for vr in inputs)
+            for vr, feedthrough in outputs:
+                ET.SubElement(out, "Unknown", index=str(vr + 1), dependencies=direct if feedthrough else "")
             init = ET.SubElement(structure, "InitialUnknowns")
-            for vr in outputs:
+            for vr, _ in outputs:
                 ET.SubElement(init, "Unknown", index=str(vr + 1))
     else:
-        for vr in outputs:
-            ET.SubElement(structure, "Output", valueReference=str(vr), dependencies="")
-        for vr in outputs:
+        direct = " ".join(str(vr) for vr in inputs)
+        for vr, feedthrough in outputs:
+            ET.SubElement(structure, "Output", valueReference=str(vr), dependencies=direct if feedthrough else "")
+        for vr, _ in outputs:
             ET.SubElement(structure, "InitialUnknown", valueReference=str(vr))
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

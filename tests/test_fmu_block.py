@@ -127,8 +127,10 @@ def test_output_cannot_be_set_as_a_parameter(msd_fmu):
 
 
 def _faulty(fmu, **parameters):
+    # As a non-feedthrough block the FMU is asked for outputs only after a
+    # step, so each injected status is reported exactly once, by doStep.
     d = Diagram()
-    block = d.add(FmuBlock("plant", fmu, parameters=parameters))
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters, feedthrough=False))
     d.add(Constant("u", value=1.0, unit="1"))
     d.connect("u.y", "plant.u")
     return block, Master(d, 1e-3)
@@ -187,3 +189,35 @@ def test_log_messages_reach_the_block_whose_fmu_sent_them(faulty_fmu, version):
     assert not quiet.messages
     quiet.close()
     loud.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_direct_feedthrough_output_sees_the_input_of_the_same_tick(faulty_fmu, version):
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", faulty_fmu[version], parameters={"gain": 3.0}))
+    d.add(Sine("u", amplitude=1.0, frequency=2.0, unit="1"))
+    d.connect("u.y", "plant.u")
+    master = Master(d, 1e-3)
+    assert plant.feedthrough is True  # read from the model structure
+    names = [b.name for b in master.built.blocks]
+    assert names.index("u") < names.index("plant")
+    master.run(0.1)
+    out = master.built.outputs["plant"]
+    assert out.direct[0] == pytest.approx(3.0 * np.sin(2 * np.pi * 2.0 * 0.1), abs=1e-12)
+    # the integral still sees each held input once: y = gain * sum(u_k) h
+    t = np.arange(100) * 1e-3
+    assert out.y[0] == pytest.approx(3.0 * np.sum(np.sin(2 * np.pi * 2.0 * t)) * 1e-3, abs=1e-12)
+    plant.close()
+
+
+def test_loop_through_a_feedthrough_fmu_is_an_algebraic_loop(faulty_fmu):
+    from cosim.errors import DiagramError
+    from cosim.library import Gain
+
+    d = Diagram()
+    d.add(FmuBlock("plant", faulty_fmu[3]))
+    d.add(Gain("g", k=0.5, unit_in="1", unit_out="1"))
+    d.connect("plant.direct", "g.u")
+    d.connect("g.y", "plant.u")
+    with pytest.raises(DiagramError, match="algebraic loop through feedthrough blocks: .*plant.*g|g.*plant"):
+        d.build()

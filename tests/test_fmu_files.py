@@ -94,3 +94,17 @@ def test_bad_fmu_gives_exit_code_2_from_run_and_validate(case, msd_fmu, tmp_path
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["error"]
     assert not (tmp_path / "out" / "default").exists()  # nothing ran
+
+
+def test_fmi3_array_variables_are_refused_clearly(msd_fmu, tmp_path):
+    from cosim import FmuBlock
+
+    def arrayed(data: bytes) -> bytes:
+        text = data.decode()
+        start = text.index('<Float64 name="x"')
+        end = text.index("/>", start)
+        return (text[:end] + '>\n      <Dimension start="1"/>\n    </Float64>' + text[end + 2:]).encode()
+
+    path = _rewrite(msd_fmu[3], tmp_path / "arr.fmu", replace={"modelDescription.xml": arrayed})
+    with pytest.raises(FmuLoadError, match="output 'x' is an FMI 3 array variable"):
+        FmuBlock("plant", path)

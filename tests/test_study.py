@@ -150,3 +150,30 @@ def test_invalid_toml_names_the_file(tmp_path):
 def test_the_shipped_studies_load():
     for path in STUDIES.glob("*.toml"):
         assert load_study(path).cases
+
+
+def test_block_type_by_import_path_and_fmu_start_values(tmp_path):
+    text = BASE.replace('type = "Sine"', 'type = "tests.helpers:Clock"').replace(
+        'parameters = { amplitude = 0.1, unit = "m" }', "")
+    text = text.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "zero.y"') + """
+[blocks.zero]
+type = "Constant"
+parameters = { value = 0.0, unit = "m" }
+"""
+    text = text.replace("parameters = { m = 1.0 }", "parameters = { m = 1.0, x0 = 0.05 }\nstart = { F = 0.0 }")
+    run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
+    assert run.error is None, run.error
+    log = run.summary["cases"]["default"]
+    assert log["metrics"]["err"] > 0.01  # the controller pulls x from 0.05 m back to 0
+
+
+def test_start_values_are_not_parameters(tmp_path):
+    _rejects(tmp_path, BASE.replace("parameters = { m = 1.0 }", "parameters = { F = 1.0 }"),
+             r"'F' of FMU \S+ is a variable of causality input; it cannot be set as a parameter", build=True)
+
+
+def test_html_report(tmp_path):
+    text = BASE + '\n[report]\nformat = "html"\nsignals = ["plant.x"]\n'
+    run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
+    page = (tmp_path / "out" / "report.html").read_text()
+    assert run.error is None and '<img src="plots/plant_x.png">' in page

@@ -91,6 +91,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (status > CM_WARNING) return (fmi2Status)status;
     cm_model_start(INST);
     INST->initialized = 1;
+    INST->inputs_changed = 0;
     return (fmi2Status)cm_model_outputs(INST);
 }
 
@@ -108,6 +109,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     size_t i;
+    cm_status status;
     long bad;
     CHECK_INSTANCE(c);
     bad = cm_bad_reference(vr, nvr);
@@ -116,8 +118,10 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                vr[bad]);
         return fmi2Error;
     }
+    status = cm_refresh_outputs(INST);
+    if (status > CM_WARNING) return (fmi2Status)status;
     for (i = 0; i < nvr; i++) value[i] = INST->r[vr[i]];
-    return fmi2OK;
+    return (fmi2Status)status;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -132,6 +136,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         return fmi2Error;
     }
     for (i = 0; i < nvr; i++) INST->r[vr[i]] = value[i];
+    INST->inputs_changed = 1;
     return fmi2OK;
 }
 

@@ -106,6 +106,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     if (status > CM_WARNING) return (fmi3Status)status;
     cm_model_start(INST);
     INST->initialized = 1;
+    INST->inputs_changed = 0;
     return (fmi3Status)cm_model_outputs(INST);
 }
 
@@ -128,6 +129,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues) {
     size_t i;
+    cm_status status;
     long bad;
     CHECK_INSTANCE();
     bad = cm_bad_reference(vr, nvr);
@@ -136,8 +138,10 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
                "fmi3GetFloat64: unknown value reference or nValues != nValueReferences");
         return fmi3Error;
     }
+    status = cm_refresh_outputs(INST);
+    if (status > CM_WARNING) return (fmi3Status)status;
     for (i = 0; i < nvr; i++) values[i] = INST->r[vr[i]];
-    return fmi3OK;
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -152,6 +156,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         return fmi3Error;
     }
     for (i = 0; i < nvr; i++) INST->r[vr[i]] = values[i];
+    INST->inputs_changed = 1;
     return fmi3OK;
 }
 

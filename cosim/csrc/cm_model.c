@@ -28,6 +28,7 @@ void cm_set_defaults(cm_instance *inst) {
     memset(inst->x, 0, sizeof inst->x);
     inst->time = 0.0;
     inst->initialized = 0;
+    inst->inputs_changed = 0;
 }
 
 long cm_bad_reference(const unsigned int *vr, size_t nvr) {
@@ -57,6 +58,14 @@ static void rk4_substep(cm_instance *inst, double t, double dt) {
     }
 }
 
+cm_status cm_refresh_outputs(cm_instance *inst) {
+    if (!inst->initialized || !inst->inputs_changed) {
+        return CM_OK;
+    }
+    inst->inputs_changed = 0;
+    return cm_model_outputs(inst);
+}
+
 cm_status cm_step(cm_instance *inst, double t, double h) {
     long n, j;
     double dt;
@@ -79,5 +88,6 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     }
     inst->time = t + h;
     inst->r[VR_time] = inst->time;
+    inst->inputs_changed = 0;
     return cm_model_outputs(inst);
 }

@@ -33,6 +33,7 @@ struct cm_instance {
     double x[CM_STATE_STORAGE];      /* continuous states */
     double time;                     /* model time (s) */
     int initialized;                 /* exitInitializationMode has run */
+    int inputs_changed;              /* outputs must be recomputed before a get */
     int logging_on;
     char name[128];
     void *env;                       /* the importer's environment pointer */
@@ -63,5 +64,8 @@ void cm_set_defaults(cm_instance *inst);
 cm_status cm_step(cm_instance *inst, double t, double h);
 /* Index of the first value reference not in [0, CM_NUM_REALS), or -1. */
 long cm_bad_reference(const unsigned int *vr, size_t nvr);
+/* Recomputes the outputs if inputs were set since they were last computed,
+ * so that direct-feedthrough outputs see the current inputs. */
+cm_status cm_refresh_outputs(cm_instance *inst);
 
 #endif

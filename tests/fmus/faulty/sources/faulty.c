@@ -24,6 +24,7 @@ void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *
 }
 
 cm_status cm_model_outputs(cm_instance *inst) {
+    inst->r[VR_direct] = inst->r[VR_gain] * inst->r[VR_u];
     inst->r[VR_y] = reached(inst, inst->r[VR_nan_time]) ? NAN : inst->x[0];
     if (reached(inst, inst->r[VR_error_time])) {
         cm_log(inst, CM_ERROR, "logStatusError", "injected fault at t=%g", inst->time);
