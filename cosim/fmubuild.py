@@ -2,7 +2,13 @@
 
 A plant folder holds ``fmu.toml`` (the model's variables, sizes, units and
 start values) and ``sources/*.c`` implementing the model interface of
-``cosim/csrc/cm_model.h``. The builder generates the model description and
+``cosim/csrc/cm_model.h``. ``fmu.toml`` may name a data file (``[model] data``,
+e.g. a robot file): the builder writes every number in it into ``cm_data.h``,
+and variables take sizes and start values from it by reference
+(``start = "@motor.torque_limit"``), so the data file stays the single source
+of truth. ``[model] extends`` reuses another plant folder's variables and
+sources, so one set of sources builds plants from different data files.
+The builder generates the model description and
 ``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
 adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
 system C compiler, zips, validates with FMPy's validator and caches the FMU
@@ -36,18 +42,20 @@ FMI_VERSIONS = (2, 3)
 _MODEL_KEYS = {
     "identifier": key(str, required=True),
     "description": key(str),
-    "states": key(int, required=True),
+    "states": key(int, str, required=True),  # a count, or a C expression over cm_data.h
     "max_substep": key(float, required=True),
     "step_size": key(float),
     "stop_time": key(float),
     "sources": key(list, required=True),
+    "data": key(str),
+    "extends": key(str),
 }
 _VARIABLE_KEYS = {
     "name": key(str, required=True),
     "causality": key(str, required=True),
     "unit": key(str),
-    "start": key(float, list),
-    "size": key(int),
+    "start": key(float, list, str),
+    "size": key(int, str),
     "description": key(str),
     "feedthrough": key(bool),
 }
@@ -81,12 +89,21 @@ class PlantSpec:
     folder: Path
     identifier: str
     description: str
-    states: int
+    states: int | str
     max_substep: float
     step_size: float
     stop_time: float
     sources: tuple[str, ...]
     variables: tuple[VariableSpec, ...]
+    source_folder: Path | None = None
+    data_file: Path | None = None
+    data: dict | None = None
+    definition_files: tuple[Path, ...] = ()
+
+    @property
+    def sources_dir(self) -> Path:
+        """Where the C sources are (another plant's, with ``extends``)."""
+        return self.source_folder or self.folder / "sources"
 
     def scalars(self) -> list[tuple[int, str, VariableSpec]]:
         """Every scalar as (value reference, FMI name, its variable); 0 is time."""
@@ -99,33 +116,61 @@ class PlantSpec:
         return out
 
 
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise BuildError(f"{path}: {exc}") from exc
+    except FileNotFoundError:
+        raise BuildError(f"{path} does not exist") from None
+
+
 def load_plant_spec(folder: Path | str) -> PlantSpec:
-    """Read and check a plant folder's ``fmu.toml``.
+    """Read and check a plant folder's ``fmu.toml`` (and its base and data file).
 
     Raises
     ------
     BuildError
-        If the file is missing, malformed, or names a source that is absent.
+        If a file is missing or malformed, a reference into the data file
+        does not resolve, or a source is absent.
     """
     folder = Path(folder).resolve()
     path = folder / "fmu.toml"
     if not path.is_file():
         raise BuildError(f"{folder} is not a plant folder: it has no fmu.toml")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise BuildError(f"{path}: {exc}") from exc
-    check_table(data, {"model": key(dict, required=True), "variable": key(list, required=True)},
-                path, "", BuildError)
-    model = check_table(data["model"], _MODEL_KEYS, path, "model", BuildError)
+    data = _read_toml(path)
+    check_table(data, {"model": key(dict, required=True), "variable": key(list)}, path, "", BuildError)
+    files = [path]
+    model = dict(data["model"])
+    variables_raw = list(data.get("variable", []))
+    source_folder = None
+    data_base = folder  # a data path is relative to the fmu.toml that names it
+    if "extends" in data["model"]:
+        base = (folder / data["model"]["extends"]).resolve()
+        base_data = _read_toml(base / "fmu.toml")
+        files.append(base / "fmu.toml")
+        model = {**base_data.get("model", {}), **model}
+        model.pop("extends")
+        if "data" not in data["model"]:
+            data_base = base
+        variables_raw = list(base_data.get("variable", [])) + variables_raw
+        source_folder = base / "sources"
+    check_table(model, _MODEL_KEYS, path, "model", BuildError)
     if not _NAME.match(model["identifier"]):
         raise BuildError(f"{path}: model.identifier must be a C identifier")
-    if model["states"] < 0 or model["max_substep"] <= 0:
+    if not variables_raw:
+        raise BuildError(f"{path}: no [[variable]] tables")
+    data_file = (data_base / model["data"]).resolve() if "data" in model else None
+    values = _read_toml(data_file) if data_file else {}
+    if data_file:
+        files.append(data_file)
+    if model["max_substep"] <= 0 or (isinstance(model["states"], int) and model["states"] < 0):
         raise BuildError(f"{path}: model.states must be >= 0 and model.max_substep > 0")
+    sources_dir = source_folder or folder / "sources"
     for source in model["sources"]:
-        if not isinstance(source, str) or not (folder / "sources" / source).is_file():
-            raise BuildError(f"{path}: model.sources: no file sources/{source}")
-    variables = [_variable(v, path, i) for i, v in enumerate(data["variable"])]
+        if not isinstance(source, str) or not (sources_dir / source).is_file():
+            raise BuildError(f"{path}: model.sources: no file {sources_dir / str(source)}")
+    variables = [_variable(_resolve(v, values, path, i), path, i) for i, v in enumerate(variables_raw)]
     names = [v.name for v in variables]
     if len(set(names)) != len(names) or "time" in names:
         raise BuildError(f"{path}: variable names must be unique and not 'time'")
@@ -139,7 +184,49 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         stop_time=float(model.get("stop_time", 1.0)),
         sources=tuple(model["sources"]),
         variables=tuple(variables),
+        source_folder=source_folder,
+        data_file=data_file,
+        data=values,
+        definition_files=tuple(files),
     )
+
+
+def lookup(data: dict, dotted: str) -> object:
+    """The value at ``a.b.c`` in a data file; through an array of tables it
+    collects the key from every element (``joint.mass`` -> one per joint).
+
+    Raises
+    ------
+    KeyError
+        Naming the part of the path that does not exist.
+    """
+    value: object = data
+    for part in dotted.split("."):
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            value = [v[part] for v in value]
+        elif isinstance(value, dict) and part in value:
+            value = value[part]
+        else:
+            raise KeyError(f"'{part}' of '{dotted}'")
+    return value
+
+
+def _resolve(table: object, values: dict, path: Path, index: int) -> object:
+    """Replace ``"@a.b"`` references in a variable table by data-file values."""
+    if not isinstance(table, dict):
+        return table
+    out = dict(table)
+    for name in ("start", "size"):
+        ref = out.get(name)
+        if isinstance(ref, str):
+            if not ref.startswith("@"):
+                raise BuildError(f"{path}: variable[{index}].{name}: a string must be a reference '@key.path'")
+            try:
+                out[name] = lookup(values, ref[1:])
+            except KeyError as exc:
+                raise BuildError(f"{path}: variable[{index}].{name}: {ref} is not in the data file: "
+                                 f"no {exc.args[0]}") from None
+    return out
 
 
 def _variable(table: object, path: Path, index: int) -> VariableSpec:
@@ -152,8 +239,13 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
     if causality not in _CAUSALITIES:
         raise BuildError(f"{path}: {where}.causality: '{causality}'{closest(causality, _CAUSALITIES)}")
     size = table.get("size", 1)
+    if isinstance(size, bool) or not isinstance(size, int):
+        raise BuildError(f"{path}: {where}.size: expected an integer, got {size!r}")
     start = table.get("start", 0.0)
-    starts = tuple(float(s) for s in start) if isinstance(start, list) else (float(start),) * size
+    try:
+        starts = tuple(float(s) for s in start) if isinstance(start, list) else (float(start),) * size
+    except (TypeError, ValueError):
+        raise BuildError(f"{path}: {where}.start: expected numbers, got {start!r}") from None
     if size < 1 or len(starts) != size:
         raise BuildError(f"{path}: {where}: start must have size {size} values")
     if causality != "output" and "start" not in table:
@@ -175,17 +267,21 @@ def config_header(spec: PlantSpec, guid: str) -> str:
     """``cm_config.h``: value references, sizes, start values, the GUID."""
     scalars = spec.scalars()
     starts = ["0.0"] + [repr(var.start[i % var.size]) for i, (_, _, var) in _indexed(scalars)]
+    states = f"({spec.states})"
     lines = [
         "/* Generated from fmu.toml by cosim.fmubuild; do not edit. */",
         "#ifndef CM_CONFIG_H",
         "#define CM_CONFIG_H",
+        *(['#include "cm_data.h"'] if spec.data_file else []),
         f'#define CM_GUID "{guid}"',
         f"#define CM_NUM_REALS {len(scalars) + 1}",
-        f"#define CM_NUM_STATES {spec.states}",
-        f"#define CM_STATE_STORAGE {max(spec.states, 1)}",
+        f"#define CM_NUM_STATES {states}",
+        f"#define CM_STATE_STORAGE ({states} > 0 ? {states} : 1)",
         f"#define CM_MAX_SUBSTEP {spec.max_substep!r}",
         "#define VR_time 0",
     ]
+    if any(var.name == "internal_step" and var.causality == "parameter" for var in spec.variables):
+        lines.append("#define CM_INTERNAL_STEP_VR VR_internal_step  /* the sub-step is a parameter */")
     seen = set()
     for vr, _, var in scalars:
         if var.name not in seen:
@@ -194,6 +290,66 @@ def config_header(spec: PlantSpec, guid: str) -> str:
             if var.size > 1:
                 lines.append(f"#define SIZE_{var.name} {var.size}")
     lines += [f"#define CM_START_VALUES {{{', '.join(starts)}}}", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _c_name(parts: list[str]) -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", "_".join(parts)).upper()
+
+
+def _flat_numbers(value: object) -> list[float] | None:
+    """Row-major numbers of a (nested) list, or None if it holds anything else."""
+    if isinstance(value, bool):
+        return [float(value)]
+    if isinstance(value, (int, float)):
+        return [float(value)]
+    if isinstance(value, list) and value:
+        out: list[float] = []
+        for item in value:
+            numbers = _flat_numbers(item)
+            if numbers is None:
+                return None
+            out += numbers
+        return out
+    return None
+
+
+def data_header(data: dict, source: Path) -> str:
+    """``cm_data.h``: every number of a data file as a C constant.
+
+    ``[motor] ripple = 0.05`` becomes ``#define MOTOR_RIPPLE 0.05``; arrays
+    (nested ones row-major) become ``static const double NAME[]`` with
+    ``NAME_LEN``; an array of tables (``[[joint]]``) becomes one array per key
+    (``JOINT_MASS``, ``JOINT_COM`` ...). Strings are skipped.
+    """
+    lines = [f"/* Generated by cosim.fmubuild from {source.name}; do not edit. */",
+             "#ifndef CM_DATA_H", "#define CM_DATA_H"]
+
+    def emit(parts: list[str], value: object) -> None:
+        name = _c_name(parts)
+        if isinstance(value, dict):
+            for k, v in value.items():
+                emit(parts + [k], v)
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            shared = set.intersection(*(set(v) for v in value))
+            for k in value[0]:
+                if k in shared:
+                    emit(parts + [k], [v[k] for v in value])
+        elif isinstance(value, bool):
+            lines.append(f"#define {name} {int(value)}")
+        elif isinstance(value, int):
+            lines.append(f"#define {name} {value}")
+        elif isinstance(value, float):
+            lines.append(f"#define {name} {value!r}")
+        elif isinstance(value, list):
+            numbers = _flat_numbers(value)
+            if numbers is not None:
+                body = ", ".join(repr(x) for x in numbers)
+                lines.append(f"static const double {name}[{len(numbers)}] = {{{body}}};")
+                lines.append(f"#define {name}_LEN {len(numbers)}")
+
+    emit([], data)
+    lines += ["#endif", ""]
     return "\n".join(lines)
 
 
@@ -316,7 +472,8 @@ def cache_dir() -> Path:
 def source_digest(spec: PlantSpec, fmi_version: int) -> str:
     """Hash of everything that determines the built FMU."""
     h = hashlib.sha256(f"builder={BUILDER_VERSION};fmi={fmi_version}".encode())
-    files = [spec.folder / "fmu.toml"] + [spec.folder / "sources" / s for s in spec.sources]
+    files = list(spec.definition_files or [spec.folder / "fmu.toml"])
+    files += [spec.sources_dir / s for s in spec.sources] + sorted(spec.sources_dir.glob("*.h"))
     files += [CSRC / name for name in (*COMMON_SOURCES, WRAPPERS[fmi_version])]
     for path in files:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
@@ -385,7 +542,12 @@ def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) ->
         sources.mkdir(parents=True)
         build_dir.mkdir()
         for name in spec.sources:
-            shutil.copyfile(spec.folder / "sources" / name, sources / name)
+            shutil.copyfile(spec.sources_dir / name, sources / name)
+        for name in spec.sources_dir.glob("*.h"):  # the sources' own headers
+            shutil.copyfile(name, sources / name.name)
+        if spec.data_file:
+            (sources / "cm_data.h").write_text(data_header(spec.data or {}, spec.data_file))
+            shutil.copyfile(spec.data_file, sources / spec.data_file.name)
         for name in (*COMMON_SOURCES, wrapper):
             shutil.copyfile(CSRC / name, sources / name)
         (sources / "cm_config.h").write_text(config_header(spec, guid))

@@ -62,26 +62,26 @@ class Step(Block):
 
 
 class Sine(Block):
-    """``y = offset + amplitude sin(2 pi frequency t + phase)`` and its derivative ``dy``."""
+    """``y = mean + amplitude sin(2 pi frequency t + phase)`` and its derivative ``dy``."""
 
     feedthrough = False
 
     def __init__(self, name: str, *, amplitude: float | Sequence[float] = 1.0,
                  frequency: float | Sequence[float] = 1.0, phase: float | Sequence[float] = 0.0,
-                 offset: float | Sequence[float] = 0.0, size: int | None = None, unit: str = "",
+                 mean: float | Sequence[float] = 0.0, size: int | None = None, unit: str = "",
                  **kw):
         super().__init__(name, **kw)
-        n = size or max(int(np.size(v)) for v in (amplitude, frequency, phase, offset))
+        n = size or max(int(np.size(v)) for v in (amplitude, frequency, phase, mean))
         self.amplitude = _vector(amplitude, n, f"{name}.amplitude")
         self.omega = 2 * np.pi * _vector(frequency, n, f"{name}.frequency")
         self.phase = _vector(phase, n, f"{name}.phase")
-        self.offset = _vector(offset, n, f"{name}.offset")
+        self.mean = _vector(mean, n, f"{name}.mean")
         rate_unit = f"{unit}/s" if unit else ""
         self.outputs = (Port("y", n, unit), Port("dy", n, rate_unit))
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         angle = self.omega * t + self.phase
-        y.y[:] = self.offset + self.amplitude * np.sin(angle)
+        y.y[:] = self.mean + self.amplitude * np.sin(angle)
         y.dy[:] = self.amplitude * self.omega * np.cos(angle)
 
 

@@ -178,3 +178,14 @@ def test_duration_must_be_a_whole_number_of_steps():
     d.add(Constant("c"))
     with pytest.raises(Exception, match="not a whole number of steps"):
         Master(d, 0.001).run(0.0105)
+
+
+def test_block_parameters_cannot_shadow_the_firing_schedule():
+    from cosim.library import Sine
+
+    d = Diagram()
+    sine = d.add(Sine("s", amplitude=[1.0, 2.0], frequency=1.0, mean=[0.5, 0.5], period=2, offset=1))
+    master = Master(d, 0.25)
+    master.run(0.25)  # ticks 0 and 1: fires at tick 1 only
+    assert (sine.period, sine.offset) == (2, 1)
+    assert np.allclose(master.built.outputs["s"].y, [1.5, 2.5])

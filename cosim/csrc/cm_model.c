@@ -80,7 +80,11 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
                "doStep at t=%.17g but the model is at t=%.17g", t, inst->time);
         return CM_ERROR;
     }
-    n = (long)ceil(h / CM_MAX_SUBSTEP - 1e-9);
+    double max_substep = CM_MAX_SUBSTEP;
+#ifdef CM_INTERNAL_STEP_VR
+    if (inst->r[CM_INTERNAL_STEP_VR] > 0.0) max_substep = inst->r[CM_INTERNAL_STEP_VR];
+#endif
+    n = (long)ceil(h / max_substep - 1e-9);
     if (n < 1) n = 1;
     dt = h / (double)n;
     for (j = 0; j < n; j++) {

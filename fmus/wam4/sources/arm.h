@@ -1,0 +1,58 @@
+/* A serial arm plant, generic in its robot file: the joint count, DH
+ * kinematics, link inertias, transmission matrix and motor data all come
+ * from cm_data.h, which the build generates from the robot file. One file
+ * per physical component; plant.c assembles them into the cm_model
+ * interface.
+ */
+#ifndef ARM_H
+#define ARM_H
+
+#include "cm_model.h"
+
+#define NJ ROBOT_DOF
+
+/* Inertial data of every link, the payload folded into the last one. */
+typedef struct {
+    double m[NJ];
+    double c[NJ][3];   /* COM in frame i (m) */
+    double I[NJ][9];   /* tensor about the COM in frame i, row-major */
+} arm_inertia;
+
+/* multibody.c: rigid-body chain ------------------------------------------ */
+void mb_inertia(const double *payload_mass, const double *payload_com,
+                const double *payload_inertia, arm_inertia *out);
+void mb_link_transform(int i, double q, double R[9], double p[3]);
+void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
+             int with_gravity, double *tau);
+void mb_mass_matrix(const arm_inertia *in, const double *q, double *H);
+int mb_cholesky_solve(double *A, double *b, int n);
+double mb_potential_energy(const arm_inertia *in, const double *q);
+void mb_tip_position(const double *q, double tip[3]);
+
+/* motor.c: current loop, saturation, ripple ------------------------------- */
+double motor_saturate(double command, double limit);
+double motor_lag_rate(double bandwidth, double command, double torque);
+double motor_ripple(double torque, double ripple, double periods, double motor_angle);
+
+/* rotor.c: rotor inertia with viscous friction ---------------------------- */
+double rotor_acceleration(double inertia, double torque, double viscous, double velocity,
+                          double cable_torque);
+
+/* cable.c: cable spring-damper between motor and link side ---------------- */
+double cable_torque(double stiffness, double damping, double stretch, double stretch_rate);
+double cable_energy(double stiffness, double stretch);
+
+/* differential.c: joint <-> motor maps through j2mp ----------------------- */
+void diff_joint_to_motor(const double *joint, double *motor);     /* motor = j2mp joint */
+void diff_motor_to_joint_torque(const double *motor, double *joint); /* joint = j2mp^T motor */
+int diff_motor_to_joint(const double *motor, double *joint);      /* joint = inv(j2mp) motor */
+int diff_joint_to_motor_torque(const double *joint, double *motor); /* motor = inv(j2mp)^T joint */
+
+/* friction.c: joint friction ---------------------------------------------- */
+double friction_torque(double velocity, double viscous, double coulomb_positive,
+                       double coulomb_negative, double smoothing_velocity);
+
+/* sensor.c: resolvers ------------------------------------------------------ */
+double resolver_quantize(double angle, double counts);
+
+#endif

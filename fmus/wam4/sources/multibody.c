@@ -1,0 +1,281 @@
+/* The rigid-body chain: standard DH kinematics, recursive Newton-Euler for
+ * the bias torques, the composite-rigid-body algorithm (spatial notation,
+ * motion vectors [w; v]) for the mass matrix, Cholesky for the accelerations.
+ * Per-link quantities live in their own DH frame; joint i turns about z of
+ * frame i-1; gravity enters as an upward base acceleration. */
+#include <math.h>
+#include <string.h>
+
+#include "arm.h"
+
+static void cross(const double a[3], const double b[3], double out[3]) {
+    double x = a[1] * b[2] - a[2] * b[1], y = a[2] * b[0] - a[0] * b[2], z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+static void mat_vec(const double M[9], const double v[3], double out[3]) {
+    double x = M[0] * v[0] + M[1] * v[1] + M[2] * v[2];
+    double y = M[3] * v[0] + M[4] * v[1] + M[5] * v[2];
+    double z = M[6] * v[0] + M[7] * v[1] + M[8] * v[2];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+static void mat_t_vec(const double M[9], const double v[3], double out[3]) {
+    double x = M[0] * v[0] + M[3] * v[1] + M[6] * v[2];
+    double y = M[1] * v[0] + M[4] * v[1] + M[7] * v[2];
+    double z = M[2] * v[0] + M[5] * v[1] + M[8] * v[2];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+
+static void dh(double alpha, double a, double d, double theta, double R[9], double p[3]) {
+    double ct = cos(theta), st = sin(theta), ca = cos(alpha), sa = sin(alpha);
+    R[0] = ct; R[1] = -st * ca; R[2] = st * sa;
+    R[3] = st; R[4] = ct * ca;  R[5] = -ct * sa;
+    R[6] = 0;  R[7] = sa;       R[8] = ca;
+    p[0] = a * ct; p[1] = a * st; p[2] = d;
+}
+
+void mb_link_transform(int i, double q, double R[9], double p[3]) {
+    dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i], q + JOINT_THETA_OFFSET[i], R, p);
+}
+
+static void tool_transform(double R[9], double p[3]) {
+    dh(TOOL_ALPHA, TOOL_A, TOOL_D, TOOL_THETA_OFFSET, R, p);
+}
+
+static void tensor_from_six(const double *six, double I[9]) {
+    I[0] = six[0]; I[4] = six[1]; I[8] = six[2];
+    I[1] = I[3] = six[3]; I[2] = I[6] = six[4]; I[5] = I[7] = six[5];
+}
+
+void mb_inertia(const double *payload_mass, const double *payload_com,
+                const double *payload_inertia, arm_inertia *out) {
+    int i, r, s;
+    for (i = 0; i < NJ; i++) {
+        out->m[i] = JOINT_MASS[i];
+        for (r = 0; r < 3; r++) out->c[i][r] = JOINT_COM[3 * i + r];
+        tensor_from_six(&JOINT_INERTIA[6 * i], out->I[i]);
+    }
+    if (*payload_mass > 0.0) {
+        /* Fold the payload (given in the tool frame) into the last link. */
+        double Rt[9], pt[3], cp[3], Ip_tool[9], Ip[9], tmp[9], c[3], m0, mp, m;
+        double *I = out->I[NJ - 1], *c0 = out->c[NJ - 1];
+        tool_transform(Rt, pt);
+        mat_vec(Rt, payload_com, cp);
+        for (r = 0; r < 3; r++) cp[r] += pt[r];
+        tensor_from_six(payload_inertia, Ip_tool);
+        for (r = 0; r < 3; r++)          /* Ip = Rt Ip_tool Rt^T */
+            for (s = 0; s < 3; s++)
+                tmp[3 * r + s] = Rt[3 * r] * Ip_tool[s] + Rt[3 * r + 1] * Ip_tool[3 + s]
+                               + Rt[3 * r + 2] * Ip_tool[6 + s];
+        for (r = 0; r < 3; r++)
+            for (s = 0; s < 3; s++)
+                Ip[3 * r + s] = tmp[3 * r] * Rt[3 * s] + tmp[3 * r + 1] * Rt[3 * s + 1]
+                              + tmp[3 * r + 2] * Rt[3 * s + 2];
+        m0 = out->m[NJ - 1]; mp = *payload_mass; m = m0 + mp;
+        for (r = 0; r < 3; r++) c[r] = (m0 * c0[r] + mp * cp[r]) / m;
+        {   /* parallel-axis theorem: both tensors about the combined COM */
+            double d0[3], dp[3], n0, np_;
+            for (r = 0; r < 3; r++) { d0[r] = c0[r] - c[r]; dp[r] = cp[r] - c[r]; }
+            n0 = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
+            np_ = dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2];
+            for (r = 0; r < 3; r++)
+                for (s = 0; s < 3; s++)
+                    I[3 * r + s] += Ip[3 * r + s]
+                        + m0 * ((r == s) * n0 - d0[r] * d0[s]) + mp * ((r == s) * np_ - dp[r] * dp[s]);
+        }
+        out->m[NJ - 1] = m;
+        for (r = 0; r < 3; r++) c0[r] = c[r];
+    }
+}
+
+void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
+             int with_gravity, double *tau) {
+    double R[NJ][9], r_off[NJ][3], F[NJ][3], N[NJ][3];
+    double w[3] = {0, 0, 0}, wd[3] = {0, 0, 0}, a[3] = {0, 0, 0};
+    double f[3] = {0, 0, 0}, n[3] = {0, 0, 0};
+    int i, k;
+    if (with_gravity) {
+        for (k = 0; k < 3; k++) a[k] = -ROBOT_GRAVITY[k];
+    }
+    for (i = 0; i < NJ; i++) {          /* upward: velocities and accelerations */
+        double p[3], z[3], w_prev[3], tmp[3], tmp2[3], ac[3], Iw[3], Iwd[3];
+        mb_link_transform(i, q[i], R[i], p);
+        z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];   /* R^T e_z */
+        mat_t_vec(R[i], p, r_off[i]);
+        mat_t_vec(R[i], w, w_prev);
+        for (k = 0; k < 3; k++) w[k] = w_prev[k] + z[k] * qd[i];
+        mat_t_vec(R[i], wd, tmp);
+        cross(w_prev, z, tmp2);
+        for (k = 0; k < 3; k++) wd[k] = tmp[k] + z[k] * qdd[i] + tmp2[k] * qd[i];
+        mat_t_vec(R[i], a, tmp);
+        cross(wd, r_off[i], tmp2);
+        for (k = 0; k < 3; k++) a[k] = tmp[k] + tmp2[k];
+        cross(w, r_off[i], tmp);
+        cross(w, tmp, tmp2);
+        for (k = 0; k < 3; k++) a[k] += tmp2[k];
+        cross(wd, in->c[i], tmp);
+        cross(w, in->c[i], tmp2);
+        cross(w, tmp2, ac);
+        for (k = 0; k < 3; k++) F[i][k] = in->m[i] * (a[k] + tmp[k] + ac[k]);
+        mat_vec(in->I[i], wd, Iwd);
+        mat_vec(in->I[i], w, Iw);
+        cross(w, Iw, tmp);
+        for (k = 0; k < 3; k++) N[i][k] = Iwd[k] + tmp[k];
+    }
+    for (i = NJ - 1; i >= 0; i--) {     /* downward: forces and moments */
+        double f_next[3] = {0, 0, 0}, n_next[3] = {0, 0, 0}, r_next[3] = {0, 0, 0};
+        double tmp[3], z[3];
+        if (i + 1 < NJ) {
+            mat_vec(R[i + 1], f, f_next);
+            mat_vec(R[i + 1], n, n_next);
+            mat_vec(R[i + 1], r_off[i + 1], r_next);
+        }
+        for (k = 0; k < 3; k++) f[k] = F[i][k] + f_next[k];
+        cross(in->c[i], F[i], tmp);
+        for (k = 0; k < 3; k++) n[k] = N[i][k] + tmp[k] + n_next[k];
+        cross(r_next, f_next, tmp);
+        for (k = 0; k < 3; k++) n[k] += tmp[k];
+        z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];
+        cross(r_off[i], f, tmp);        /* moment about o_{i-1}, on the joint axis */
+        tau[i] = z[0] * (n[0] + tmp[0]) + z[1] * (n[1] + tmp[1]) + z[2] * (n[2] + tmp[2]);
+    }
+}
+
+/* Spatial helpers: 6x6 row-major, motion vectors [w; v]. */
+static void spatial_inertia(double m, const double c[3], const double I[9], double S[36]) {
+    double C[9] = {0, -c[2], c[1], c[2], 0, -c[0], -c[1], c[0], 0};  /* [c]x */
+    int r, s, k;
+    memset(S, 0, 36 * sizeof(double));
+    for (r = 0; r < 3; r++)
+        for (s = 0; s < 3; s++) {
+            double cc = 0;
+            for (k = 0; k < 3; k++) cc += C[3 * r + k] * C[3 * s + k];  /* [c]x [c]x^T */
+            S[6 * r + s] = I[3 * r + s] + m * cc;
+            S[6 * r + 3 + s] = m * C[3 * r + s];
+            S[6 * (r + 3) + s] = m * C[3 * s + r];
+        }
+    for (r = 0; r < 3; r++) S[6 * (r + 3) + 3 + r] = m;
+}
+
+/* Motion transform from frame i-1 to frame i: [[R^T, 0], [-R^T [p]x, R^T]]. */
+static void motion_transform(const double R[9], const double p[3], double X[36]) {
+    double P[9] = {0, -p[2], p[1], p[2], 0, -p[0], -p[1], p[0], 0};
+    int r, s, k;
+    memset(X, 0, 36 * sizeof(double));
+    for (r = 0; r < 3; r++)
+        for (s = 0; s < 3; s++) {
+            double rp = 0;
+            for (k = 0; k < 3; k++) rp += R[3 * k + r] * P[3 * k + s];
+            X[6 * r + s] = R[3 * s + r];
+            X[6 * (r + 3) + 3 + s] = R[3 * s + r];
+            X[6 * (r + 3) + s] = -rp;
+        }
+}
+
+void mb_mass_matrix(const arm_inertia *in, const double *q, double *H) {
+    double X[NJ][36], Ic[NJ][36], S[NJ][6];
+    int i, j, r, s, k;
+    for (i = 0; i < NJ; i++) {
+        double R[9], p[3], z[3], rr[3], zr[3];
+        mb_link_transform(i, q[i], R, p);
+        motion_transform(R, p, X[i]);
+        spatial_inertia(in->m[i], in->c[i], in->I[i], Ic[i]);
+        z[0] = R[6]; z[1] = R[7]; z[2] = R[8];
+        mat_t_vec(R, p, rr);
+        cross(z, rr, zr);               /* velocity of o_i for a unit joint rate */
+        for (k = 0; k < 3; k++) { S[i][k] = z[k]; S[i][3 + k] = zr[k]; }
+    }
+    for (i = NJ - 1; i > 0; i--) {      /* composite inertias: Ic_{i-1} += X^T Ic_i X */
+        double T[36];
+        for (r = 0; r < 6; r++)
+            for (s = 0; s < 6; s++) {
+                double acc = 0;
+                for (k = 0; k < 6; k++) acc += Ic[i][6 * r + k] * X[i][6 * k + s];
+                T[6 * r + s] = acc;
+            }
+        for (r = 0; r < 6; r++)
+            for (s = 0; s < 6; s++) {
+                double acc = 0;
+                for (k = 0; k < 6; k++) acc += X[i][6 * k + r] * T[6 * k + s];
+                Ic[i - 1][6 * r + s] += acc;
+            }
+    }
+    for (i = 0; i < NJ; i++) {
+        double F[6], G[6];
+        for (r = 0; r < 6; r++) {
+            F[r] = 0;
+            for (k = 0; k < 6; k++) F[r] += Ic[i][6 * r + k] * S[i][k];
+        }
+        H[NJ * i + i] = 0;
+        for (r = 0; r < 6; r++) H[NJ * i + i] += S[i][r] * F[r];
+        for (j = i; j > 0; j--) {       /* carry the force to the parent: F = X_j^T F */
+            for (r = 0; r < 6; r++) {
+                G[r] = 0;
+                for (k = 0; k < 6; k++) G[r] += X[j][6 * k + r] * F[k];
+            }
+            memcpy(F, G, sizeof F);
+            H[NJ * i + (j - 1)] = 0;
+            for (r = 0; r < 6; r++) H[NJ * i + (j - 1)] += S[j - 1][r] * F[r];
+            H[NJ * (j - 1) + i] = H[NJ * i + (j - 1)];
+        }
+    }
+}
+
+int mb_cholesky_solve(double *A, double *b, int n) {
+    int i, j, k;
+    for (j = 0; j < n; j++) {
+        double d = A[n * j + j];
+        for (k = 0; k < j; k++) d -= A[n * j + k] * A[n * j + k];
+        if (!(d > 0.0)) return -1;
+        A[n * j + j] = sqrt(d);
+        for (i = j + 1; i < n; i++) {
+            double s = A[n * i + j];
+            for (k = 0; k < j; k++) s -= A[n * i + k] * A[n * j + k];
+            A[n * i + j] = s / A[n * j + j];
+        }
+    }
+    for (i = 0; i < n; i++) {           /* L y = b */
+        for (k = 0; k < i; k++) b[i] -= A[n * i + k] * b[k];
+        b[i] /= A[n * i + i];
+    }
+    for (i = n - 1; i >= 0; i--) {      /* L^T x = y */
+        for (k = i + 1; k < n; k++) b[i] -= A[n * k + i] * b[k];
+        b[i] /= A[n * i + i];
+    }
+    return 0;
+}
+
+/* World frames: rotation W and origin o of frame i, accumulated up the chain. */
+static void world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]) {
+    double Rw[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, pw[3] = {0, 0, 0};
+    int i, r, s;
+    for (i = 0; i <= NJ; i++) {
+        double R[9], p[3], Rn[9], dp[3];
+        if (i < NJ) mb_link_transform(i, q[i], R, p); else tool_transform(R, p);
+        mat_vec(Rw, p, dp);
+        for (r = 0; r < 3; r++)
+            for (s = 0; s < 3; s++)
+                Rn[3 * r + s] = Rw[3 * r] * R[s] + Rw[3 * r + 1] * R[3 + s] + Rw[3 * r + 2] * R[6 + s];
+        memcpy(Rw, Rn, sizeof Rw);
+        for (r = 0; r < 3; r++) pw[r] += dp[r];
+        memcpy(W[i], Rw, sizeof Rw);
+        memcpy(o[i], pw, sizeof pw);
+    }
+}
+
+double mb_potential_energy(const arm_inertia *in, const double *q) {
+    double W[NJ + 1][9], o[NJ + 1][3], V = 0;
+    int i, k;
+    world_frames(q, W, o);
+    for (i = 0; i < NJ; i++) {
+        double c[3];
+        mat_vec(W[i], in->c[i], c);
+        for (k = 0; k < 3; k++) V -= in->m[i] * ROBOT_GRAVITY[k] * (o[i][k] + c[k]);
+    }
+    return V;
+}
+
+void mb_tip_position(const double *q, double tip[3]) {
+    double W[NJ + 1][9], o[NJ + 1][3];
+    world_frames(q, W, o);
+    memcpy(tip, o[NJ], 3 * sizeof(double));
+}

@@ -1,0 +1,237 @@
+/* The arm plant assembled from its components.
+ *
+ * State: q, qd (link side), theta_m, omega_m (motor side), tau (the current
+ * loop's torque), and four energy accumulators (input work, and dissipation
+ * in joint friction, cables and motors). With `rigid` set the motor side is
+ * slaved to the links (theta_m = j2mp q) and the rotors' inertia is
+ * reflected into the links; the motor states then integrate j2mp qd so that
+ * every output keeps its meaning.
+ *
+ * Energy: E = 1/2 qd^T H qd + 1/2 omega_m^T Jm omega_m + V(q) + cable springs;
+ * dE/dt = tau_applied . omega_m - (friction + cable damping + motor viscous)
+ * power, which the accumulators integrate with the state.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "arm.h"
+
+enum { Q = 0, QD = NJ, TH = 2 * NJ, OM = 3 * NJ, TAU = 4 * NJ, WORK = 5 * NJ,
+       D_FRICTION, D_CABLE, D_MOTOR };
+
+/* Everything a derivative evaluation produces that outputs also need. */
+typedef struct {
+    double qdd[NJ];
+    double tau_applied[NJ];
+    double power_in, p_friction, p_cable, p_motor;
+} arm_rates;
+
+static const double *P(const cm_instance *inst, int vr) { return &inst->r[vr]; }
+
+static void arm_inertia_now(const cm_instance *inst, arm_inertia *in) {
+    mb_inertia(P(inst, VR_payload_mass), P(inst, VR_payload_com), P(inst, VR_payload_inertia), in);
+}
+
+static int rigid(const cm_instance *inst) { return inst->r[VR_rigid] != 0.0; }
+
+/* The torque each motor applies: saturated command, current loop, ripple. */
+static double applied_torque(const cm_instance *inst, int i, const double *x, double *lag_rate) {
+    const double *r = inst->r;
+    double command = motor_saturate(r[VR_tau_cmd + i], r[VR_torque_limit + i]);
+    double bandwidth = r[VR_current_loop_bandwidth];
+    double torque = bandwidth > 0.0 ? x[TAU + i] : command;
+    if (lag_rate) *lag_rate = bandwidth > 0.0 ? motor_lag_rate(bandwidth, command, torque) : 0.0;
+    return motor_ripple(torque, r[VR_ripple], r[VR_ripple_periods], x[TH + i]);
+}
+
+static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rates *out) {
+    const double *r = inst->r;
+    const double *q = &x[Q], *qd = &x[QD], *om = &x[OM];
+    arm_inertia in;
+    double H[NJ * NJ], tau_joint[NJ], motor_side[NJ], bias[NJ], zero[NJ], lag[NJ];
+    double motor_velocity[NJ];
+    int i, j;
+    memset(zero, 0, sizeof zero);
+    memset(out, 0, sizeof *out);
+    arm_inertia_now(inst, &in);
+    mb_mass_matrix(&in, q, H);
+    mb_rnea(&in, q, qd, zero, 1, bias);
+    for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, &lag[i]);
+    if (rigid(inst)) {
+        diff_joint_to_motor(qd, motor_velocity);
+        for (i = 0; i < NJ; i++)
+            motor_side[i] = out->tau_applied[i] - r[VR_motor_viscous + i] * motor_velocity[i];
+        diff_motor_to_joint_torque(motor_side, tau_joint);
+        for (i = 0; i < NJ; i++)        /* rotors reflected: H += j2mp^T Jm j2mp */
+            for (j = 0; j < NJ; j++) {
+                int k;
+                for (k = 0; k < NJ; k++)
+                    H[NJ * i + j] += TRANSMISSION_J2MP[NJ * k + i] * MOTOR_ROTOR_INERTIA[k]
+                                   * TRANSMISSION_J2MP[NJ * k + j];
+            }
+    } else {
+        double stretch[NJ], stretch_rate[NJ], link_motor[NJ], link_motor_rate[NJ], cable[NJ];
+        diff_joint_to_motor(q, link_motor);
+        diff_joint_to_motor(qd, link_motor_rate);
+        for (i = 0; i < NJ; i++) {
+            stretch[i] = x[TH + i] - link_motor[i];
+            stretch_rate[i] = om[i] - link_motor_rate[i];
+            cable[i] = cable_torque(r[VR_cable_stiffness + i], r[VR_cable_damping + i], stretch[i],
+                                    stretch_rate[i]);
+            motor_velocity[i] = om[i];
+            out->p_cable += r[VR_cable_damping + i] * stretch_rate[i] * stretch_rate[i];
+            if (dx) {
+                dx[OM + i] = rotor_acceleration(MOTOR_ROTOR_INERTIA[i], out->tau_applied[i],
+                                                r[VR_motor_viscous + i], om[i], cable[i]);
+            }
+        }
+        diff_motor_to_joint_torque(cable, tau_joint);
+    }
+    for (i = 0; i < NJ; i++) {
+        double f = friction_torque(qd[i], r[VR_joint_viscous + i], r[VR_coulomb_positive + i],
+                                   r[VR_coulomb_negative + i], r[VR_friction_velocity]);
+        tau_joint[i] -= f;
+        out->p_friction += f * qd[i];
+        out->p_motor += r[VR_motor_viscous + i] * motor_velocity[i] * motor_velocity[i];
+        out->power_in += out->tau_applied[i] * motor_velocity[i];
+        out->qdd[i] = tau_joint[i] - bias[i];
+    }
+    if (mb_cholesky_solve(H, out->qdd, NJ) != 0) {
+        for (i = 0; i < NJ; i++) out->qdd[i] = NAN;  /* caught as a non-finite state */
+    }
+    if (!dx) return;
+    for (i = 0; i < NJ; i++) {
+        dx[Q + i] = qd[i];
+        dx[QD + i] = out->qdd[i];
+        dx[TAU + i] = lag[i];
+    }
+    diff_joint_to_motor(qd, &dx[TH]);   /* rigid: slaved; flexible: overwritten below */
+    if (rigid(inst)) {
+        diff_joint_to_motor(out->qdd, &dx[OM]);
+    } else {
+        for (i = 0; i < NJ; i++) dx[TH + i] = om[i];
+    }
+    dx[WORK] = out->power_in;
+    dx[D_FRICTION] = out->p_friction;
+    dx[D_CABLE] = out->p_cable;
+    dx[D_MOTOR] = out->p_motor;
+}
+
+void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *dx) {
+    arm_rates rates;
+    (void)t;
+    arm_rates_at(inst, x, dx, &rates);
+}
+
+static cm_status check_all(cm_instance *inst, int vr, int n, double low, int strict, const char *what) {
+    int i;
+    for (i = 0; i < n; i++) {
+        double v = inst->r[vr + i];
+        if (!isfinite(v) || (strict ? !(v > low) : v < low)) {
+            cm_log(inst, CM_ERROR, "logStatusError", "parameter %s must be %s %g, got %g",
+                   what, strict ? ">" : ">=", low, v);
+            return CM_ERROR;
+        }
+    }
+    return CM_OK;
+}
+
+cm_status cm_model_check(cm_instance *inst) {
+    struct { int vr, n; double low; int strict; const char *name; } rules[] = {
+        {VR_payload_mass, 1, 0.0, 0, "payload_mass"},
+        {VR_payload_inertia, 3, 0.0, 0, "payload_inertia (diagonal)"},
+        {VR_cable_damping, NJ, 0.0, 0, "cable_damping"},
+        {VR_joint_viscous, NJ, 0.0, 0, "joint_viscous"},
+        {VR_coulomb_positive, NJ, 0.0, 0, "coulomb_positive"},
+        {VR_coulomb_negative, NJ, 0.0, 0, "coulomb_negative"},
+        {VR_friction_velocity, 1, 0.0, 0, "friction_velocity"},
+        {VR_motor_viscous, NJ, 0.0, 0, "motor_viscous"},
+        {VR_torque_limit, NJ, 0.0, 1, "torque_limit"},
+        {VR_current_loop_bandwidth, 1, 0.0, 0, "current_loop_bandwidth"},
+        {VR_ripple, 1, 0.0, 0, "ripple"},
+        {VR_resolver_counts, 1, 1.0, 0, "resolver_counts"},
+        {VR_internal_step, 1, 0.0, 1, "internal_step"},
+    };
+    size_t k;
+    for (k = 0; k < sizeof rules / sizeof rules[0]; k++) {
+        if (check_all(inst, rules[k].vr, rules[k].n, rules[k].low, rules[k].strict, rules[k].name))
+            return CM_ERROR;
+    }
+    if (!rigid(inst) && check_all(inst, VR_cable_stiffness, NJ, 0.0, 1, "cable_stiffness (or set rigid = 1)"))
+        return CM_ERROR;
+    return CM_OK;
+}
+
+void cm_model_start(cm_instance *inst) {
+    const double *r = inst->r;
+    double *x = inst->x, gravity[NJ], zero[NJ], cable[NJ];
+    arm_inertia in;
+    int i;
+    memset(x, 0, CM_NUM_STATES * sizeof(double));
+    memset(zero, 0, sizeof zero);
+    for (i = 0; i < NJ; i++) {
+        x[Q + i] = r[VR_q0 + i];
+        x[QD + i] = r[VR_qd0 + i];
+        x[TAU + i] = motor_saturate(r[VR_tau_cmd + i], r[VR_torque_limit + i]);
+    }
+    diff_joint_to_motor(&x[Q], &x[TH]);
+    diff_joint_to_motor(&x[QD], &x[OM]);
+    if (!rigid(inst)) {
+        /* Start the cables stretched to hold the links against gravity, so a
+         * run does not begin with a jolt: j2mp^T K stretch = G(q0). */
+        arm_inertia_now(inst, &in);
+        mb_rnea(&in, &x[Q], zero, zero, 1, gravity);
+        if (diff_joint_to_motor_torque(gravity, cable) == 0) {
+            for (i = 0; i < NJ; i++) x[TH + i] += cable[i] / r[VR_cable_stiffness + i];
+        }
+    }
+}
+
+cm_status cm_model_outputs(cm_instance *inst) {
+    double *r = inst->r;
+    const double *x = inst->x;
+    arm_rates rates;
+    arm_inertia in;
+    double H[NJ * NJ], measured[NJ], kinetic = 0, cable = 0;
+    int i, j;
+    for (i = 0; i < CM_NUM_STATES; i++) {
+        if (!isfinite(x[i])) {
+            cm_log(inst, CM_ERROR, "logStatusError",
+                   "the state is not finite at t=%g (state %d); the arm has become unstable", inst->time, i);
+            return CM_ERROR;
+        }
+    }
+    arm_rates_at(inst, x, NULL, &rates);
+    arm_inertia_now(inst, &in);
+    mb_mass_matrix(&in, &x[Q], H);
+    for (i = 0; i < NJ; i++) {
+        r[VR_q + i] = x[Q + i];
+        r[VR_qd + i] = x[QD + i];
+        r[VR_qdd + i] = rates.qdd[i];
+        r[VR_theta_m + i] = x[TH + i];
+        r[VR_omega_m + i] = x[OM + i];
+        r[VR_tau_m + i] = rates.tau_applied[i];
+        r[VR_theta_m_meas + i] = r[VR_quantize] != 0.0
+            ? resolver_quantize(x[TH + i], r[VR_resolver_counts]) : x[TH + i];
+        for (j = 0; j < NJ; j++) kinetic += 0.5 * x[QD + i] * H[NJ * i + j] * x[QD + j];
+        kinetic += 0.5 * MOTOR_ROTOR_INERTIA[i] * x[OM + i] * x[OM + i];
+    }
+    if (!rigid(inst)) {
+        double link_motor[NJ];
+        diff_joint_to_motor(&x[Q], link_motor);
+        for (i = 0; i < NJ; i++) cable += cable_energy(r[VR_cable_stiffness + i], x[TH + i] - link_motor[i]);
+    }
+    diff_motor_to_joint(&r[VR_theta_m_meas], measured);
+    memcpy(&r[VR_q_meas], measured, sizeof measured);
+    mb_tip_position(&x[Q], &r[VR_tip]);
+    r[VR_E_kinetic] = kinetic;
+    r[VR_E_potential] = mb_potential_energy(&in, &x[Q]);
+    r[VR_E_cable] = cable;
+    r[VR_E_stored] = kinetic + r[VR_E_potential] + cable;
+    r[VR_W_in] = x[WORK];
+    r[VR_D_friction] = x[D_FRICTION];
+    r[VR_D_cable] = x[D_CABLE];
+    r[VR_D_motor] = x[D_MOTOR];
+    r[VR_D_total] = x[D_FRICTION] + x[D_CABLE] + x[D_MOTOR];
+    return CM_OK;
+}

@@ -1,0 +1,181 @@
+"""The arm plant FMUs (fmus/wam4, fmus/planar2) against Python, Pinocchio and closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from controllers.dynamics import forward_dynamics
+from controllers.robot import load_robot
+from cosim import Diagram, FmuBlock, Master, Recorder, load_log
+from cosim.fmubuild import build_fmu
+from cosim.library import Constant, Sine
+
+from .conftest import ROOT
+
+VERSIONS = [2, 3]
+WAM = ROOT / "fmus" / "wam4"
+PLANAR = ROOT / "fmus" / "planar2"
+IDEAL = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0)
+
+
+def lossless(n):
+    return dict(joint_viscous=[0.0] * n, coulomb_positive=[0.0] * n, coulomb_negative=[0.0] * n,
+                motor_viscous=[0.0] * n, cable_damping=[0.0] * n)
+
+
+@pytest.fixture(scope="module")
+def wam_fmu(_private_fmu_cache):
+    return {v: build_fmu(WAM, v) for v in VERSIONS}
+
+
+@pytest.fixture(scope="module")
+def wam():
+    return load_robot(WAM / "robot.toml")
+
+
+def initial_outputs(fmu, parameters, tau_m):
+    """Outputs right after initialization with motor torque ``tau_m`` applied."""
+    n = len(tau_m)
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters, start={"tau_cmd": list(tau_m)}))
+    d.add(Constant("u", value=list(tau_m), unit="N.m", size=n))
+    d.connect("u.y", "plant.tau_cmd")
+    master = Master(d, 2.5e-4)
+    master.run(0.0)
+    out = {name: master.built.outputs["plant"][name].copy() for name in master.built.outputs["plant"]}
+    block.close()
+    return out
+
+
+def random_state(rng, n):
+    return rng.uniform(-1.5, 1.5, n), rng.normal(0.0, 2.0, n), rng.uniform(-1.5, 1.5, n)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_rigid_accelerations_match_python_and_pinocchio(wam_fmu, wam, version):
+    pin = pytest.importorskip("pinocchio")
+    from controllers.pinocchio_model import to_pinocchio
+
+    pm, pd = to_pinocchio(wam)
+    rng = np.random.default_rng(version)
+    for _ in range(5):
+        q, qd, tau_m = random_state(rng, 4)
+        out = initial_outputs(wam_fmu[version], {**IDEAL, **lossless(4), "q0": list(q), "qd0": list(qd)}, tau_m)
+        tau = wam.j2mp.T @ tau_m
+        python = forward_dynamics(wam, q, qd, tau)
+        H = pin.crba(pm, pd, q) + wam.reflected_rotor_inertia()
+        oracle = np.linalg.solve(H, tau - pin.rnea(pm, pd, q, qd, np.zeros(4)))
+        scale = np.max(np.abs(oracle))
+        assert np.max(np.abs(out["qdd"] - oracle)) < 1e-9 * scale
+        assert np.max(np.abs(out["qdd"] - python)) < 1e-9 * scale
+        assert np.allclose(out["tip"], wam.tip_position(q), atol=1e-12)
+
+
+def test_payload_changes_the_dynamics_as_the_python_model_says(wam_fmu, wam):
+    rng = np.random.default_rng(7)
+    q, qd, tau_m = random_state(rng, 4)
+    payload = dict(payload_mass=2.5, payload_com=[0.01, -0.02, 0.05],
+                   payload_inertia=[4e-3, 5e-3, 3e-3, 1e-4, -2e-4, 3e-4])
+    out = initial_outputs(wam_fmu[3], {**IDEAL, **lossless(4), **payload, "q0": list(q), "qd0": list(qd)}, tau_m)
+    loaded = wam.with_payload(2.5, payload["payload_com"], payload["payload_inertia"])
+    expected = forward_dynamics(loaded, q, qd, wam.j2mp.T @ tau_m)
+    unloaded = forward_dynamics(wam, q, qd, wam.j2mp.T @ tau_m)
+    assert np.max(np.abs(out["qdd"] - expected)) < 1e-9 * np.max(np.abs(expected))
+    assert np.max(np.abs(expected - unloaded)) > 0.1  # the payload is not negligible
+
+
+def test_planar_arm_matches_the_closed_form():
+    """Two-link arm in a vertical plane: textbook H(q), C(q, qd) and G(q)."""
+    robot = load_robot(PLANAR / "robot.toml")
+    fmu = build_fmu(PLANAR, 3)
+    m1, m2, l1, lc1, lc2 = 2.0, 1.0, 0.5, 0.25, 0.2
+    I1, I2 = m1 * 0.5**2 / 12, m2 * 0.4**2 / 12
+    g = 9.81
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd, tau_m = random_state(rng, 2)
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        H = np.array([[m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + I1 + I2,
+                       m2 * (lc2**2 + l1 * lc2 * c2) + I2],
+                      [m2 * (lc2**2 + l1 * lc2 * c2) + I2, m2 * lc2**2 + I2]])
+        h = m2 * l1 * lc2 * s2
+        Cqd = np.array([-h * (2 * qd[0] * qd[1] + qd[1] ** 2), h * qd[0] ** 2])
+        G = np.array([(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
+                      m2 * lc2 * g * np.cos(q[0] + q[1])])
+        tau = robot.j2mp.T @ tau_m
+        expected = np.linalg.solve(H + robot.reflected_rotor_inertia(), tau - Cqd - G)
+        out = initial_outputs(fmu, {**IDEAL, **lossless(2), "q0": list(q), "qd0": list(qd)}, tau_m)
+        assert np.max(np.abs(out["qdd"] - expected)) < 1e-9 * np.max(np.abs(expected))
+
+
+def run_logged(fmu, parameters, source, duration, tmp_path, decimation=20):
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters))
+    d.add(source)
+    d.connect(f"{source.name}.y", "plant.tau_cmd")
+    built = d.build()
+    recorder = Recorder(tmp_path / "log", built, ["plant.*"], decimation=decimation)
+    Master(built, 2.5e-4).run(duration, recorder=recorder)
+    block.close()
+    return load_log(tmp_path / "log")
+
+
+def test_energy_is_conserved_without_dissipation_or_input(wam_fmu, tmp_path):
+    params = {**lossless(4), "q0": [0.0, 0.6, 0.0, 1.6]}
+    log = run_logged(wam_fmu[3], params, Constant("u", value=[0.0] * 4, unit="N.m"), 10.0, tmp_path)
+    E = log["plant.E_stored"]
+    swing = np.max(log["plant.E_kinetic"])
+    assert swing > 1.0  # the arm falls and swings: the check is not trivial
+    assert np.max(np.abs(E - E[0])) < 1e-8 * swing  # measured: 8.6e-11 J on 10 s
+
+
+def test_energy_balance_with_inputs_friction_ripple_and_cables(wam_fmu, tmp_path):
+    params = {"q0": [0.0, 0.6, 0.0, 1.6]}
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
+    log = run_logged(wam_fmu[2], params, source, 10.0, tmp_path)
+    E, W, D = log["plant.E_stored"], log["plant.W_in"], log["plant.D_total"]
+    scale = max(np.max(np.abs(W)), D[-1])
+    assert D[-1] > 1.0 and log["plant.D_cable"][-1] > 0 and log["plant.D_motor"][-1] > 0
+    assert np.max(np.abs(E - E[0] - (W - D))) < 1e-6 * scale
+    parts = log["plant.D_friction"] + log["plant.D_cable"] + log["plant.D_motor"]
+    assert np.allclose(parts, D, rtol=1e-12, atol=1e-12)
+
+
+def test_transmission_and_resolver_outputs(wam_fmu, wam, tmp_path):
+    source = Sine("u", amplitude=[0.3, 0.3, 0.3, 0.2], frequency=1.0, unit="N.m")
+    log = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6]}, source, 1.0, tmp_path, decimation=8)
+    step = 2 * np.pi / 65536
+    meas = log["plant.theta_m_meas"]
+    counts = meas / step
+    assert np.max(np.abs(counts - np.round(counts))) < 1e-6  # on the resolver grid
+    assert np.max(np.abs(meas - log["plant.theta_m"])) <= step / 2 + 1e-12
+    assert np.allclose(log["plant.q_meas"], meas @ np.linalg.inv(wam.j2mp).T, atol=1e-12)
+    stretch = log["plant.theta_m"] - log["plant.q"] @ wam.j2mp.T
+    joint_stretch = stretch @ np.linalg.inv(wam.j2mp).T  # in joint angles
+    assert 1e-4 < np.max(np.abs(joint_stretch)) < 0.02  # the cables give, under a degree
+    rigid = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "rigid": 1.0}, source, 0.5, tmp_path / "r")
+    assert np.allclose(rigid["plant.theta_m"], rigid["plant.q"] @ wam.j2mp.T, atol=1e-9)
+    assert np.allclose(rigid["plant.omega_m"], rigid["plant.qd"] @ wam.j2mp.T, atol=1e-9)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_wam_fmu_validates_and_runs_under_simulate_fmu(wam_fmu, version):
+    assert validate_fmu(str(wam_fmu[version])) == []
+    result = simulate_fmu(str(wam_fmu[version]), stop_time=0.05, step_size=2.5e-4,
+                          start_values={"q0[2]": 0.6, "q0[4]": 1.6}, output=["q[2]", "E_stored"])
+    assert len(result) == 201 and np.all(np.isfinite(result["E_stored"]))
+
+
+def test_bad_plant_parameter_is_rejected_at_initialization(wam_fmu):
+    from cosim.errors import FmuInitError
+
+    d = Diagram()
+    block = d.add(FmuBlock("plant", wam_fmu[3], parameters={"cable_stiffness": [0.0, 1.0, 1.0, 1.0]}))
+    d.add(Constant("u", value=[0.0] * 4, unit="N.m"))
+    d.connect("u.y", "plant.tau_cmd")
+    with pytest.raises(FmuInitError, match="cable_stiffness .* must be > 0"):
+        Master(d, 2.5e-4).run(0.0)
+    block.close()
