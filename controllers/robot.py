@@ -134,11 +134,12 @@ class RobotModel:
         m = last.mass + mass
         c = (last.mass * last.com + mass * c_p) / m
         # Parallel-axis theorem: both tensors moved to the combined COM.
-        def shift(I, mi, ci):
+        def about_c(tensor, mi, ci):
             r = ci - c
-            return I + mi * (r @ r * np.eye(3) - np.outer(r, r))
-        I = shift(last.inertia, last.mass, last.com) + shift(I_p, mass, c_p)
-        return replace(self, links=self.links[:-1] + (replace(last, mass=m, com=c, inertia=I),))
+            return tensor + mi * (r @ r * np.eye(3) - np.outer(r, r))
+
+        tensor = about_c(last.inertia, last.mass, last.com) + about_c(I_p, mass, c_p)
+        return replace(self, links=self.links[:-1] + (replace(last, mass=m, com=c, inertia=tensor),))
 
 
 def load_robot(path: Path | str) -> RobotModel:
