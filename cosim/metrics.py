@@ -15,6 +15,7 @@ _REDUCERS = {
     "max_abs": lambda x: np.max(np.abs(x), axis=0),
     "mean": lambda x: np.mean(x, axis=0),
     "final": lambda x: x[-1],
+    "change": lambda x: x[-1] - x[0],
     "min": lambda x: np.min(x, axis=0),
     "max": lambda x: np.max(x, axis=0),
 }
@@ -28,23 +29,25 @@ def _plain(value: np.ndarray) -> float | list[float]:
 def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
     """Evaluate one metric on a log.
 
-    The metric is of ``signal`` (minus ``minus`` if given) over the rows with
-    ``start <= t <= stop``; a vector signal gives one value per element.
+    The metric is of ``signal + sum(plus) - sum(minus)`` over the rows with
+    ``start <= t <= stop``, times ``scale``; a vector signal gives one value
+    per element.
 
     Raises
     ------
     StudyError
         If a signal was not recorded, the sizes differ or the window is empty.
     """
-    for name in filter(None, (spec.signal, spec.minus)):
+    for name in (spec.signal, *spec.plus, *spec.minus):
         if name not in log:
             raise StudyError(f"metrics.{spec.name}: signal '{name}' was not recorded")
-    x = log[spec.signal]
-    if spec.minus:
-        other = log[spec.minus]
-        if other.shape != x.shape:
-            raise StudyError(f"metrics.{spec.name}: '{spec.signal}' and '{spec.minus}' differ in size")
-        x = x - other
+    x = log[spec.signal].copy()
+    for sign, names in ((1.0, spec.plus), (-1.0, spec.minus)):
+        for name in names:
+            other = log[name]
+            if other.shape != x.shape:
+                raise StudyError(f"metrics.{spec.name}: '{spec.signal}' and '{name}' differ in size")
+            x += sign * other
     mask = np.ones(len(log), dtype=bool)
     if spec.start is not None:
         mask &= log.t >= spec.start - 1e-12
@@ -52,7 +55,7 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
         mask &= log.t <= spec.stop + 1e-12
     if not mask.any():
         raise StudyError(f"metrics.{spec.name}: no recorded rows between start and stop")
-    return _plain(_REDUCERS[spec.kind](x[mask]))
+    return _plain(spec.scale * _REDUCERS[spec.kind](x[mask]))
 
 
 def compare(comparison: Comparison, metrics: dict[str, dict]) -> float | list[float] | None:

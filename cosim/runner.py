@@ -142,8 +142,9 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
             if metric.start is not None and metric.start > t_end:
                 raise StudyError(f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after "
                                  f"the end of the run ({t_end} s)")
-            for label, name in (("signal", metric.signal), ("minus", metric.minus)):
-                if name and name not in recorded:
+            named = [("signal", metric.signal)] + [("plus", s) for s in metric.plus]
+            for label, name in named + [("minus", s) for s in metric.minus]:
+                if name not in recorded:
                     from .errors import closest
 
                     raise StudyError(f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "

@@ -23,7 +23,7 @@ from typing import Any
 from .errors import StudyError, closest
 from .schema import Key, check_table, key
 
-METRIC_KINDS = ("rms", "max_abs", "mean", "final", "min", "max")
+METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max")
 DEFAULT_CASE = "default"
 
 _STUDY = {
@@ -38,8 +38,9 @@ _BLOCK = {
 _FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging")
 _RECORD = {"signals": key(list), "decimation": key(int), "chunk_rows": key(int)}
 _METRIC = {
-    "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str),
-    "start": key(float), "stop": key(float), "description": key(str),
+    "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str, list),
+    "plus": key(list),
+    "start": key(float), "stop": key(float), "scale": key(float), "description": key(str),
 }
 _REPORT = {"signals": key(list), "format": key(str)}
 _TOP = {
@@ -70,14 +71,20 @@ class BlockSpec:
 
 @dataclass(frozen=True)
 class MetricSpec:
-    """A scalar (or per-element) figure computed from the log."""
+    """A scalar (or per-element) figure computed from the log.
+
+    It is of ``signal + sum(plus) - sum(minus)``; ``change`` is its final value
+    minus its first (e.g. an energy balance's residual).
+    """
 
     name: str
     kind: str
     signal: str
-    minus: str | None = None
+    minus: tuple[str, ...] = ()
+    plus: tuple[str, ...] = ()
     start: float | None = None
     stop: float | None = None
+    scale: float = 1.0  # e.g. 57.29577951308232 to report radians in degrees
 
 
 @dataclass(frozen=True)
@@ -300,8 +307,13 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     if table["kind"] not in METRIC_KINDS:
         raise StudyError(f"{path}: metrics.{name}.kind: '{table['kind']}'"
                          + closest(table["kind"], METRIC_KINDS))
-    return MetricSpec(name, table["kind"], table["signal"], table.get("minus"),
-                      table.get("start"), table.get("stop"))
+    minus = table.get("minus", [])
+    minus = [minus] if isinstance(minus, str) else minus
+    plus = table.get("plus", [])
+    if not all(isinstance(s, str) for s in [*minus, *plus]):
+        raise StudyError(f"{path}: metrics.{name}: plus and minus name signals (strings)")
+    return MetricSpec(name, table["kind"], table["signal"], tuple(minus), tuple(plus),
+                      table.get("start"), table.get("stop"), float(table.get("scale", 1.0)))
 
 
 def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Comparison:
