@@ -179,3 +179,17 @@ def test_bad_plant_parameter_is_rejected_at_initialization(wam_fmu):
     with pytest.raises(FmuInitError, match="cable_stiffness .* must be > 0"):
         Master(d, 2.5e-4).run(0.0)
     block.close()
+
+
+def test_internal_step_is_a_parameter_and_the_default_has_converged(wam_fmu, tmp_path):
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
+    finals = {}
+    for step in (2.5e-4, 5e-5, 2.5e-5):
+        log = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}, source, 1.0,
+                         tmp_path / f"s{step}")
+        finals[step] = log["plant.q"][-1]
+    coarse = np.max(np.abs(finals[2.5e-4] - finals[2.5e-5]))
+    default = np.max(np.abs(finals[5e-5] - finals[2.5e-5]))
+    assert default > 0  # the parameter changes the integration
+    assert default < 1e-6  # rad after 1 s: the default 50 us step has converged
+    assert default < coarse / 100  # and is far better than one RK4 step per 0.25 ms
