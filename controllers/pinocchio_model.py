@@ -38,3 +38,38 @@ def to_pinocchio(model: RobotModel):
         parent, placement = joint, fixed
     pm.addFrame(pin.Frame("tool", parent, placement * _fixed_part(*model.tool), pin.FrameType.OP_FRAME))
     return pm, pm.createData()
+
+
+def _se3_of_motion_transform(X: np.ndarray):
+    """The placement (child pose in parent) whose motion transform is X."""
+    import pinocchio as pin
+
+    E = X[:3, :3]
+    r_cross = -E.T @ X[3:, :3]
+    return pin.SE3(E.T, np.array([r_cross[2, 1], r_cross[0, 2], r_cross[1, 0]]))
+
+
+def tree_to_pinocchio(tree):
+    """Build ``(pin.Model, pin.Data)`` of a :class:`controllers.model.TreeModel` (no rotors)."""
+    import pinocchio as pin
+
+    from .model import REVOLUTE
+
+    pm = pin.Model()
+    pm.gravity = pin.Motion(np.array(tree.gravity), np.zeros(3))
+    joint_ids = []
+    for k in range(tree.n):
+        p = int(tree.parent[k])
+        parent_id = joint_ids[p] if p >= 0 else 0
+        placement = _se3_of_motion_transform(tree.X_before[k])
+        if p >= 0:
+            placement = _se3_of_motion_transform(tree.X_after[p]) * placement
+        joint = pin.JointModelRZ() if tree.joint_type[k] == REVOLUTE else pin.JointModelPZ()
+        jid = pm.addJoint(parent_id, joint, placement, f"joint{k + 1}")
+        a = tree.parameters[k]
+        m, c = a[9], a[6:9] / a[9]
+        J = np.array([[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]])
+        inertia = pin.Inertia(m, c, J - m * (c @ c * np.eye(3) - np.outer(c, c)))
+        pm.appendBodyToJoint(jid, _se3_of_motion_transform(tree.X_after[k]).act(inertia), pin.SE3.Identity())
+        joint_ids.append(jid)
+    return pm, pm.createData()

@@ -1,0 +1,149 @@
+"""The Table-1 recursion and the closed forms, on seeded random trees and on the WAM."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.closed_forms import coriolis_matrix, gravity_vector, mass_matrix, rnea, rotor_inertia_matrix
+from controllers.model import from_robot, random_tree
+from controllers.robot_files import robot
+from controllers.slotine_li import SlotineLi, regressor, true_parameters
+from controllers.spatial import crf, crm, inertia_bilinear, inertia_from_parameters, placement_matrices
+
+pin = pytest.importorskip("pinocchio")
+
+
+def trees():
+    rng = np.random.default_rng(2026)
+    yield from_robot(robot("wam4"))
+    for n, branching in ((3, False), (6, True), (9, True), (7, False)):
+        yield random_tree(n, rng, branching=branching, rotors=2)
+
+
+TREES = list(trees())
+IDS = [t.name + ("-branched" if any(t.parent[k] != k - 1 for k in range(t.n)) else "") for t in TREES]
+
+
+def states(tree, count=4, seed=0):
+    rng = np.random.default_rng(seed)
+    return [rng.normal(size=(4, tree.n)) for _ in range(count)]
+
+
+def links_only(tree):
+    """The true parameters with rotors and friction zeroed (Pinocchio has neither)."""
+    a = true_parameters(tree)
+    a[10 * tree.n:] = 0.0
+    return a
+
+
+@pytest.mark.parametrize("tree", TREES, ids=IDS)
+def test_recursion_equals_closed_forms_and_pinocchio(tree):
+    from controllers.pinocchio_model import tree_to_pinocchio
+
+    pm, pd = tree_to_pinocchio(tree)
+    controller = SlotineLi(tree)
+    a = links_only(tree)
+    for q, qd, qd_r, qdd_r in states(tree):
+        tau, _ = controller.tick(q, qd, qd_r, qdd_r, np.zeros(tree.n), a, np.zeros(a.size))
+        closed = mass_matrix(tree, q) @ qdd_r + coriolis_matrix(tree, q, qd) @ qd_r + gravity_vector(tree, q)
+        oracle = (pin.crba(pm, pd, q) @ qdd_r + pin.computeCoriolisMatrix(pm, pd, q, qd) @ qd_r
+                  + pin.computeGeneralizedGravity(pm, pd, q))
+        scale = np.max(np.abs(oracle))
+        assert np.max(np.abs(tau - oracle)) < 1e-9 * scale
+        assert np.max(np.abs(closed - oracle)) < 1e-9 * scale
+        assert np.max(np.abs(rnea(tree, q, qd, qdd_r) - pin.rnea(pm, pd, q, qd, qdd_r))) < 1e-9 * scale
+
+
+@pytest.mark.parametrize("tree", TREES, ids=IDS)
+def test_dH_dt_is_C_plus_C_transpose(tree):
+    for q, qd, _, _ in states(tree, 2, seed=1):
+        h = 1e-6
+        dH = (mass_matrix(tree, q + h * qd) - mass_matrix(tree, q - h * qd)) / (2 * h)
+        C = coriolis_matrix(tree, q, qd)
+        assert np.max(np.abs(dH - (C + C.T))) < 1e-6 * max(1.0, np.max(np.abs(dH)))
+
+
+@pytest.mark.parametrize("tree", TREES, ids=IDS)
+def test_christoffel_symmetry_C_q_v_w_equals_C_q_w_v(tree):
+    for q, v, w, _ in states(tree, 2, seed=2):
+        left = coriolis_matrix(tree, q, v) @ w
+        right = coriolis_matrix(tree, q, w) @ v
+        assert np.max(np.abs(left - right)) < 1e-10 * max(1.0, np.max(np.abs(left)))
+        C = coriolis_matrix(tree, q, v)
+        N = (mass_matrix(tree, q + 1e-6 * v) - mass_matrix(tree, q - 1e-6 * v)) / 2e-6 - 2 * C
+        assert np.max(np.abs(N + N.T)) < 1e-5 * max(1.0, np.max(np.abs(N)))  # dH/dt - 2C skew
+
+
+@pytest.mark.parametrize("tree", TREES, ids=IDS)
+def test_regressor_times_parameters_is_the_torque(tree):
+    rng = np.random.default_rng(3)
+    friction = rng.uniform(0.1, 1.0, (tree.n, 3))
+    a = true_parameters(tree, friction)
+    controller = SlotineLi(tree, friction_eps=0.05)
+    for q, qd, qd_r, qdd_r in states(tree, 3, seed=3):
+        Y = regressor(tree, q, qd, qd_r, qdd_r, friction_eps=0.05)
+        tau, _ = controller.tick(q, qd, qd_r, qdd_r, np.zeros(tree.n), a, np.zeros(a.size))
+        links = mass_matrix(tree, q) @ qdd_r + coriolis_matrix(tree, q, qd) @ qd_r + gravity_vector(tree, q)
+        rotors = rotor_inertia_matrix(tree) @ qdd_r
+        sign = np.tanh(qd_r / 0.05)
+        fric = friction[:, 0] * np.maximum(sign, 0) + friction[:, 1] * np.minimum(sign, 0) + friction[:, 2] * qd_r
+        expected = links + rotors + fric
+        assert np.max(np.abs(Y @ a - expected)) < 1e-9 * np.max(np.abs(expected))
+        assert np.max(np.abs(tau - expected)) < 1e-9 * np.max(np.abs(expected))
+
+
+@pytest.mark.parametrize("tree", TREES, ids=IDS)
+def test_adaptation_rate_is_minus_P_Y_transpose_s_and_KD_enters(tree):
+    rng = np.random.default_rng(4)
+    a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))
+    kd = rng.uniform(1.0, 5.0, tree.n)
+    P = rng.uniform(0.5, 2.0, a.size)
+    controller = SlotineLi(tree, kd=kd, friction_eps=0.02)
+    for q, qd, qd_r, qdd_r in states(tree, 3, seed=5):
+        s = qd - qd_r
+        Y = regressor(tree, q, qd, qd_r, qdd_r, friction_eps=0.02)
+        tau, rate = controller.tick(q, qd, qd_r, qdd_r, s, a, P)
+        assert np.allclose(rate, -P * (Y.T @ s), rtol=1e-9, atol=1e-12 * np.max(np.abs(Y.T @ s)))
+        assert np.allclose(tau, Y @ a - kd * s, rtol=1e-9, atol=1e-9)
+
+
+def test_spatial_algebra_identities():
+    rng = np.random.default_rng(6)
+    a, (x, y, v, f) = rng.normal(size=10), rng.normal(size=(4, 6))
+    inertia = inertia_from_parameters(a)
+    assert np.allclose(np.tensordot(a, placement_matrices(), 1), inertia)  # eq. 11
+    assert np.isclose(x @ inertia @ y, inertia_bilinear(x, y) @ a)
+    assert np.allclose(crf(v), -crm(v).T)
+    assert np.isclose((crm(v) @ x) @ f, -(x @ (crf(v) @ f)))  # power is frame-invariant
+
+
+def test_recursion_compiles_with_numba_and_agrees(tmp_path):
+    """Under ADAPTIVE_COSIM_JIT=1 the pass is numba-compiled; its numbers are the same."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("numba")
+    script = """
+import json, sys, numpy as np
+from controllers.model import random_tree
+from controllers.slotine_li import SlotineLi, true_parameters, recursion
+tree = random_tree(7, np.random.default_rng(11), rotors=2)
+a = true_parameters(tree, np.full((tree.n, 3), 0.3))
+rng = np.random.default_rng(12)
+q, qd, qd_r, qdd_r = rng.normal(size=(4, tree.n))
+tau, rate = SlotineLi(tree, kd=np.ones(tree.n), friction_eps=0.01).tick(q, qd, qd_r, qdd_r, qd - qd_r, a,
+                                                                         np.ones(a.size))
+print(json.dumps({"compiled": hasattr(recursion, "signatures"), "tau": tau.tolist(), "rate": rate.tolist()}))
+"""
+    results = {}
+    for flag in ("0", "1"):
+        env = {**os.environ, "ADAPTIVE_COSIM_JIT": flag, "NUMBA_CACHE_DIR": str(tmp_path)}
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
+        assert done.returncode == 0, done.stderr[-3000:]
+        results[flag] = json.loads(done.stdout.strip().splitlines()[-1])
+    assert results["1"]["compiled"] and not results["0"]["compiled"]
+    assert np.allclose(results["1"]["tau"], results["0"]["tau"], rtol=1e-12, atol=1e-12)
+    assert np.allclose(results["1"]["rate"], results["0"]["rate"], rtol=1e-12, atol=1e-12)
