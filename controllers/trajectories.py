@@ -29,13 +29,18 @@ class JointSine(Block):
         Per joint (rad); a single number applies to all joints.
     cycle
         Period of the sinusoid (s).
+    ramp
+        If > 0, the amplitude grows from 0 to full over this time (s) by the
+        quintic blend ``10 x^3 - 15 x^4 + 6 x^5``, so that q_d stays twice
+        differentiable and the arm, at rest at the centre, is not commanded a
+        velocity step. 0: the sinusoid starts at full speed.
     """
 
     feedthrough = False
 
     def __init__(self, name: str, *, robot: str = "wam4", centre: Sequence[float] | None = None,
                  amplitude: float | Sequence[float] = np.pi / 4, cycle: float = 1.0,
-                 phase: float | Sequence[float] = 0.0, **kw):
+                 phase: float | Sequence[float] = 0.0, ramp: float = 0.0, **kw):
         super().__init__(name, **kw)
         model = load(robot)
         n = model.dof
@@ -46,15 +51,30 @@ class JointSine(Block):
         if self.centre.shape != (n,) or not cycle > 0:
             raise InputError(f"{name}: centre must have {n} values and cycle must be > 0")
         self.omega = 2 * np.pi / cycle
+        if ramp < 0:
+            raise InputError(f"{name}.ramp must be >= 0, got {ramp!r}")
+        self.ramp = float(ramp)
         lo = np.array([link.q_min for link in model.links])
         hi = np.array([link.q_max for link in model.links])
         if np.any(self.centre - np.abs(self.amplitude) < lo) or np.any(self.centre + np.abs(self.amplitude) > hi):
             raise InputError(f"{name}: centre +- amplitude leaves the joint limits {list(zip(lo, hi, strict=True))}")
         self.outputs = (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
 
+    def _blend(self, t: float) -> tuple[float, float, float]:
+        """The ramp and its first two time derivatives."""
+        if self.ramp <= 0.0 or t >= self.ramp:
+            return 1.0, 0.0, 0.0
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        x, T = t / self.ramp, self.ramp
+        return (10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / T,
+                (60 * x - 180 * x**2 + 120 * x**3) / T**2)
+
     def output(self, t: float, u: Signals, y: Signals) -> None:
         angle = self.omega * t + self.phase
         s, c = np.sin(angle), np.cos(angle)
-        y.q_d[:] = self.centre + self.amplitude * s
-        y.qd_d[:] = self.amplitude * self.omega * c
-        y.qdd_d[:] = -self.amplitude * self.omega**2 * s
+        b, bd, bdd = self._blend(t)
+        w, A = self.omega, self.amplitude
+        y.q_d[:] = self.centre + A * b * s
+        y.qd_d[:] = A * (bd * s + b * w * c)
+        y.qdd_d[:] = A * (bdd * s + 2 * bd * w * c - b * w * w * s)

@@ -1,6 +1,7 @@
 """Generic signal and control blocks that any study may use.
 
-Sources (Constant, Step, Sine), static maps (Gain, Sum) and a discrete PID.
+Sources (Constant, Step, Sine), static maps (Gain, Sum), a discrete PID and
+a low pass (LowPass).
 They know nothing about robots; robot blocks live in ``controllers``.
 """
 
@@ -168,3 +169,38 @@ class PID(Block):
             self.integral += e * self.dt
         self.e_prev = e
         self.first = False
+
+
+class LowPass(Block):
+    """Discrete low pass: ``order`` cascaded first-order stages at ``cutoff`` Hz.
+
+    Each stage is the exact zero-order-hold discretisation
+    ``y += (1 - exp(-2 pi cutoff dt)) (u - y)``. The output is the state
+    before this firing's update, so the block has no feedthrough; use it as
+    an anti-alias filter in front of a block that samples at a lower rate.
+    """
+
+    feedthrough = False
+
+    def __init__(self, name: str, *, cutoff: float, order: int = 2, size: int = 1, unit: str = "", **kw):
+        super().__init__(name, **kw)
+        if not cutoff > 0 or order not in (1, 2, 3, 4):
+            raise InputError(f"{name}: cutoff must be > 0 Hz and order 1 to 4")
+        self.cutoff, self.order = float(cutoff), int(order)
+        self.inputs = (Port("u", size, unit),)
+        self.outputs = (Port("y", size, unit),)
+
+    def reset(self, ctx: RunContext) -> None:
+        self.alpha = 1.0 - np.exp(-2 * np.pi * self.cutoff * ctx.dt)
+        self.stages = None
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        if self.stages is None:  # start settled on the first input
+            self.stages = np.repeat(u.u[None, :], self.order, axis=0)
+        y.y[:] = self.stages[-1]
+
+    def update(self, t: float, u: Signals) -> None:
+        signal = u.u
+        for stage in self.stages:
+            stage += self.alpha * (signal - stage)
+            signal = stage

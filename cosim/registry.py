@@ -28,7 +28,7 @@ def _builtin() -> dict[str, type[Block]]:
     from .fmu import FmuBlock
 
     types: dict[str, type[Block]] = {"FMU": FmuBlock}
-    for name in ("Constant", "Step", "Sine", "Gain", "Sum", "PID"):
+    for name in ("Constant", "Step", "Sine", "Gain", "Sum", "PID", "LowPass"):
         types[name] = getattr(library, name)
     return types
 

@@ -1,0 +1,229 @@
+"""The adaptive controller as blocks, at the paper's rates (section 4).
+
+- :class:`JointReference` (2 kHz): the reference velocity and acceleration
+  and the sliding variable, eqs. 2-3: ``qd_r = qd_d - Lambda q~``,
+  ``qdd_r = qdd_d - Lambda (qd - qd_d)``, ``s = qd - qd_r``. A Cartesian
+  reference (eqs. 19-32) can take its place.
+- :class:`AdaptiveFeedforward` (200 Hz): the Table-1 recursion gives the
+  feedforward ``Y a_hat`` and the adaptation rate ``-P Y^T s`` (eq. 7) in one
+  O(n) pass; ``a_hat`` is integrated with second-order Adams-Bashforth, as on
+  the real arm. ``a_hat(0) = 0`` by default. P follows eq. 40 along the
+  desired trajectory. A dead zone on s and parameter bounds, against drift,
+  are available and off by default.
+- :class:`SlidingPD` (2 kHz): ``tau = Y a_hat - K_D s`` (eq. 6), the P.D. part
+  at the I/O rate on the held feedforward.
+
+With ``adapt = false`` and ``a_hat = 0`` the three blocks are exactly the
+P.D. ``Kp = K_D Lambda``, ``Kd = K_D``: the paper's two controllers "start
+identical".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from cosim.block import Block, Port, RunContext, Signals
+from cosim.errors import InputError
+
+from .model import TreeModel, from_robot
+from .robot_files import robot as load_robot
+from .slotine_li import SlotineLi, regressor, true_parameters
+
+
+def _robot_friction(robot_model) -> np.ndarray | None:
+    """(n, 3) true friction [Ds+, Ds-, Dv] from the robot file's [friction], if any."""
+    table = robot_model.data.get("friction")
+    if not table:
+        return None
+    return np.column_stack([table["coulomb_positive"], table["coulomb_negative"], table["viscous"]])
+
+
+def _per_joint(value: float | Sequence[float], n: int, label: str) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) == 0 \
+        else np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise InputError(f"{label} must be a number or a list of {n} numbers")
+    return arr
+
+
+class JointReference(Block):
+    """Eqs. 2-3: reference velocity, reference acceleration and sliding variable.
+
+    Parameters
+    ----------
+    n
+        Number of joints.
+    lambda_
+        Diagonal of Lambda (1/s), one per joint or one for all.
+    """
+
+    def __init__(self, name: str, *, n: int = 4, lambda_: float | Sequence[float] = 50.0, **kw):
+        super().__init__(name, **kw)
+        self.lam = _per_joint(lambda_, n, f"{name}.lambda_")
+        if np.any(self.lam <= 0):
+            raise InputError(f"{name}.lambda_ must be positive")
+        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"),
+                       Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
+        self.outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"),
+                        Port("e", n, "rad", description="q_d - q"))
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        np.subtract(u.q_d, u.q, out=y.e)
+        y.qd_r[:] = u.qd_d + self.lam * y.e
+        y.qdd_r[:] = u.qdd_d - self.lam * (u.qd - u.qd_d)
+        y.s[:] = u.qd - y.qd_r
+
+
+def eq40_gains(model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14,
+               friction_eps: float = 0.0) -> np.ndarray:
+    """Eq. 40: ``P = gamma diag[ int Y(q_d, qd_d, qd_d, qdd_d)^T Y dt ]^-1`` along a trajectory.
+
+    Parameters
+    ----------
+    q_d, qd_d, qdd_d
+        Callables of time giving the desired trajectory.
+    times
+        Sample times covering the trajectory (uniform).
+    floor
+        Columns whose integral is below ``floor`` times the largest are not
+        excited by this trajectory (they do not enter the dynamics at all, like
+        the mass of a link turning about a vertical axis through it): their gain
+        is 0. The columns' scales differ by ten orders of magnitude (rotor
+        inertias enter through j2mp^2), so the floor is near round-off.
+    """
+    dt = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    total = np.zeros(model.n * 13 + len(model.rotor_inertia))
+    for t in times:
+        Y = regressor(model, q_d(t), qd_d(t), qd_d(t), qdd_d(t), friction_eps)
+        total += np.sum(Y * Y, axis=0) * dt
+    excited = total > floor * total.max()
+    P = np.zeros_like(total)
+    P[excited] = gamma / total[excited]
+    return P
+
+
+class AdaptiveFeedforward(Block):
+    """Feedforward ``Y a_hat`` and adaptation (eq. 7) by the Table-1 recursion.
+
+    Parameters
+    ----------
+    robot
+        Plant name or robot-file path: the kinematics, the transmission and the
+        rotors come from it; its inertial parameters are never used.
+    adapt
+        Integrate eq. 7 (false: ``a_hat`` stays at its initial value).
+    gamma
+        Overall adaptation gain of eq. 40.
+    gain_trajectory
+        ``{centre, amplitude, cycle}`` of the sinusoid along which eq. 40 is
+        integrated (one cycle).
+    friction_eps
+        Smoothing velocity (rad/s) of sgn(qd_r) in the friction terms; the
+        paper notes smoothing "may still be desirable to avoid abrupt
+        switchings of the torque command".
+    dead_zone
+        Adaptation stops for components with ``|s_i|`` below this (rad/s).
+    parameter_bound
+        If set, every estimate is held within +-bound.
+    initial
+        ``"zero"`` (the paper: no parameter knowledge) or ``"robot_file"``: the robot
+        file's parameters, for tests and audits only.
+    """
+
+    feedthrough = True
+
+    def __init__(self, name: str, *, robot: str = "wam4", adapt: bool = True, gamma: float = 1.0,
+                 gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
+                 parameter_bound: float | None = None, initial: str = "zero", **kw):
+        super().__init__(name, **kw)
+        robot_model = load_robot(robot)
+        model = from_robot(robot_model)
+        if initial not in ("zero", "robot_file"):
+            raise InputError(f"{name}.initial must be 'zero' or 'robot_file', got {initial!r}")
+        self.initial = true_parameters(model, _robot_friction(robot_model)) if initial == "robot_file" else None
+        self.model = model
+        self.controller = SlotineLi(model, friction_eps=friction_eps)
+        n, p = model.n, self.controller.layout.size
+        self.adapt = bool(adapt)
+        self.dead_zone = float(dead_zone)
+        self.bound = None if parameter_bound is None else float(parameter_bound)
+        if gamma < 0 or self.dead_zone < 0 or (self.bound is not None and self.bound <= 0):
+            raise InputError(f"{name}: gamma and dead_zone must be >= 0, parameter_bound > 0")
+        self.P = self._gains(gain_trajectory or {}, gamma, friction_eps) if adapt else np.zeros(p)
+        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
+                       Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
+        self.outputs = (Port("tau_ff", n, "N.m"), Port("a_hat", p, "", description="parameter estimates"))
+
+    def _gains(self, trajectory: dict, gamma: float, friction_eps: float) -> np.ndarray:
+        unknown = set(trajectory) - {"centre", "amplitude", "cycle"}
+        if unknown:
+            raise InputError(f"{self.name}.gain_trajectory: unknown keys {sorted(unknown)} "
+                             "(expected centre, amplitude, cycle)")
+        n = self.model.n
+        centre = _per_joint(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
+        amplitude = _per_joint(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
+        omega = 2 * np.pi / float(trajectory.get("cycle", 1.0))
+        times = np.linspace(0.0, 2 * np.pi / omega, 200, endpoint=False)
+        return eq40_gains(self.model, lambda t: centre + amplitude * np.sin(omega * t),
+                          lambda t: amplitude * omega * np.cos(omega * t),
+                          lambda t: -amplitude * omega**2 * np.sin(omega * t), times, gamma,
+                          friction_eps=friction_eps)
+
+    @property
+    def adapted_count(self) -> int:
+        """How many parameters have a non-zero adaptation gain."""
+        return int(np.count_nonzero(self.P))
+
+    def reset(self, ctx: RunContext) -> None:
+        self.dt = ctx.dt
+        self.a_hat = np.zeros(self.controller.layout.size) if self.initial is None else self.initial.copy()
+        self.previous_rate = None
+        self.rate = np.zeros_like(self.a_hat)
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        s = u.s
+        if self.dead_zone > 0:
+            s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
+        tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
+        y.tau_ff[:] = tau
+        y.a_hat[:] = self.a_hat
+        self.rate[:] = rate
+
+    def update(self, t: float, u: Signals) -> None:
+        if not self.adapt:
+            return
+        if self.previous_rate is None:      # first step: Euler
+            self.a_hat += self.dt * self.rate
+            self.previous_rate = self.rate.copy()
+        else:                               # second-order Adams-Bashforth
+            self.a_hat += self.dt * (1.5 * self.rate - 0.5 * self.previous_rate)
+            self.previous_rate[:] = self.rate
+        if self.bound is not None:
+            np.clip(self.a_hat, -self.bound, self.bound, out=self.a_hat)
+
+    def metadata(self) -> dict:
+        """Adds the parameter names, the gains and how many are adapted."""
+        return {**super().metadata(), "parameters": self.controller.layout.names(),
+                "adapted": self.adapted_count, "P": self.P.tolist()}
+
+
+class SlidingPD(Block):
+    """``tau = tau_ff - K_D s`` (eq. 6), saturated per joint if a limit is given."""
+
+    def __init__(self, name: str, *, kd: Sequence[float], torque_limit: Sequence[float] | None = None, **kw):
+        super().__init__(name, **kw)
+        self.kd = np.asarray(kd, dtype=float)
+        n = self.kd.size
+        if np.any(self.kd < 0):
+            raise InputError(f"{name}.kd must be non-negative")
+        self.limit = None if torque_limit is None else _per_joint(torque_limit, n, f"{name}.torque_limit")
+        self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
+        self.outputs = (Port("tau", n, "N.m", role="effort"),)
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        tau = u.tau_ff - self.kd * u.s
+        if self.limit is not None:
+            np.clip(tau, -self.limit, self.limit, out=tau)
+        y.tau[:] = tau

@@ -1,0 +1,138 @@
+"""The adaptive controller blocks, the Lyapunov function on the ideal plant, and Figure 5."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.adaptive import AdaptiveFeedforward, JointReference, SlidingPD, eq40_gains
+from controllers.closed_forms import mass_matrix, rotor_inertia_matrix
+from controllers.model import from_robot
+from controllers.robot_files import robot
+from controllers.slotine_li import regressor, true_parameters
+from controllers.trajectories import JointSine
+from cosim.block import RunContext
+from cosim.library import LowPass
+
+from .conftest import STUDIES
+
+TEST_STUDIES = Path(__file__).parent / "studies"
+
+
+def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run):
+    """V = 1/2 (s^T H s + a~^T P^-1 a~) of eq. 5 from the log, true parameters from the robot file."""
+    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml")
+    result.assert_ok()
+    log = result.log()
+    meta = log.metadata["blocks"]["adaptive"]
+    P = np.array(meta["P"])
+    tree = from_robot(robot("wam4"))
+    R = rotor_inertia_matrix(tree)
+    a_true = true_parameters(tree)
+    a_hat, q, s = log["adaptive.a_hat"], log["plant.q"], log["reference.s"]
+    adapted = P > 0
+    V = np.array([0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k]
+                  + 0.5 * np.sum((a_hat[k] - a_true)[adapted] ** 2 / P[adapted]) for k in range(len(log))])
+    assert adapted.sum() > 40  # the rigid-body, rotor and friction parameters the trajectory excites
+    # Discrete-time tolerance: 1e-6 of V(0) per 1 ms sample (measured: V never rose, max step -3e-6).
+    assert np.max(np.diff(V)) < 1e-6 * V[0]
+    assert V[-1] < 0.95 * V[0]
+    early, late = (np.sqrt(np.mean(s[m] ** 2)) for m in (log.t < 0.2, log.t > 1.8))
+    assert late < 0.25 * early  # s tends to zero
+
+
+def test_fig5_end_to_end_short(cosim_run):
+    result = cosim_run(STUDIES / "fig5_joint_sine.toml", settings=["study.duration=3.0"])
+    result.assert_ok()
+    comparisons = result.summary["metrics"]
+    for name in ("improvement_after_1s", "transient_max_error_ratio", "rms_torque_ratio"):
+        assert len(comparisons[name]) == 4
+    assert min(comparisons["improvement_after_1s"]) > 4.0  # 10-25 over 10 s; less in 3 s
+    assert all(0.7 < r < 1.3 for r in comparisons["rms_torque_ratio"])
+    pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
+    assert len(pd["rms_error_after_1s_deg"]) == 4 and len(adaptive["rms_torque"]) == 4
+    assert abs(adaptive["energy_residual"]) < 1e-5
+
+
+def test_reference_velocity_and_sliding_variable():
+    from cosim.block import Signals
+
+    block = JointReference("r", n=2, lambda_=[10.0, 20.0])
+
+    u = Signals({"q": np.array([1.0, 2.0]), "qd": np.array([0.5, -0.5]), "q_d": np.array([1.1, 1.8]),
+                 "qd_d": np.array([0.4, -0.2]), "qdd_d": np.array([3.0, -1.0])})
+    y = Signals({name: np.zeros(2) for name in ("qd_r", "qdd_r", "s", "e")})
+    block.output(0.0, u, y)
+    assert np.allclose(y.e, [0.1, -0.2])
+    assert np.allclose(y.qd_r, [0.4 + 10 * 0.1, -0.2 + 20 * -0.2])      # eq. 2
+    assert np.allclose(y.qdd_r, [3.0 - 10 * 0.1, -1.0 - 20 * -0.3])    # its derivative
+    assert np.allclose(y.s, u.qd - y.qd_r)                              # eq. 3
+
+
+def test_sliding_pd_is_the_pd_with_kp_equal_kd_lambda():
+    from cosim.block import Signals
+
+    kd, lam = np.array([10.0, 3.0]), np.array([90.0, 200.0])
+    e, ed = np.array([0.01, -0.02]), np.array([0.1, 0.3])   # q_d - q and qd_d - qd
+    s = -(ed + lam * e)
+    y = Signals({"tau": np.zeros(2)})
+    SlidingPD("pd", kd=kd).output(0.0, Signals({"s": s, "tau_ff": np.zeros(2)}), y)
+    assert np.allclose(y.tau, (kd * lam) * e + kd * ed)
+
+
+def test_adams_bashforth_integrates_the_adaptation():
+    block = AdaptiveFeedforward("a", robot="wam4", gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]})
+    block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    rates = [np.full(block.a_hat.size, 1.0), np.full(block.a_hat.size, 3.0)]
+    for rate in rates:
+        block.rate[:] = rate
+        block.update(0.0, None)
+    # Euler, then a_1 + dt (3/2 r_1 - 1/2 r_0)
+    assert np.allclose(block.a_hat, 5e-3 * 1.0 + 5e-3 * (1.5 * 3.0 - 0.5 * 1.0))
+
+
+def test_eq40_gains_normalise_each_column_and_skip_unexcited_ones():
+    tree = from_robot(robot("wam4"))
+    c, A, w = np.array([0.0, 0.6, 0.0, 1.6]), np.pi / 4, 2 * np.pi
+    times = np.linspace(0, 1, 100, endpoint=False)
+    P = eq40_gains(tree, lambda t: c + A * np.sin(w * t), lambda t: A * w * np.cos(w * t) * np.ones(4),
+                   lambda t: -A * w * w * np.sin(w * t) * np.ones(4), times, gamma=2.0)
+    total = sum(np.sum(regressor(tree, c + A * np.sin(w * t), *(A * w * np.cos(w * t) * np.ones((2, 4))),
+                                 -A * w * w * np.sin(w * t) * np.ones(4)) ** 2, axis=0) * 0.01 for t in times)
+    excited = total > 1e-14 * total.max()
+    assert np.allclose(P[excited] * total[excited], 2.0)
+    assert np.all(P[~excited] == 0) and (~excited).sum() > 0  # e.g. link 1's mass: its axis is vertical
+
+
+def test_joint_sine_ramp_is_smooth_and_consistent():
+    sine = JointSine("s", centre=[0.0, 0.6, 0.0, 1.6], amplitude=0.5, cycle=1.0, ramp=0.5)
+    from cosim.block import Signals
+
+    y = Signals({"q_d": np.zeros(4), "qd_d": np.zeros(4), "qdd_d": np.zeros(4)})
+    h = 1e-5
+    for t in (0.0, 0.2, 0.49, 0.7):
+        values = []
+        for tt in (t - h, t, t + h):
+            sine.output(tt, None, y)
+            values.append((y.q_d.copy(), y.qd_d.copy(), y.qdd_d.copy()))
+        (qm, vm, _), (q0, v0, a0), (qp, vp, _) = values
+        assert np.allclose((qp - qm) / (2 * h), v0, atol=1e-5)
+        assert np.allclose((vp - vm) / (2 * h), a0, atol=1e-3)
+    sine.output(0.0, None, y)
+    assert np.allclose(y.qd_d, 0.0) and np.allclose(y.q_d, [0.0, 0.6, 0.0, 1.6])  # starts at rest
+
+
+def test_low_pass_has_its_corner_where_it_says():
+    block = LowPass("f", cutoff=10.0, order=1)
+    block.reset(RunContext(0.0, 1e-4, 1e-4, np.random.default_rng(0)))
+    from cosim.block import Signals
+
+    u, y = Signals({"u": np.zeros(1)}), Signals({"y": np.zeros(1)})
+    block.output(0.0, u, y)
+    u.u[0] = 1.0
+    for _ in range(int(1 / (2 * np.pi * 10) / 1e-4)):  # one time constant
+        block.update(0.0, u)
+    block.output(0.0, u, y)
+    assert y.y[0] == pytest.approx(1 - np.exp(-1), rel=1e-3)
