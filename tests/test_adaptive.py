@@ -136,3 +136,19 @@ def test_low_pass_has_its_corner_where_it_says():
         block.update(0.0, u)
     block.output(0.0, u, y)
     assert y.y[0] == pytest.approx(1 - np.exp(-1), rel=1e-3)
+
+
+def test_fig5_adaptive_stays_bounded_for_60_seconds(cosim_run):
+    """The long-run drift of ../shared/control-notes.md: 10 s would hide it."""
+    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
+                       settings=["study.duration=60.0", "record.decimation=40"])
+    result.assert_ok()
+    log = result.log("adaptive")
+    e = np.degrees(log["reference.e"])
+
+    def rms(a, b):
+        m = (log.t >= a) & (log.t < b)
+        return np.sqrt(np.mean(e[m] ** 2, axis=0))
+
+    assert np.all(rms(59, 60) < 1.5 * rms(9, 10))
+    assert np.all(rms(59, 60) < 0.01)  # degrees
