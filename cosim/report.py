@@ -13,6 +13,9 @@ from .study import Study
 
 MAX_PLOTS = 12
 MAX_ELEMENTS = 8
+# Angles are radians inside and degrees in plots (DESIGN.md conventions).
+_DEGREES = {"rad": ("deg", 180.0 / 3.141592653589793), "rad/s": ("deg/s", 180.0 / 3.141592653589793),
+            "rad/s2": ("deg/s2", 180.0 / 3.141592653589793)}
 
 
 def _fmt(value: Any) -> str:
@@ -40,10 +43,11 @@ def _plot(signal: str, logs: dict[str, Log], path: Path) -> None:
     n = min(max(sizes), MAX_ELEMENTS)
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.4 * n), sharex=True, squeeze=False)
     unit = next(log.units[signal] for log in logs.values() if signal in log)
+    unit, factor = _DEGREES.get(unit, (unit, 1.0))
     for case, log in logs.items():
         if signal not in log:
             continue
-        values = log[signal].reshape(len(log), -1)
+        values = factor * log[signal].reshape(len(log), -1)
         for i in range(n):
             axes[i, 0].plot(log.t, values[:, i], label=case, linewidth=1)
     for i in range(n):
