@@ -1,66 +1,29 @@
-"""Rigid-body dynamics of a RobotModel: RNEA, mass matrix, forward dynamics, energy.
+"""Rigid-body dynamics of a DH RobotModel, through its tree (``controllers.model``).
 
-Classical recursive Newton-Euler in each link's own DH frame, the same
-convention as the plant's C code, so that both can be checked against
-Pinocchio. These routines serve tests, audits and gain design; the control
-loop uses the recursion of Table 1 (``controllers.slotine_li``).
+Thin conveniences over the spatial closed forms and RNEA of
+``controllers.closed_forms`` for the quantities the plant is checked
+against: the mass matrix, forward dynamics with the reflected rotors, and the
+energies. They serve tests, audits and gain design; the control loop uses
+the recursion of Table 1 (``controllers.slotine_li``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .robot import RobotModel, dh_transform
+from . import closed_forms
+from .model import from_robot
+from .robot import RobotModel
 
-_Z = np.array([0.0, 0.0, 1.0])
 
-
-def rnea(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-         gravity: bool = True) -> np.ndarray:
-    """Joint torques ``H(q) qdd + C(q, qd) qd + G(q)`` of the links (no rotors).
-
-    Gravity enters as an upward acceleration of the base, so one pass gives
-    all three terms.
-    """
-    n = model.dof
-    w, wd = np.zeros(3), np.zeros(3)
-    a = -model.gravity.copy() if gravity else np.zeros(3)
-    rotations, offsets, forces, moments = [], [], [], []
-    for i, link in enumerate(model.links):
-        R, p = dh_transform(link.alpha, link.a, link.d, q[i] + link.theta_offset)
-        z = R.T @ _Z                       # joint axis in frame i
-        r = R.T @ p                        # o_{i-1} -> o_i in frame i
-        w_prev = R.T @ w
-        w = w_prev + z * qd[i]
-        wd = R.T @ wd + z * qdd[i] + np.cross(w_prev, z * qd[i])
-        a = R.T @ a + np.cross(wd, r) + np.cross(w, np.cross(w, r))
-        a_c = a + np.cross(wd, link.com) + np.cross(w, np.cross(w, link.com))
-        forces.append(link.mass * a_c)
-        moments.append(link.inertia @ wd + np.cross(w, link.inertia @ w))
-        rotations.append(R)
-        offsets.append(r)
-    tau = np.zeros(n)
-    f, m = np.zeros(3), np.zeros(3)        # wrench of link i+1 on link i, about o_i
-    for i in reversed(range(n)):
-        link = model.links[i]
-        if i + 1 < n:
-            Rn = rotations[i + 1]
-            f_next, m_next = Rn @ f, Rn @ m
-            r_next = Rn @ offsets[i + 1]   # o_i -> o_{i+1} in frame i
-        else:
-            f_next = m_next = r_next = np.zeros(3)
-        f = forces[i] + f_next
-        m = moments[i] + np.cross(link.com, forces[i]) + m_next + np.cross(r_next, f_next)
-        z = rotations[i].T @ _Z
-        tau[i] = z @ (m + np.cross(offsets[i], f))  # moment about the joint axis at o_{i-1}
-    return tau
+def rnea(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Joint torques ``H(q) qdd + C(q, qd) qd + G(q)`` of the links (no rotors)."""
+    return closed_forms.rnea(from_robot(model), q, qd, qdd)
 
 
 def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
-    """H(q) of the links, column by column from RNEA (O(n^2) passes; for tests)."""
-    n = model.dof
-    zero = np.zeros(n)
-    return np.column_stack([rnea(model, q, zero, e, gravity=False) for e in np.eye(n)])
+    """H(q) of the links (eq. 14)."""
+    return closed_forms.mass_matrix(from_robot(model), q)
 
 
 def forward_dynamics(model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
@@ -69,11 +32,11 @@ def forward_dynamics(model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.n
 
     With ``rotors`` the reflected rotor inertia ``j2mp^T Jm j2mp`` is added to H.
     """
-    H = mass_matrix(model, q)
+    tree = from_robot(model)
+    H = closed_forms.mass_matrix(tree, q)
     if rotors:
-        H = H + model.reflected_rotor_inertia()
-    bias = rnea(model, q, qd, np.zeros(model.dof))
-    return np.linalg.solve(H, tau - bias)
+        H = H + closed_forms.rotor_inertia_matrix(tree)
+    return np.linalg.solve(H, tau - closed_forms.rnea(tree, q, qd, np.zeros(model.dof)))
 
 
 def potential_energy(model: RobotModel, q: np.ndarray) -> float:

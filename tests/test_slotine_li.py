@@ -147,3 +147,15 @@ print(json.dumps({"compiled": hasattr(recursion, "signatures"), "tau": tau.tolis
     assert results["1"]["compiled"] and not results["0"]["compiled"]
     assert np.allclose(results["1"]["tau"], results["0"]["tau"], rtol=1e-12, atol=1e-12)
     assert np.allclose(results["1"]["rate"], results["0"]["rate"], rtol=1e-12, atol=1e-12)
+
+
+def test_dh_robot_energies_match_the_tree():
+    from controllers.dynamics import kinetic_energy, potential_energy
+    from controllers.pinocchio_model import to_pinocchio
+
+    wam = robot("wam4")
+    pm, pd = to_pinocchio(wam)
+    q, qd = np.random.default_rng(8).normal(size=(2, 4))
+    pin.computeAllTerms(pm, pd, q, qd)
+    assert np.isclose(potential_energy(wam, q), pin.computePotentialEnergy(pm, pd, q), rtol=1e-12)
+    assert np.isclose(kinetic_energy(wam, q, qd, rotors=False), pin.computeKineticEnergy(pm, pd, q, qd), rtol=1e-12)
