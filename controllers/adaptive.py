@@ -206,7 +206,8 @@ class AdaptiveFeedforward(Block):
     def metadata(self) -> dict:
         """Adds the parameter names, the gains and how many are adapted."""
         return {**super().metadata(), "parameters": self.controller.layout.names(),
-                "adapted": self.adapted_count, "P": self.P.tolist()}
+                "adapted": self.adapted_count, "P": self.P.tolist(),
+                "friction_eps": self.controller.friction_eps}
 
 
 class SlidingPD(Block):

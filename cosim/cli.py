@@ -43,6 +43,31 @@ def _short(value) -> str:
     return str(value)
 
 
+def _audit(args: argparse.Namespace) -> int:
+    from .audits import run_audits
+    from .recorder import load_log
+
+    run_dir = Path(args.run_dir)
+    logs = sorted(p for p in run_dir.glob("*/log") if any(p.glob("part-*.parquet")))
+    if not logs:
+        raise InputError(f"{run_dir} holds no case logs (expected <case>/log/part-*.parquet)")
+    all_passed, rows = True, []
+    for folder in logs:
+        log = load_log(folder)
+        specs = log.metadata.get("audits", {})
+        for name, verdict in run_audits(log, specs).items():
+            all_passed &= verdict.passed
+            rows.append((folder.parent.name, name, verdict))
+    if not rows:
+        print(f"{run_dir}: no audits were declared for these runs")
+        return 0
+    print(f"{'case':<16}{'audit':<22}{'kind':<16}{'result':<8}{'worst':>14}{'tolerance':>11}  window (s)")
+    for case, name, v in rows:
+        print(f"{case:<16}{name:<22}{v.kind:<16}{'pass' if v.passed else 'FAIL':<8}{v.worst:>14.4g}"
+              f"{v.tolerance:>11.3g}  {v.window[0]:.4g} .. {v.window[1]:.4g}")
+    return 0 if all_passed else 1
+
+
 def _fmu_build(args: argparse.Namespace) -> int:
     from .fmubuild import build_fmu, find_plant
 
@@ -126,6 +151,9 @@ def parser() -> argparse.ArgumentParser:
                      help="override a setting, e.g. plant.parameters.m=2.0 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar, no summary lines")
     run.set_defaults(func=_run)
+    audit = sub.add_parser("audit", help="recompute a run's energy and passivity audits from its logs")
+    audit.add_argument("run_dir", help="a result folder written by cosim run")
+    audit.set_defaults(func=_audit)
     fmu = sub.add_parser("fmu", help="build, inspect or validate FMUs")
     fmu = fmu.add_subparsers(dest="fmu_command", required=True)
     build = fmu.add_parser("build", help="build a plant FMU from its sources")

@@ -16,6 +16,7 @@ from .block import Block
 from .errors import InputError, closest
 
 GROUP = "adaptive_cosim.blocks"
+AUDIT_GROUP = "adaptive_cosim.audits"
 
 
 @cache
@@ -63,3 +64,24 @@ def resolve(name: str) -> type[Block]:
     if not (isinstance(cls, type) and issubclass(cls, Block)):
         raise InputError(f"block type '{name}' is not a cosim Block subclass")
     return cls
+
+
+def resolve_audit(name: str):
+    """A storage-function audit by entry-point name (group ``adaptive_cosim.audits``) or
+    ``"module:function"``; it is called as ``audit(log, name, spec) -> Verdict``.
+
+    Raises
+    ------
+    InputError
+        For an unknown name, with the registered names.
+    """
+    found = {ep.name: ep for ep in entry_points(group=AUDIT_GROUP)}
+    if name in found:
+        return found[name].load()
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise InputError(f"audit type '{name}' could not be imported: {exc}") from exc
+    raise InputError(f"unknown audit type '{name}'" + closest(name, found))

@@ -61,6 +61,75 @@ def _plot(signal: str, logs: dict[str, Log], path: Path) -> None:
     plt.close(fig)
 
 
+def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path: Path) -> None:
+    """Energy curves of one audit, the worst window shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .audits import running_integral
+
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    t = log.t
+    kind = verdict["kind"]
+    if kind == "energy_balance":
+        E, W, D = (log[spec[k]].reshape(len(t), -1)[:, 0] for k in ("stored", "supplied", "dissipated"))
+        ax.plot(t, E - E[0], label="stored change")
+        ax.plot(t, W - W[0], label="supplied")
+        ax.plot(t, D - D[0], label="dissipated")
+        ax.plot(t, (E - E[0]) - (W - W[0]) + (D - D[0]), label="residual", color="k")
+    elif kind == "passivity":
+        e, f = (log[spec[k]].reshape(len(t), -1) for k in ("effort", "flow"))
+        ax.plot(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1)),
+                label="energy supplied to the port")
+        ax.axhline(-verdict["detail"].get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
+    elif kind == "interface":
+        from .audits import interface_energy
+
+        injected, work = interface_energy(log, spec)
+        ax.plot(t, work, label="work through the hold")
+        ax.plot(t, injected, label="energy injected by the hold", color="k")
+    elif kind == "storage" and "series" in verdict["detail"]:
+        series = verdict["detail"]["series"]
+        ax.plot(series["t"], series["V"], label="V (eq. 5)")
+    else:
+        plt.close(fig)
+        return
+    lo, hi = verdict["window"]
+    ax.axvspan(lo, max(hi, lo + 1e-3 * (t[-1] - t[0])), color="r" if not verdict["passed"] else "orange",
+               alpha=0.25, label="worst window")
+    ax.set_title(f"{case}: {name} ({'pass' if verdict['passed'] else 'FAIL'})")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("J")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _audit_section(summary: dict[str, Any], logs: dict[str, Log], plots: Path, out: Path) -> list[str]:
+    if not summary.get("audits"):
+        return []
+    lines = ["", "## Audits", "", "| case | audit | kind | result | worst | tolerance | window (s) |",
+             "|---|---|---|---|---|---|---|"]
+    images = []
+    for case, verdicts in summary["audits"].items():
+        specs = logs[case].metadata.get("audits", {}) if case in logs else {}
+        for name, v in verdicts.items():
+            lo, hi = v["window"]
+            lines.append(f"| {case} | {name} | {v['kind']} | {'pass' if v['passed'] else '**FAIL**'} | "
+                         f"{_fmt(v['worst'])} | {_fmt(v['tolerance'])} | {lo:.4g} to {hi:.4g} |")
+            if case in logs and name in specs:
+                path = plots / f"audit_{case}_{name}.png"
+                _audit_plot(case, name, v, specs[name], logs[case], path)
+                if path.exists():
+                    images.append(f"![{case} {name}]({path.relative_to(out).as_posix()})")
+    return lines + [""] + images
+
+
 def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, Path], out: Path) -> Path:
     """Write ``report.md`` (or ``report.html``) and its plots into ``out``."""
     logs = {case: load_log(folder) for case, folder in log_folders.items()}
@@ -86,6 +155,7 @@ def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, P
             definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
             lines.append(f"| {comp.name} | {definition} | {_fmt(summary['metrics'].get(comp.name))} |")
     lines += ["", "## Signals", ""] + [f"![{s}]({p})" for s, p in images]
+    lines += _audit_section(summary, logs, plots, out)
     lines += ["", "## Versions", "", "```", json.dumps(summary.get("versions", {}), indent=1), "```", ""]
     text = "\n".join(lines)
     if study.report_format == "md":

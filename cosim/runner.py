@@ -27,7 +27,7 @@ from .master import Master, ticks_for
 from .metrics import compare, compute_metric
 from .progress import ProgressBar
 from .recorder import Recorder, load_log, select_signals
-from .study import BlockSpec, CaseConfig, Study
+from .study import BlockSpec, CaseConfig, Study, audit_signals
 
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
@@ -149,6 +149,13 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
 
                     raise StudyError(f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
                                      "a recorded signal" + closest(name, recorded))
+        for name, audit in case.audits.items():
+            for signal in audit_signals(audit):
+                if signal not in recorded:
+                    from .errors import closest
+
+                    raise StudyError(f"{study.path}: audits.{name}: '{signal}' is not a recorded signal"
+                                     + closest(signal, recorded))
     except BaseException:
         for block in blocks:
             block.close()
@@ -228,6 +235,7 @@ def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progres
                     "seed": case.seed, "step": case.step, "start_time": case.start_time,
                     "duration": case.duration, "settings": list(study.settings),
                     "blocks": {b.name: b.metadata() for b in blocks},
+                    "audits": {k: dict(v) for k, v in case.audits.items()},
                     "versions": package_versions()}
         recorder = Recorder(folder, built, list(case.record.signals), case.record.decimation,
                             case.record.chunk_rows, metadata)
@@ -252,6 +260,12 @@ def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progres
         if entry["status"] == "ok":
             log = load_log(folder)
             entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
+            if case.audits:
+                from .audits import run_audits
+
+                verdicts = run_audits(log, dict(case.audits))
+                run.summary["audits"][case.name] = {k: v.as_dict() for k, v in verdicts.items()}
+                entry["audits_passed"] = all(v.passed for v in verdicts.values())
     finally:
         for block in blocks:
             block.close()

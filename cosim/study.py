@@ -43,8 +43,15 @@ _METRIC = {
     "start": key(float), "stop": key(float), "scale": key(float), "description": key(str),
 }
 _REPORT = {"signals": key(list), "format": key(str)}
+_AUDIT_KEYS = {
+    "energy_balance": ({"stored", "supplied", "dissipated"},
+                       {"effort", "flow", "position", "tolerance", "recompute_tolerance"}),
+    "passivity": ({"effort", "flow"}, {"stored", "stored_minimum", "tolerance", "sign"}),
+    "interface": ({"effort", "flow", "position"}, {"tolerance"}),
+    "storage": ({"type"}, None),  # the storage function checks its own keys
+}
 _TOP = {
-    "study": key(dict, required=True), "plant": key(dict), "blocks": key(dict),
+    "study": key(dict, required=True), "plant": key(dict), "blocks": key(dict), "audits": key(dict),
     "wires": key(dict), "record": key(dict), "metrics": key(dict), "report": key(dict),
     "cases": key(dict), "comparisons": key(dict),
 }
@@ -111,6 +118,7 @@ class CaseConfig:
     record: RecordSpec
     metrics: tuple[MetricSpec, ...]
     report_signals: tuple[str, ...]
+    audits: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -243,6 +251,7 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
         wires = _wires(data.get("wires", {}), path)
         record = check_table(data.get("record", {}), _RECORD, path, "record")
         metrics = tuple(_metric(n, t, path) for n, t in data.get("metrics", {}).items())
+        audits = {n: _audit(n, t, path) for n, t in data.get("audits", {}).items()}
         report = data.get("report", {})
     except StudyError as exc:
         raise StudyError(f"{exc}{where}") from None
@@ -257,6 +266,7 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
         seed=int(study.get("seed", 0)), blocks=blocks, wires=MappingProxyType(wires),
         record=RecordSpec(tuple(signals), record.get("decimation", 1), record.get("chunk_rows", 10_000)),
         metrics=metrics, report_signals=tuple(report.get("signals", [])),
+        audits=MappingProxyType(audits),
     )
 
 
@@ -314,6 +324,30 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
         raise StudyError(f"{path}: metrics.{name}: plus and minus name signals (strings)")
     return MetricSpec(name, table["kind"], table["signal"], tuple(minus), tuple(plus),
                       table.get("start"), table.get("stop"), float(table.get("scale", 1.0)))
+
+
+def _audit(name: str, table: Any, path: Path) -> dict[str, Any]:
+    where = f"{path}: audits.{name}"
+    if not isinstance(table, dict):
+        raise StudyError(f"{where}: expected a table")
+    kind = table.get("kind")
+    if kind not in _AUDIT_KEYS:
+        raise StudyError(f"{where}.kind: {kind!r}" + closest(str(kind), _AUDIT_KEYS))
+    required, optional = _AUDIT_KEYS[kind]
+    for k in required:
+        if k not in table:
+            raise StudyError(f"{where}.{k}: required for a {kind} audit")
+    if optional is not None:
+        for k in table:
+            if k not in required | optional | {"kind"}:
+                raise StudyError(f"{where}.{k}: unknown key" + closest(k, required | optional))
+    return dict(table)
+
+
+def audit_signals(audit: Mapping[str, Any]) -> list[str]:
+    """The signals an audit reads (the keys naming signals)."""
+    return [audit[k] for k in ("stored", "supplied", "dissipated", "effort", "flow", "position")
+            if isinstance(audit.get(k), str)]
 
 
 def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Comparison:

@@ -1,0 +1,101 @@
+"""The adaptive controller's storage function as an audit (registered under
+``adaptive_cosim.audits`` as ``SlotineLiStorage``).
+
+From the log alone: V of eq. 5, ``V = 1/2 s^T H(q) s + 1/2 a~^T P^-1 a~``,
+with the true parameters from the robot file (friction as the plant was
+set, from the log's metadata) and H from the model (rotors included); its
+change against ``-int s^T K_D s`` (eq. 34 without external input); and the
+adaptation balance of eq. 35, ``int -s^T Y a~ dt = Delta 1/2 a~^T P^-1 a~``,
+which checks the adaptation law and its integrator (Y a~ is evaluated by the
+same recursion, with a~ in place of the estimates).
+
+The verdict passes when V never rises by more than ``tolerance`` times V(0)
+over any window (the worst window is the largest rise). On a plant with
+unmodeled dynamics V need not be monotone: the verdict then says how far.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.audits import Verdict, running_integral, worst_drawdown
+from cosim.errors import StudyError
+from cosim.recorder import Log
+
+from .closed_forms import mass_matrix, rotor_inertia_matrix
+from .model import from_robot
+from .robot_files import robot
+from .slotine_li import SlotineLi, true_parameters
+
+_KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance",
+         "samples"}
+
+
+def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarray:
+    """[Ds+, Ds-, Dv] per joint as the plant FMU was set (robot-file defaults otherwise)."""
+    settings = log.metadata.get("blocks", {}).get(plant, {}).get("settings", {})
+    table = robot_model.data.get("friction", {})
+    out = np.zeros((n, 3))
+    for column, key in enumerate(("coulomb_positive", "coulomb_negative", "viscous")):
+        variable = "joint_viscous" if key == "viscous" else key
+        default = table.get(key, [0.0] * n)
+        out[:, column] = [settings.get(f"{variable}[{i + 1}]", default[i]) for i in range(n)]
+    return out
+
+
+def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
+    """The V audit of eq. 5 with the balances of eqs. 34 and 35."""
+    unknown = set(spec) - _KEYS
+    if unknown:
+        raise StudyError(f"audits.{name}: unknown keys {sorted(unknown)}; expected {sorted(_KEYS - {'kind'})}")
+    if "kd" not in spec:
+        raise StudyError(f"audits.{name}.kd: required (the K_D of the sliding P.D.)")
+    robot_model = robot(spec.get("robot", "wam4"))
+    tree = from_robot(robot_model)
+    adaptive, reference, plant = (spec.get(k, d) for k, d in (("adaptive", "adaptive"),
+                                                               ("reference", "reference"), ("plant", "plant")))
+    meta = log.metadata.get("blocks", {}).get(adaptive)
+    if not meta or "P" not in meta:
+        raise StudyError(f"audits.{name}: block '{adaptive}' left no adaptation gains in the log metadata")
+    P = np.array(meta["P"])
+    for signal in (f"{adaptive}.a_hat", f"{reference}.s", f"{reference}.qd_r", f"{reference}.qdd_r",
+                   f"{plant}.q", f"{plant}.qd"):
+        if signal not in log:
+            raise StudyError(f"audits.{name}: signal '{signal}' was not recorded")
+    a_true = true_parameters(tree, _friction_from_plant(log, plant, robot_model, tree.n))
+    kd = np.asarray(spec["kd"], dtype=float)
+    stride = max(1, int(np.ceil(len(log) / int(spec.get("samples", 2000)))))  # V at most ~2000 times
+    pick = slice(None, None, stride)
+    t = log.t[pick]
+    a_hat, s = log[f"{adaptive}.a_hat"][pick], log[f"{reference}.s"][pick]
+    q, qd = log[f"{plant}.q"][pick], log[f"{plant}.qd"][pick]
+    qd_r, qdd_r = log[f"{reference}.qd_r"][pick], log[f"{reference}.qdd_r"][pick]
+    adapted = P > 0
+    R = rotor_inertia_matrix(tree)
+    controller = SlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
+    zero, no_gain = np.zeros(tree.n), np.zeros(P.size)
+    kinetic = np.empty(len(t))
+    parameter = np.empty(len(t))
+    coupling = np.empty(len(t))  # s^T Y a~
+    for k in range(len(t)):
+        a_err = a_hat[k] - a_true
+        kinetic[k] = 0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k]
+        parameter[k] = 0.5 * np.sum(a_err[adapted] ** 2 / P[adapted])
+        Ya = controller.tick(q[k], qd[k], qd_r[k], qdd_r[k], zero, np.where(adapted, a_err, 0.0), no_gain)[0]
+        coupling[k] = s[k] @ Ya
+    V = kinetic + parameter
+    rise, window = worst_drawdown(t, -V)   # the largest rise of V is the largest fall of -V
+    tol = float(spec.get("tolerance", 1e-3))
+    dissipated = running_integral(t, np.einsum("ki,i,ki->k", s, kd, s))
+    eq34 = (V - V[0]) + dissipated                       # zero on the ideal plant
+    eq35 = running_integral(t, -coupling) - (parameter - parameter[0])
+    scale35 = max(np.max(np.abs(parameter - parameter[0])), 1e-12)
+    detail = {"V0": float(V[0]), "V_end": float(V[-1]), "largest_rise_relative": float(-rise / max(V[0], 1e-12)),
+              "eq34_residual_relative": float(np.max(np.abs(eq34)) / max(V[0], 1e-12)),
+              "eq35_residual_relative": float(np.max(np.abs(eq35)) / scale35),
+              "adapted": int(adapted.sum()), "stride": stride,
+              "series": {"t": t[::max(1, len(t) // 400)].tolist(), "V": V[::max(1, len(t) // 400)].tolist()}}
+    passed = -rise <= tol * V[0]
+    if "balance_tolerance" in spec:
+        passed = passed and detail["eq35_residual_relative"] <= float(spec["balance_tolerance"])
+    return Verdict(name, "storage", bool(passed), tol, float(max(-rise, 0.0)), window, detail)
