@@ -109,7 +109,8 @@ def _check_parameters(cls: type, spec: BlockSpec, where: str) -> None:
     params = inspect.signature(cls.__init__).parameters
     if any(p.kind is p.VAR_KEYWORD and name != "kw" for name, p in params.items()):
         return  # the class takes arbitrary keywords itself
-    accepted = [n for n, p in params.items() if p.kind is p.KEYWORD_ONLY and n not in ("period", "offset")]
+    accepted = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+                and n not in ("self", "name", "period", "offset")]
     for name in spec.parameters:
         if name not in accepted:
             raise StudyError(f"{where}.parameters.{name}: {spec.type} has no parameter '{name}'"

@@ -54,3 +54,18 @@ class Raiser(Block):
         if t >= self.at - 1e-12:
             raise RuntimeError(f"boom at {t}")
         y.y[0] = t
+
+
+class ActiveDamper(Block):
+    """A force ``c v`` along the velocity from time ``on``: negative damping, an active element."""
+
+    feedthrough = True
+
+    def __init__(self, name, c=1.0, on=0.0, **kw):
+        super().__init__(name, **kw)
+        self.c, self.on = c, on
+        self.inputs = (Port("v", unit="m/s"),)
+        self.outputs = (Port("f", unit="N", role="effort"),)
+
+    def output(self, t, u, y):
+        y.f[0] = self.c * u.v[0] if t >= self.on else 0.0

@@ -1,0 +1,145 @@
+"""Audits of energy and passivity, from logs only."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cosim.audits import run_audits
+from cosim.recorder import load_log
+from cosim.runner import run_study
+from cosim.study import load_study
+
+from .conftest import ROOT, STUDIES
+from .test_adaptive import TEST_STUDIES
+
+ACTIVE = """
+[study]
+duration = 6.0
+step = 0.001
+
+[plant]
+fmu = "msd"
+parameters = { x0 = 0.1 }
+
+[blocks.zero]
+type = "Constant"
+parameters = { value = 0.0, unit = "m" }
+
+[blocks.controller]
+type = "PID"
+parameters = { kp = 50.0, kd = 5.0, unit_in = "m", unit_out = "N" }
+
+[blocks.active]
+type = "tests.helpers:ActiveDamper"
+parameters = { c = 3.0, on = 1.0 }
+
+[blocks.total]
+type = "Sum"
+parameters = { signs = [1.0, 1.0], unit = "N" }
+
+[wires]
+"controller.r" = "zero.y"
+"controller.y" = "plant.x"
+"active.v" = "plant.v"
+"total.u0" = "controller.u"
+"total.u1" = "active.f"
+"plant.F" = "total.y"
+
+[audits.plant_energy]
+kind = "energy_balance"
+stored = "plant.E"
+supplied = "plant.W"
+dissipated = "plant.D"
+tolerance = 1e-8
+
+[audits.plant_passivity]
+kind = "passivity"
+effort = "total.y"
+flow = "plant.v"
+stored = "plant.E"
+
+[audits.element_passivity]   # the element delivers f . v to the plant, so it receives -f . v
+kind = "passivity"
+effort = "active.f"
+flow = "plant.v"
+sign = -1.0
+"""
+
+
+def test_passive_plant_with_pd_passes_every_audit(cosim_run):
+    result = cosim_run(STUDIES / "msd_pd.toml", case="pd")
+    verdicts = result.summary["audits"]["pd"]
+    assert set(verdicts) == {"plant_energy", "plant_passivity", "force_interface"}
+    assert all(v["passed"] for v in verdicts.values()), verdicts
+    assert verdicts["plant_energy"]["detail"]["recomputed_work_relative_gap"] < 1e-12
+
+
+def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_path):
+    path = tmp_path / "active.toml"
+    path.write_text(ACTIVE)
+    run = run_study(load_study(path), tmp_path / "out", progress=False)
+    assert run.error is None, run.error
+    verdicts = run.summary["audits"]["default"]
+    assert verdicts["plant_energy"]["passed"] and verdicts["plant_passivity"]["passed"]
+    element = verdicts["element_passivity"]
+    assert not element["passed"]
+    start, end = element["window"]
+    assert start <= 1.0 + 1e-9 and end > 1.0  # the window contains the switch-on
+    assert element["worst"] < -1e-3
+
+
+def test_lyapunov_and_eq35_balance_pass_on_the_rigid_ideal_plant(cosim_run):
+    verdicts = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml").summary["audits"]["default"]
+    v = verdicts["lyapunov"]
+    assert v["passed"], v["detail"]
+    assert v["detail"]["eq35_residual_relative"] < 1e-2   # the adaptation law and its integrator
+    assert v["detail"]["eq34_residual_relative"] < 1e-2   # V - V(0) = -int s^T K_D s
+    assert v["detail"]["V_end"] < v["detail"]["V0"]
+    assert verdicts["plant_energy"]["passed"]
+
+
+def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
+    periods = [1, 2, 4, 8]
+    injected = []
+    for p in periods:
+        settings = [f"blocks.controller.period={p}", f"record.decimation={p}", "study.duration=5.0"]
+        run = run_study(load_study(STUDIES / "msd_pd.toml", settings), tmp_path / f"p{p}", ["pd"],
+                        progress=False, report=False)
+        assert run.error is None, run.error
+        injected.append(abs(run.summary["audits"]["pd"]["force_interface"]["worst"]))
+    order = np.polyfit(np.log(periods), np.log(injected), 1)[0]
+    assert 0.8 < order < 1.3, (injected, order)  # a zero-order hold: first order in the period
+
+
+def test_cosim_audit_recomputes_the_same_verdicts_from_the_logs(tmp_path):
+    out = tmp_path / "run"
+    run = run_study(load_study(STUDIES / "msd_pd.toml", ["study.duration=3.0"]), out, progress=False)
+    recorded = run.summary["audits"]
+    for case in ("p", "pd"):
+        log = load_log(out / case / "log")
+        again = {k: v.as_dict() for k, v in run_audits(log, log.metadata["audits"]).items()}
+        assert json.loads(json.dumps(again)) == recorded[case]
+    done = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True,
+                          cwd=ROOT)
+    assert done.returncode == (0 if all(v["passed"] for c in recorded.values() for v in c.values()) else 1)
+    assert "plant_passivity" in done.stdout and "force_interface" in done.stdout
+    empty = subprocess.run([sys.executable, "-m", "cosim", "audit", str(tmp_path)], capture_output=True,
+                           text=True, cwd=ROOT)
+    assert empty.returncode == 2 and "holds no case logs" in empty.stderr
+
+
+def test_bad_audit_tables_are_rejected(tmp_path):
+    from cosim.errors import StudyError
+
+    path = tmp_path / "bad.toml"
+    path.write_text(ACTIVE.replace('kind = "energy_balance"', 'kind = "energy_balanse"'))
+    with pytest.raises(StudyError, match="audits.plant_energy.kind: 'energy_balanse'; did you mean 'energy_balance'"):
+        load_study(path)
+    path.write_text(ACTIVE.replace('sign = -1.0', 'sgn = -1.0'))
+    with pytest.raises(StudyError, match="audits.element_passivity.sgn: unknown key; did you mean 'sign'"):
+        load_study(path)
