@@ -110,7 +110,16 @@ def energy_balance(log: Log, name: str, spec: dict) -> Verdict:
 def passivity(log: Log, name: str, spec: dict) -> Verdict:
     """Running supplied energy of a bond against minus the initial storage."""
     t = log.t
-    e, f = _signal(log, spec["effort"], name), _signal(log, spec["flow"], name)
+    effort, flow = spec.get("effort"), spec.get("flow")
+    if "bond" in spec:  # a power port a block declared: the log's metadata has its signals
+        bonds = log.metadata.get("bonds", {})
+        if spec["bond"] not in bonds:
+            from .errors import closest
+
+            raise StudyError(f"audits.{name}.bond: '{spec['bond']}' is not a declared power port"
+                             + closest(spec["bond"], bonds))
+        effort, flow = bonds[spec["bond"]]["effort"], bonds[spec["bond"]]["flow"]
+    e, f = _signal(log, effort, name), _signal(log, flow, name)
     sign = float(spec.get("sign", 1.0))  # -1: audit the side that delivers e . f
     supplied = running_integral(t, sign * np.sum(e * f, axis=1))
     # What the port can give back: its initial storage above the storage's minimum.
@@ -123,8 +132,8 @@ def passivity(log: Log, name: str, spec: dict) -> Verdict:
     lowest = float(np.min(supplied))
     passed = lowest >= floor - tol * scale
     return Verdict(name, "passivity", bool(passed), tol, lowest, window,
-                   {"initial_storage_J": initial, "available_J": -floor, "largest_drawdown_J": fall,
-                    "scale_J": float(scale)})
+                   {"effort": effort, "flow": flow, "initial_storage_J": initial, "available_J": -floor,
+                    "largest_drawdown_J": fall, "scale_J": float(scale)})
 
 
 def interface_energy(log: Log, spec: dict, name: str = "interface") -> tuple[np.ndarray, np.ndarray]:

@@ -37,6 +37,10 @@ class Port:
         any unit.
     role
         For power ports: ``"effort"`` or ``"flow"``; None otherwise.
+    pair
+        For an effort port: the name of the flow port of the same block it
+        makes a bond with (power ``effort . flow`` into the block's receiving
+        side; see ``cosim.audits``).
     initial
         Value an output holds before its block first fires.
     description
@@ -47,6 +51,7 @@ class Port:
     size: int = 1
     unit: str = ""
     role: PowerRole | None = None
+    pair: str | None = None
     initial: float | tuple[float, ...] = 0.0
     description: str = field(default="", compare=False)
 
@@ -57,6 +62,8 @@ class Port:
             raise DiagramError(f"port {self.name!r}: size must be a positive integer")
         if self.role not in (None, "effort", "flow"):
             raise DiagramError(f"port {self.name!r}: role must be 'effort', 'flow' or None")
+        if self.pair is not None and self.role != "effort":
+            raise DiagramError(f"port {self.name!r}: only an effort port names a flow port to pair with")
 
 
 @dataclass(frozen=True)

@@ -219,6 +219,36 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
     return ports, members
 
 
+def power_ports(model_description: Path) -> dict[str, tuple[str, str | None]]:
+    """Power-port roles and pairs from the FMU's vendor annotations, by port name.
+
+    The project's builder writes them (FMI 2 ``VendorAnnotations/Tool``, FMI 3
+    ``Annotations/Annotation``, both named ``adaptive-cosim``); an FMU without
+    them simply has no power ports.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(model_description).getroot()
+    except (ET.ParseError, OSError):
+        return {}
+    out = {}
+    for holder in root.iter("PowerPorts"):
+        for port in holder.iter("PowerPort"):
+            if port.get("name") and port.get("role") in ("effort", "flow"):
+                out[port.get("name")] = (port.get("role"), port.get("pair"))
+    return out
+
+
+def _with_role(port: Port, roles: dict[str, tuple[str, str | None]]) -> Port:
+    if port.name not in roles:
+        return port
+    from dataclasses import replace
+
+    role, pair = roles[port.name]
+    return replace(port, role=role, pair=pair)
+
+
 # --- the log callback --------------------------------------------------------
 
 # FMI 2 loggers are variadic and go through FMPy's native formatting proxy,
@@ -306,7 +336,9 @@ class FmuBlock(Block):
         variables = list(md.modelVariables)
         in_ports, in_members = group_ports(variables, "input")
         out_ports, out_members = group_ports(variables, "output")
-        self.inputs, self.outputs = tuple(in_ports), tuple(out_ports)
+        roles = power_ports(self.file.unzip_dir / "modelDescription.xml")
+        self.inputs = tuple(_with_role(p, roles) for p in in_ports)
+        self.outputs = tuple(_with_role(p, roles) for p in out_ports)
         self.ignored = [v.name for v in variables if v.causality in ("input", "output")
                         and v.type not in _REAL_TYPES]  # only Float64 signals become ports
         self._in_vars = [v for group in in_members for v in group]

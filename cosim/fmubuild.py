@@ -33,7 +33,7 @@ from pathlib import Path
 from .errors import BuildError, closest
 from .schema import check_table, key
 
-BUILDER_VERSION = "1"
+BUILDER_VERSION = "2"  # 2: power-port annotations
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -58,6 +58,8 @@ _VARIABLE_KEYS = {
     "size": key(int, str),
     "description": key(str),
     "feedthrough": key(bool),
+    "role": key(str),
+    "pair": key(str),
 }
 _CAUSALITIES = ("input", "output", "parameter")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -74,6 +76,8 @@ class VariableSpec:
     size: int
     description: str
     feedthrough: bool = False  # an output that depends on the inputs at the same instant
+    role: str | None = None    # "effort" or "flow": a power port
+    pair: str | None = None    # for an effort: the flow variable (port) of its bond
 
     def scalar_names(self) -> list[str]:
         """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
@@ -252,8 +256,11 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         raise BuildError(f"{path}: {where}: an {causality} needs a start value")
     if table.get("feedthrough") and causality != "output":
         raise BuildError(f"{path}: {where}.feedthrough: only outputs can have it")
+    role, pair = table.get("role"), table.get("pair")
+    if role not in (None, "effort", "flow") or (pair is not None and role != "effort"):
+        raise BuildError(f"{path}: {where}: role must be 'effort' or 'flow', and only an effort has a pair")
     return VariableSpec(name, causality, table.get("unit", ""), starts, size,
-                        table.get("description", ""), table.get("feedthrough", False))
+                        table.get("description", ""), table.get("feedthrough", False), role, pair)
 
 
 # --- generated files -------------------------------------------------------
@@ -394,6 +401,8 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             ET.SubElement(unit_defs, "Unit", name=unit)
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=repr(spec.stop_time),
                   stepSize=repr(spec.step_size))
+    if fmi_version == 2:  # the schemas fix the place: FMI 2 here, FMI 3 last
+        _power_port_annotations(root, spec, fmi_version)
     variables = ET.SubElement(root, "ModelVariables")
     _add_variable(variables, fmi_version, 0, "time", "independent", "", None, "simulation time")
     outputs = []
@@ -421,6 +430,8 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             ET.SubElement(structure, "Output", valueReference=str(vr), dependencies=direct if feedthrough else "")
         for vr, _ in outputs:
             ET.SubElement(structure, "InitialUnknown", valueReference=str(vr))
+    if fmi_version == 3:
+        _power_port_annotations(root, spec, fmi_version)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
@@ -445,6 +456,24 @@ def _add_variable(parent, fmi_version, vr, name, causality, unit, start, descrip
         if start is not None:
             attrs["start"] = repr(start)
         ET.SubElement(parent, "Float64", attrs)
+
+
+POWER_PORTS_TOOL = "adaptive-cosim"
+
+
+def _power_port_annotations(root: ET.Element, spec: PlantSpec, fmi_version: int) -> None:
+    """Power-port roles and bonds as vendor annotations (FMI has no standard place)."""
+    ports = [v for v in spec.variables if v.role]
+    if not ports:
+        return
+    if fmi_version == 2:
+        tool = ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool", name=POWER_PORTS_TOOL)
+    else:
+        tool = ET.SubElement(ET.SubElement(root, "Annotations"), "Annotation", type=POWER_PORTS_TOOL)
+    holder = ET.SubElement(tool, "PowerPorts")
+    for v in ports:
+        attrs = {"name": v.name, "role": v.role, **({"pair": v.pair} if v.pair else {})}
+        ET.SubElement(holder, "PowerPort", attrs)
 
 
 def build_description(spec: PlantSpec, source_files: list[str]) -> str:

@@ -56,6 +56,24 @@ def select_signals(built: BuiltDiagram, patterns: list[str] | None) -> list[str]
     return chosen
 
 
+def declared_bonds(built: BuiltDiagram) -> dict[str, dict[str, str]]:
+    """The power bonds the blocks declare, as recorded signals.
+
+    Keyed by the effort port (``"plant.tau_cmd"``); an input port stands for
+    the output wired to it, so ``{"effort": "motors.tau_m", "flow": "plant.omega_m"}``.
+    """
+    def signal(endpoint: str) -> str:
+        return built.wires.get(endpoint, endpoint)
+
+    bonds = {}
+    for block in built.blocks:
+        for port in (*block.inputs, *block.outputs):
+            if port.role == "effort" and port.pair:
+                endpoint = f"{block.name}.{port.name}"
+                bonds[endpoint] = {"effort": signal(endpoint), "flow": signal(f"{block.name}.{port.pair}")}
+    return bonds
+
+
 class Recorder:
     """Samples the master's signal memory and writes chunks.
 
@@ -96,8 +114,7 @@ class Recorder:
             sl, port = built.slices[signal], built.ports[signal]
             size = sl.stop - sl.start
             names = [signal] if size == 1 else [f"{signal}[{i}]" for i in range(size)]
-            layout[signal] = {"unit": port.unit, "size": size, "columns": names,
-                              "role": port.role}
+            layout[signal] = {"unit": port.unit, "size": size, "columns": names, "role": port.role}
             for i, name in enumerate(names):
                 self.columns.append(Column(name, signal, i, port.unit))
                 index.append(sl.start + i)
@@ -109,7 +126,7 @@ class Recorder:
         self._part = 0
         self.rows_written = 0
         self.closed = False
-        meta = {"signals": layout, **(metadata or {})}
+        meta = {"signals": layout, "bonds": declared_bonds(built), **(metadata or {})}
         fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
         fields += [pa.field(c.name, pa.float64(), metadata={"unit": c.unit, "signal": c.signal})
                    for c in self.columns]

@@ -81,7 +81,8 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
         ax.plot(t, D - D[0], label="dissipated")
         ax.plot(t, (E - E[0]) - (W - W[0]) + (D - D[0]), label="residual", color="k")
     elif kind == "passivity":
-        e, f = (log[spec[k]].reshape(len(t), -1) for k in ("effort", "flow"))
+        detail = verdict["detail"]
+        e, f = (log[detail[k]].reshape(len(t), -1) for k in ("effort", "flow"))
         ax.plot(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1)),
                 label="energy supplied to the port")
         ax.axhline(-verdict["detail"].get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")

@@ -46,7 +46,7 @@ _REPORT = {"signals": key(list), "format": key(str)}
 _AUDIT_KEYS = {
     "energy_balance": ({"stored", "supplied", "dissipated"},
                        {"effort", "flow", "position", "tolerance", "recompute_tolerance"}),
-    "passivity": ({"effort", "flow"}, {"stored", "stored_minimum", "tolerance", "sign"}),
+    "passivity": (set(), {"bond", "effort", "flow", "stored", "stored_minimum", "tolerance", "sign"}),
     "interface": ({"effort", "flow", "position"}, {"tolerance"}),
     "storage": ({"type"}, None),  # the storage function checks its own keys
 }
@@ -337,6 +337,9 @@ def _audit(name: str, table: Any, path: Path) -> dict[str, Any]:
     for k in required:
         if k not in table:
             raise StudyError(f"{where}.{k}: required for a {kind} audit")
+    if kind == "passivity" and ("bond" in table) == ("effort" in table or "flow" in table):
+        raise StudyError(f"{where}: give either bond = \"block.effort_port\" (a declared power port) "
+                         "or both effort and flow")
     if optional is not None:
         for k in table:
             if k not in required | optional | {"kind"}:

@@ -143,3 +143,27 @@ def test_bad_audit_tables_are_rejected(tmp_path):
     path.write_text(ACTIVE.replace('sign = -1.0', 'sgn = -1.0'))
     with pytest.raises(StudyError, match="audits.element_passivity.sgn: unknown key; did you mean 'sign'"):
         load_study(path)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_power_ports_come_from_the_model_description(version):
+    from fmpy.validation import validate_fmu
+
+    from cosim import FmuBlock
+    from cosim.fmubuild import build_fmu
+
+    fmu = build_fmu(ROOT / "fmus" / "wam4", version)
+    assert validate_fmu(str(fmu)) == []  # the annotations keep the schema valid
+    with FmuBlock("plant", fmu) as block:
+        ports = {p.name: p for p in (*block.inputs, *block.outputs)}
+    assert (ports["tau_cmd"].role, ports["tau_cmd"].pair) == ("effort", "omega_m")
+    assert (ports["tau_m"].role, ports["tau_m"].pair) == ("effort", "omega_m")
+    assert ports["omega_m"].role == "flow" and ports["q"].role is None
+
+
+def test_a_bond_on_an_input_port_audits_the_signal_wired_to_it(cosim_run):
+    result = cosim_run(STUDIES / "msd_pd.toml", case="pd")
+    bonds = result.log("pd").metadata["bonds"]
+    assert bonds["plant.F"] == {"effort": "controller.u", "flow": "plant.v"}
+    verdict = result.summary["audits"]["pd"]["plant_passivity"]
+    assert verdict["passed"] and verdict["detail"]["effort"] == "controller.u"
