@@ -32,7 +32,7 @@ from .robot_files import robot as load_robot
 from .slotine_li import SlotineLi, regressor, true_parameters
 
 
-def _robot_friction(robot_model) -> np.ndarray | None:
+def robot_friction(robot_model) -> np.ndarray | None:
     """(n, 3) true friction [Ds+, Ds-, Dv] from the robot file's [friction], if any."""
     table = robot_model.data.get("friction")
     if not table:
@@ -142,7 +142,7 @@ class AdaptiveFeedforward(Block):
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
             raise InputError(f"{name}.initial must be 'zero' or 'robot_file', got {initial!r}")
-        self.initial = true_parameters(model, _robot_friction(robot_model)) if initial == "robot_file" else None
+        self.initial = true_parameters(model, robot_friction(robot_model)) if initial == "robot_file" else None
         self.model = model
         self.controller = SlotineLi(model, friction_eps=friction_eps)
         n, p = model.n, self.controller.layout.size

@@ -22,6 +22,7 @@ from cosim.audits import Verdict, running_integral, worst_drawdown
 from cosim.errors import StudyError
 from cosim.recorder import Log
 
+from .adaptive import robot_friction
 from .closed_forms import mass_matrix, rotor_inertia_matrix
 from .model import from_robot
 from .robot_files import robot
@@ -32,14 +33,13 @@ _KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "toler
 
 
 def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarray:
-    """[Ds+, Ds-, Dv] per joint as the plant FMU was set (robot-file defaults otherwise)."""
+    """[Ds+, Ds-, Dv] per joint as the plant FMU was set (robot-file values otherwise)."""
     settings = log.metadata.get("blocks", {}).get(plant, {}).get("settings", {})
-    table = robot_model.data.get("friction", {})
-    out = np.zeros((n, 3))
-    for column, key in enumerate(("coulomb_positive", "coulomb_negative", "viscous")):
-        variable = "joint_viscous" if key == "viscous" else key
-        default = table.get(key, [0.0] * n)
-        out[:, column] = [settings.get(f"{variable}[{i + 1}]", default[i]) for i in range(n)]
+    defaults = robot_friction(robot_model)
+    out = np.zeros((n, 3)) if defaults is None else defaults.copy()
+    for column, variable in enumerate(("coulomb_positive", "coulomb_negative", "joint_viscous")):
+        for i in range(n):
+            out[i, column] = settings.get(f"{variable}[{i + 1}]", out[i, column])
     return out
 
 

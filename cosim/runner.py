@@ -103,14 +103,25 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
         raise StudyError(f"{where}.parameters: {exc}") from None
 
 
+def accepted_parameters(cls: type) -> list[str]:
+    """Keyword parameters a block class takes: its own, and through ``**kwargs``
+    (which forwards to the base class) those of its bases, up the MRO."""
+    accepted: list[str] = []
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(vars(klass)["__init__"]).parameters
+        accepted += [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+                     and n not in ("self", "name", "period", "offset") and n not in accepted]
+        if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            break
+    return accepted
+
+
 def _check_parameters(cls: type, spec: BlockSpec, where: str) -> None:
     from .errors import closest
 
-    params = inspect.signature(cls.__init__).parameters
-    if any(p.kind is p.VAR_KEYWORD and name != "kw" for name, p in params.items()):
-        return  # the class takes arbitrary keywords itself
-    accepted = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-                and n not in ("self", "name", "period", "offset")]
+    accepted = accepted_parameters(cls)
     for name in spec.parameters:
         if name not in accepted:
             raise StudyError(f"{where}.parameters.{name}: {spec.type} has no parameter '{name}'"
