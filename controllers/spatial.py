@@ -77,11 +77,6 @@ def transform(E: np.ndarray, r: np.ndarray) -> np.ndarray:
     return X
 
 
-def force_transpose(X: np.ndarray) -> np.ndarray:
-    """The force transform back through ``X``: ``X^T`` maps forces from the new frame to the old."""
-    return X.T
-
-
 @jit
 def inertia_from_parameters(a: np.ndarray) -> np.ndarray:
     """Spatial inertia (6x6, about the frame origin) from the 10 parameters (eq. 11, 48)."""

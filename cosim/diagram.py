@@ -27,14 +27,6 @@ def split_endpoint(text: str) -> tuple[str, str]:
     return block, port
 
 
-@dataclass(frozen=True)
-class Wire:
-    """A connection from an output to an input."""
-
-    source: str
-    dest: str
-
-
 @dataclass
 class BuiltDiagram:
     """A checked diagram, ready for the master.
