@@ -148,3 +148,36 @@ def random_tree(n: int, rng: np.random.Generator, prismatic: float = 0.3, branch
                      X_after=np.repeat(np.eye(6)[None], n, axis=0), parameters=np.array(params),
                      gravity=np.array([0.0, 0.0, -9.81]), rotor_map=rotor_map,
                      rotor_inertia=rng.uniform(1e-5, 1e-4, rotors), name=f"random{n}")
+
+
+def random_chain(n: int, rng: np.random.Generator, prismatic: float = 0.3, gravity_along_first_axis: bool = True,
+                 rotors: int = 0) -> TreeModel:
+    """A seeded random serial chain in standard DH form, for the base-parameter tests.
+
+    Each joint is prismatic with probability ``prismatic``; each twist is 0,
+    +-pi/2 (parallel and perpendicular axes) or arbitrary, each length and
+    offset zero or arbitrary, so that intersecting, parallel, perpendicular
+    and generic consecutive axes all occur. Gravity is along the first axis or
+    in a random direction. ``rotors`` rotors with random maps (a coupled
+    transmission) are added.
+    """
+    from .robot import dh_transform
+
+    jtype = (rng.random(n) < prismatic).astype(np.int64)
+    after, params = [], []
+    for _ in range(n):
+        alpha = rng.choice([0.0, np.pi / 2, -np.pi / 2, rng.uniform(-np.pi, np.pi)])
+        a, d = (rng.choice([0.0, rng.uniform(-0.5, 0.5)]) for _ in range(2))
+        theta = rng.choice([0.0, rng.uniform(-np.pi, np.pi)])
+        R, p = dh_transform(alpha, a, d, theta)
+        after.append(homogeneous_to_motion(R, p))
+        A = rng.normal(size=(3, 3))
+        params.append(parameters_of(rng.uniform(0.5, 3.0), rng.normal(0.0, 0.2, 3), 0.05 * (A @ A.T + 0.5 * np.eye(3))))
+    gravity = np.array([0.0, 0.0, -9.81])
+    if not gravity_along_first_axis:
+        direction = rng.normal(size=3)
+        gravity = -9.81 * direction / np.linalg.norm(direction)
+    return TreeModel(parent=np.arange(-1, n - 1), joint_type=jtype, X_before=np.repeat(np.eye(6)[None], n, axis=0),
+                     X_after=np.array(after), parameters=np.array(params), gravity=gravity,
+                     rotor_map=rng.normal(0.0, 10.0, (rotors, n)) * (rng.random((rotors, n)) < 0.5),
+                     rotor_inertia=rng.uniform(1e-5, 1e-4, rotors), name=f"chain{n}")

@@ -1,67 +1,371 @@
-"""Base (minimal) parameters: the numerical cross-check of section 2.3.
+"""Base (minimal) parameters of a kinematic tree: the rules of section 2.3 and a numerical cross-check.
 
-A parameter vector ``a`` (10 per link, one per rotor, 3 friction per joint:
-``slotine_li.ParameterLayout``) has combinations that never affect the
-torques. Stacking regressors at random states and applying QR with column
-pivoting (Gautier's numerical method) finds the rank r, an independent set
-of r columns, and the regrouping ``beta = a_independent + K a_dependent``,
-so that ``Y a = Y_base beta`` for every state.
+The parameter vector ``a`` (``slotine_li.ParameterLayout``: 10 per link, one
+per rotor, 3 friction per joint) has combinations that never affect the
+torques. Two derivations of the base set are here.
 
-This module is the numerical half of issue 6: the rule-based derivation of
-the paper (appendix B transfers, the reductions near the base, gravity's
-direction) is to be checked against it.
+**By the paper's rules** (:func:`rule_base`). Bodies are taken from the tip
+towards the base. For body k, the last one left, a variation ``dI`` of its
+inertia is unobservable or transferable exactly when its energy does not
+depend on the joint's own coordinate and rate: with ``v_k = X_k(q_k) u +
+d_k qd_k``,
+
+- ``d_k^T dI d_k + M_kk = 0`` and ``d_k^T dI X_k(q) u + M_kj = 0`` for every
+  velocity ``u`` of the parent joint j can give (the second condition of eq.
+  17; ``M`` the rotors' constant inertia in joint space, eq. 4's rotor
+  terms);
+- ``u^T (X_k(q)^T dI X_k(q) - X_k(0)^T dI X_k(0)) u = 0`` over every parent
+  velocity ``u`` the chain can reach (the first condition, eq. 18);
+- ``d_k^T dI X_k(q) g = 0`` over every direction gravity can take in the
+  parent's frame (the potential energy).
+
+Such a ``dI`` is moved onto the parent with the spatial transformation of
+appendix B, ``X_k(0)^T dI X_k(0)`` (the body frozen at ``q_k = 0``), and the
+conditions are applied to the parent next. Where the parent can move
+freely, the conditions leave the paper's combinations: ``Jxx - Jyy``, ``pz``
+and ``m`` for a rotational joint, the six inertias for a translational one.
+Near the base the velocities the parent can reach, the directions gravity
+can take and the rotor terms are restricted, and the same conditions leave
+more: "for a base rotating about the vertical axis, only the corresponding
+rotational inertia will affect the dynamics". The sets are spans of motion
+vectors, of their outer products and of gravity's direction in each body's
+frame, built joint by joint from the geometry. A condition that holds for
+every joint angle is a trigonometric polynomial of degree at most 2 in it
+(a polynomial for a translational joint), so it is imposed at 5 (3) angles,
+exactly. Taking each body in turn, the unobservable variations are exactly
+those that satisfy every body's conditions, so the count is exact for any
+chain or tree, not only for parallel and perpendicular axes (7N - 4B).
+Friction (3 per joint) never mixes with the inertial terms: an inertial
+combination with no effect on H has none on C either, and its gravity
+torque cannot be a function of one joint's velocity.
+
+**Numerically** (:func:`numerical_base`): QR with column pivoting of
+regressors stacked at random states (Gautier's method).
 
 ``python -m controllers.parameters ROBOT_FILE [--json]`` prints the base
-parameters with their grouping and the numerical rank.
+parameters with their grouping, the rule-based count and the numerical
+rank.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
 
-from .model import TreeModel, from_robot
+from .model import PRISMATIC, TreeModel, from_robot, joint_transform
 from .robot import load_robot
 from .slotine_li import ParameterLayout, regressor
+from .spatial import placement_matrices
+
+# Paper-style short names of the 10 link parameters (eq. 11's order), for base names like ZZ2R.
+SHORT_NAMES = ("XX", "YY", "ZZ", "XY", "XZ", "YZ", "MX", "MY", "MZ", "M")
+SYMBOLS = ("Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz", "px", "py", "pz", "m")
+FRICTION_SYMBOLS = ("Ds+", "Ds-", "Dv")
+# Which coordinate a transfer sets to zero first when a joint's axis is not a
+# coordinate axis of its body's frame.
+ELIMINATION_ORDER = (9, 8, 1, 0, 3, 4, 5, 6, 7, 2)
+_DIAGONAL, _FIRST_MOMENT = (0, 1, 2), (6, 7, 8)
+_PRODUCT = {frozenset((0, 1)): 3, frozenset((0, 2)): 4, frozenset((1, 2)): 5}
+_PLACEMENT = placement_matrices()
+# Joint angles at which a condition that is a trigonometric polynomial of
+# degree <= 2 (revolute) or a polynomial of degree <= 2 (prismatic) is imposed.
+_NODES = {0: 2 * np.pi * np.arange(5) / 5, PRISMATIC: np.array([0.0, 0.5, 1.0])}
 
 
 @dataclass(frozen=True)
 class BaseParameters:
-    """A base set found numerically.
+    """A base parameter set: ``beta = mapping @ a`` and ``Y a = Y[:, independent] @ beta``.
 
     Attributes
     ----------
     names
-        Full parameter names.
+        Full parameter names (``ParameterLayout.names``).
     independent
-        Indices (into the full vector) of the base parameters' leading columns.
+        Indices (into the full vector) of the base parameters: the
+        recursion adapts these and holds the others at zero.
     mapping
-        (r, p) matrix: ``beta = mapping @ a``.
+        (r, p) matrix from the full vector to the base vector.
+    symbols
+        Short symbol per full parameter (``Jzz2``, ``m3``, ``Jm2``, ``Dv1``).
+    base_names
+        A name per base parameter (``ZZ2R`` when it groups others).
     """
 
     names: tuple[str, ...]
     independent: np.ndarray
     mapping: np.ndarray
+    symbols: tuple[str, ...] = ()
+    base_names: tuple[str, ...] = ()
 
     @property
     def count(self) -> int:
-        """Number of base parameters (the numerical rank)."""
+        """Number of base parameters."""
         return len(self.independent)
 
-    def expressions(self, threshold: float = 1e-9) -> list[tuple[str, str]]:
-        """``(name, expression)`` per base parameter, e.g. ``link3.Jyy + 0.3025 link4.m``."""
-        out = []
-        for row, j in zip(self.mapping, self.independent, strict=True):
-            terms = [self.names[j]]
-            for k in np.flatnonzero(np.abs(row) > threshold):
-                if k != j:
-                    terms.append(f"{row[k]:+.6g} {self.names[k]}")
-            out.append((f"{self.names[j]}R" if len(terms) > 1 else self.names[j], " ".join(terms)))
+    def reduce(self, a: np.ndarray) -> np.ndarray:
+        """The base vector of a full parameter vector."""
+        return self.mapping @ a
+
+    def place(self, beta: np.ndarray) -> np.ndarray:
+        """A full-layout vector with ``beta`` at the base positions and zero elsewhere."""
+        out = np.zeros(self.mapping.shape[1])
+        out[self.independent] = beta
         return out
+
+    def expressions(self, threshold: float = 1e-9) -> list[tuple[str, str]]:
+        """``(name, expression)`` per base parameter, e.g. ``('ZZ2R', 'Jzz2 + Jyy3 + 0.3025 m3')``."""
+        symbols = self.symbols or self.names
+        out = []
+        for i, (row, j) in enumerate(zip(self.mapping, self.independent, strict=True)):
+            terms = [symbols[j]]
+            for k in np.flatnonzero(np.abs(row) > threshold * max(1.0, np.abs(row).max())):
+                if k != j:
+                    c = row[k]
+                    sign = "-" if c < 0 else "+"
+                    coefficient = "" if abs(abs(c) - 1) < 1e-12 else f"{abs(c):.6g} "
+                    terms.append(f"{sign} {coefficient}{symbols[k]}")
+            name = self.base_names[i] if self.base_names else (symbols[j] + ("R" if len(terms) > 1 else ""))
+            out.append((name, " ".join(terms)))
+        return out
+
+
+def parameter_symbols(model: TreeModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Short symbols of the full vector and the short name each would carry as a base parameter."""
+    n, m = model.n, len(model.rotor_inertia)
+    symbols = [f"{s}{k + 1}" for k in range(n) for s in SYMBOLS] + [f"Jm{i + 1}" for i in range(m)]
+    symbols += [f"{s}{k + 1}" for k in range(n) for s in FRICTION_SYMBOLS]
+    short = [f"{s}{k + 1}" for k in range(n) for s in SHORT_NAMES] + [f"Jm{i + 1}" for i in range(m)]
+    short += [f"{s}{k + 1}" for k in range(n) for s in FRICTION_SYMBOLS]
+    return tuple(symbols), tuple(short)
+
+
+# --------------------------------------------------------------------------- the rules
+
+
+def _basis(vectors: list[np.ndarray], size: int, tolerance: float = 1e-10) -> np.ndarray:
+    """Orthonormal rows spanning ``vectors`` (each flattened to ``size``); (0, size) if none."""
+    if not vectors:
+        return np.zeros((0, size))
+    A = np.array([np.ravel(v) for v in vectors])
+    _, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    return Vt[: int(np.sum(sv > tolerance * max(1.0, sv[0])))]
+
+
+def _joint_transforms(model: TreeModel, k: int) -> list[np.ndarray]:
+    """``X_k(q)`` (parent to body k) at the nodes that make a degree-2 condition hold for all q."""
+    return [model.X_after[k] @ joint_transform(int(model.joint_type[k]), q) @ model.X_before[k]
+            for q in _NODES[int(model.joint_type[k])]]
+
+
+@dataclass
+class _Reach:
+    """What body k can do, in its own frame, over every state of the joints up to k."""
+
+    velocities: np.ndarray      # rows spanning its spatial velocities (U)
+    outer: np.ndarray           # rows spanning sym(u u'^T), u, u' at one state (W), flattened 6x6
+    gravity: np.ndarray         # rows spanning gravity as a base acceleration [0; -g] in its frame
+    axis_at_zero: dict          # ancestor joint j -> its motion axis at q = 0, in this frame
+    axis_variation: dict        # ancestor joint j -> rows spanning how that axis moves with q
+
+
+def reachable_sets(model: TreeModel) -> list[_Reach]:
+    """The velocity, outer-product and gravity spans of every body, built joint by joint."""
+    sets: list[_Reach] = []
+    axes = model.axes
+    for k in range(model.n):
+        Xs, p, d = _joint_transforms(model, k), int(model.parent[k]), axes[k]
+        X0 = Xs[0]
+        if p < 0:
+            g0 = model.base_acceleration
+            velocities, outer = _basis([d], 6), _basis([np.outer(d, d)], 36)
+            gravity = _basis([X @ g0 for X in Xs], 6)
+            at_zero, variation = {}, {}
+        else:
+            up = sets[p]
+            velocities = _basis([X @ u for X in Xs for u in up.velocities] + [d], 6)
+            w_parent = [w.reshape(6, 6) for w in up.outer]
+            cross = [np.outer(X @ u, d) for X in Xs for u in up.velocities]
+            outer = _basis([X @ w @ X.T for X in Xs for w in w_parent] + [c + c.T for c in cross]
+                           + [np.outer(d, d)], 36)
+            gravity = _basis([X @ g for X in Xs for g in up.gravity], 6)
+            at_zero = {j: X0 @ w0 for j, w0 in up.axis_at_zero.items()}
+            variation = {j: _basis([X @ v for X in Xs for v in up.axis_variation[j]]
+                                   + [(X - X0) @ up.axis_at_zero[j] for X in Xs[1:]], 6)
+                         for j in up.axis_at_zero}
+        at_zero[k], variation[k] = d.copy(), np.zeros((0, 6))
+        sets.append(_Reach(velocities, outer, gravity, at_zero, variation))
+    return sets
+
+
+def _parameters_of_inertia(M: np.ndarray) -> np.ndarray:
+    """The 10 parameters of a spatial inertia matrix (inverse of ``inertia_from_parameters``)."""
+    return np.array([M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2], M[2, 4], M[0, 5], M[1, 3], M[3, 3]])
+
+
+def transfer_matrix(X: np.ndarray) -> np.ndarray:
+    """(10, 10): parameters of ``X^T I X`` from those of I (appendix B's transformation)."""
+    return np.column_stack([_parameters_of_inertia(X.T @ R @ X) for R in _PLACEMENT])
+
+
+def unobservable_conditions(model: TreeModel, k: int, reach: list[_Reach]) -> tuple[np.ndarray, dict]:
+    """Body k's conditions (eqs. 17-18 with the parent's restricted motion) as rows over its 10 parameters.
+
+    Returns
+    -------
+    rows
+        (c, 10): each row ``r`` is a condition ``r @ phi_k (+ a rotor term) = 0``.
+    rotor_terms
+        ``{row index: (i, j)}``: the row's condition also has ``+ M_ij``, the
+        rotors' joint-space inertia between joints i and j.
+    """
+    Xs, p, d = _joint_transforms(model, k), int(model.parent[k]), model.axes[k]
+    X0 = Xs[0]
+    dR = np.array([d @ R for R in _PLACEMENT])                  # (10, 6): d^T R_i
+    rows, rotor_terms = [dR @ d], {0: (k, k)}                   # d^T dI d + M_kk = 0
+    up = reach[p] if p >= 0 else None
+    for j in (up.axis_at_zero if up else {}):                  # cross terms with each ancestor's rate
+        rows += [dR @ (X @ v) for X in Xs for v in up.axis_variation[j]]
+        rows += [dR @ ((X - X0) @ up.axis_at_zero[j]) for X in Xs[1:]]
+        rotor_terms[len(rows)] = (k, j)
+        rows.append(dR @ (X0 @ up.axis_at_zero[j]))
+    if up is not None:                                          # eq. 18 over the reachable velocities
+        for X in Xs[1:]:
+            change = np.array([(X.T @ R @ X - X0.T @ R @ X0).ravel() for R in _PLACEMENT])
+            rows += [change @ w for w in up.outer]
+    gravity = up.gravity if up is not None else _basis([model.base_acceleration], 6)
+    rows += [dR @ (X @ g) for X in Xs for g in gravity]         # potential energy
+    return np.array(rows), rotor_terms
+
+
+def _null_space(C: np.ndarray, size: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Z, scale)``: orthonormal columns Z with ``{x : C x = 0} = {Z c / scale}``.
+
+    The columns of C are equilibrated first: rotor inertias enter through
+    squared gear ratios, orders of magnitude above link parameters. The rows
+    are not: they come from unit vectors and transforms of a unit-scale
+    geometry, and a row that is zero up to round-off must stay negligible.
+    """
+    if C.size == 0:
+        return np.eye(size), np.ones(size)
+    scale = np.linalg.norm(C, axis=0)
+    unconstrained = scale < 1e-10 * scale.max()  # round-off only: the parameter never enters
+    C[:, unconstrained], scale[unconstrained] = 0.0, 1.0
+    _, sv, Vt = np.linalg.svd(C / scale, full_matrices=True)
+    rank = int(np.sum(sv > tolerance * sv[0])) if sv.size else 0
+    return Vt[rank:].T, scale
+
+
+def _choose_dependent(Z: np.ndarray, order: list[int], threshold: float = 1e-6) -> list[int]:
+    """Coordinates to set to zero: in ``order``, each one the null space can still zero on its own.
+
+    Z has orthonormal columns, so its rows have norm <= 1; a row that is
+    (numerically) in the span of the rows already chosen is skipped.
+    """
+    chosen: list[int] = []
+    basis = np.zeros((0, Z.shape[1]))
+    for i in order:
+        if len(chosen) == Z.shape[1]:
+            break
+        residual = Z[i] - basis.T @ (basis @ Z[i])
+        norm = np.linalg.norm(residual)
+        if norm > threshold:
+            chosen.append(i)
+            basis = np.vstack([basis, residual / norm])
+    return chosen
+
+
+def rule_base(model: TreeModel, tolerance: float = 1e-9) -> BaseParameters:
+    """The base parameters by the rules of section 2.3, bodies taken from the tip (see the module doc).
+
+    Parameters
+    ----------
+    tolerance
+        Relative size below which a singular value of the stacked conditions
+        is zero; the conditions are geometric (no random states), so their
+        rank is sharp.
+    """
+    n, m = model.n, len(model.rotor_inertia)
+    inertial = 10 * n + m
+    reach = reachable_sets(model)
+    effective = [np.eye(10, inertial, 10 * k) for k in range(n)]  # body k's parameters after transfers
+
+    def rotor_inertia(i: int, j: int) -> np.ndarray:
+        row = np.zeros(inertial)
+        row[10 * n:] = model.rotor_map[:, i] * model.rotor_map[:, j]   # M_ij = sum_r G_ri G_rj Jm_r
+        return row
+
+    conditions = []
+    for k in reversed(range(n)):
+        rows, rotor_terms = unobservable_conditions(model, k, reach)
+        block = rows @ effective[k]
+        for r, (i, j) in rotor_terms.items():
+            block[r] += rotor_inertia(i, j)
+        conditions.append(block)
+        ancestors = set(model.ancestors(k))
+        conditions += [rotor_inertia(k, j)[None] for j in range(k) if j not in ancestors]  # no cross terms
+        p = int(model.parent[k])
+        if p >= 0:  # what body k may shed is carried by its parent
+            X0 = model.X_after[k] @ joint_transform(int(model.joint_type[k]), 0.0) @ model.X_before[k]
+            effective[p] = effective[p] + transfer_matrix(X0) @ effective[k]
+    Z, scale = _null_space(np.vstack(conditions), inertial, tolerance)
+    order = list(range(10 * n, inertial)) + [10 * k + i for k in reversed(range(n))
+                                             for i in elimination_order(model, k)]
+    dependent = np.array(_choose_dependent(Z, order), dtype=int)
+    independent = np.array(sorted(set(range(inertial)) - set(dependent.tolist())), dtype=int)
+    # a_I - N_I N_D^-1 a_D with N = Z / scale, in coordinates scaled to match
+    K = Z[independent] @ np.linalg.inv(Z[dependent]) if dependent.size else np.zeros((independent.size, 0))
+    K = K * scale[dependent][None, :] / scale[independent][:, None]
+    return _grouped(model, independent, dependent, K)
+
+
+def elimination_order(model: TreeModel, k: int) -> list[int]:
+    """Body k's coordinates in the order a transfer across joint k sets them to zero.
+
+    Section 2.3's choice, about the joint axis c with a, b the other two
+    axes in cyclic order: across a rotational joint ``m``, ``p_c`` and ``J_bb``
+    (leaving ``J_aa - J_bb``: for c = z, ``Jxx - Jyy``, ``pz`` and ``m``), across
+    a translational one the six inertias. Any coordinates the base region
+    frees go after them.
+    """
+    d = model.axes[k]
+    axis = d[:3] if model.joint_type[k] != PRISMATIC else d[3:]
+    c = int(np.argmax(np.abs(axis)))
+    if abs(abs(axis[c]) - 1.0) > 1e-12:
+        return list(ELIMINATION_ORDER)
+    a, b = (c + 1) % 3, (c + 2) % 3
+    if model.joint_type[k] == PRISMATIC:
+        first = [b, a, _PRODUCT[frozenset((a, b))], _PRODUCT[frozenset((a, c))], _PRODUCT[frozenset((b, c))], c]
+    else:
+        first = [9, _FIRST_MOMENT[c], b]
+    return first + [i for i in (a, b, c, 3, 4, 5, _FIRST_MOMENT[a], _FIRST_MOMENT[b], _FIRST_MOMENT[c], 9)
+                    if i not in first]
+
+
+def _grouped(model: TreeModel, independent: np.ndarray, dependent: np.ndarray, K: np.ndarray) -> BaseParameters:
+    """``beta = a_I - K a_D`` (inertial), friction appended unchanged."""
+    layout = ParameterLayout(model.n, len(model.rotor_inertia))
+    inertial = 10 * model.n + layout.rotors
+    p = layout.size
+    r = len(independent)
+    mapping = np.zeros((r + 3 * model.n, p))
+    mapping[np.arange(r), independent] = 1.0
+    if dependent.size:
+        mapping[:r, dependent] = -K
+    mapping[np.abs(mapping) < 1e-12] = 0.0
+    friction = np.arange(inertial, p)
+    mapping[r:, friction] = np.eye(3 * model.n)
+    columns = np.concatenate([independent, friction])
+    symbols, short = parameter_symbols(model)
+    grouped = [np.count_nonzero(row) > 1 for row in mapping]
+    names = tuple(short[j] + ("R" if g else "") for j, g in zip(columns, grouped, strict=True))
+    return BaseParameters(tuple(layout.names()), columns, mapping, symbols, names)
+
+
+# --------------------------------------------------------------------------- the numerical cross-check
 
 
 def stacked_regressor(model: TreeModel, samples: int, rng: np.random.Generator,
@@ -73,6 +377,10 @@ def stacked_regressor(model: TreeModel, samples: int, rng: np.random.Generator,
         q, qd, qd_r, qdd_r = rng.uniform(-np.pi, np.pi, n), *rng.normal(0.0, 2.0, (3, n))
         rows.append(regressor(model, q, qd, qd_r, qdd_r, friction_eps))
     return np.vstack(rows)
+
+
+def _default_samples(model: TreeModel) -> int:
+    return max(10, int(np.ceil(3 * ParameterLayout(model.n, len(model.rotor_inertia)).size / model.n)))
 
 
 def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
@@ -88,8 +396,7 @@ def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
     """
     layout = ParameterLayout(model.n, len(model.rotor_inertia))
     p = layout.size
-    samples = samples or max(10, int(np.ceil(3 * p / model.n)))
-    W = stacked_regressor(model, samples, np.random.default_rng(seed))
+    W = stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
     norms = np.linalg.norm(W, axis=0)
     # Columns that vanish identically (a parameter that never enters, like the
     # mass of a link turning about a fixed vertical axis) carry only round-off;
@@ -106,11 +413,53 @@ def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
     # beta_i (scaled) = a_i s_i + sum_j K_ij a_j s_j  ->  divide by s_i
     mapping[:, dependent] = K * scale[order[rank:]][None, :] / scale[order[:rank]][:, None]
     order = np.argsort(independent)
-    return BaseParameters(tuple(layout.names()), independent[order], mapping[order])
+    symbols, _ = parameter_symbols(model)
+    return BaseParameters(tuple(layout.names()), independent[order], mapping[order], symbols)
+
+
+def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = None, seed: int = 1) -> dict:
+    """A base set against stacked regressors at random states it was not derived from.
+
+    Returns
+    -------
+    dict
+        ``numerical_rank`` of the full regressor; ``base_rank`` of the base
+        columns; ``torque_mismatch``: ``max |Y a - Y_base (mapping a)|`` over
+        a random ``a``, relative to ``max |Y a|``; ``column_space_residual``:
+        the largest part of a full column outside the base columns' span,
+        relative to the column (0 when the spans agree).
+    """
+    W = stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
+    a = np.random.default_rng(seed + 1).normal(size=W.shape[1])
+    full, reduced = W @ a, W[:, base.independent] @ base.reduce(a)
+    norms = np.linalg.norm(W, axis=0)
+    live = norms > 1e-12 * norms.max()
+    Wb = W[:, base.independent] / np.maximum(norms[base.independent], 1e-300)
+    sv = np.linalg.svd(Wb, compute_uv=False)
+    U, _, _ = np.linalg.svd(Wb, full_matrices=False)
+    outside = W[:, live] - U @ (U.T @ W[:, live])
+    return {"numerical_rank": numerical_base(model, samples, seed).count,
+            "base_rank": int(np.sum(sv > 1e-8 * sv[0])),
+            "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
+            "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live]))}
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def summary(tree: TreeModel) -> dict:
+    """The CLI's result: rule-based count, numerical rank, the base parameters and their grouping."""
+    base = rule_base(tree)
+    check = cross_check(tree, base)
+    friction = 3 * tree.n
+    return {"robot": tree.name, "count": base.count, "inertial": base.count - friction, "friction": friction,
+            "numerical_rank": check["numerical_rank"], "torque_mismatch": check["torque_mismatch"],
+            "column_space_residual": check["column_space_residual"],
+            "parameters": [{"name": n, "expression": e} for n, e in base.expressions()]}
 
 
 def main(argv: list[str] | None = None) -> dict:
-    """Print a robot file's base parameters and the numerical rank."""
+    """Print a robot file's base parameters, their count and the numerical rank."""
     p = argparse.ArgumentParser(prog="python -m controllers.parameters", description=__doc__.split("\n")[0])
     p.add_argument("robot_file")
     p.add_argument("--json", action="store_true")
@@ -118,22 +467,17 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     tree = from_robot(load_robot(args.robot_file))
     if args.no_rotors:
-        from dataclasses import replace
-
         tree = replace(tree, rotor_map=np.zeros((0, tree.n)), rotor_inertia=np.zeros(0))
-    base = numerical_base(tree)
-    layout = ParameterLayout(tree.n, len(tree.rotor_inertia))
-    friction = sum(1 for j in base.independent if j >= 10 * tree.n + layout.rotors)
-    result = {"count": None, "rules": "not implemented yet (issue 6)", "numerical_rank": base.count,
-              "inertial": base.count - friction, "friction": friction,
-              "parameters": [{"name": n, "expression": e} for n, e in base.expressions()]}
+    result = summary(tree)
     if args.json:
         print(json.dumps(result, indent=2))
         return result
-    print(f"{args.robot_file}: numerical rank {base.count} = {result['inertial']} inertial "
-          f"(links{'' if args.no_rotors else ' and rotors'}) + {friction} friction")
-    for name, expression in base.expressions():
-        print(f"  {name:<16} = {expression}")
+    agree = "agrees" if result["count"] == result["numerical_rank"] else "DISAGREES"
+    print(f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
+          f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
+          f"numerical rank {result['numerical_rank']} ({agree})")
+    for item in result["parameters"]:
+        print(f"  {item['name']:<8} = {item['expression']}")
     return result
 
 

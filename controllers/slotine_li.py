@@ -37,9 +37,18 @@ import numpy as np
 
 from ._jit import jit
 from .model import TreeModel, joint_transform
-from .spatial import PARAMETER_NAMES, cross_force, cross_motion, inertia_bilinear, inertia_from_parameters
+from .spatial import (
+    PARAMETER_NAMES,
+    crf,
+    cross_force,
+    cross_motion,
+    inertia_bilinear,
+    inertia_from_parameters,
+    placement_matrices,
+)
 
 FRICTION_NAMES = ("Ds_pos", "Ds_neg", "Dv")
+_PLACEMENT = placement_matrices()
 
 
 @dataclass(frozen=True)
@@ -188,13 +197,37 @@ class SlotineLi:
 def regressor(model: TreeModel, q, qd, qd_r, qdd_r, friction_eps: float = 0.0) -> np.ndarray:
     """Y of eq. 4 with ``Y a = H qdd_r + C qd_r + G + friction + rotors``, shape (n, p).
 
-    Column by column from the recursion's torque with unit parameter vectors
-    (the recursion is linear in the parameters): O(p n), for eq. 40 and tests.
+    The same upward pass as the recursion; each body's force of eq. 12 is
+    formed for the 10 placement matrices at once (``f = A a_k``, A of shape
+    (6, 10)) and carried down to every joint it loads: O(n^2) in all, for
+    eq. 40, the base-parameter cross-check and tests.
     """
-    controller = SlotineLi(model, friction_eps=friction_eps)
-    p = controller.layout.size
-    zero = np.zeros(model.n)
-    Y = np.empty((model.n, p))
-    for j, unit in enumerate(np.eye(p)):
-        Y[:, j] = controller.tick(q, qd, qd_r, qdd_r, zero, unit, np.zeros(p))[0]
+    n = model.n
+    layout = ParameterLayout(n, len(model.rotor_inertia))
+    q, qd, qd_r, qdd_r = (np.asarray(x, dtype=float) for x in (q, qd, qd_r, qdd_r))
+    axes, Y = model.axes, np.zeros((n, layout.size))
+    Xup, v, w, wd = np.empty((n, 6, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    for k in range(n):
+        X = model.X_after[k] @ joint_transform(int(model.joint_type[k]), q[k]) @ model.X_before[k]
+        d, p = axes[k], int(model.parent[k])
+        Xup[k] = X
+        v[k] = (X @ v[p] if p >= 0 else 0.0) + d * qd[k]
+        w[k] = (X @ w[p] if p >= 0 else 0.0) + d * qd_r[k]
+        wd[k] = (X @ wd[p] if p >= 0 else X @ model.base_acceleration) + d * qdd_r[k] \
+            + cross_motion(v[k], d * qd_r[k])
+    for k in range(n):
+        Iw, Iv = _PLACEMENT @ w[k], _PLACEMENT @ v[k]          # (10, 6): R_i w, R_i v
+        A = (_PLACEMENT @ (wd[k] + 0.5 * cross_motion(w[k], v[k]))).T \
+            + 0.5 * (crf(v[k]) @ Iw.T + crf(w[k]) @ Iv.T)
+        j = k
+        while j >= 0:                                           # the force loads joint k and its ancestors
+            Y[j, 10 * k: 10 * k + 10] = axes[j] @ A
+            A = Xup[j].T @ A
+            j = int(model.parent[j])
+    for i, g in enumerate(model.rotor_map):
+        Y[:, 10 * n + i] = g * (g @ qdd_r)
+    _, _, friction = layout.split(np.arange(layout.size))
+    for k in range(n):
+        pos, neg = friction_basis(qd_r[k], friction_eps)
+        Y[k, friction[k]] = pos, neg, qd_r[k]
     return Y

@@ -1,14 +1,26 @@
-"""Base parameters found numerically (the cross-check half of issue 6)."""
+"""Base parameters (section 2.3, appendix B): the rules against the numerical rank, on the WAM, a
+Panda-like arm and hundreds of seeded random chains and trees."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from controllers.model import TreeModel, from_robot, homogeneous_to_motion, random_tree
-from controllers.parameters import numerical_base, stacked_regressor
+from controllers.model import PRISMATIC, TreeModel, from_robot, homogeneous_to_motion, random_chain, random_tree
+from controllers.parameters import (
+    main,
+    numerical_base,
+    reachable_sets,
+    rule_base,
+    stacked_regressor,
+    transfer_matrix,
+    unobservable_conditions,
+)
+from controllers.robot import dh_transform
 from controllers.robot_files import robot
 from controllers.spatial import parameters_of
 
@@ -34,29 +46,131 @@ def panda_like(rng: np.random.Generator) -> TreeModel:
                      gravity=np.array([0.0, 0.0, -9.81]), rotor_map=np.zeros((0, 7)), rotor_inertia=np.zeros(0))
 
 
+def assert_rules_match_the_rank(tree: TreeModel, seed: int) -> None:
+    """Rule count == numerical rank, and base torques == full torques at states neither saw."""
+    base = rule_base(tree)
+    assert base.count == numerical_base(tree, seed=seed).count, f"{tree.name} seed {seed}"
+    rng = np.random.default_rng(10_000 + seed)
+    W = stacked_regressor(tree, max(4, int(np.ceil(60 / tree.n))), rng)
+    a = rng.normal(size=W.shape[1])
+    full, reduced = W @ a, W[:, base.independent] @ base.reduce(a)
+    assert np.max(np.abs(full - reduced)) < 1e-9 * np.max(np.abs(full))
+
+
 def test_wam_counts():
     wam = from_robot(robot("wam4"))
     friction = 3 * wam.n
-    assert numerical_base(no_rotors(wam)).count - friction == 22                  # wam4.md
     one_per_joint = replace(wam, rotor_map=np.diag(np.abs(np.diag(wam.rotor_map))))
-    assert numerical_base(one_per_joint).count - friction == 24                   # the paper's 24
-    assert numerical_base(wam).count - friction == 25  # the 2-3 differential: Jm2 - Jm3 couples joints 2, 3
+    for tree, inertial in ((no_rotors(wam), 22),     # wam4.md
+                           (one_per_joint, 24),      # the paper's 24
+                           (wam, 25)):               # the 2-3 differential: Jm2 and Jm3 each couple joints 2, 3
+        assert rule_base(tree).count - friction == inertial
+        assert numerical_base(tree).count - friction == inertial
+        assert_rules_match_the_rank(tree, 0)
+
+
+def test_wam_groupings_are_the_physical_ones():
+    base = rule_base(from_robot(robot("wam4")))
+    rows = dict(zip(base.base_names, base.mapping, strict=True))
+    names = base.names
+    # Joint 1 turns about a fixed vertical axis (y of frame 1): one inertia, with motor 1 reflected
+    # through its 42:1 cable, and nothing else of link 1 (mass, first moments) enters.
+    yy1 = rows["YY1R"]
+    assert yy1[names.index("rotor1.J")] == pytest.approx(42.0**2)
+    assert not any(f"{p}1" in base.base_names for p in ("M", "MX", "MY", "MZ", "XX", "ZZ"))
+    # The shoulder-to-elbow offset d3 = 0.55 m: m3 and m4 are carried onto link 2's first moment.
+    mz2 = rows["MZ2R"]
+    assert mz2[names.index("link3.m")] == pytest.approx(0.55) and mz2[names.index("link4.m")] == pytest.approx(0.55)
 
 
 def test_panda_like_arm_has_43_base_inertial_parameters():
     tree = panda_like(np.random.default_rng(1))
-    assert numerical_base(tree).count - 3 * tree.n == 43
+    assert rule_base(tree).count - 3 * tree.n == 43   # 7N - 4B - 2 (Mayeda et al.), first axis vertical
+    assert_rules_match_the_rank(tree, 1)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_base_parameters_give_the_same_torques_as_the_full_set(seed):
-    rng = np.random.default_rng(seed)
-    tree = random_tree(int(rng.integers(2, 7)), rng, branching=False, rotors=int(rng.integers(0, 3)))
-    base = numerical_base(tree, seed=seed)
-    a = rng.normal(size=base.mapping.shape[1])
-    beta = base.mapping @ a
-    samples = int(np.ceil(3 * a.size / tree.n))
-    W = stacked_regressor(tree, samples, np.random.default_rng(100 + seed))  # states the QR never saw
-    full, reduced = W @ a, W[:, base.independent] @ beta
-    assert np.max(np.abs(full - reduced)) < 1e-9 * np.max(np.abs(full))
-    assert np.linalg.matrix_rank(W[:, base.independent]) == base.count
+@pytest.mark.parametrize("block", range(5))
+def test_random_chains_rules_equal_the_numerical_rank(block):
+    """250 DH chains: revolute and prismatic, parallel, perpendicular and generic axes, offsets or
+    not, gravity along the first axis or not, with and without coupled rotors."""
+    for seed in range(50 * block, 50 * block + 50):
+        rng = np.random.default_rng(seed)
+        tree = random_chain(int(rng.integers(1, 8)), rng, prismatic=float(rng.choice([0.0, 0.3, 0.6])),
+                            gravity_along_first_axis=bool(seed % 2), rotors=int(rng.integers(0, 3)))
+        assert_rules_match_the_rank(tree, seed)
+
+
+def _planar(n: int, rng: np.random.Generator) -> TreeModel:
+    tree = random_chain(n, rng, prismatic=0.3)
+    after = [homogeneous_to_motion(*dh_transform(0.0, rng.uniform(-0.5, 0.5), rng.choice([0.0, 0.3]),
+                                                 rng.uniform(-3, 3))) for _ in range(n)]
+    return replace(tree, X_after=np.array(after))
+
+
+def _family(family: str, seed: int) -> TreeModel:
+    rng = np.random.default_rng(5000 + seed)
+    n = int(rng.integers(1, 8))
+    if family == "tree":             # branching, random frames before each joint
+        return random_tree(n, rng, prismatic=0.4, rotors=int(rng.integers(0, 3)))
+    if family == "all_prismatic":
+        return random_chain(n, rng, prismatic=1.0, gravity_along_first_axis=bool(seed % 2))
+    if family == "planar":           # every axis parallel
+        return _planar(n, rng)
+    return replace(random_chain(n, rng, rotors=2), gravity=np.zeros(3))
+
+
+@pytest.mark.parametrize("family", ["tree", "all_prismatic", "planar", "no_gravity"])
+def test_special_families_rules_equal_the_numerical_rank(family):
+    for seed in range(30):
+        assert_rules_match_the_rank(_family(family, seed), seed)
+
+
+def test_appendix_b_rotational_transfer():
+    """The variation Jxx = Jyy = J, pz, m about joint k's axis, in frame k-1, seen in frame k."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        alpha, a, d = rng.uniform(-np.pi, np.pi), rng.uniform(-1, 1), rng.uniform(-1, 1)
+        J, pz, m = rng.normal(size=3)
+        X = homogeneous_to_motion(*dh_transform(alpha, a, d, 0.0))   # frame k-1 (at q = 0) to frame k
+        got = transfer_matrix(np.linalg.inv(X)) @ np.array([J, J, 0, 0, 0, 0, 0, 0, pz, m])
+        c, s, K = np.cos(alpha), np.sin(alpha), J + m * d**2 - 2 * d * pz
+        expected = [K, K * c**2 + m * a**2, K * s**2 + m * a**2, (a * pz - m * a * d) * s,
+                    (a * pz - m * a * d) * c, -K * s * c, -m * a, (pz - m * d) * s, (pz - m * d) * c, m]
+        assert np.allclose(got, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("joint", ["revolute", "prismatic"])
+def test_generic_joint_leaves_the_papers_combinations(joint):
+    """Behind a freely moving parent the conditions leave exactly section 2.3's combinations:
+    Jxx - Jyy, pz, m across a rotational joint, the six inertias across a translational one."""
+    rng = np.random.default_rng(11)
+    tree = random_chain(5, rng, prismatic=0.0)
+    tree = replace(tree, joint_type=np.array([0, 0, 0, 0, int(joint == "prismatic")]))
+    rows, _ = unobservable_conditions(tree, 4, reachable_sets(tree))
+    _, sv, Vt = np.linalg.svd(rows)
+    free = Vt[np.sum(sv > 1e-9 * sv[0]):]                    # body 5's unobservable variations
+    to_joint_frame = transfer_matrix(tree.X_after[4])         # frame 5 -> the joint's frame
+    in_joint_frame = free @ to_joint_frame.T
+    if joint == "revolute":
+        expected = np.array([[1, 1, 0, 0, 0, 0, 0, 0, 0, 0], np.eye(10)[8], np.eye(10)[9]])
+    else:
+        expected = np.eye(10)[:6]
+    assert tree.joint_type[4] == (PRISMATIC if joint == "prismatic" else 0)
+    assert len(free) == len(expected)
+    # same span: each expected combination lies in the span found, and the dimensions agree
+    Q, _ = np.linalg.qr(in_joint_frame.T)
+    assert np.allclose(Q @ (Q.T @ expected.T), expected.T, atol=1e-9)
+
+
+WAM_FILE = str(Path(__file__).parents[1] / "fmus" / "wam4" / "robot.toml")
+
+
+def test_cli_json_has_the_counts(capsys):
+    result = main([WAM_FILE, "--json"])
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == json.loads(json.dumps(result))
+    assert printed["count"] == printed["numerical_rank"] == 37
+    assert printed["inertial"] == 25 and printed["friction"] == 12
+    assert len(printed["parameters"]) == 37
+    assert {"name": "MZ4", "expression": "pz4"} in printed["parameters"]
+    assert main([WAM_FILE, "--no-rotors", "--json"])["inertial"] == 22
