@@ -8,8 +8,11 @@
   feedforward ``Y a_hat`` and the adaptation rate ``-P Y^T s`` (eq. 7) in one
   O(n) pass; ``a_hat`` is integrated with second-order Adams-Bashforth, as on
   the real arm. ``a_hat(0) = 0`` by default. P follows eq. 40 along the
-  desired trajectory. A dead zone on s and parameter bounds, against drift,
-  are available and off by default.
+  desired trajectory. Only the base parameters (section 2.3,
+  ``controllers.parameters``) are adapted by default: the others are held at
+  zero, their content carried by the base parameters they group into. A dead
+  zone on s and parameter bounds, against drift, are available and off by
+  default.
 - :class:`SlidingPD` (2 kHz): ``tau = Y a_hat - K_D s`` (eq. 6), the P.D. part
   at the I/O rate on the held feedforward.
 
@@ -28,6 +31,7 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from .model import TreeModel, from_robot
+from .parameters import BaseParameters, rule_base
 from .robot_files import robot as load_robot
 from .slotine_li import SlotineLi, regressor, true_parameters
 
@@ -130,19 +134,37 @@ class AdaptiveFeedforward(Block):
     initial
         ``"zero"`` (the paper: no parameter knowledge) or ``"robot_file"``: the robot
         file's parameters, for tests and audits only.
+    parametrization
+        ``"base"`` (default): adapt the base parameters only, in their places
+        of the full layout (``a_hat`` keeps the full layout; the other entries
+        stay zero); ``"full"``: every parameter the trajectory excites.
+    base_gains
+        The base parameters' gains from eq. 40 (see :meth:`_base_gains`):
+        ``"projected"`` (default), ``"diagonal"`` or ``"eq40"``.
     """
 
     feedthrough = True
 
     def __init__(self, name: str, *, robot: str = "wam4", adapt: bool = True, gamma: float = 1.0,
                  gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
-                 parameter_bound: float | None = None, initial: str = "zero", **kw):
+                 parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
+                 base_gains: str = "projected", **kw):
         super().__init__(name, **kw)
         robot_model = load_robot(robot)
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
             raise InputError(f"{name}.initial must be 'zero' or 'robot_file', got {initial!r}")
-        self.initial = true_parameters(model, robot_friction(robot_model)) if initial == "robot_file" else None
+        if parametrization not in ("base", "full"):
+            raise InputError(f"{name}.parametrization must be 'base' or 'full', got {parametrization!r}")
+        if base_gains not in ("projected", "diagonal", "eq40"):
+            raise InputError(f"{name}.base_gains must be 'projected', 'diagonal' or 'eq40', got {base_gains!r}")
+        self.parametrization = parametrization
+        self.base: BaseParameters | None = rule_base(model) if parametrization == "base" else None
+        self.initial = None
+        if initial == "robot_file":
+            self.initial = true_parameters(model, robot_friction(robot_model))
+            if self.base is not None:   # the same torques, from the base parameters alone
+                self.initial = self.base.place(self.base.reduce(self.initial))
         self.model = model
         self.controller = SlotineLi(model, friction_eps=friction_eps)
         n, p = model.n, self.controller.layout.size
@@ -152,9 +174,36 @@ class AdaptiveFeedforward(Block):
         if gamma < 0 or self.dead_zone < 0 or (self.bound is not None and self.bound <= 0):
             raise InputError(f"{name}: gamma and dead_zone must be >= 0, parameter_bound > 0")
         self.P = self._gains(gain_trajectory or {}, gamma, friction_eps) if adapt else np.zeros(p)
+        self.P_matrix = None            # the gain matrix over the base parameters ("projected")
+        if self.base is not None:
+            self.P, self.P_matrix = self._base_gains(self.P, base_gains)
+            self._unit = (self.P > 0).astype(float)
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
                        Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
         self.outputs = (Port("tau_ff", n, "N.m"), Port("a_hat", p, "", description="parameter estimates"))
+
+    def _base_gains(self, P_full: np.ndarray, rule: str) -> tuple[np.ndarray, np.ndarray | None]:
+        """Gains of the base parameters: the diagonal in their places (zero elsewhere), and a matrix.
+
+        With M the base mapping and P eq. 40's gains for the full set:
+
+        - ``"projected"``: ``M P M^T``, the rate at which the full set's law
+          moves each base combination. The closed loop is the full set's
+          (the full set only acts through ``M a``), with r states, not p.
+        - ``"diagonal"``: the diagonal of ``M P M^T``: a group of k
+          parameters adapts as fast as its k members did together.
+        - ``"eq40"``: eq. 40 on the base regressor itself (its columns are
+          the full one's at the base indices): a group adapts at the rate of
+          a single parameter, k times slower than its members together.
+        """
+        M, idx = self.base.mapping, self.base.independent
+        P = np.zeros_like(P_full)
+        if rule == "eq40":
+            P[idx] = P_full[idx]
+            return P, None
+        projected = (M * P_full) @ M.T
+        P[idx] = np.diag(projected)
+        return P, projected if rule == "projected" else None
 
     def _gains(self, trajectory: dict, gamma: float, friction_eps: float) -> np.ndarray:
         unknown = set(trajectory) - {"centre", "amplitude", "cycle"}
@@ -186,10 +235,14 @@ class AdaptiveFeedforward(Block):
         s = u.s
         if self.dead_zone > 0:
             s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
-        tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
+        if self.P_matrix is None:
+            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
+            self.rate[:] = rate
+        else:                           # -Y_base^T s from the recursion, then the gain matrix
+            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._unit)
+            self.rate[self.base.independent] = self.P_matrix @ rate[self.base.independent]
         y.tau_ff[:] = tau
         y.a_hat[:] = self.a_hat
-        self.rate[:] = rate
 
     def update(self, t: float, u: Signals) -> None:
         if not self.adapt:
@@ -204,10 +257,16 @@ class AdaptiveFeedforward(Block):
             np.clip(self.a_hat, -self.bound, self.bound, out=self.a_hat)
 
     def metadata(self) -> dict:
-        """Adds the parameter names, the gains and how many are adapted."""
-        return {**super().metadata(), "parameters": self.controller.layout.names(),
+        """Adds the parameter names, the gains, how many are adapted and the base set's grouping."""
+        meta = {**super().metadata(), "parameters": self.controller.layout.names(),
                 "adapted": self.adapted_count, "P": self.P.tolist(),
-                "friction_eps": self.controller.friction_eps}
+                "friction_eps": self.controller.friction_eps, "parametrization": self.parametrization}
+        if self.base is not None:
+            meta["base_parameters"] = dict(self.base.expressions())
+        if self.P_matrix is not None:
+            meta["P_matrix"] = self.P_matrix.tolist()
+            meta["base_indices"] = self.base.independent.tolist()
+        return meta
 
 
 class SlidingPD(Block):

@@ -3,7 +3,8 @@
 
 From the log alone: V of eq. 5, ``V = 1/2 s^T H(q) s + 1/2 a~^T P^-1 a~``,
 with the true parameters from the robot file (friction as the plant was
-set, from the log's metadata) and H from the model (rotors included); its
+set, from the log's metadata; reduced to the base parameters when the
+controller adapted those) and H from the model (rotors included); its
 change against ``-int s^T K_D s`` (eq. 34 without external input); and the
 adaptation balance of eq. 35, ``int -s^T Y a~ dt = Delta 1/2 a~^T P^-1 a~``,
 which checks the adaptation law and its integrator (Y a~ is evaluated by the
@@ -25,6 +26,7 @@ from cosim.recorder import Log
 from .adaptive import robot_friction
 from .closed_forms import mass_matrix, rotor_inertia_matrix
 from .model import from_robot
+from .parameters import rule_base
 from .robot_files import robot
 from .slotine_li import SlotineLi, true_parameters
 
@@ -41,6 +43,16 @@ def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarra
         for i in range(n):
             out[i, column] = settings.get(f"{variable}[{i + 1}]", out[i, column])
     return out
+
+
+def _parameter_energy(meta: dict, P: np.ndarray):
+    """``a~ -> 1/2 a~^T P^-1 a~`` for the controller's gains: diagonal, or a matrix over the base indices."""
+    if "P_matrix" in meta:
+        idx = np.array(meta["base_indices"])
+        inverse = np.linalg.pinv(np.array(meta["P_matrix"]), hermitian=True)
+        return lambda a_err: 0.5 * a_err[idx] @ inverse @ a_err[idx]
+    adapted = P > 0
+    return lambda a_err: 0.5 * np.sum(a_err[adapted] ** 2 / P[adapted])
 
 
 def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
@@ -63,6 +75,9 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
         if signal not in log:
             raise StudyError(f"audits.{name}: signal '{signal}' was not recorded")
     a_true = true_parameters(tree, _friction_from_plant(log, plant, robot_model, tree.n))
+    if meta.get("parametrization", "full") == "base":   # the estimates' targets are the base parameters
+        base = rule_base(tree)
+        a_true = base.place(base.reduce(a_true))
     kd = np.asarray(spec["kd"], dtype=float)
     stride = max(1, int(np.ceil(len(log) / int(spec.get("samples", 2000)))))  # V at most ~2000 times
     pick = slice(None, None, stride)
@@ -71,6 +86,7 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     q, qd = log[f"{plant}.q"][pick], log[f"{plant}.qd"][pick]
     qd_r, qdd_r = log[f"{reference}.qd_r"][pick], log[f"{reference}.qdd_r"][pick]
     adapted = P > 0
+    parameter_energy = _parameter_energy(meta, P)
     R = rotor_inertia_matrix(tree)
     controller = SlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
     zero, no_gain = np.zeros(tree.n), np.zeros(P.size)
@@ -80,7 +96,7 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     for k in range(len(t)):
         a_err = a_hat[k] - a_true
         kinetic[k] = 0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k]
-        parameter[k] = 0.5 * np.sum(a_err[adapted] ** 2 / P[adapted])
+        parameter[k] = parameter_energy(a_err)
         Ya = controller.tick(q[k], qd[k], qd_r[k], qdd_r[k], zero, np.where(adapted, a_err, 0.0), no_gain)[0]
         coupling[k] = s[k] @ Ya
     V = kinetic + parameter

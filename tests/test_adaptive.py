@@ -10,6 +10,7 @@ import pytest
 from controllers.adaptive import AdaptiveFeedforward, JointReference, SlidingPD, eq40_gains
 from controllers.closed_forms import mass_matrix, rotor_inertia_matrix
 from controllers.model import from_robot
+from controllers.parameters import rule_base
 from controllers.robot_files import robot
 from controllers.slotine_li import regressor, true_parameters
 from controllers.trajectories import JointSine
@@ -21,21 +22,34 @@ from .conftest import STUDIES
 TEST_STUDIES = Path(__file__).parent / "studies"
 
 
-def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run):
-    """V = 1/2 (s^T H s + a~^T P^-1 a~) of eq. 5 from the log, true parameters from the robot file."""
-    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml")
+@pytest.mark.parametrize("parametrization", ["base", "full"])
+def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run, parametrization: str):
+    """V = 1/2 (s^T H s + a~^T P^-1 a~) of eq. 5 from the log, true parameters from the robot file
+    (their base combinations when the base set is adapted)."""
+    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml",
+                       settings=[f"blocks.adaptive.parameters.parametrization={parametrization!r}"])
     result.assert_ok()
     log = result.log()
     meta = log.metadata["blocks"]["adaptive"]
+    assert meta["parametrization"] == parametrization
     P = np.array(meta["P"])
     tree = from_robot(robot("wam4"))
     R = rotor_inertia_matrix(tree)
     a_true = true_parameters(tree)
+    if parametrization == "base":
+        base = rule_base(tree)
+        a_true = base.place(base.reduce(a_true))
     a_hat, q, s = log["adaptive.a_hat"], log["plant.q"], log["reference.s"]
     adapted = P > 0
-    V = np.array([0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k]
-                  + 0.5 * np.sum((a_hat[k] - a_true)[adapted] ** 2 / P[adapted]) for k in range(len(log))])
-    assert adapted.sum() > 40  # the rigid-body, rotor and friction parameters the trajectory excites
+    if "P_matrix" in meta:           # the full set's gains projected on the base parameters: M P M^T
+        idx, P_inv = base.independent, np.linalg.inv(np.array(meta["P_matrix"]))
+        assert np.array_equal(idx, meta["base_indices"])
+        parameter_term = [0.5 * (a_hat[k] - a_true)[idx] @ P_inv @ (a_hat[k] - a_true)[idx] for k in range(len(log))]
+    else:
+        parameter_term = [0.5 * np.sum((a_hat[k] - a_true)[adapted] ** 2 / P[adapted]) for k in range(len(log))]
+    V = np.array([0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k] + parameter_term[k] for k in range(len(log))])
+    # base: 25 inertial + 12 friction, all excited; full: the 45 of 56 the trajectory excites
+    assert adapted.sum() == (37 if parametrization == "base" else 45)
     # Discrete-time tolerance: 1e-6 of V(0) per 1 ms sample (measured: V never rose, max step -3e-6).
     assert np.max(np.diff(V)) < 1e-6 * V[0]
     assert V[-1] < 0.95 * V[0]
@@ -54,6 +68,8 @@ def test_fig5_end_to_end_short(cosim_run):
     pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
     assert len(pd["rms_error_after_1s_deg"]) == 4 and len(adaptive["rms_torque"]) == 4
     assert abs(adaptive["energy_residual"]) < 1e-5
+    meta = result.log("adaptive").metadata["blocks"]["adaptive"]
+    assert meta["parametrization"] == "base" and meta["adapted"] == 37    # 25 inertial + 12 friction
 
 
 def test_reference_velocity_and_sliding_variable():
@@ -152,3 +168,56 @@ def test_fig5_adaptive_stays_bounded_for_60_seconds(cosim_run):
 
     assert np.all(rms(59, 60) < 1.5 * rms(9, 10))
     assert np.all(rms(59, 60) < 0.01)  # degrees
+
+
+def _drive(block: AdaptiveFeedforward, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Feed the block the same random states for ``steps`` adaptation steps; torques and final a_hat."""
+    from cosim.block import Signals
+
+    rng = np.random.default_rng(seed)
+    block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
+    torques = []
+    for _ in range(steps):
+        q, qd, qd_r, qdd_r = rng.uniform(-1.5, 1.5, 4), *rng.normal(0.0, 2.0, (3, 4))
+        u = Signals({"q": q, "qd": qd, "qd_r": qd_r, "qdd_r": qdd_r, "s": qd - qd_r})
+        block.output(0.0, u, y)
+        block.update(0.0, u)
+        torques.append(y.tau_ff.copy())
+    return np.array(torques), block.a_hat
+
+
+def test_base_set_with_projected_gains_is_the_full_set_law():
+    """The full set acts only through beta = M a, so adapting beta with M P M^T gives its torques."""
+    trajectory = {"centre": [0.0, 0.6, 0.0, 1.6]}
+    full = AdaptiveFeedforward("f", gain_trajectory=trajectory, gamma=50.0, parametrization="full")
+    base = AdaptiveFeedforward("b", gain_trajectory=trajectory, gamma=50.0)
+    assert base.adapted_count == 37 and full.adapted_count == 45     # 25 inertial + 12 friction
+    tau_full, a_full = _drive(full, 200, 1)
+    tau_base, a_base = _drive(base, 200, 1)
+    assert np.max(np.abs(tau_full - tau_base)) < 1e-9 * np.max(np.abs(tau_full))
+    assert np.allclose(base.base.reduce(a_full), a_base[base.base.independent], rtol=1e-9, atol=1e-12)
+    assert np.all(a_base[np.setdiff1d(np.arange(a_base.size), base.base.independent)] == 0.0)
+    # The other two rules adapt the same 37 parameters, with different (diagonal) gains.
+    for rule in ("diagonal", "eq40"):
+        other = AdaptiveFeedforward("o", gain_trajectory=trajectory, base_gains=rule)
+        assert other.P_matrix is None and np.array_equal(np.flatnonzero(other.P), base.base.independent)
+    diagonal = AdaptiveFeedforward("d", gain_trajectory=trajectory, base_gains="diagonal", gamma=50.0)
+    assert np.allclose(diagonal.P[base.base.independent], np.diag(base.P_matrix))
+
+
+def test_base_set_from_the_robot_file_gives_the_true_torques():
+    full = AdaptiveFeedforward("f", initial="robot_file", adapt=False, parametrization="full")
+    base = AdaptiveFeedforward("b", initial="robot_file", adapt=False)
+    assert np.count_nonzero(base.initial) <= 37
+    tau_full, _ = _drive(full, 5, 2)
+    tau_base, _ = _drive(base, 5, 2)
+    assert np.max(np.abs(tau_full - tau_base)) < 1e-9 * np.max(np.abs(tau_full))
+
+
+@pytest.mark.parametrize("setting", [{"parametrization": "minimal"}, {"base_gains": "fast"}])
+def test_bad_parametrization_settings_are_named(setting):
+    from cosim.errors import InputError
+
+    with pytest.raises(InputError, match=next(iter(setting))):
+        AdaptiveFeedforward("a", **setting)
