@@ -56,8 +56,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.linalg
 
+from cosim.errors import InputError
+
 from .model import PRISMATIC, TreeModel, from_robot, joint_transform
-from .robot import load_robot
+from .robot_files import robot
 from .slotine_li import ParameterLayout, regressor
 from .spatial import placement_matrices
 
@@ -461,11 +463,14 @@ def summary(tree: TreeModel) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     """Print a robot file's base parameters, their count and the numerical rank."""
     p = argparse.ArgumentParser(prog="python -m controllers.parameters", description=__doc__.split("\n")[0])
-    p.add_argument("robot_file")
+    p.add_argument("robot_file", help="a robot file, or a plant name such as wam4")
     p.add_argument("--json", action="store_true")
     p.add_argument("--no-rotors", action="store_true", help="leave the rotor inertias out")
     args = p.parse_args(argv)
-    tree = from_robot(load_robot(args.robot_file))
+    try:
+        tree = from_robot(robot(args.robot_file))
+    except InputError as exc:
+        p.exit(2, f"error: {exc}\n")
     if args.no_rotors:
         tree = replace(tree, rotor_map=np.zeros((0, tree.n)), rotor_inertia=np.zeros(0))
     result = summary(tree)
