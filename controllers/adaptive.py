@@ -134,6 +134,13 @@ class AdaptiveFeedforward(Block):
     initial
         ``"zero"`` (the paper: no parameter knowledge) or ``"robot_file"``: the robot
         file's parameters, for tests and audits only.
+    initial_friction
+        With ``initial = "robot_file"``: ``"robot_file"`` or ``"zero"`` friction
+        estimates (for a plant run without friction).
+    freeze_when_saturated
+        Adds an input ``saturated`` (wire it to ``SlidingPD.saturated``): while
+        any joint's torque is clipped, the estimates are held. Adapting on a
+        torque the arm never received winds the estimates up.
     parametrization
         ``"base"`` (default): adapt the base parameters only, in their places
         of the full layout (``a_hat`` keeps the full layout; the other entries
@@ -148,7 +155,8 @@ class AdaptiveFeedforward(Block):
     def __init__(self, name: str, *, robot: str = "wam4", adapt: bool = True, gamma: float = 1.0,
                  gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
                  parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
-                 base_gains: str = "projected", **kw):
+                 base_gains: str = "projected", freeze_when_saturated: bool = False,
+                 initial_friction: str = "robot_file", **kw):
         super().__init__(name, **kw)
         robot_model = load_robot(robot)
         model = from_robot(robot_model)
@@ -161,8 +169,11 @@ class AdaptiveFeedforward(Block):
         self.parametrization = parametrization
         self.base: BaseParameters | None = rule_base(model) if parametrization == "base" else None
         self.initial = None
+        if initial_friction not in ("robot_file", "zero"):
+            raise InputError(f"{name}.initial_friction must be 'robot_file' or 'zero', got {initial_friction!r}")
         if initial == "robot_file":
-            self.initial = true_parameters(model, robot_friction(robot_model))
+            friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
+            self.initial = true_parameters(model, friction)
             if self.base is not None:   # the same torques, from the base parameters alone
                 self.initial = self.base.place(self.base.reduce(self.initial))
         self.model = model
@@ -180,6 +191,10 @@ class AdaptiveFeedforward(Block):
             self._unit = (self.P > 0).astype(float)
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
                        Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
+        self.freeze_when_saturated = bool(freeze_when_saturated)
+        if self.freeze_when_saturated:
+            self.inputs += (Port("saturated", n, "", description="SlidingPD.saturated", feedthrough=False),)
+        self.frozen_steps = 0
         self.outputs = (Port("tau_ff", n, "N.m"), Port("a_hat", p, "", description="parameter estimates"))
 
     def _base_gains(self, P_full: np.ndarray, rule: str) -> tuple[np.ndarray, np.ndarray | None]:
@@ -230,6 +245,7 @@ class AdaptiveFeedforward(Block):
         self.a_hat = np.zeros(self.controller.layout.size) if self.initial is None else self.initial.copy()
         self.previous_rate = None
         self.rate = np.zeros_like(self.a_hat)
+        self.frozen_steps = 0
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         s = u.s
@@ -247,6 +263,10 @@ class AdaptiveFeedforward(Block):
     def update(self, t: float, u: Signals) -> None:
         if not self.adapt:
             return
+        if self.freeze_when_saturated and np.any(u.saturated):
+            self.frozen_steps += 1
+            self.previous_rate = None       # restart Adams-Bashforth with Euler afterwards
+            return
         if self.previous_rate is None:      # first step: Euler
             self.a_hat += self.dt * self.rate
             self.previous_rate = self.rate.copy()
@@ -255,6 +275,14 @@ class AdaptiveFeedforward(Block):
             self.previous_rate[:] = self.rate
         if self.bound is not None:
             np.clip(self.a_hat, -self.bound, self.bound, out=self.a_hat)
+
+    def finish(self) -> None:
+        """Logs how often saturation held the estimates."""
+        if self.frozen_steps:
+            import logging
+
+            logging.getLogger(__name__).info("%s: estimates held on %d saturated adaptation steps",
+                                             self.name, self.frozen_steps)
 
     def metadata(self) -> dict:
         """Adds the parameter names, the gains, how many are adapted and the base set's grouping."""
@@ -269,6 +297,31 @@ class AdaptiveFeedforward(Block):
         return meta
 
 
+class SlidingVariable(Block):
+    """``s = qd - qd_r`` at the I/O rate from a reference computed at a lower rate (eq. 3).
+
+    With ``extrapolate``, the reference ``qd_r`` held since ``t_r`` is carried
+    forward by its own derivative, ``qd_r + qdd_r (t - t_r)``, so the P.D.
+        torque has no staircase at the reference rate. Off by default (held, as
+    on the paper's I/O processor): measured on the Figure 6 study, it lowered
+    the P.D.'s error by a quarter but doubled the adaptive controller's.
+    """
+
+    feedthrough = True
+
+    def __init__(self, name: str, *, n: int = 4, extrapolate: bool = False, **kw):
+        super().__init__(name, **kw)
+        self.extrapolate = bool(extrapolate)
+        self.inputs = (Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"),
+                       Port("t_r", 1, "s", description="when qd_r and qdd_r were computed"))
+        self.outputs = (Port("s", n, "rad/s"),)
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        np.subtract(u.qd, u.qd_r, out=y.s)
+        if self.extrapolate:
+            y.s -= u.qdd_r * (t - u.t_r[0])
+
+
 class SlidingPD(Block):
     """``tau = tau_ff - K_D s`` (eq. 6), saturated per joint if a limit is given."""
 
@@ -280,10 +333,12 @@ class SlidingPD(Block):
             raise InputError(f"{name}.kd must be non-negative")
         self.limit = None if torque_limit is None else _per_joint(torque_limit, n, f"{name}.torque_limit")
         self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
-        self.outputs = (Port("tau", n, "N.m", role="effort"),)
+        self.outputs = (Port("tau", n, "N.m", role="effort"),
+                        Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"))
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         tau = u.tau_ff - self.kd * u.s
         if self.limit is not None:
+            y.saturated[:] = np.abs(tau) > self.limit
             np.clip(tau, -self.limit, self.limit, out=tau)
         y.tau[:] = tau

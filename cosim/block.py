@@ -45,6 +45,9 @@ class Port:
         Value an output holds before its block first fires.
     description
         One line for reports and ``cosim fmu info``.
+    feedthrough
+        For an input of a feedthrough block: False when ``output`` never reads
+        it (only ``update`` does), so a wire into it closes no algebraic loop.
     """
 
     name: str
@@ -54,6 +57,7 @@ class Port:
     pair: str | None = None
     initial: float | tuple[float, ...] = 0.0
     description: str = field(default="", compare=False)
+    feedthrough: bool = True
 
     def __post_init__(self) -> None:
         if not self.name or self.name.startswith("_"):

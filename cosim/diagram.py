@@ -123,8 +123,9 @@ class Diagram:
         # Edge source -> dest only where dest's output depends on its input now.
         deps: dict[str, list[str]] = {name: [] for name in self.blocks}
         for dest, source in self.wires.items():
-            db, sb = split_endpoint(dest)[0], split_endpoint(source)[0]
-            if self.blocks[db].feedthrough and sb not in deps[db]:
+            (db, dp), sb = split_endpoint(dest), split_endpoint(source)[0]
+            direct = self.blocks[db].feedthrough and self._block(db, dest).input_port(dp).feedthrough
+            if direct and sb not in deps[db]:
                 deps[db].append(sb)
         order: list[str] = []
         state: dict[str, int] = {}  # 1 visiting, 2 done

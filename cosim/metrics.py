@@ -31,7 +31,10 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
 
     The metric is of ``signal + sum(plus) - sum(minus)`` over the rows with
     ``start <= t <= stop``, times ``scale``; a vector signal gives one value
-    per element.
+    per element, or one value of its Euclidean norm per row with ``norm``.
+    With ``every``, the window from ``start`` is cut into windows of that
+    length (a last partial window is dropped) and the result is a list, one
+    value per window, e.g. per lap of a cyclic task.
 
     Raises
     ------
@@ -55,7 +58,26 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
         mask &= log.t <= spec.stop + 1e-12
     if not mask.any():
         raise StudyError(f"metrics.{spec.name}: no recorded rows between start and stop")
-    return _plain(spec.scale * _REDUCERS[spec.kind](x[mask]))
+    if spec.norm:
+        x = np.linalg.norm(x.reshape(len(x), -1), axis=1)
+    if spec.every is None:
+        return _plain(spec.scale * _REDUCERS[spec.kind](x[mask]))
+    return _windows(spec, log.t, x, mask)
+
+
+def _windows(spec: MetricSpec, t: np.ndarray, x: np.ndarray, mask: np.ndarray) -> list:
+    """The metric over consecutive windows of ``spec.every`` seconds within the mask."""
+    first, last = t[mask][0], t[mask][-1]
+    count = int(np.floor((last - first) / spec.every + 1e-9))
+    if count < 1:
+        raise StudyError(f"metrics.{spec.name}: the window from {first:g} s to {last:g} s is shorter than "
+                         f"every = {spec.every:g} s")
+    out = []
+    for i in range(count):
+        a, b = first + i * spec.every, first + (i + 1) * spec.every
+        rows = mask & (t >= a - 1e-12) & (t < b - 1e-12)
+        out.append(_plain(spec.scale * _REDUCERS[spec.kind](x[rows])))
+    return out
 
 
 def compare(comparison: Comparison, metrics: dict[str, dict]) -> float | list[float] | None:

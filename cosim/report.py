@@ -8,8 +8,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .recorder import Log, load_log
-from .study import Study
+from .study import REPORT_UNITS, Study
 
 MAX_PLOTS = 12
 MAX_ELEMENTS = 8
@@ -33,7 +35,51 @@ def _signals_to_plot(study: Study, logs: dict[str, Log]) -> list[str]:
     return (chosen or recorded)[:MAX_PLOTS]
 
 
-def _plot(signal: str, logs: dict[str, Log], path: Path) -> None:
+def _display(unit: str, units: dict[str, str]) -> tuple[str, float]:
+    """The unit a signal is plotted in and the factor to it: radians in degrees unless told."""
+    if unit in units:
+        return units[unit], REPORT_UNITS[(unit, units[unit])]
+    return _DEGREES.get(unit, (unit, 1.0))
+
+
+def _element(log: Log, ref: str) -> tuple[np.ndarray, str] | None:
+    """``"block.port[i]"`` (or a scalar signal) from a log, with its unit; None if not recorded."""
+    name, _, index = ref.partition("[")
+    if name not in log:
+        return None
+    values = log[name].reshape(len(log), -1)
+    return values[:, int(index.rstrip("]")) if index else 0], log.units[name]
+
+
+def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str], path: Path) -> bool:
+    """One element against another, every case on the same axes (e.g. a tip path in a plane)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    drawn = False
+    for case, log in logs.items():
+        x, y = _element(log, pair[0]), _element(log, pair[1])
+        if x is None or y is None:
+            continue
+        (xu, xf), (yu, yf) = _display(x[1], units), _display(y[1], units)
+        ax.plot(xf * x[0], yf * y[0], label=case, linewidth=1)
+        ax.set_xlabel(f"{pair[0]} ({xu})")
+        ax.set_ylabel(f"{pair[1]} ({yu})")
+        drawn = True
+    if drawn:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return drawn
+
+
+def _plot(signal: str, logs: dict[str, Log], path: Path, units: dict[str, str] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,7 +89,7 @@ def _plot(signal: str, logs: dict[str, Log], path: Path) -> None:
     n = min(max(sizes), MAX_ELEMENTS)
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.4 * n), sharex=True, squeeze=False)
     unit = next(log.units[signal] for log in logs.values() if signal in log)
-    unit, factor = _DEGREES.get(unit, (unit, 1.0))
+    unit, factor = _display(unit, units or {})
     for case, log in logs.items():
         if signal not in log:
             continue
@@ -139,8 +185,13 @@ def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, P
     images = []
     for signal in _signals_to_plot(study, logs):
         path = plots / (signal.replace(".", "_").replace("/", "_") + ".png")
-        _plot(signal, logs, path)
+        _plot(signal, logs, path, dict(study.report_units))
         images.append((signal, path.relative_to(out).as_posix()))
+    for pair in study.report_paths:
+        path = plots / ("path_" + "_".join(p.replace(".", "_").replace("[", "").replace("]", "") for p in pair)
+                        + ".png")
+        if _path_plot(pair, logs, dict(study.report_units), path):
+            images.append((f"{pair[1]} against {pair[0]}", path.relative_to(out).as_posix()))
     lines = [f"# {study.name}", "", study.description, "",
              f"- status: **{summary['status']}**" + (f": {summary['error']}" if summary["error"] else ""),
              f"- study file: `{study.path}`",

@@ -41,8 +41,12 @@ _METRIC = {
     "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str, list),
     "plus": key(list),
     "start": key(float), "stop": key(float), "scale": key(float), "description": key(str),
+    "norm": key(bool), "every": key(float),
 }
-_REPORT = {"signals": key(list), "format": key(str)}
+_REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
+# Display units the report can convert to: (recorded unit, shown unit) -> factor.
+REPORT_UNITS = {("m", "cm"): 100.0, ("m", "mm"): 1000.0, ("m/s", "cm/s"): 100.0, ("m/s", "mm/s"): 1000.0,
+                ("rad", "rad"): 1.0, ("rad/s", "rad/s"): 1.0}
 _AUDIT_KEYS = {
     "energy_balance": ({"stored", "supplied", "dissipated"},
                        {"effort", "flow", "position", "tolerance", "recompute_tolerance"}),
@@ -92,6 +96,8 @@ class MetricSpec:
     start: float | None = None
     stop: float | None = None
     scale: float = 1.0  # e.g. 57.29577951308232 to report radians in degrees
+    norm: bool = False  # the Euclidean norm over a vector signal's elements, per row, first
+    every: float | None = None  # windows of this length from start: one value per window (e.g. per lap)
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,8 @@ class Study:
     comparisons: tuple[Comparison, ...]
     report_format: str = "md"
     settings: tuple[str, ...] = ()
+    report_paths: tuple[tuple[str, str], ...] = ()    # (x, y) signal elements, e.g. ("arm.x[0]", "arm.x[2]")
+    report_units: Mapping[str, str] = field(default_factory=dict)  # recorded unit -> shown unit
 
     @property
     def folder(self) -> Path:
@@ -240,7 +248,30 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
     comparisons = tuple(_comparison(n, t, path, cases) for n, t in comparisons_raw.items())
     return Study(path=path.resolve(), sha256=hashlib.sha256(raw_bytes).hexdigest(),
                  name=study.get("name", path.stem), description=study.get("description", ""),
-                 cases=tuple(cases), comparisons=comparisons, report_format=fmt, settings=settings)
+                 cases=tuple(cases), comparisons=comparisons, report_format=fmt, settings=settings,
+                 report_paths=_report_paths(report.get("paths", []), path),
+                 report_units=MappingProxyType(_report_units(report.get("units", {}), path)))
+
+
+def _report_paths(paths: list, path: Path) -> tuple[tuple[str, str], ...]:
+    """``[report] paths = [["a.x[0]", "a.x[2]"], ...]``: element against element, one plot each."""
+    out = []
+    for i, entry in enumerate(paths):
+        if not (isinstance(entry, list) and len(entry) == 2 and all(isinstance(e, str) for e in entry)):
+            raise StudyError(f"{path}: report.paths[{i}]: expected a pair of signal elements, "
+                             f"e.g. [\"arm.x[0]\", \"arm.x[2]\"], got {entry!r}")
+        out.append((entry[0], entry[1]))
+    return tuple(out)
+
+
+def _report_units(units: dict, path: Path) -> dict[str, str]:
+    """``[report] units = { m = "cm" }``: the unit a recorded unit is shown in."""
+    for recorded, shown in units.items():
+        if (recorded, shown) not in REPORT_UNITS:
+            known = sorted({f"{a} -> {b}" for a, b in REPORT_UNITS if a != b})
+            raise StudyError(f"{path}: report.units.{recorded}: cannot show '{recorded}' in {shown!r}; "
+                             f"known: {', '.join(known)}")
+    return dict(units)
 
 
 def _case(data: dict, path: Path, name: str, description: str, origin: str) -> CaseConfig:
@@ -322,8 +353,12 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     plus = table.get("plus", [])
     if not all(isinstance(s, str) for s in [*minus, *plus]):
         raise StudyError(f"{path}: metrics.{name}: plus and minus name signals (strings)")
+    every = table.get("every")
+    if every is not None and every <= 0:
+        raise StudyError(f"{path}: metrics.{name}.every: must be > 0 (a window length in s), got {every}")
     return MetricSpec(name, table["kind"], table["signal"], tuple(minus), tuple(plus),
-                      table.get("start"), table.get("stop"), float(table.get("scale", 1.0)))
+                      table.get("start"), table.get("stop"), float(table.get("scale", 1.0)),
+                      bool(table.get("norm", False)), None if every is None else float(every))
 
 
 def _audit(name: str, table: Any, path: Path) -> dict[str, Any]:

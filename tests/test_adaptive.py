@@ -221,3 +221,45 @@ def test_bad_parametrization_settings_are_named(setting):
 
     with pytest.raises(InputError, match=next(iter(setting))):
         AdaptiveFeedforward("a", **setting)
+
+
+def test_estimates_are_held_while_a_torque_is_clipped():
+    from cosim.block import Signals
+
+    block = AdaptiveFeedforward("a", gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]}, freeze_when_saturated=True)
+    assert block.input_port("saturated").feedthrough is False
+    block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    q, qd, qd_r, qdd_r = np.array([0.1, 0.6, -0.2, 1.5]), np.ones(4), 0.5 * np.ones(4), np.ones(4)
+    y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
+    for saturated, moves in ((np.array([0.0, 1.0, 0.0, 0.0]), False), (np.zeros(4), True)):
+        u = Signals({"q": q, "qd": qd, "qd_r": qd_r, "qdd_r": qdd_r, "s": qd - qd_r, "saturated": saturated})
+        before = block.a_hat.copy()
+        block.output(0.0, u, y)
+        block.update(0.0, u)
+        assert (not np.array_equal(before, block.a_hat)) == moves
+    assert block.frozen_steps == 1
+
+
+def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
+    from controllers.adaptive import SlidingVariable
+    from cosim.block import Signals
+
+    pd = SlidingPD("pd", kd=[10.0, 10.0], torque_limit=[5.0, 50.0])
+    y = Signals({"tau": np.zeros(2), "saturated": np.zeros(2)})
+    pd.output(0.0, Signals({"s": np.array([1.0, 1.0]), "tau_ff": np.zeros(2)}), y)
+    assert np.array_equal(y.tau, [-5.0, -10.0]) and np.array_equal(y.saturated, [1.0, 0.0])
+    u = Signals({"qd": np.array([1.0, 2.0]), "qd_r": np.array([0.5, 0.5]), "qdd_r": np.array([10.0, -10.0]),
+                 "t_r": np.array([0.1])})
+    for extrapolate, expected in ((False, [0.5, 1.5]), (True, [0.5 - 10.0 * 0.002, 1.5 + 10.0 * 0.002])):
+        ys = Signals({"s": np.zeros(2)})
+        SlidingVariable("s", n=2, extrapolate=extrapolate).output(0.102, u, ys)
+        assert np.allclose(ys.s, expected)
+
+
+def test_initial_friction_can_be_zero():
+    with_friction = AdaptiveFeedforward("a", initial="robot_file", adapt=False, parametrization="full")
+    without = AdaptiveFeedforward("b", initial="robot_file", adapt=False, parametrization="full",
+                                  initial_friction="zero")
+    friction = slice(-12, None)
+    assert np.any(with_friction.initial[friction] != 0) and np.all(without.initial[friction] == 0)
+    assert np.array_equal(with_friction.initial[:-12], without.initial[:-12])

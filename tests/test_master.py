@@ -75,6 +75,35 @@ def test_algebraic_loop_is_rejected_naming_the_blocks():
         d.build()
 
 
+class Adder(Block):
+    """y = u now; ``late`` is only read in update (a non-feedthrough input of a feedthrough block)."""
+
+    def __init__(self, name, **kw):
+        super().__init__(name, **kw)
+        self.inputs = (Port("u"), Port("late", feedthrough=False))
+        self.outputs = (Port("y"),)
+        self.late_seen = []
+
+    def output(self, t, u, y):
+        y.y[0] = u.u[0] + 1.0
+
+    def update(self, t, u):
+        self.late_seen.append(float(u.late[0]))
+
+
+def test_an_input_read_only_in_update_closes_no_algebraic_loop():
+    """A -> g -> A.late is no loop: A's output does not read late; update sees this tick's value."""
+    d = Diagram()
+    a = d.add(Adder("a"))
+    d.add(Gain("g", k=2.0))
+    d.add(Constant("c", value=1.0))
+    d.connect("c.y", "a.u")
+    d.connect("a.y", "g.u")
+    d.connect("g.y", "a.late")
+    Master(d, 0.1).run(0.2)
+    assert a.late_seen == [4.0, 4.0]     # 2 * (1 + 1), from the same tick (ticks 0 and 1 update)
+
+
 class Integrator(Block):
     """A non-feedthrough block: a loop through it is fine."""
 

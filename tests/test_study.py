@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from cosim.errors import StudyError
@@ -177,3 +178,30 @@ def test_html_report(tmp_path):
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     page = (tmp_path / "out" / "report.html").read_text()
     assert run.error is None and '<img src="plots/plant_x.png">' in page
+
+
+def test_metric_windows_and_report_options_are_checked(tmp_path):
+    windowed = BASE + "every = 0.0\n"
+    _rejects(tmp_path, windowed, r"metrics\.err\.every: must be > 0")
+    _rejects(tmp_path, BASE + '\n[report]\nunits = { m = "furlong" }\n',
+             r"report\.units\.m: cannot show 'm' in 'furlong'")
+    _rejects(tmp_path, BASE + '\n[report]\npaths = [["a.x[0]"]]\n', r"report\.paths\[0\]: expected a pair")
+
+
+def test_metric_norm_and_windows(tmp_path):
+    text = BASE + """
+[metrics.err_windows]
+kind = "max_abs"
+signal = "ctrl.e"
+norm = true
+every = 0.05
+"""
+    run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
+    assert run.error is None
+    values = run.summary["cases"]["default"]["metrics"]["err_windows"]
+    assert len(values) == 4          # rows 0 to 0.2 s in windows [0, 0.05), ..., [0.15, 0.2)
+    from cosim.recorder import load_log
+
+    log = load_log(run.logs["default"])
+    first = (log.t < 0.05 - 1e-12)
+    assert values[0] == pytest.approx(float(np.max(np.abs(log["ctrl.e"][first]))))
