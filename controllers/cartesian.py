@@ -329,6 +329,10 @@ class CartesianReference(Block):
         y.tau_cart[:] = 0.0 if self.kd_cart is None else -J.T @ (self.kd_cart * (J @ qd - xd_r))
         y.t_r[:] = t
         self._q = q.copy()
+        self._more_outputs(t, tip, J, u, y)
+
+    def _more_outputs(self, t: float, tip, J: np.ndarray, u: Signals, y: Signals) -> None:
+        """Outputs a subclass adds (the impedance's torque); none here."""
 
     def update(self, t: float, u: Signals) -> None:
         lam = self.filter_lambda
@@ -469,3 +473,50 @@ class TipPosition(Block):
     def output(self, t: float, u: Signals, y: Signals) -> None:
         y.x[:] = tip_pose(self.chain, u.q)[0]
         np.subtract(y.x, u.x_d, out=y.x_err)
+
+
+class CartesianWaypoints(Block):
+    """A tool path through waypoints, rest to rest at each, minimum-jerk segments.
+
+    The path starts where the arm's tool is at ``q0`` and holds the last
+    point at the end.
+
+    Parameters
+    ----------
+    robot, q0
+        The arm and the plant's initial joint angles (for the start point).
+    points
+        Waypoints (m, base frame), one per segment.
+    durations
+        Time of each segment (s).
+    """
+
+    def __init__(self, name: str, *, robot: str = "wam4", q0: Sequence[float] | None = None,
+                 points: Sequence[Sequence[float]] = (), durations: Sequence[float] = (), **kw):
+        super().__init__(name, **kw)
+        chain = chain_of(load_robot(robot))
+        n = chain.tree.n
+        pts = np.asarray(points, dtype=float)
+        times = np.asarray(durations, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+            raise InputError(f"{name}.points must be a non-empty list of [x, y, z] points")
+        if times.shape != (len(pts),) or np.any(times <= 0):
+            raise InputError(f"{name}.durations must give one positive time per point ({len(pts)})")
+        start = tip_pose(chain, np.zeros(n) if q0 is None else _vector(q0, n, f"{name}.q0"))[0]
+        self.points = np.vstack([start, pts])
+        self.durations = times
+        self.starts = np.concatenate([[0.0], np.cumsum(times)])
+        self.outputs = (Port("x_d", 3, "m"), Port("xd_d", 3, "m/s"), Port("xdd_d", 3, "m/s2"),
+                        Port("segment", 1, "", description="index of the segment being run (1-based; 0 at the end)"))
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        k = int(np.searchsorted(self.starts, t, side="right")) - 1
+        if k >= len(self.durations):
+            y.x_d[:], y.xd_d[:], y.xdd_d[:], y.segment[:] = self.points[-1], 0.0, 0.0, 0.0
+            return
+        a, b, T = self.points[k], self.points[k + 1], self.durations[k]
+        s, ds, dds = min_jerk((t - self.starts[k]) / T)
+        y.x_d[:] = a + s * (b - a)
+        y.xd_d[:] = ds / T * (b - a)
+        y.xdd_d[:] = dds / T**2 * (b - a)
+        y.segment[:] = k + 1

@@ -34,7 +34,9 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
     per element, or one value of its Euclidean norm per row with ``norm``.
     With ``every``, the window from ``start`` is cut into windows of that
     length (a last partial window is dropped) and the result is a list, one
-    value per window, e.g. per lap of a cyclic task.
+    value per window, e.g. per lap of a cyclic task. ``fraction`` is the
+    share of rows above ``above`` (from the first such row with
+    ``from_first``: e.g. contact kept after first touch).
 
     Raises
     ------
@@ -60,9 +62,24 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
         raise StudyError(f"metrics.{spec.name}: no recorded rows between start and stop")
     if spec.norm:
         x = np.linalg.norm(x.reshape(len(x), -1), axis=1)
+    if spec.kind == "fraction":
+        return _fraction(spec, x, mask)
     if spec.every is None:
         return _plain(spec.scale * _REDUCERS[spec.kind](x[mask]))
     return _windows(spec, log.t, x, mask)
+
+
+def _fraction(spec: MetricSpec, x: np.ndarray, mask: np.ndarray) -> float | list[float]:
+    """Share of rows (per element) with ``x > above``; with ``from_first``, from the first such row on."""
+    above = x[mask] > spec.above
+    if not spec.from_first:
+        return _plain(np.mean(above, axis=0))
+    flat = above.reshape(len(above), -1)
+    out = []
+    for column in flat.T:
+        hits = np.flatnonzero(column)
+        out.append(float(np.mean(column[hits[0]:])) if hits.size else 0.0)
+    return out[0] if x.ndim == 1 else out
 
 
 def _windows(spec: MetricSpec, t: np.ndarray, x: np.ndarray, mask: np.ndarray) -> list:

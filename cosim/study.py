@@ -23,7 +23,7 @@ from typing import Any
 from .errors import StudyError, closest
 from .schema import Key, check_table, key
 
-METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max")
+METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max", "fraction")
 DEFAULT_CASE = "default"
 
 _STUDY = {
@@ -41,7 +41,7 @@ _METRIC = {
     "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str, list),
     "plus": key(list),
     "start": key(float), "stop": key(float), "scale": key(float), "description": key(str),
-    "norm": key(bool), "every": key(float),
+    "norm": key(bool), "every": key(float), "above": key(float), "from_first": key(bool),
 }
 _REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
 # Display units the report can convert to: (recorded unit, shown unit) -> factor.
@@ -98,6 +98,8 @@ class MetricSpec:
     scale: float = 1.0  # e.g. 57.29577951308232 to report radians in degrees
     norm: bool = False  # the Euclidean norm over a vector signal's elements, per row, first
     every: float | None = None  # windows of this length from start: one value per window (e.g. per lap)
+    above: float = 0.0  # fraction: the share of rows with the value above this
+    from_first: bool = False  # fraction: count from the first row above ``above`` (e.g. after first contact)
 
 
 @dataclass(frozen=True)
@@ -358,7 +360,8 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
         raise StudyError(f"{path}: metrics.{name}.every: must be > 0 (a window length in s), got {every}")
     return MetricSpec(name, table["kind"], table["signal"], tuple(minus), tuple(plus),
                       table.get("start"), table.get("stop"), float(table.get("scale", 1.0)),
-                      bool(table.get("norm", False)), None if every is None else float(every))
+                      bool(table.get("norm", False)), None if every is None else float(every),
+                      float(table.get("above", 0.0)), bool(table.get("from_first", False)))
 
 
 def _audit(name: str, table: Any, path: Path) -> dict[str, Any]:

@@ -205,3 +205,21 @@ every = 0.05
     log = load_log(run.logs["default"])
     first = (log.t < 0.05 - 1e-12)
     assert values[0] == pytest.approx(float(np.max(np.abs(log["ctrl.e"][first]))))
+
+
+def test_metric_fraction_from_the_first_row_above(tmp_path):
+    text = BASE + """
+[metrics.positive_share]
+kind = "fraction"
+signal = "ctrl.e"
+above = 0.0
+from_first = true
+"""
+    run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
+    assert run.error is None
+    from cosim.recorder import load_log
+
+    log = load_log(run.logs["default"])
+    above = log["ctrl.e"] > 0.0
+    expected = float(np.mean(above[np.flatnonzero(above)[0]:]))
+    assert run.summary["cases"]["default"]["metrics"]["positive_share"] == pytest.approx(expected)

@@ -28,6 +28,19 @@ void mb_mass_matrix(const arm_inertia *in, const double *q, double *H);
 int mb_cholesky_solve(double *A, double *b, int n);
 double mb_potential_energy(const arm_inertia *in, const double *q);
 void mb_tip_position(const double *q, double tip[3]);
+void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]);  /* row-major, revolute joints */
+
+/* contact.c: tool against a rigid curved surface --------------------------- */
+typedef struct {
+    double force[3];        /* on the tool, base frame (N) */
+    double normal[3];       /* outward surface normal at the tool */
+    double depth, normal_force, energy, dissipation;   /* m, N, J, W */
+    int in_contact;
+} contact_result;
+void contact_surface(int shape, const double centre[3], const double axis[3], double radius,
+                     double tool_radius, double stiffness, double damping, double friction,
+                     double friction_velocity, const double tip[3], const double v[3],
+                     contact_result *out);
 
 /* motor.c: current loop, saturation, ripple ------------------------------- */
 double motor_saturate(double command, double limit);

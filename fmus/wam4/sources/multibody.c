@@ -279,3 +279,20 @@ void mb_tip_position(const double *q, double tip[3]) {
     world_frames(q, W, o);
     memcpy(tip, o[NJ], 3 * sizeof(double));
 }
+
+/* Tool-point Jacobian: column i is z_(i-1) x (tip - o_(i-1)), joint i turning about z of frame i-1. */
+void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
+    double W[NJ + 1][9], o[NJ + 1][3];
+    int i, k;
+    world_frames(q, W, o);
+    memcpy(tip, o[NJ], 3 * sizeof(double));
+    for (i = 0; i < NJ; i++) {
+        double z[3] = {0, 0, 1}, origin[3] = {0, 0, 0}, arm[3], col[3];
+        if (i > 0) {
+            for (k = 0; k < 3; k++) { z[k] = W[i - 1][3 * k + 2]; origin[k] = o[i - 1][k]; }
+        }
+        for (k = 0; k < 3; k++) arm[k] = tip[k] - origin[k];
+        cross(z, arm, col);
+        for (k = 0; k < 3; k++) J[NJ * k + i] = col[k];
+    }
+}

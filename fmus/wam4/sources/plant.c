@@ -7,9 +7,10 @@
  * reflected into the links; the motor states then integrate j2mp qd so that
  * every output keeps its meaning.
  *
- * Energy: E = 1/2 qd^T H qd + 1/2 omega_m^T Jm omega_m + V(q) + cable springs;
- * dE/dt = tau_applied . omega_m - (friction + cable damping + motor viscous)
- * power, which the accumulators integrate with the state.
+ * Energy: E = 1/2 qd^T H qd + 1/2 omega_m^T Jm omega_m + V(q) + cable springs
+ * + the contact spring; dE/dt = tau_applied . omega_m - (friction + cable
+ * damping + motor viscous + contact) power, which the accumulators integrate
+ * with the state. The contact force acts on the tool: tau += J^T F.
  */
 #include <math.h>
 #include <string.h>
@@ -17,13 +18,15 @@
 #include "arm.h"
 
 enum { Q = 0, QD = NJ, TH = 2 * NJ, OM = 3 * NJ, TAU = 4 * NJ, WORK = 5 * NJ,
-       D_FRICTION, D_CABLE, D_MOTOR };
+       D_FRICTION, D_CABLE, D_MOTOR, D_CONTACT };
 
 /* Everything a derivative evaluation produces that outputs also need. */
 typedef struct {
     double qdd[NJ];
     double tau_applied[NJ];
     double power_in, p_friction, p_cable, p_motor;
+    double tip[3], tip_velocity[3];
+    contact_result contact;
 } arm_rates;
 
 static const double *P(const cm_instance *inst, int vr) { return &inst->r[vr]; }
@@ -33,6 +36,25 @@ static void arm_inertia_now(const cm_instance *inst, arm_inertia *in) {
 }
 
 static int rigid(const cm_instance *inst) { return inst->r[VR_rigid] != 0.0; }
+
+/* The contact force on the tool and its joint torques J^T F (added to tau_joint). */
+static void contact_at(const cm_instance *inst, const double *q, const double *qd, double *tau_joint,
+                       arm_rates *out) {
+    const double *r = inst->r;
+    double J[3 * NJ];
+    int i, k;
+    mb_tip_jacobian(q, out->tip, J);
+    for (k = 0; k < 3; k++) {
+        out->tip_velocity[k] = 0.0;
+        for (i = 0; i < NJ; i++) out->tip_velocity[k] += J[NJ * k + i] * qd[i];
+    }
+    contact_surface((int)r[VR_surface], P(inst, VR_surface_centre), P(inst, VR_surface_axis), r[VR_surface_radius],
+                    r[VR_tool_radius], r[VR_contact_stiffness], r[VR_contact_damping], r[VR_contact_friction],
+                    r[VR_contact_friction_velocity], out->tip, out->tip_velocity, &out->contact);
+    if (!out->contact.in_contact) return;
+    for (i = 0; i < NJ; i++)
+        for (k = 0; k < 3; k++) tau_joint[i] += J[NJ * k + i] * out->contact.force[k];
+}
 
 /* The torque each motor applies: saturated command, current loop, ripple. */
 static double applied_torque(const cm_instance *inst, int i, const double *x, double *lag_rate) {
@@ -87,6 +109,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
         }
         diff_motor_to_joint_torque(cable, tau_joint);
     }
+    contact_at(inst, q, qd, tau_joint, out);
     for (i = 0; i < NJ; i++) {
         double f = friction_torque(qd[i], r[VR_joint_viscous + i], r[VR_coulomb_positive + i],
                                    r[VR_coulomb_negative + i], r[VR_friction_velocity]);
@@ -115,6 +138,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     dx[D_FRICTION] = out->p_friction;
     dx[D_CABLE] = out->p_cable;
     dx[D_MOTOR] = out->p_motor;
+    dx[D_CONTACT] = out->contact.dissipation;
 }
 
 void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *dx) {
@@ -159,6 +183,30 @@ cm_status cm_model_check(cm_instance *inst) {
     }
     if (!rigid(inst) && check_all(inst, VR_cable_stiffness, NJ, 0.0, 1, "cable_stiffness (or set rigid = 1)"))
         return CM_ERROR;
+    {
+        double shape = inst->r[VR_surface];
+        const double *a = &inst->r[VR_surface_axis];
+        if (shape != 0.0 && shape != 1.0 && shape != 2.0) {
+            cm_log(inst, CM_ERROR, "logStatusError", "parameter surface must be 0 (none), 1 (sphere) or 2 "
+                   "(cylinder), got %g", shape);
+            return CM_ERROR;
+        }
+        if (shape != 0.0) {
+            struct { int vr; double low; int strict; const char *name; } contact[] = {
+                {VR_surface_radius, 0.0, 1, "surface_radius"}, {VR_tool_radius, 0.0, 0, "tool_radius"},
+                {VR_contact_stiffness, 0.0, 1, "contact_stiffness"}, {VR_contact_damping, 0.0, 0, "contact_damping"},
+                {VR_contact_friction, 0.0, 0, "contact_friction"},
+                {VR_contact_friction_velocity, 0.0, 0, "contact_friction_velocity"},
+            };
+            for (k = 0; k < sizeof contact / sizeof contact[0]; k++)
+                if (check_all(inst, contact[k].vr, 1, contact[k].low, contact[k].strict, contact[k].name))
+                    return CM_ERROR;
+            if (shape == 2.0 && a[0] * a[0] + a[1] * a[1] + a[2] * a[2] == 0.0) {
+                cm_log(inst, CM_ERROR, "logStatusError", "parameter surface_axis must not be zero for a cylinder");
+                return CM_ERROR;
+            }
+        }
+    }
     return CM_OK;
 }
 
@@ -227,11 +275,20 @@ cm_status cm_model_outputs(cm_instance *inst) {
     r[VR_E_kinetic] = kinetic;
     r[VR_E_potential] = mb_potential_energy(&in, &x[Q]);
     r[VR_E_cable] = cable;
-    r[VR_E_stored] = kinetic + r[VR_E_potential] + cable;
+    r[VR_E_contact] = rates.contact.energy;
+    r[VR_E_stored] = kinetic + r[VR_E_potential] + cable + rates.contact.energy;
     r[VR_W_in] = x[WORK];
     r[VR_D_friction] = x[D_FRICTION];
     r[VR_D_cable] = x[D_CABLE];
     r[VR_D_motor] = x[D_MOTOR];
-    r[VR_D_total] = x[D_FRICTION] + x[D_CABLE] + x[D_MOTOR];
+    r[VR_D_contact] = x[D_CONTACT];
+    r[VR_D_total] = x[D_FRICTION] + x[D_CABLE] + x[D_MOTOR] + x[D_CONTACT];
+    for (i = 0; i < 3; i++) {
+        r[VR_contact_force + i] = rates.contact.force[i];
+        r[VR_contact_force_env + i] = -rates.contact.force[i];
+        r[VR_tip_velocity + i] = rates.tip_velocity[i];
+    }
+    r[VR_contact_depth] = rates.contact.depth;
+    r[VR_contact_normal_force] = rates.contact.normal_force;
     return CM_OK;
 }

@@ -1,0 +1,147 @@
+"""Adaptive impedance control in contact (section 3.3, eqs. 38-39), from joint positions and velocities only.
+
+Along the surface normal n the Cartesian reference velocity is set to zero
+(eq. 38): the tool is not asked to track where the surface stops it, and
+the adaptive controller's ``-K_D s`` damps motion along n. A spring
+``F = -K ((x - x_0) . n) n`` (eq. 39), and optionally a damper ``-B (xd . n) n``,
+presses the tool towards ``x_0`` (the desired path, placed inside the
+surface): the contact force settles near ``K`` times the depth of ``x_0``
+below the surface. Its joint torque ``tau_imp = J^T F`` is added to the
+controller's. No force is measured.
+
+The normal is given a priori (``normal = [nx, ny, nz]``) or estimated on
+line from the tracking error and the velocity. Eq. 38 applies only in
+contact (in free space the tool tracks x_d in full): with a known normal,
+once the tracking error along it exceeds ``contact_threshold`` (the surface
+holds the tool off x_d), until it falls below half of it. Estimated (``normal = "estimated"``): sliding on the
+surface, the tool's velocity lies along it, so the part of the error
+``x - x_d`` across the velocity is what the surface keeps the tool from
+removing; once it exceeds ``contact_threshold`` the tool is taken to be in
+contact, its direction (low-pass filtered) is n, and eq. 38 applies until
+that part falls below half the threshold.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from cosim.block import Port, RunContext, Signals
+from cosim.errors import InputError
+
+from .cartesian import CartesianReference
+
+
+class ImpedanceReference(CartesianReference):
+    """:class:`~controllers.cartesian.CartesianReference` with eqs. 38-39 along a surface normal.
+
+    Parameters
+    ----------
+    normal
+        ``"estimated"`` or a fixed normal ``[nx, ny, nz]`` (pointing out of the surface).
+    stiffness
+        K of eq. 39 (N/m).
+    damping
+        B, an optional damper along n (N.s/m); the adaptive controller damps too.
+    contact_threshold
+        The error across the desired velocity (m) that signals contact (estimated normal).
+    normal_bandwidth
+        Low pass of the normal estimate (1/s).
+    min_speed
+        Below this tool speed (m/s) the normal is the error's direction itself.
+    **kw
+        Everything :class:`~controllers.cartesian.CartesianReference` takes (position task only).
+    """
+
+    def __init__(self, name: str, *, normal: str | Sequence[float] = "estimated", stiffness: float = 400.0,
+                 damping: float = 0.0, contact_threshold: float = 0.005, normal_bandwidth: float = 20.0,
+                 min_speed: float = 0.05, **kw):
+        super().__init__(name, **kw)
+        if self.task != "position":
+            raise InputError(f"{name}: impedance control takes a position task")
+        if isinstance(normal, str):
+            if normal != "estimated":
+                raise InputError(f"{name}.normal must be 'estimated' or a vector [nx, ny, nz], got {normal!r}")
+            self.fixed_normal = None
+        else:
+            n = np.asarray(normal, dtype=float)
+            if n.shape != (3,) or not np.linalg.norm(n) > 0:
+                raise InputError(f"{name}.normal must be 'estimated' or a non-zero vector of 3 numbers")
+            self.fixed_normal = n / np.linalg.norm(n)
+        if stiffness < 0 or damping < 0 or contact_threshold <= 0 or normal_bandwidth <= 0:
+            raise InputError(f"{name}: stiffness and damping must be >= 0, contact_threshold and "
+                             "normal_bandwidth > 0")
+        self.stiffness, self.damper = float(stiffness), float(damping)
+        self.threshold_contact, self.normal_bandwidth = float(contact_threshold), float(normal_bandwidth)
+        self.min_speed = float(min_speed)
+        n_joints = self.chain.tree.n
+        self.outputs += (Port("tau_imp", n_joints, "N.m", description="J^T F of eq. 39"),
+                         Port("normal", 3, "1", description="the surface normal used (zero when free)"),
+                         Port("in_contact", 1, "1", description="1 while eq. 38 applies"),
+                         Port("spring_force", 1, "N",
+                              description="K ((x - x_0) . n): how hard eq. 39 presses the tool on the surface"),
+                         Port("tangential_err", 3, "m", description="(1 - n n^T) (x - x_d)"))
+
+    def reset(self, ctx: RunContext) -> None:
+        super().reset(ctx)
+        self.n_hat = None if self.fixed_normal is None else self.fixed_normal.copy()
+        self.contact = False
+
+    def _estimate_normal(self, error: np.ndarray, velocity: np.ndarray) -> None:
+        """The error across the tool's velocity: its size says contact, its direction the normal.
+
+        Sliding on the surface the tool moves along it, so the part of the
+        error across its velocity is along the normal. At first contact (or
+        nearly at rest) the error's own direction starts the estimate; below
+        ``min_speed`` an estimate is held rather than updated.
+        """
+        speed = np.linalg.norm(velocity)
+        moving = speed > self.min_speed
+        across = error - (error @ velocity) / speed**2 * velocity if moving else error.copy()
+        size = np.linalg.norm(across)
+        if self.contact and size < 0.5 * self.threshold_contact:
+            self.contact, self.n_hat = False, None
+        elif size > self.threshold_contact:
+            direction = across / size
+            if self.n_hat is None:
+                self.n_hat = direction
+            elif moving:                        # low pass, renormalised
+                w = 1.0 - np.exp(-self.normal_bandwidth * self.dt)
+                self.n_hat = (1.0 - w) * self.n_hat + w * direction
+                self.n_hat /= np.linalg.norm(self.n_hat)
+            self.contact = True
+
+    def _task_references(self, tip, u: Signals):
+        """Eq. 38: the reference's components along n set to zero while in contact."""
+        xd_r, xdd_r, orientation_error = super()._task_references(tip, u)
+        error = tip.position - u.x_d[:3]
+        if self.fixed_normal is None:
+            self._estimate_normal(error, tip.velocity[:3])
+        else:                       # the surface holds the tool off x_d along the known normal
+            along = error @ self.fixed_normal
+            self.contact = along > (0.5 if self.contact else 1.0) * self.threshold_contact
+        if self.contact:
+            n = self.n_hat
+            xd_r = xd_r - (xd_r @ n) * n
+            xdd_r = xdd_r - (xdd_r @ n) * n
+        return xd_r, xdd_r, orientation_error
+
+    def _more_outputs(self, t: float, tip, J: np.ndarray, u: Signals, y: Signals) -> None:
+        """Eq. 39's spring (and damper) along n, as joint torques."""
+        error = tip.position - u.x_d[:3]
+        if not self.contact:
+            y.tau_imp[:], y.normal[:], y.in_contact[:], y.spring_force[:] = 0.0, 0.0, 0.0, 0.0
+            y.tangential_err[:] = error
+            return
+        n = self.n_hat
+        depth = error @ n                                     # (x - x_0) . n, x_0 = x_d
+        force = -(self.stiffness * depth + self.damper * (tip.velocity[:3] @ n)) * n
+        y.tau_imp[:] = J.T @ force
+        y.normal[:], y.in_contact[:], y.spring_force[:] = n, 1.0, self.stiffness * depth
+        y.tangential_err[:] = error - depth * n
+
+    def metadata(self) -> dict:
+        """Adds the impedance settings."""
+        return {**super().metadata(), "stiffness": self.stiffness, "damping": self.damper,
+                "normal": "estimated" if self.fixed_normal is None else self.fixed_normal.tolist()}

@@ -1,0 +1,124 @@
+"""Contact in the plant FMU and adaptive impedance control (section 3.3): the drop test, the energy
+balance with contact, the impedance reference in free space and in contact, and the curved-surface
+study through the real FMU."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.cartesian import CartesianReference
+from controllers.impedance import ImpedanceReference
+from controllers.kinematics import tip_state
+from cosim.block import RunContext, Signals
+from cosim.errors import InputError
+
+from .conftest import STUDIES
+
+TEST_STUDIES = Path(__file__).parent / "studies"
+
+
+def test_drop_onto_a_sphere_penetration_force_and_energy(cosim_run):
+    result = cosim_run(TEST_STUDIES / "contact_drop.toml")
+    result.assert_ok()
+    log = result.log()
+    depth, force = log["plant.contact_depth"], log["plant.contact_normal_force"]
+    touching = depth > 0
+    assert touching.any() and 0.0 < depth.max() < 5e-3        # the ball dents the sphere by millimetres
+    assert np.all(force >= 0.0) and np.all(force[~touching] == 0.0)   # it pushes, never pulls
+    # the spring's energy is 1/2 k d^2 (k = 2e4 N/m), part of what the plant stores
+    assert np.allclose(log["plant.E_contact"], 0.5 * 2e4 * depth**2, rtol=1e-12, atol=1e-15)
+    # Coulomb friction stays inside the cone: |F_t| <= mu F_n (mu = 0.1)
+    total = np.linalg.norm(log["plant.contact_force"], axis=1)
+    tangential = np.sqrt(np.maximum(total**2 - force**2, 0.0))
+    assert np.all(tangential <= 0.1 * force + 1e-9)
+    # the impact dissipates, never generates
+    dissipated = log["plant.D_contact"]
+    assert dissipated[-1] > 0.0 and np.all(np.diff(dissipated) >= -1e-12)
+    residual = log["plant.E_stored"] + log["plant.D_total"] - log["plant.W_in"]
+    assert np.max(np.abs(residual - residual[0])) < 1e-6 * np.max(np.abs(log["plant.E_stored"]))
+    audits = result.summary["audits"]["default"]
+    assert audits["energy"]["passed"] and audits["surface_passivity"]["passed"]
+
+
+@pytest.mark.parametrize("parameters, message", [
+    ({"surface": 3.0}, r"surface must be 0 \(none\), 1 \(sphere\) or 2 \(cylinder\), got 3"),
+    ({"surface": 2.0, "surface_axis": [0.0, 0.0, 0.0]}, "surface_axis must not be zero"),
+    ({"surface": 1.0, "surface_radius": 0.0}, "surface_radius must be > 0"),
+    ({"surface": 1.0, "contact_friction": -0.1}, "contact_friction must be >= 0"),
+])
+def test_bad_contact_parameters_are_rejected_at_initialization(parameters, message):
+    from cosim import Diagram, Master
+    from cosim.errors import FmuInitError
+    from cosim.fmu import FmuBlock
+    from cosim.fmubuild import build_fmu, find_plant
+    from cosim.library import Constant
+
+    d = Diagram()
+    block = d.add(FmuBlock("plant", build_fmu(find_plant("wam4"), 3), parameters=parameters))
+    d.add(Constant("u", value=[0.0] * 4, unit="N.m"))
+    d.connect("u.y", "plant.tau_cmd")
+    with pytest.raises(FmuInitError, match=message):
+        Master(d, 2.5e-4).run(0.0)
+    block.close()
+
+
+def _drive(block, q, qd, x_d, xd_d=None, xdd_d=None):
+    xd_d = np.zeros(3) if xd_d is None else xd_d
+    xdd_d = np.zeros(3) if xdd_d is None else xdd_d
+    block.reset(RunContext(0.0, 5e-3, 5e-3, np.random.default_rng(0)))
+    y = Signals({p.name: np.zeros(p.size) for p in block.outputs})
+    block.output(0.0, Signals({"q": q, "qd": qd, "x_d": x_d, "xd_d": xd_d, "xdd_d": xdd_d}), y)
+    return y
+
+
+@pytest.mark.parametrize("normal", ["estimated", [0.0, 0.0, 1.0]])
+def test_impedance_in_free_space_is_the_plain_cartesian_reference(normal):
+    q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.array([0.3, -0.2, 0.1, 0.4])
+    plain = CartesianReference("c", lambda_=48.0, filter_lambda=100.0)
+    x_d = tip_state(plain.chain, q).position + 0.002          # within the contact threshold: free
+    free = _drive(plain, q, qd, x_d)
+    imp = _drive(ImpedanceReference("i", lambda_=48.0, filter_lambda=100.0, normal=normal), q, qd, x_d)
+    assert np.array_equal(free.qd_r, imp.qd_r) and np.array_equal(free.qdd_r, imp.qdd_r)
+    assert imp.in_contact[0] == 0.0 and np.all(imp.tau_imp == 0.0)
+
+
+def test_impedance_in_contact_drops_the_normal_reference_and_adds_the_spring():
+    """Eq. 38: no reference along n; eq. 39: tau = J^T (-K ((x - x_0) . n) n)."""
+    q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.zeros(4)
+    block = ImpedanceReference("i", lambda_=48.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0], stiffness=400.0,
+                               mode="exact")
+    tip = tip_state(block.chain, q)
+    x_d = tip.position + np.array([0.01, -0.02, -0.03])       # 3 cm below the tool: the surface holds it up
+    y = _drive(block, q, qd, x_d, xd_d=np.array([0.2, 0.1, -0.3]))
+    J = tip.jacobian[:3]
+    assert y.in_contact[0] == 1.0
+    assert abs((J @ y.qd_r)[2]) < 1e-12                        # eq. 38 along n = z
+    assert np.allclose((J @ y.qd_r)[:2], np.array([0.2, 0.1]) - 48.0 * np.array([-0.01, 0.02]))
+    assert np.allclose(y.tau_imp, J.T @ np.array([0.0, 0.0, -400.0 * 0.03]))
+    assert y.spring_force[0] == pytest.approx(400.0 * 0.03)
+    assert np.allclose(y.tangential_err, [-0.01, 0.02, 0.0])
+
+
+@pytest.mark.parametrize("setting, message", [({"normal": "guess"}, "normal"), ({"normal": [0.0, 0.0]}, "normal"),
+                                              ({"stiffness": -1.0}, "stiffness"), ({"task": "pose"}, "pose task")])
+def test_bad_impedance_settings_are_named(setting, message):
+    with pytest.raises(InputError, match=message):
+        ImpedanceReference("i", **setting)
+
+
+def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run):
+    """A short run through the real FMU (issue 8's targets are not met yet: see the study's header)."""
+    result = cosim_run(STUDIES / "curved_surface.toml",
+                       settings=["study.duration=3.0", "metrics.tangential_rms_error_cm.stop=3.0",
+                                 "metrics.tangential_rms_error_per_pass_cm.stop=3.0",
+                                 "metrics.normal_force_vs_spring_rms_N.stop=3.0",
+                                 "metrics.mean_normal_force_N.stop=3.0"])
+    result.assert_ok()
+    for case in ("impedance", "adaptive"):
+        metrics = result.metrics(case)
+        assert metrics["contact_fraction"] > 0.5 and metrics["max_depth_mm"] > 0.0
+        audits = result.summary["audits"][case]
+        assert all(a["passed"] for a in audits.values()), audits
