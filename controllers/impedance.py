@@ -9,6 +9,8 @@ surface): the contact force settles near ``K`` times the depth of ``x_0``
 below the surface. Its joint torque ``tau_imp = J^T F`` is added to the
 controller's. No force is measured.
 
+Contact friction can be adapted like joint friction (``adapt_contact_friction``).
+
 The normal is given a priori (``normal = [nx, ny, nz]``) or estimated on
 line from the tracking error and the velocity. Eq. 38 applies only in
 contact (in free space the tool tracks x_d in full): with a known normal,
@@ -50,13 +52,20 @@ class ImpedanceReference(CartesianReference):
         Low pass of the normal estimate (1/s).
     min_speed
         Below this tool speed (m/s) the normal is the error's direction itself.
+    adapt_contact_friction, friction_gain, friction_velocity
+        Adaptive compensation of contact friction "in the same manner as for
+        joint friction": a coefficient mu_hat times the force eq. 39 presses
+        with, along the tangential reference velocity (sign smoothed over
+        ``friction_velocity``, m/s), adapted by ``mu_hat' = -P y^T s`` with
+        ``P = friction_gain``; adds an input ``s``.
     **kw
         Everything :class:`~controllers.cartesian.CartesianReference` takes (position task only).
     """
 
     def __init__(self, name: str, *, normal: str | Sequence[float] = "estimated", stiffness: float = 400.0,
                  damping: float = 0.0, contact_threshold: float = 0.005, normal_bandwidth: float = 20.0,
-                 min_speed: float = 0.05, **kw):
+                 min_speed: float = 0.05, adapt_contact_friction: bool = False, friction_gain: float = 1.0,
+                 friction_velocity: float = 0.02, **kw):
         super().__init__(name, **kw)
         if self.task != "position":
             raise InputError(f"{name}: impedance control takes a position task")
@@ -75,18 +84,33 @@ class ImpedanceReference(CartesianReference):
         self.stiffness, self.damper = float(stiffness), float(damping)
         self.threshold_contact, self.normal_bandwidth = float(contact_threshold), float(normal_bandwidth)
         self.min_speed = float(min_speed)
+        if friction_gain < 0 or friction_velocity <= 0:
+            raise InputError(f"{name}: friction_gain must be >= 0 and friction_velocity > 0")
+        self.adapt_friction = bool(adapt_contact_friction)
+        self.friction_gain, self.friction_velocity = float(friction_gain), float(friction_velocity)
         n_joints = self.chain.tree.n
         self.outputs += (Port("tau_imp", n_joints, "N.m", description="J^T F of eq. 39"),
                          Port("normal", 3, "1", description="the surface normal used (zero when free)"),
                          Port("in_contact", 1, "1", description="1 while eq. 38 applies"),
                          Port("spring_force", 1, "N",
                               description="K ((x - x_0) . n): how hard eq. 39 presses the tool on the surface"),
-                         Port("tangential_err", 3, "m", description="(1 - n n^T) (x - x_d)"))
+                         Port("tangential_err", 3, "m", description="(1 - n n^T) (x - x_d)"),
+                         Port("mu_hat", 1, "1", description="adapted contact friction coefficient"))
+        if self.adapt_friction:     # s is read by update only: wiring it back closes no loop
+            self.inputs += (Port("s", n_joints, "rad/s", description="sliding variable, for the friction "
+                                 "adaptation", feedthrough=False),)
 
     def reset(self, ctx: RunContext) -> None:
         super().reset(ctx)
         self.n_hat = None if self.fixed_normal is None else self.fixed_normal.copy()
         self.contact = False
+        self.mu_hat = 0.0
+        self._friction_regressor = np.zeros(self.chain.tree.n)
+
+    def update(self, t: float, u: Signals) -> None:
+        super().update(t, u)
+        if self.adapt_friction:     # like joint friction (eq. 7): mu_hat' = -P y^T s
+            self.mu_hat -= self.dt * self.friction_gain * (self._friction_regressor @ u.s)
 
     def _estimate_normal(self, error: np.ndarray, velocity: np.ndarray) -> None:
         """The error across the tool's velocity: its size says contact, its direction the normal.
@@ -133,15 +157,28 @@ class ImpedanceReference(CartesianReference):
         if not self.contact:
             y.tau_imp[:], y.normal[:], y.in_contact[:], y.spring_force[:] = 0.0, 0.0, 0.0, 0.0
             y.tangential_err[:] = error
+            y.mu_hat[:] = self.mu_hat
+            self._friction_regressor = np.zeros(self.chain.tree.n)
             return
         n = self.n_hat
         depth = error @ n                                     # (x - x_0) . n, x_0 = x_d
         force = -(self.stiffness * depth + self.damper * (tip.velocity[:3] @ n)) * n
-        y.tau_imp[:] = J.T @ force
+        pressing = max(self.stiffness * depth, 0.0)
+        # Contact friction opposes the sliding; its compensation pushes along the
+        # tangential reference velocity with mu_hat times the force eq. 39 presses
+        # with (a smoothed sign, as for joint friction).
+        xd_r = u.xd_d[:3] - self.lam[:3] * error
+        along = xd_r - (xd_r @ n) * n
+        speed = np.linalg.norm(along)
+        direction = along / speed * np.tanh(speed / self.friction_velocity) if speed > 0 else np.zeros(3)
+        self._friction_regressor = J.T @ (pressing * direction)
+        y.tau_imp[:] = J.T @ force + self.mu_hat * self._friction_regressor
         y.normal[:], y.in_contact[:], y.spring_force[:] = n, 1.0, self.stiffness * depth
         y.tangential_err[:] = error - depth * n
+        y.mu_hat[:] = self.mu_hat
 
     def metadata(self) -> dict:
         """Adds the impedance settings."""
         return {**super().metadata(), "stiffness": self.stiffness, "damping": self.damper,
                 "normal": "estimated" if self.fixed_normal is None else self.fixed_normal.tolist()}
+

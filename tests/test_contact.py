@@ -122,3 +122,25 @@ def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run
         assert metrics["contact_fraction"] > 0.5 and metrics["max_depth_mm"] > 0.0
         audits = result.summary["audits"][case]
         assert all(a["passed"] for a in audits.values()), audits
+
+
+def test_contact_friction_adaptation_raises_mu_hat_when_the_tool_lags():
+    """mu_hat' = -P y^T s: sliding along +x with the tool lagging (s against the motion) raises mu_hat,
+    and its torque pushes along the motion."""
+    q = np.array([0.1, 0.7, -0.2, 1.5])
+    block = ImpedanceReference("i", lambda_=30.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0], stiffness=400.0,
+                               adapt_contact_friction=True, friction_gain=2.0)
+    tip = tip_state(block.chain, q)
+    J = tip.jacobian[:3]
+    block.reset(RunContext(0.0, 5e-3, 5e-3, np.random.default_rng(0)))
+    y = Signals({p.name: np.zeros(p.size) for p in block.outputs})
+    lag = np.linalg.pinv(J) @ np.array([-0.05, 0.0, 0.0])      # the tool 5 cm/s behind along x
+    for _ in range(3):
+        u = Signals({"q": q, "qd": np.zeros(4), "x_d": tip.position + np.array([0.0, 0.0, -0.03]),
+                     "xd_d": np.array([0.3, 0.0, 0.0]), "xdd_d": np.zeros(3), "s": lag})
+        block.output(0.0, u, y)
+        block.update(0.0, u)
+    assert block.mu_hat > 0.0
+    block.output(0.0, u, y)
+    push = np.linalg.pinv(J.T) @ (y.tau_imp - J.T @ np.array([0.0, 0.0, -400.0 * 0.03]))
+    assert push[0] > 0.0 and abs(push[1]) < 1e-9 * abs(push[0])
