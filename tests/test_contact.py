@@ -144,3 +144,24 @@ def test_contact_friction_adaptation_raises_mu_hat_when_the_tool_lags():
     block.output(0.0, u, y)
     push = np.linalg.pinv(J.T) @ (y.tau_imp - J.T @ np.array([0.0, 0.0, -400.0 * 0.03]))
     assert push[0] > 0.0 and abs(push[1]) < 1e-9 * abs(push[0])
+
+
+def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(cosim_run):
+    """s = v^2 / (2 mu g), t = v / (mu g), all its kinetic energy dissipated; then the falling arm's
+    capsules hit the box top and push it, with the energy balance closed."""
+    result = cosim_run(TEST_STUDIES / "box_slide.toml")
+    result.assert_ok()
+    slide = result.log("slide")
+    mu, g, v0, mass = 0.3, 9.81, 1.0, 10.651
+    travel = slide["plant.box_pose"][-1, 0] - 2.0
+    assert travel == pytest.approx(v0**2 / (2 * mu * g), rel=1e-3)
+    stopped = slide.t[np.argmax(np.abs(slide["plant.box_velocity"][:, 0]) < 1e-3)]
+    assert stopped == pytest.approx(v0 / (mu * g), abs=2e-3)
+    assert slide["plant.D_box"][-1] == pytest.approx(0.5 * mass * v0**2, rel=1e-9)
+    assert np.all(slide["plant.box_contact_points"] == 0)             # the arm never reached it
+    fall = result.log("fall")
+    assert fall["plant.box_contact_points"].max() >= 1
+    assert fall["plant.box_pose"][-1, 0] > 0.55 + 1e-3                 # pushed away from the arm
+    assert fall["plant.D_box"][-1] > 0.0
+    for case in ("slide", "fall"):
+        assert result.summary["audits"][case]["energy"]["passed"]

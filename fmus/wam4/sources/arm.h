@@ -68,4 +68,23 @@ double friction_torque(double velocity, double viscous, double coulomb_positive,
 /* sensor.c: resolvers ------------------------------------------------------ */
 double resolver_quantize(double angle, double counts);
 
+/* box.c: a box on the floor pushed by the links ------------------------------ */
+typedef struct {
+    double size[3], mass, floor, floor_friction, floor_velocity;     /* m, kg, m (floor z), -, m/s */
+    double radius, stiffness, damping, friction, friction_velocity;  /* link capsules and contact */
+    int points;                                                      /* balls per link segment */
+} box_params;
+typedef struct {
+    double force[2], moment;    /* on the box, horizontal (N, N.m) */
+    double arm_force[3];        /* total on the arm (N) */
+    double energy, dissipation; /* contact springs (J), contact losses (W) */
+    int touching, touching_last; /* balls in contact, of them on the last segment */
+} box_result;
+void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]);
+void box_contact(const box_params *bp, const double state[6], const double *q, const double *qd,
+                 double *tau_joint, box_result *out);
+void box_rates(const box_params *bp, const double state[6], const box_result *contact, double rates[3],
+               double *floor_dissipation);
+double box_kinetic_energy(const box_params *bp, const double state[6]);
+
 #endif

@@ -296,3 +296,5 @@ void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
         for (k = 0; k < 3; k++) J[NJ * k + i] = col[k];
     }
 }
+
+void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]) { world_frames(q, W, o); }

@@ -18,7 +18,7 @@
 #include "arm.h"
 
 enum { Q = 0, QD = NJ, TH = 2 * NJ, OM = 3 * NJ, TAU = 4 * NJ, WORK = 5 * NJ,
-       D_FRICTION, D_CABLE, D_MOTOR, D_CONTACT };
+       D_FRICTION, D_CABLE, D_MOTOR, D_CONTACT, BOX, D_BOX = BOX + 6 };
 
 /* Everything a derivative evaluation produces that outputs also need. */
 typedef struct {
@@ -27,6 +27,8 @@ typedef struct {
     double power_in, p_friction, p_cable, p_motor;
     double tip[3], tip_velocity[3];
     contact_result contact;
+    box_result box;
+    double box_acc[3], p_floor;
 } arm_rates;
 
 static const double *P(const cm_instance *inst, int vr) { return &inst->r[vr]; }
@@ -38,6 +40,19 @@ static void arm_inertia_now(const cm_instance *inst, arm_inertia *in) {
 static int rigid(const cm_instance *inst) { return inst->r[VR_rigid] != 0.0; }
 
 /* The contact force on the tool and its joint torques J^T F (added to tau_joint). */
+static int box_on(const cm_instance *inst) { return inst->r[VR_box] != 0.0; }
+
+static void box_params_of(const cm_instance *inst, box_params *bp) {
+    const double *r = inst->r;
+    int k;
+    for (k = 0; k < 3; k++) bp->size[k] = r[VR_box_size + k];
+    bp->mass = r[VR_box_mass]; bp->floor = r[VR_floor_height];
+    bp->floor_friction = r[VR_floor_friction]; bp->floor_velocity = r[VR_floor_friction_velocity];
+    bp->radius = r[VR_link_radius]; bp->stiffness = r[VR_contact_stiffness]; bp->damping = r[VR_contact_damping];
+    bp->friction = r[VR_contact_friction]; bp->friction_velocity = r[VR_contact_friction_velocity];
+    bp->points = (int)r[VR_link_contact_points];
+}
+
 static void contact_at(const cm_instance *inst, const double *q, const double *qd, double *tau_joint,
                        arm_rates *out) {
     const double *r = inst->r;
@@ -110,6 +125,12 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
         diff_motor_to_joint_torque(cable, tau_joint);
     }
     contact_at(inst, q, qd, tau_joint, out);
+    if (box_on(inst)) {
+        box_params bp;
+        box_params_of(inst, &bp);
+        box_contact(&bp, &x[BOX], q, qd, tau_joint, &out->box);
+        box_rates(&bp, &x[BOX], &out->box, out->box_acc, &out->p_floor);
+    }
     for (i = 0; i < NJ; i++) {
         double f = friction_torque(qd[i], r[VR_joint_viscous + i], r[VR_coulomb_positive + i],
                                    r[VR_coulomb_negative + i], r[VR_friction_velocity]);
@@ -139,6 +160,11 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     dx[D_CABLE] = out->p_cable;
     dx[D_MOTOR] = out->p_motor;
     dx[D_CONTACT] = out->contact.dissipation;
+    for (i = 0; i < 3; i++) {
+        dx[BOX + i] = x[BOX + 3 + i];
+        dx[BOX + 3 + i] = out->box_acc[i];
+    }
+    dx[D_BOX] = out->box.dissipation + out->p_floor;
 }
 
 void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *dx) {
@@ -207,6 +233,18 @@ cm_status cm_model_check(cm_instance *inst) {
             }
         }
     }
+    if (inst->r[VR_box] != 0.0) {
+        struct { int vr, n; double low; int strict; const char *name; } box[] = {
+            {VR_box_size, 3, 0.0, 1, "box_size"}, {VR_box_mass, 1, 0.0, 1, "box_mass"},
+            {VR_floor_friction, 1, 0.0, 0, "floor_friction"},
+            {VR_floor_friction_velocity, 1, 0.0, 1, "floor_friction_velocity"},
+            {VR_link_radius, 1, 0.0, 1, "link_radius"}, {VR_link_contact_points, 1, 1.0, 0, "link_contact_points"},
+            {VR_contact_stiffness, 1, 0.0, 1, "contact_stiffness"}, {VR_contact_damping, 1, 0.0, 0, "contact_damping"},
+            {VR_contact_friction, 1, 0.0, 0, "contact_friction"},
+        };
+        for (k = 0; k < sizeof box / sizeof box[0]; k++)
+            if (check_all(inst, box[k].vr, box[k].n, box[k].low, box[k].strict, box[k].name)) return CM_ERROR;
+    }
     return CM_OK;
 }
 
@@ -224,6 +262,10 @@ void cm_model_start(cm_instance *inst) {
     }
     diff_joint_to_motor(&x[Q], &x[TH]);
     diff_joint_to_motor(&x[QD], &x[OM]);
+    for (i = 0; i < 3; i++) {
+        x[BOX + i] = r[VR_box_pose0 + i];
+        x[BOX + 3 + i] = r[VR_box_velocity0 + i];
+    }
     if (!rigid(inst)) {
         /* Start the cables stretched to hold the links against gravity, so a
          * run does not begin with a jolt: j2mp^T K stretch = G(q0). */
@@ -275,14 +317,27 @@ cm_status cm_model_outputs(cm_instance *inst) {
     r[VR_E_kinetic] = kinetic;
     r[VR_E_potential] = mb_potential_energy(&in, &x[Q]);
     r[VR_E_cable] = cable;
-    r[VR_E_contact] = rates.contact.energy;
-    r[VR_E_stored] = kinetic + r[VR_E_potential] + cable + rates.contact.energy;
+    r[VR_E_contact] = rates.contact.energy + rates.box.energy;
+    {
+        box_params bp;
+        box_params_of(inst, &bp);
+        r[VR_E_box] = box_on(inst) ? box_kinetic_energy(&bp, &x[BOX]) : 0.0;
+    }
+    r[VR_E_stored] = kinetic + r[VR_E_potential] + cable + r[VR_E_contact] + r[VR_E_box];
     r[VR_W_in] = x[WORK];
     r[VR_D_friction] = x[D_FRICTION];
     r[VR_D_cable] = x[D_CABLE];
     r[VR_D_motor] = x[D_MOTOR];
     r[VR_D_contact] = x[D_CONTACT];
-    r[VR_D_total] = x[D_FRICTION] + x[D_CABLE] + x[D_MOTOR] + x[D_CONTACT];
+    r[VR_D_box] = x[D_BOX];
+    r[VR_D_total] = x[D_FRICTION] + x[D_CABLE] + x[D_MOTOR] + x[D_CONTACT] + x[D_BOX];
+    for (i = 0; i < 3; i++) {
+        r[VR_box_pose + i] = x[BOX + i];
+        r[VR_box_velocity + i] = x[BOX + 3 + i];
+        r[VR_box_contact_force + i] = rates.box.arm_force[i];
+    }
+    r[VR_box_contact_points] = rates.box.touching;
+    r[VR_box_contact_points_last] = rates.box.touching_last;
     for (i = 0; i < 3; i++) {
         r[VR_contact_force + i] = rates.contact.force[i];
         r[VR_contact_force_env + i] = -rates.contact.force[i];
