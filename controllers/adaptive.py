@@ -30,6 +30,7 @@ import numpy as np
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
+from ._checks import vector_of
 from .model import TreeModel, from_robot
 from .parameters import BaseParameters, rule_base
 from .robot_files import robot as load_robot
@@ -42,14 +43,6 @@ def robot_friction(robot_model) -> np.ndarray | None:
     if not table:
         return None
     return np.column_stack([table["coulomb_positive"], table["coulomb_negative"], table["viscous"]])
-
-
-def _per_joint(value: float | Sequence[float], n: int, label: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) == 0 \
-        else np.asarray(value, dtype=float)
-    if arr.shape != (n,):
-        raise InputError(f"{label} must be a number or a list of {n} numbers")
-    return arr
 
 
 class JointReference(Block):
@@ -65,7 +58,7 @@ class JointReference(Block):
 
     def __init__(self, name: str, *, n: int = 4, lambda_: float | Sequence[float] = 50.0, **kw):
         super().__init__(name, **kw)
-        self.lam = _per_joint(lambda_, n, f"{name}.lambda_")
+        self.lam = vector_of(lambda_, n, f"{name}.lambda_")
         if np.any(self.lam <= 0):
             raise InputError(f"{name}.lambda_ must be positive")
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"),
@@ -226,8 +219,8 @@ class AdaptiveFeedforward(Block):
             raise InputError(f"{self.name}.gain_trajectory: unknown keys {sorted(unknown)} "
                              "(expected centre, amplitude, cycle)")
         n = self.model.n
-        centre = _per_joint(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
-        amplitude = _per_joint(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
+        centre = vector_of(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
+        amplitude = vector_of(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
         omega = 2 * np.pi / float(trajectory.get("cycle", 1.0))
         times = np.linspace(0.0, 2 * np.pi / omega, 200, endpoint=False)
         return eq40_gains(self.model, lambda t: centre + amplitude * np.sin(omega * t),
@@ -331,7 +324,7 @@ class SlidingPD(Block):
         n = self.kd.size
         if np.any(self.kd < 0):
             raise InputError(f"{name}.kd must be non-negative")
-        self.limit = None if torque_limit is None else _per_joint(torque_limit, n, f"{name}.torque_limit")
+        self.limit = None if torque_limit is None else vector_of(torque_limit, n, f"{name}.torque_limit")
         self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
         self.outputs = (Port("tau", n, "N.m", role="effort"),
                         Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"))

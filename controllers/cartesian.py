@@ -33,6 +33,7 @@ import scipy.linalg
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError, RunError
 
+from ._checks import vector_of
 from .kinematics import Chain, chain_of, tip_pose, tip_state
 from .robot_files import robot as load_robot
 
@@ -163,14 +164,6 @@ def decay_step(state: np.ndarray, forcing: np.ndarray, lam: float, dt: float,
 # --------------------------------------------------------------------------- blocks
 
 
-def _vector(value, size: int, label: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy() if np.ndim(value) == 0 \
-        else np.asarray(value, dtype=float)
-    if arr.shape != (size,):
-        raise InputError(f"{label} must be a number or a list of {size} numbers")
-    return arr
-
-
 class CartesianReference(Block):
     """Joint reference velocity and acceleration from a Cartesian goal (section 3), at 200 Hz.
 
@@ -238,17 +231,17 @@ class CartesianReference(Block):
         if m > n:
             raise InputError(f"{name}: a {task} task needs {m} joints, robot '{robot}' has {n}")
         self.task, self.mode, self.orientation, self.m = task, mode, orientation, m
-        self.lam = _vector(lambda_, m, f"{name}.lambda_")
+        self.lam = vector_of(lambda_, m, f"{name}.lambda_")
         if np.any(self.lam <= 0) or filter_lambda <= 0 or null_space_gain < 0:
             raise InputError(f"{name}: lambda_ and filter_lambda must be > 0, null_space_gain >= 0")
         self.filter_lambda, self.null_gain = float(filter_lambda), float(null_space_gain)
-        self.centre = _vector(0.0 if null_space_centre is None else null_space_centre, n,
+        self.centre = vector_of(0.0 if null_space_centre is None else null_space_centre, n,
                               f"{name}.null_space_centre")
         self.gradient = _load_gradient(gradient, name) if gradient else None
         if singular_threshold <= 0 or max_damping < 0:
             raise InputError(f"{name}: singular_threshold must be > 0 and max_damping >= 0")
         self.threshold, self.mu_max = float(singular_threshold), float(max_damping)
-        self.kd_cart = None if cartesian_kd is None else _vector(cartesian_kd, m, f"{name}.cartesian_kd")
+        self.kd_cart = None if cartesian_kd is None else vector_of(cartesian_kd, m, f"{name}.cartesian_kd")
         self.limits = None
         if stop_at_joint_limits and robot_model is not None:
             self.limits = (np.array([link.q_min for link in robot_model.links]),
@@ -417,14 +410,14 @@ class CartesianSquare(Block):
         n = chain.tree.n
         if side <= 0 or side_time <= 0 or approach <= 0 or laps < 1:
             raise InputError(f"{name}: side, side_time and approach must be > 0 and laps >= 1")
-        h, v = _vector(horizontal, 3, f"{name}.horizontal"), _vector(vertical, 3, f"{name}.vertical")
+        h, v = vector_of(horizontal, 3, f"{name}.horizontal"), vector_of(vertical, 3, f"{name}.vertical")
         if abs(h @ v) > 1e-9 * np.linalg.norm(h) * np.linalg.norm(v) or not (h.any() and v.any()):
             raise InputError(f"{name}: horizontal and vertical must be non-zero and perpendicular")
         h, v = h / np.linalg.norm(h), v / np.linalg.norm(v)
-        c = _vector(centre, 3, f"{name}.centre")
+        c = vector_of(centre, 3, f"{name}.centre")
         corner0 = c - 0.5 * side * (h + v)
         self.corners = np.array([corner0, corner0 + side * h, corner0 + side * (h + v), corner0 + side * v])
-        q_start = np.zeros(n) if q0 is None else _vector(q0, n, f"{name}.q0")
+        q_start = np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0")
         self.start = tip_pose(chain, q_start)[0]
         self.side_time, self.approach, self.laps = float(side_time), float(approach), int(laps)
         self.outputs = (Port("x_d", 3, "m"), Port("xd_d", 3, "m/s"), Port("xdd_d", 3, "m/s2"),
@@ -502,7 +495,7 @@ class CartesianWaypoints(Block):
             raise InputError(f"{name}.points must be a non-empty list of [x, y, z] points")
         if times.shape != (len(pts),) or np.any(times <= 0):
             raise InputError(f"{name}.durations must give one positive time per point ({len(pts)})")
-        start = tip_pose(chain, np.zeros(n) if q0 is None else _vector(q0, n, f"{name}.q0"))[0]
+        start = tip_pose(chain, np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0"))[0]
         self.points = np.vstack([start, pts])
         self.durations = times
         self.starts = np.concatenate([[0.0], np.cumsum(times)])
