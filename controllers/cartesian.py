@@ -513,3 +513,60 @@ class CartesianWaypoints(Block):
         y.xd_d[:] = ds / T * (b - a)
         y.xdd_d[:] = dds / T**2 * (b - a)
         y.segment[:] = k + 1
+
+
+class CartesianArc(Block):
+    """A sweep of the tool around the base's vertical axis (whole-arm pushing), rest to rest.
+
+    After an approach from the tool's position at ``q0`` to the arc's start
+    (minimum jerk, ``approach`` s), the tool runs along the horizontal circle
+    of ``radius`` at ``height`` from angle ``start`` to ``stop`` (rad, about the
+    base z axis) in ``duration`` s, the angle a minimum-jerk profile, then
+    holds. ``box_d`` is where a box carried along would be: centre at
+    ``box_radius`` and ``box_offset`` ahead of the tool's radial line, yaw
+    along it (x, y, yaw).
+    """
+
+    def __init__(self, name: str, *, robot: str = "wam4", q0: Sequence[float] | None = None,
+                 radius: float = 0.8, height: float = -0.2, start: float = -0.6, stop: float = 0.6,
+                 duration: float = 1.2, approach: float = 1.5, box_radius: float = 0.7, box_offset: float = 0.34,
+                 **kw):
+        super().__init__(name, **kw)
+        chain = chain_of(load_robot(robot))
+        n = chain.tree.n
+        if radius <= 0 or duration <= 0 or approach <= 0:
+            raise InputError(f"{name}: radius, duration and approach must be > 0")
+        self.radius, self.height, self.start_angle, self.stop_angle = float(radius), float(height), float(start), \
+            float(stop)
+        self.duration, self.approach = float(duration), float(approach)
+        self.box_radius, self.box_offset = float(box_radius), float(box_offset)
+        self.origin = tip_pose(chain, np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0"))[0]
+        self.outputs = (Port("x_d", 3, "m"), Port("xd_d", 3, "m/s"), Port("xdd_d", 3, "m/s2"),
+                        Port("box_d", 3, "m", description="box centre x, y (m) and yaw (rad) along the sweep"),
+                        Port("pushing", 1, "1", description="1 during the sweep"))
+
+    def _on_circle(self, phi: float, rate: float, acc: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c, s = np.cos(phi), np.sin(phi)
+        r = self.radius
+        x = np.array([r * c, r * s, self.height])
+        xd = np.array([-r * s, r * c, 0.0]) * rate
+        xdd = np.array([-r * s, r * c, 0.0]) * acc + np.array([-r * c, -r * s, 0.0]) * rate**2
+        return x, xd, xdd
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        sweep = self.stop_angle - self.start_angle
+        if t < self.approach:
+            s, ds, dds = min_jerk(t / self.approach)
+            goal = self._on_circle(self.start_angle, 0.0, 0.0)[0]
+            y.x_d[:] = self.origin + s * (goal - self.origin)
+            y.xd_d[:] = ds / self.approach * (goal - self.origin)
+            y.xdd_d[:] = dds / self.approach**2 * (goal - self.origin)
+            phi, y.pushing[:] = self.start_angle, 0.0
+        else:
+            s, ds, dds = min_jerk((t - self.approach) / self.duration)
+            phi = self.start_angle + s * sweep
+            y.x_d[:], y.xd_d[:], y.xdd_d[:] = self._on_circle(phi, ds * sweep / self.duration,
+                                                              dds * sweep / self.duration**2)
+            y.pushing[:] = 1.0 if t - self.approach <= self.duration else 0.0
+        c, s_ = np.cos(phi), np.sin(phi)
+        y.box_d[:] = (self.box_radius * c - self.box_offset * s_, self.box_radius * s_ + self.box_offset * c, phi)
