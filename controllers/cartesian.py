@@ -379,6 +379,22 @@ def min_jerk(tau: np.ndarray | float) -> tuple:
             60 * tau - 180 * tau**2 + 120 * tau**3)
 
 
+def trapezoid(t: float, T: float, blend: float) -> tuple[float, float, float]:
+    """``s, ds/dt, d2s/dt2`` of a rest-to-rest trapezoidal profile from 0 to 1 over T (s).
+
+    Constant acceleration for ``blend`` seconds, cruise, constant deceleration
+    for ``blend`` seconds: the cruise speed is ``1 / (T - blend)``.
+    """
+    v, t = 1.0 / (T - blend), min(max(t, 0.0), T)
+    a = v / blend
+    if t < blend:
+        return 0.5 * a * t * t, a * t, a
+    if t <= T - blend:
+        return 0.5 * a * blend**2 + v * (t - blend), v, 0.0
+    r = T - t
+    return 1.0 - 0.5 * a * r * r, a * r, -a
+
+
 class CartesianSquare(Block):
     """Figure 6's trajectory: a square in a vertical plane, side after side, rest to rest at each corner.
 
@@ -482,10 +498,15 @@ class CartesianWaypoints(Block):
         Waypoints (m, base frame), one per segment.
     durations
         Time of each segment (s).
+    blend
+        If set (s), segments are trapezoidal: constant acceleration for this
+        long, cruise, constant deceleration (a pushed box slides off a
+        minimum-jerk stop faster than friction brakes it); else minimum jerk.
     """
 
     def __init__(self, name: str, *, robot: str = "wam4", q0: Sequence[float] | None = None,
-                 points: Sequence[Sequence[float]] = (), durations: Sequence[float] = (), **kw):
+                 points: Sequence[Sequence[float]] = (), durations: Sequence[float] = (),
+                 blend: float | None = None, **kw):
         super().__init__(name, **kw)
         chain = chain_of(load_robot(robot))
         n = chain.tree.n
@@ -495,6 +516,9 @@ class CartesianWaypoints(Block):
             raise InputError(f"{name}.points must be a non-empty list of [x, y, z] points")
         if times.shape != (len(pts),) or np.any(times <= 0):
             raise InputError(f"{name}.durations must give one positive time per point ({len(pts)})")
+        if blend is not None and not 0 < blend <= 0.5 * times.min():
+            raise InputError(f"{name}.blend must be > 0 and at most half the shortest segment")
+        self.blend = blend
         start = tip_pose(chain, np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0"))[0]
         self.points = np.vstack([start, pts])
         self.durations = times
@@ -508,10 +532,14 @@ class CartesianWaypoints(Block):
             y.x_d[:], y.xd_d[:], y.xdd_d[:], y.segment[:] = self.points[-1], 0.0, 0.0, 0.0
             return
         a, b, T = self.points[k], self.points[k + 1], self.durations[k]
-        s, ds, dds = min_jerk((t - self.starts[k]) / T)
+        if self.blend is None:
+            s, ds, dds = min_jerk((t - self.starts[k]) / T)
+            ds, dds = ds / T, dds / T**2
+        else:
+            s, ds, dds = trapezoid(t - self.starts[k], T, self.blend)
         y.x_d[:] = a + s * (b - a)
-        y.xd_d[:] = ds / T * (b - a)
-        y.xdd_d[:] = dds / T**2 * (b - a)
+        y.xd_d[:] = ds * (b - a)
+        y.xdd_d[:] = dds * (b - a)
         y.segment[:] = k + 1
 
 

@@ -401,3 +401,21 @@ def test_arc_sweep_stays_on_its_circle_and_is_smooth():
     assert np.max(np.abs(np.gradient(rows[:, :3], dt, axis=0)[1:-1] - rows[1:-1, 3:6])) < 1e-3
     assert np.max(np.abs(np.gradient(rows[:, 3:6], dt, axis=0)[1:-1] - rows[1:-1, 6:9])) < 1e-2
     assert np.allclose(rows[-1, :2], 0.8 * np.array([np.cos(0.6), np.sin(0.6)]), atol=1e-6)
+
+
+def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
+    from controllers.cartesian import CartesianWaypoints
+
+    path = CartesianWaypoints("w", q0=[-0.6144, 1.369, 0.4301, 1.2998], points=[[0.7, -0.3, -0.2], [0.7, 0.3, -0.2]],
+                              durations=[0.8, 1.2], blend=0.4)
+    y = Signals({p.name: np.zeros(p.size) for p in path.outputs})
+    speeds, accels = [], []
+    for t in np.arange(0.8, 2.0, 1e-3):
+        path.output(t, None, y)
+        speeds.append(y.xd_d[1])
+        accels.append(y.xdd_d[1])
+    assert max(speeds) == pytest.approx(0.6 / (1.2 - 0.4)) and max(accels) == pytest.approx(0.75 / 0.4)
+    path.output(2.0, None, y)
+    assert np.allclose(y.x_d, [0.7, 0.3, -0.2]) and np.allclose(y.xd_d, 0.0)
+    with pytest.raises(InputError, match="blend"):
+        CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=0.3)

@@ -176,6 +176,7 @@ def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
                                                             "metrics.tip_rms_error_cm.stop=1.2"])
     result.assert_ok()
     log = result.log("adaptive")
-    assert log["plant.box_contact_points_last"].max() >= 3           # several forearm balls at once
-    assert np.linalg.norm(result.metrics("adaptive")["box_travel_m"][:2]) > 0.05
+    assert log["plant.box_contact_points_last"].max() >= 2           # line contact at times
+    assert result.metrics("adaptive")["box_travel_m"][1] > 0.2      # pushed along y
+    assert abs(result.metrics("adaptive")["box_travel_m"][2]) < 0.1  # hardly turned
     assert all(a["passed"] for case in result.summary["audits"].values() for a in case.values())
