@@ -170,10 +170,10 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
 def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
     """The first version of the box push through the real FMU (its targets are not met yet: see its header):
     the forearm touches the box along its length and moves it, energy audits passing."""
-    result = cosim_run(STUDIES / "box_push.toml", settings=["study.duration=1.2", "metrics.box_travel_m.stop=1.2",
-                                                            "metrics.line_contact_fraction.stop=1.2",
-                                                            "metrics.box_path_rms.stop=1.2",
-                                                            "metrics.tip_rms_error_cm.stop=1.2"])
+    result = cosim_run(STUDIES / "box_push.toml", settings=["study.duration=1.6", "metrics.box_travel_m.stop=1.6",
+                                                            "metrics.line_contact_fraction.stop=1.6",
+                                                            "metrics.box_path_rms.stop=1.6",
+                                                            "metrics.tip_rms_error_cm.stop=1.6"])
     result.assert_ok()
     log = result.log("adaptive")
     assert log["plant.box_contact_points_last"].max() >= 2           # line contact at times
