@@ -124,7 +124,8 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
         }
         diff_motor_to_joint_torque(cable, tau_joint);
     }
-    contact_at(inst, q, qd, tau_joint, out);
+    if (inst->r[VR_surface] != 0.0 || !dx)    /* the tip's Jacobian only when contact or outputs need it */
+        contact_at(inst, q, qd, tau_joint, out);
     if (box_on(inst)) {
         box_params bp;
         box_params_of(inst, &bp);
