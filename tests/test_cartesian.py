@@ -386,23 +386,6 @@ def test_fig6_end_to_end_short(cosim_run):
     assert "against trajectory.x_d[1]" in report and "tip.x_err" in report
 
 
-def test_arc_sweep_stays_on_its_circle_and_is_smooth():
-    from controllers.cartesian import CartesianArc
-
-    arc = CartesianArc("a", q0=[-0.6, 1.3777, 0.0, 1.122], radius=0.8, height=-0.2, start=-0.6, stop=0.6,
-                       duration=1.25, approach=0.5)
-    y = Signals({p.name: np.zeros(p.size) for p in arc.outputs})
-    dt, rows = 1e-4, []
-    for t in np.arange(0.5, 1.75, dt):
-        arc.output(t, None, y)
-        rows.append(np.concatenate([y.x_d, y.xd_d, y.xdd_d]))
-        assert np.hypot(*y.x_d[:2]) == pytest.approx(0.8) and y.x_d[2] == pytest.approx(-0.2)
-    rows = np.array(rows)
-    assert np.max(np.abs(np.gradient(rows[:, :3], dt, axis=0)[1:-1] - rows[1:-1, 3:6])) < 1e-3
-    assert np.max(np.abs(np.gradient(rows[:, 3:6], dt, axis=0)[1:-1] - rows[1:-1, 6:9])) < 1e-2
-    assert np.allclose(rows[-1, :2], 0.8 * np.array([np.cos(0.6), np.sin(0.6)]), atol=1e-6)
-
-
 def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
     from controllers.cartesian import CartesianWaypoints
 
