@@ -1,8 +1,9 @@
 """Adaptive impedance control in contact (section 3.3, eqs. 38-39), from joint positions and velocities only.
 
 Along the surface normal n the Cartesian reference velocity is set to zero
-(eq. 38): the tool is not asked to track where the surface stops it, and
-the adaptive controller's ``-K_D s`` damps motion along n. A spring
+(eq. 38), and the joint references' component along n as well (J qd_r has
+none): the tool is not asked to track where the surface stops it, and the
+adaptive controller's ``-K_D s`` damps motion along n. A spring
 ``F = -K ((x - x_0) . n) n`` (eq. 39), and optionally a damper ``-B (xd . n) n``,
 presses the tool towards ``x_0`` (the desired path, placed inside the
 surface): the contact force settles near ``K`` times the depth of ``x_0``
@@ -32,7 +33,7 @@ import numpy as np
 from cosim.block import Port, RunContext, Signals
 from cosim.errors import InputError
 
-from .cartesian import CartesianReference
+from .cartesian import CartesianReference, pinv_apply, row_qr
 
 
 class ImpedanceReference(CartesianReference):
@@ -161,6 +162,13 @@ class ImpedanceReference(CartesianReference):
             self._friction_regressor = np.zeros(self.chain.tree.n)
             return
         n = self.n_hat
+        # Eq. 38 on the joint references too: eq. 29's filter follows xd_r only
+        # after its transient and between samples, and a residual along n
+        # would ask for motion the surface blocks.
+        R, Q = row_qr(J)
+        along = pinv_apply(R, Q, n)                           # J+ n
+        y.qd_r[:] -= along * (n @ (J @ y.qd_r))
+        y.qdd_r[:] -= along * (n @ (J @ y.qdd_r + tip.jacobian_rate[:3] @ y.qd_r))
         depth = error @ n                                     # (x - x_0) . n, x_0 = x_d
         force = -(self.stiffness * depth + self.damper * (tip.velocity[:3] @ n)) * n
         pressing = max(self.stiffness * depth, 0.0)

@@ -180,3 +180,14 @@ def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
     assert result.metrics("adaptive")["box_travel_m"][1] > 0.2      # pushed along y
     assert abs(result.metrics("adaptive")["box_travel_m"][2]) < 0.1  # hardly turned
     assert all(a["passed"] for case in result.summary["audits"].values() for a in case.values())
+
+
+def test_in_contact_the_joint_references_have_no_normal_component_with_the_filter_too():
+    q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.array([0.2, -0.1, 0.3, 0.1])
+    block = ImpedanceReference("i", lambda_=30.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0])   # eq. 29
+    tip = tip_state(block.chain, q, qd)
+    y = _drive(block, q, qd, tip.position + np.array([0.0, 0.0, -0.03]), xd_d=np.array([0.3, 0.1, -0.2]),
+               xdd_d=np.array([1.0, 0.0, 2.0]))
+    J, Jdot = tip.jacobian[:3], tip.jacobian_rate[:3]
+    assert y.in_contact[0] == 1.0
+    assert abs((J @ y.qd_r)[2]) < 1e-12 and abs((J @ y.qdd_r + Jdot @ y.qd_r)[2]) < 1e-12
