@@ -299,7 +299,7 @@ class CartesianReference(Block):
             J, Jdot = tip.jacobian, tip.jacobian_rate
         xd_r, xdd_r, orientation_error = self._task_references(tip, u)
         psi, psi_dot = self._psi(q, qd)
-        R, Q = row_qr(J)
+        R, Q = self._row_qr = row_qr(J)      # kept for _more_outputs
         sigma, mu2 = damping(R, self.threshold, self.mu_max)
         self._filtered = not (self.mode == "exact" and mu2 == 0.0)
         if not self._filtered:

@@ -33,7 +33,7 @@ import numpy as np
 from cosim.block import Port, RunContext, Signals
 from cosim.errors import InputError
 
-from .cartesian import CartesianReference, pinv_apply, row_qr
+from .cartesian import CartesianReference, pinv_apply
 
 
 class ImpedanceReference(CartesianReference):
@@ -165,8 +165,7 @@ class ImpedanceReference(CartesianReference):
         # Eq. 38 on the joint references too: eq. 29's filter follows xd_r only
         # after its transient and between samples, and a residual along n
         # would ask for motion the surface blocks.
-        R, Q = row_qr(J)
-        along = pinv_apply(R, Q, n)                           # J+ n
+        along = pinv_apply(*self._row_qr, n)                  # J+ n, from the factors output() made
         y.qd_r[:] -= along * (n @ (J @ y.qd_r))
         y.qdd_r[:] -= along * (n @ (J @ y.qdd_r + tip.jacobian_rate[:3] @ y.qd_r))
         depth = error @ n                                     # (x - x_0) . n, x_0 = x_d

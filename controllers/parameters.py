@@ -386,7 +386,7 @@ def _default_samples(model: TreeModel) -> int:
 
 
 def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
-                   tolerance: float = 1e-8) -> BaseParameters:
+                   tolerance: float = 1e-8, stacked: np.ndarray | None = None) -> BaseParameters:
     """The base parameters by QR with column pivoting of stacked regressors.
 
     Parameters
@@ -395,10 +395,14 @@ def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
         Random states (default: enough rows for three times the parameters).
     tolerance
         A pivot below ``tolerance`` times the largest is taken as zero.
+    stacked
+        Regressors already stacked (:func:`stacked_regressor`); then samples
+        and seed are not used.
     """
     layout = ParameterLayout(model.n, len(model.rotor_inertia))
     p = layout.size
-    W = stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
+    W = stacked if stacked is not None else \
+        stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
     norms = np.linalg.norm(W, axis=0)
     # Columns that vanish identically (a parameter that never enters, like the
     # mass of a link turning about a fixed vertical axis) carry only round-off;
@@ -440,7 +444,7 @@ def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = No
     sv = np.linalg.svd(Wb, compute_uv=False)
     U, _, _ = np.linalg.svd(Wb, full_matrices=False)
     outside = W[:, live] - U @ (U.T @ W[:, live])
-    return {"numerical_rank": numerical_base(model, samples, seed).count,
+    return {"numerical_rank": numerical_base(model, stacked=W).count,
             "base_rank": int(np.sum(sv > 1e-8 * sv[0])),
             "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
             "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live]))}
