@@ -110,7 +110,8 @@ def test_bad_impedance_settings_are_named(setting, message):
 
 
 def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run):
-    """A short run through the real FMU (issue 8's targets are not met yet: see the study's header)."""
+    """A short run through the real FMU: contact made and kept, audits passing (the full run's figures are in
+    the study's header)."""
     result = cosim_run(STUDIES / "curved_surface.toml",
                        settings=["study.duration=3.0", "metrics.tangential_rms_error_cm.stop=3.0",
                                  "metrics.tangential_rms_error_per_pass_cm.stop=3.0",
@@ -163,12 +164,22 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
     assert fall["plant.box_contact_points"].max() >= 1
     assert fall["plant.box_pose"][-1, 0] > 0.55 + 1e-3                 # pushed away from the arm
     assert fall["plant.D_box"][-1] > 0.0
+    # The box's side of the bond: the arm's work on it through the contacts (box_contact_torque . qd)
+    # is its kinetic energy, the contact springs' energy and what the contacts and the floor dissipated.
+    power = np.sum(fall["plant.box_contact_torque"] * fall["plant.qd"], axis=1)
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(fall.t))])
+    held = fall["plant.E_box"] + fall["plant.E_contact"] + fall["plant.D_box"]
+    assert work[-1] > 0.1
+    # The damper's force steps at each first touch, so the logged power's trapezoid is first order there:
+    # 1.1 % of the work at this 4 kHz log, 0.5 % at 8 kHz (measured); a missing term would be tens of %.
+    assert np.max(np.abs(work - (held - held[0]))) < 2e-2 * work[-1]
     for case in ("slide", "fall"):
         assert result.summary["audits"][case]["energy"]["passed"]
+        assert result.summary["audits"][case]["box_port_passivity"]["passed"]
 
 
 def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
-    """The first version of the box push through the real FMU (its targets are not met yet: see its header):
+    """The box push through the real FMU (its line-contact target is not met: see the header):
     the forearm touches the box along its length and moves it, energy audits passing."""
     result = cosim_run(STUDIES / "box_push.toml", settings=["study.duration=1.6", "metrics.box_travel_m.stop=1.6",
                                                             "metrics.line_contact_fraction.stop=1.6",

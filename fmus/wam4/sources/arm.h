@@ -77,6 +77,7 @@ typedef struct {
 typedef struct {
     double force[2], moment;    /* on the box, horizontal (N, N.m) */
     double arm_force[3];        /* total on the arm (N) */
+    double joint_torque[NJ];    /* their joint torques on the arm, sum of J_i^T f_i (N.m) */
     double energy, dissipation; /* contact springs (J), contact losses (W) */
     int touching, touching_last; /* balls in contact, of them on the last segment */
 } box_result;

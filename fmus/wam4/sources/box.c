@@ -83,7 +83,10 @@ void box_contact(const box_params *bp, const double state[6], const double *q, c
             out->touching += 1;
             if (seg == NJ - 1) out->touching_last += 1;
             for (j = 0; j <= last; j++)
-                for (k = 0; k < 3; k++) tau_joint[j] += J[NJ * k + j] * f[k];
+                for (k = 0; k < 3; k++) {
+                    tau_joint[j] += J[NJ * k + j] * f[k];
+                    out->joint_torque[j] += J[NJ * k + j] * f[k];
+                }
             out->force[0] -= f[0]; out->force[1] -= f[1];          /* on the box */
             out->moment -= (p[0] - state[0]) * f[1] - (p[1] - state[1]) * f[0];
             for (k = 0; k < 3; k++) out->arm_force[k] += f[k];

@@ -337,6 +337,7 @@ cm_status cm_model_outputs(cm_instance *inst) {
         r[VR_box_velocity + i] = x[BOX + 3 + i];
         r[VR_box_contact_force + i] = rates.box.arm_force[i];
     }
+    for (i = 0; i < NJ; i++) r[VR_box_contact_torque + i] = -rates.box.joint_torque[i];
     r[VR_box_contact_points] = rates.box.touching;
     r[VR_box_contact_points_last] = rates.box.touching_last;
     for (i = 0; i < 3; i++) {
