@@ -31,6 +31,7 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from ._checks import vector_of
+from .compiled import CompiledSlotineLi
 from .model import TreeModel, from_robot
 from .parameters import BaseParameters, rule_base
 from .robot_files import robot as load_robot
@@ -101,6 +102,9 @@ def eq40_gains(model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: flo
     return P
 
 
+IMPLEMENTATIONS = {"compiled": CompiledSlotineLi, "numpy": SlotineLi}
+
+
 class AdaptiveFeedforward(Block):
     """Feedforward ``Y a_hat`` and adaptation (eq. 7) by the Table-1 recursion.
 
@@ -141,6 +145,10 @@ class AdaptiveFeedforward(Block):
     base_gains
         The base parameters' gains from eq. 40 (see :meth:`_base_gains`):
         ``"projected"`` (default), ``"diagonal"`` or ``"eq40"``.
+    implementation
+        ``"compiled"`` (default): the numba pass of :mod:`controllers.compiled`;
+        ``"numpy"``: the readable reference of :mod:`controllers.slotine_li`.
+        Both give the same numbers.
     """
 
     feedthrough = True
@@ -149,8 +157,10 @@ class AdaptiveFeedforward(Block):
                  gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
                  parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
                  base_gains: str = "projected", freeze_when_saturated: bool = False,
-                 initial_friction: str = "robot_file", **kw):
+                 initial_friction: str = "robot_file", implementation: str = "compiled", **kw):
         super().__init__(name, **kw)
+        if implementation not in IMPLEMENTATIONS:
+            raise InputError(f"{name}.implementation must be one of {sorted(IMPLEMENTATIONS)}, got {implementation!r}")
         robot_model = load_robot(robot)
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
@@ -170,7 +180,7 @@ class AdaptiveFeedforward(Block):
             if self.base is not None:   # the same torques, from the base parameters alone
                 self.initial = self.base.place(self.base.reduce(self.initial))
         self.model = model
-        self.controller = SlotineLi(model, friction_eps=friction_eps)
+        self.controller = IMPLEMENTATIONS[implementation](model, friction_eps=friction_eps)
         n, p = model.n, self.controller.layout.size
         self.adapt = bool(adapt)
         self.dead_zone = float(dead_zone)

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
 from .robot import RobotModel
 from .spatial import parameters_of, transform
 
@@ -91,7 +90,6 @@ class TreeModel:
         return out
 
 
-@jit
 def joint_transform(joint_type: int, q: float) -> np.ndarray:
     """``X_J(q)``: the joint's own motion transform."""
     if joint_type == REVOLUTE:

@@ -25,8 +25,10 @@ Coulomb friction with separate coefficients for positive and negative
 parameters per joint). The parameter vector is laid out as
 ``[links (n x 10) | rotors (m) | friction (n x 3)]``.
 
-The pass (:func:`recursion`) uses only arrays and loops so that it compiles
-with numba; :class:`SlotineLi` packs a model into those arrays once.
+This module is the readable numpy reference (:func:`recursion`;
+:class:`SlotineLi` packs a model into its arrays once). The controller runs
+the same pass compiled, from :mod:`controllers.compiled`; the tests hold the
+two to the same numbers.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
 from .model import TreeModel, joint_transform
 from .spatial import (
     PARAMETER_NAMES,
@@ -90,14 +91,12 @@ def true_parameters(model: TreeModel, friction: np.ndarray | None = None) -> np.
     return a
 
 
-@jit
 def friction_basis(qd_r: float, eps: float) -> tuple[float, float]:
     """``(positive part, negative part)`` of sgn(qd_r), smoothed by tanh over ``eps`` if > 0."""
     sign = np.tanh(qd_r / eps) if eps > 0.0 else np.sign(qd_r) * 1.0
     return max(sign, 0.0), min(sign, 0.0)
 
 
-@jit
 def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
               q, qd, qd_r, qdd_r, s, a_links, a_rotors, a_friction, kd, friction_eps,
               P_links, P_rotors, P_friction, tau, rate_links, rate_rotors, rate_friction,

@@ -4,7 +4,8 @@ Motion vectors are ``[angular; linear]`` (eq. 41). Force vectors are stored
 ``[moment; force]`` (spatial_v2's order) rather than the paper's ``[force;
 moment]``: the paper's transpose operator (eq. 44) exists so that ``F^T v``
 is power, and with this order the ordinary transpose already is. Every
-function is plain numpy on small arrays and compiles under numba.
+function is plain numpy on small arrays (the compiled pass,
+:mod:`controllers.compiled`, has its own tuple forms of them).
 
 The spatial inertia of a link is linear in its 10 inertial parameters
 ``a = [Jxx, Jyy, Jzz, Jxy, Jxz, Jyz, px, py, pz, m]`` (eq. 11), where ``J`` is
@@ -16,12 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
-
 PARAMETER_NAMES = ("Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz", "px", "py", "pz", "m")
 
 
-@jit
 def skew(x: np.ndarray) -> np.ndarray:
     """``[x]x``: the matrix of the cross product with ``x``."""
     return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
@@ -42,13 +40,11 @@ def crf(v: np.ndarray) -> np.ndarray:
     return -crm(v).T
 
 
-@jit
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The 3-vector cross product."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-@jit
 def cross_motion(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` for motion vectors, without forming a matrix."""
     out = np.empty(6)
@@ -57,7 +53,6 @@ def cross_motion(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@jit
 def cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """``v x* f`` for a motion vector ``v`` and a force vector ``f``."""
     out = np.empty(6)
@@ -66,7 +61,6 @@ def cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
-@jit
 def transform(E: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Motion transform to a frame rotated by ``E`` (coordinates: new = E old)
     whose origin is at ``r`` in the old frame (eq. 42)."""
@@ -77,7 +71,6 @@ def transform(E: np.ndarray, r: np.ndarray) -> np.ndarray:
     return X
 
 
-@jit
 def inertia_from_parameters(a: np.ndarray) -> np.ndarray:
     """Spatial inertia (6x6, about the frame origin) from the 10 parameters (eq. 11, 48)."""
     J = np.array([[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]])
@@ -102,7 +95,6 @@ def placement_matrices() -> np.ndarray:
     return np.array([inertia_from_parameters(e) for e in np.eye(10)])
 
 
-@jit
 def inertia_bilinear(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """``d(x^T I y)/da``: the 10 coefficients of the bilinear form, for motion vectors x, y.
 

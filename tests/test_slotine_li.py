@@ -118,35 +118,38 @@ def test_spatial_algebra_identities():
     assert np.isclose((crm(v) @ x) @ f, -(x @ (crf(v) @ f)))  # power is frame-invariant
 
 
-def test_recursion_compiles_with_numba_and_agrees(tmp_path):
-    """Under ADAPTIVE_COSIM_JIT=1 the pass is numba-compiled; its numbers are the same."""
-    import json
-    import os
-    import subprocess
-    import sys
+def compiled_cases():
+    rng = np.random.default_rng(2027)
+    yield from_robot(robot("wam4")), 0.05
+    for n, branching, prismatic, rotors, eps in ((1, False, 0.0, 0, 0.0), (5, True, 0.5, 2, 0.01),
+                                                 (12, True, 0.3, 3, 0.0), (8, False, 1.0, 0, 0.2)):
+        yield random_tree(n, rng, prismatic=prismatic, branching=branching, rotors=rotors), eps
 
-    pytest.importorskip("numba")
-    script = """
-import json, sys, numpy as np
-from controllers.model import random_tree
-from controllers.slotine_li import SlotineLi, true_parameters, recursion
-tree = random_tree(7, np.random.default_rng(11), rotors=2)
-a = true_parameters(tree, np.full((tree.n, 3), 0.3))
-rng = np.random.default_rng(12)
-q, qd, qd_r, qdd_r = rng.normal(size=(4, tree.n))
-tau, rate = SlotineLi(tree, kd=np.ones(tree.n), friction_eps=0.01).tick(q, qd, qd_r, qdd_r, qd - qd_r, a,
-                                                                         np.ones(a.size))
-print(json.dumps({"compiled": hasattr(recursion, "signatures"), "tau": tau.tolist(), "rate": rate.tolist()}))
-"""
-    results = {}
-    for flag in ("0", "1"):
-        env = {**os.environ, "ADAPTIVE_COSIM_JIT": flag, "NUMBA_CACHE_DIR": str(tmp_path)}
-        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
-        assert done.returncode == 0, done.stderr[-3000:]
-        results[flag] = json.loads(done.stdout.strip().splitlines()[-1])
-    assert results["1"]["compiled"] and not results["0"]["compiled"]
-    assert np.allclose(results["1"]["tau"], results["0"]["tau"], rtol=1e-12, atol=1e-12)
-    assert np.allclose(results["1"]["rate"], results["0"]["rate"], rtol=1e-12, atol=1e-12)
+
+@pytest.mark.parametrize("tree,eps", list(compiled_cases()), ids=lambda c: getattr(c, "name", str(c)))
+def test_compiled_tick_equals_the_numpy_reference(tree, eps):
+    """The numba pass gives the reference's torque and rates: trees, prismatic joints, rotors, friction, K_D."""
+    from controllers.compiled import CompiledSlotineLi
+
+    rng = np.random.default_rng(tree.n)
+    kd = rng.uniform(0.0, 5.0, tree.n)
+    reference, compiled = SlotineLi(tree, kd=kd, friction_eps=eps), CompiledSlotineLi(tree, kd=kd, friction_eps=eps)
+    a = true_parameters(tree, rng.normal(size=(tree.n, 3)))
+    a += rng.normal(0.0, 0.1, a.size)   # estimates away from the truth, as in a run
+    P = rng.uniform(0.1, 3.0, a.size)
+    for q, qd, qd_r, qdd_r in states(tree, 3, seed=5):
+        s = qd - qd_r
+        tau, rate = (x.copy() for x in reference.tick(q, qd, qd_r, qdd_r, s, a, P))
+        tau_c, rate_c = compiled.tick(q, qd, qd_r, qdd_r, s, a, P)
+        assert np.max(np.abs(tau_c - tau)) < 1e-12 * max(1.0, np.max(np.abs(tau)))
+        assert np.max(np.abs(rate_c - rate)) < 1e-12 * max(1.0, np.max(np.abs(rate)))
+
+
+def test_compiled_rejects_a_wrong_kd():
+    from controllers.compiled import CompiledSlotineLi
+
+    with pytest.raises(ValueError, match="kd must have 4 entries"):
+        CompiledSlotineLi(from_robot(robot("wam4")), kd=np.ones(3))
 
 
 def test_dh_robot_energies_match_the_tree():
