@@ -66,12 +66,17 @@ class JointReference(Block):
                        Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
         self.outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"),
                         Port("e", n, "rad", description="q_d - q"))
+        self._rate_error = np.zeros(n)
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
+        lam, rate_error = self.lam, self._rate_error
         np.subtract(u.q_d, u.q, out=y.e)
-        y.qd_r[:] = u.qd_d + self.lam * y.e
-        y.qdd_r[:] = u.qdd_d - self.lam * (u.qd - u.qd_d)
-        y.s[:] = u.qd - y.qd_r
+        np.multiply(lam, y.e, out=y.qd_r)           # qd_r = qd_d + lam e
+        y.qd_r += u.qd_d
+        np.subtract(u.qd, u.qd_d, out=rate_error)   # qdd_r = qdd_d - lam (qd - qd_d)
+        rate_error *= lam
+        np.subtract(u.qdd_d, rate_error, out=y.qdd_r)
+        np.subtract(u.qd, y.qd_r, out=y.s)
 
 
 def eq40_gains(model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14,
@@ -338,10 +343,15 @@ class SlidingPD(Block):
         self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
         self.outputs = (Port("tau", n, "N.m", role="effort"),
                         Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"))
+        self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)
+        self._minus_limit = None if self.limit is None else -self.limit
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        tau = u.tau_ff - self.kd * u.s
+        tau = y.tau
+        np.multiply(self.kd, u.s, out=self._damping)
+        np.subtract(u.tau_ff, self._damping, out=tau)
         if self.limit is not None:
-            y.saturated[:] = np.abs(tau) > self.limit
-            np.clip(tau, -self.limit, self.limit, out=tau)
-        y.tau[:] = tau
+            np.greater(np.abs(tau, out=self._damping), self.limit, out=self._clipped)
+            y.saturated[:] = self._clipped
+            np.minimum(tau, self.limit, out=tau)
+            np.maximum(tau, self._minus_limit, out=tau)

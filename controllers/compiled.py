@@ -310,6 +310,8 @@ class CompiledSlotineLi:
         self.out = np.zeros(n + self.layout.size)
         self.work = np.zeros((n, WORKSPACE_COLUMNS))
         self.tau, self.rate = self.out[:n], self.out[n:]
+        # Compile, or load from numba's cache, now rather than inside the first control tick.
+        self.step(np.zeros(self.layout.size), np.zeros(self.layout.size))
 
     def step(self, a_hat: np.ndarray, P: np.ndarray) -> None:
         """The pass on the state already in ``self.x``; results in ``self.tau`` and ``self.rate``."""

@@ -56,25 +56,37 @@ class JointSensing(Block):
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
         self.decay = np.exp(-self.bandwidth * ctx.dt)
+        self._one_minus_decay = 1 - self.decay
         self.rate = np.zeros_like(self._q)   # filtered derivative
-        self.previous = None                 # differentiated signal at the last firing
+        self._next_rate = np.zeros_like(self._q)
+        self._step = np.zeros_like(self._q)
+        self.previous = np.zeros_like(self._q)  # differentiated signal at the last firing
+        self._started = False
 
     def _differentiated(self, u: Signals) -> np.ndarray:
         np.dot(self.motor_to_joint, u.theta_m, out=self._q)
         if self.mode == "error":
-            return self._q - u.q_d
+            return np.subtract(self._q, u.q_d, out=self._signal)
         return self._q
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         signal = self._differentiated(u)
-        if self.previous is None:
-            self._next_rate = self.rate
+        if self._started:   # rate = decay rate + (1 - decay) (signal - previous) / dt, in place
+            np.subtract(signal, self.previous, out=self._step)
+            self._step *= self._one_minus_decay    # the same rounding as the formula, term by term
+            self._step /= self.dt
+            np.multiply(self.rate, self.decay, out=self._next_rate)
+            self._next_rate += self._step
         else:
-            self._next_rate = self.decay * self.rate + (1 - self.decay) * (signal - self.previous) / self.dt
-        self._signal[:] = signal
+            self._next_rate[:] = self.rate
         y.q[:] = self._q
-        y.qd[:] = self._next_rate + (u.qd_d if self.mode == "error" else 0.0)
+        if self.mode == "error":
+            np.add(self._next_rate, u.qd_d, out=y.qd)
+        else:
+            y.qd[:] = self._next_rate
+        self._latest = signal
 
     def update(self, t: float, u: Signals) -> None:
-        self.rate = self._next_rate
-        self.previous = self._signal.copy()
+        self.rate, self._next_rate = self._next_rate, self.rate
+        self.previous[:] = self._latest
+        self._started = True

@@ -1,16 +1,24 @@
-"""Benchmark: FmuBlock's per-tick cost against FMPy on the same FMU, same run.
+"""Benchmark: the master's per-tick cost against FMPy on the same FMU, and the Figure-5 real-time factor.
 
-``python -m cosim.bench [--ticks N] [--json FILE]`` builds the
-mass-spring-damper FMU (FMI 2.0 and 3.0) and times, per communication step:
+``python -m cosim.bench [--json FILE] [--msd]`` measures, in one process:
 
-- ``fmublock``: FmuBlock's set inputs + doStep + get outputs (its per-tick path);
-- ``fmpy_wrappers``: FMPy's high-level ``setReal/doStep/getReal`` (FMI 3:
-  ``setFloat64/doStep/getFloat64``) with Python lists;
-- ``simulate_fmu``: FMPy's ``simulate_fmu`` for the same number of steps,
-  divided by the steps (it also records every output);
-- ``master``: a whole master tick with the FMU and a constant source.
+- ``master_tick_us``: a whole master tick stepping the WAM plant FMU alone
+  (a constant torque input, every output recorded, the NaN check), per
+  communication step of 0.25 ms;
+- ``fmpy_step_us``: ``fmpy.simulate_fmu`` on the same FMU file with the same
+  communication step, recording every output, per step;
+- ``ratio_vs_fmpy``: their ratio;
+- ``fig5_real_time_factor``: simulated over wall time of the Figure-5
+  study's two cases (P.D. and adaptive, the full plant at 4 kHz I/O), each
+  case's master run with its recorder; ``fig5_study_wall_s`` is the whole
+  study, audits and metrics included;
+- ``fig5_profile_us_per_tick``: where a tick of the adaptive case goes
+  (:class:`cosim.master.TickProfile`).
 
-Speed is reported as ratios against the peers measured in this process.
+With ``--msd`` it also times, on the mass-spring-damper FMU (FMI 2.0 and
+3.0), FmuBlock's own path against FMPy's ``setReal/doStep/getReal`` wrappers
+and ``simulate_fmu``. Every figure is the best of several repeats: this
+machine's timings vary by tens of per cent from run to run.
 """
 
 from __future__ import annotations
@@ -112,31 +120,116 @@ def bench_simulate_fmu(fmu: Path, ticks: int) -> float:
     return _best(run, repeats=3) / ticks
 
 
-def main(argv: list[str] | None = None) -> dict:
-    """Run the benchmark and print a table of per-step costs and ratios."""
-    p = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n")[0])
-    p.add_argument("--ticks", type=int, default=20_000)
-    p.add_argument("--json", help="also write the figures to this file")
-    args = p.parse_args(argv)
+WAM_STEP = 2.5e-4
+
+
+def bench_wam_master(fmu: Path, ticks: int, repeats: int = 5) -> float:
+    """Per-tick seconds of the master stepping the WAM FMU alone, all its outputs recorded."""
+    import tempfile
+
+    from .recorder import Recorder
+
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu))
+    d.add(Constant("hold", value=[0.0] * 4, unit="N.m"))
+    d.connect("hold.y", "plant.tau_cmd")
+    built = d.build()
+    best = np.inf
+    try:
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as folder:
+                recorder = Recorder(Path(folder) / "log", built, ["plant.*"], 1)
+                start = time.perf_counter()
+                Master(built, WAM_STEP).run(ticks * WAM_STEP, recorder)
+                best = min(best, time.perf_counter() - start)
+    finally:
+        block.close()
+    return best / ticks
+
+
+def bench_wam_fmpy(fmu: Path, ticks: int, repeats: int = 5) -> float:
+    """Per-step seconds of ``fmpy.simulate_fmu`` on the same FMU, recording every output."""
+    from fmpy import read_model_description, simulate_fmu
+
+    md = read_model_description(str(fmu))
+
+    def run():
+        simulate_fmu(str(fmu), stop_time=ticks * WAM_STEP, step_size=WAM_STEP, output_interval=WAM_STEP,
+                     model_description=md)
+
+    return _best(run, repeats=repeats) / ticks
+
+
+def bench_fig5() -> dict:
+    """Real-time factor of the Figure-5 study's P.D. and adaptive cases, and a profile of an adaptive tick."""
+    import tempfile
+
+    from .runner import run_study
+    from .study import load_study
+
+    study = load_study(ROOT / "studies" / "fig5_joint_sine.toml")
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        run = run_study(study, Path(out) / "run", cases=["pd", "adaptive"], progress=False, report=False)
+        wall = time.perf_counter() - start
+        if run.error is not None:
+            raise SystemExit(f"error: the Figure-5 study failed: {run.error}")
+        cases = run.summary["cases"]
+        profiled = run_study(study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False,
+                             profile=True)
+    simulated = sum(c["sim_time_s"] for c in cases.values())
+    master_wall = sum(c["wall_time_s"] for c in cases.values())
+    return {"fig5_real_time_factor": simulated / master_wall, "fig5_simulated_s": simulated,
+            "fig5_master_wall_s": master_wall, "fig5_study_wall_s": wall,
+            "fig5_profile_us_per_tick": profiled.summary["cases"]["adaptive"]["profile"]}
+
+
+def bench_msd(ticks: int) -> dict:
+    """FmuBlock against FMPy's wrappers and simulate_fmu on the mass-spring-damper FMU."""
     results = {}
     for version in (2, 3):
         fmu = build_fmu(ROOT / "fmus" / "msd", version)
-        block, master = bench_fmublock(fmu, args.ticks)
-        wrappers = bench_fmpy_wrappers(fmu, version, args.ticks)
-        simulate = bench_simulate_fmu(fmu, args.ticks)
+        block, master = bench_fmublock(fmu, ticks)
+        wrappers = bench_fmpy_wrappers(fmu, version, ticks)
+        simulate = bench_simulate_fmu(fmu, ticks)
         results[f"fmi{version}"] = {
             "fmublock_us": block * 1e6, "fmpy_wrappers_us": wrappers * 1e6,
             "simulate_fmu_us": simulate * 1e6, "master_tick_us": master * 1e6,
             "ratio_wrappers_vs_fmublock": wrappers / block,
             "ratio_simulate_fmu_vs_fmublock": simulate / block,
         }
-    print(f"per communication step on the msd FMU ({args.ticks} steps, best of 5):")
-    print(f"{'':6}{'FmuBlock':>12}{'FMPy wrappers':>16}{'simulate_fmu':>15}{'master tick':>14}"
-          f"{'wrappers/FmuBlock':>20}{'simulate/FmuBlock':>19}")
-    for name, r in results.items():
-        print(f"{name:6}{r['fmublock_us']:10.2f}us{r['fmpy_wrappers_us']:14.2f}us"
-              f"{r['simulate_fmu_us']:13.2f}us{r['master_tick_us']:12.2f}us"
-              f"{r['ratio_wrappers_vs_fmublock']:19.2f}x{r['ratio_simulate_fmu_vs_fmublock']:18.2f}x")
+    return results
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Run the benchmark and print its figures."""
+    from .master import profile_table
+
+    p = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n")[0])
+    p.add_argument("--ticks", type=int, default=2000, help="WAM steps per timed run (default 2000 = 0.5 s)")
+    p.add_argument("--json", help="also write the figures to this file")
+    p.add_argument("--msd", action="store_true", help="also time FmuBlock against FMPy's wrappers on the msd FMU")
+    args = p.parse_args(argv)
+    fmu = build_fmu(ROOT / "fmus" / "wam4", 3)
+    master = bench_wam_master(fmu, args.ticks)
+    fmpy_step = bench_wam_fmpy(fmu, args.ticks)
+    results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
+    results.update(bench_fig5())
+    print(f"WAM plant FMU alone, per 0.25 ms step (best of 5 x {args.ticks} steps, every output recorded):")
+    print(f"  master tick          {results['master_tick_us']:8.2f} us")
+    print(f"  fmpy.simulate_fmu    {results['fmpy_step_us']:8.2f} us")
+    print(f"  ratio_vs_fmpy        {results['ratio_vs_fmpy']:8.3f}")
+    print(f"Figure 5 (pd + adaptive, {results['fig5_simulated_s']:g} s simulated): master runs "
+          f"{results['fig5_master_wall_s']:.2f} s, whole study {results['fig5_study_wall_s']:.2f} s; "
+          f"fig5_real_time_factor = {results['fig5_real_time_factor']:.2f}")
+    print("Where an adaptive-case tick goes:")
+    print(profile_table(results["fig5_profile_us_per_tick"]))
+    if args.msd:
+        results["msd"] = bench_msd(20_000)
+        print(f"{'msd':6}{'FmuBlock':>12}{'FMPy wrappers':>16}{'simulate_fmu':>15}{'master tick':>14}")
+        for name, r in results["msd"].items():
+            print(f"{name:6}{r['fmublock_us']:10.2f}us{r['fmpy_wrappers_us']:14.2f}us"
+                  f"{r['simulate_fmu_us']:13.2f}us{r['master_tick_us']:12.2f}us")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return results

@@ -21,12 +21,21 @@ def _run(args: argparse.Namespace) -> int:
 
     study = load_study(args.study, args.set or [])
     out = Path(args.out) if args.out else Path("results") / study.name
-    run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet)
+    run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet,
+                    profile=args.profile)
     summary = run.summary
     if not args.quiet:
         for name, entry in summary["cases"].items():
             figures = ", ".join(f"{k}={_short(v)}" for k, v in entry.get("metrics", {}).items())
             print(f"{name}: {entry['status']}" + (f"  {figures}" if figures else ""))
+    for name, entry in summary["cases"].items():
+        if "profile" in entry:
+            from .master import profile_table
+
+            print(f"{name}: {entry['wall_time_s']:.2f} s wall for {entry['sim_time_s']:g} s simulated "
+                  f"(real-time factor {entry['sim_time_s'] / entry['wall_time_s']:.2f}); per tick:")
+            print(profile_table(entry["profile"]))
+    if not args.quiet:
         for name, value in summary["metrics"].items():
             print(f"{name} = {_short(value)}")
         print(f"{summary['status']}: results in {out}")
@@ -150,6 +159,8 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a setting, e.g. plant.parameters.m=2.0 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar, no summary lines")
+    run.add_argument("--profile", action="store_true",
+                     help="time every block method and the recorder, per tick (adds ~0.1 us per call)")
     run.set_defaults(func=_run)
     audit = sub.add_parser("audit", help="recompute a run's energy and passivity audits from its logs")
     audit.add_argument("run_dir", help="a result folder written by cosim run")

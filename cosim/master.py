@@ -11,6 +11,7 @@ a run of duration T logs t0..t0+T inclusive.
 from __future__ import annotations
 
 import math
+import time
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,6 +51,100 @@ class RunResult:
     t_end: float
 
 
+class TickProfile:
+    """Wall time spent per block method, the recorder and the master's own bookkeeping.
+
+    Opt-in (``Master.run(..., profile=TickProfile())``): each call is timed
+    with ``perf_counter``, which adds about 0.1 µs per call.
+    """
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self.total = 0.0
+        self.ticks = 0
+
+    def timed(self, name: str, fn: Callable) -> Callable:
+        """``fn`` wrapped so that its calls and time add up under ``name``."""
+        self.seconds.setdefault(name, 0.0)
+        self.calls.setdefault(name, 0)
+        clock, seconds, calls = time.perf_counter, self.seconds, self.calls
+
+        def wrapper(*args):
+            start = clock()
+            fn(*args)
+            seconds[name] += clock() - start
+            calls[name] += 1
+        return wrapper
+
+    def as_dict(self) -> dict:
+        """Per-tick figures: each part's calls, µs per call and µs per tick, and the master's rest."""
+        ticks = max(self.ticks, 1)
+        parts = {k: {"calls": self.calls[k], "us_per_call": v / self.calls[k] * 1e6, "us_per_tick": v / ticks * 1e6}
+                 for k, v in sorted(self.seconds.items(), key=lambda kv: -kv[1]) if self.calls[k]}
+        rest = self.total - sum(self.seconds.values())
+        return {"ticks": self.ticks, "total_us_per_tick": self.total / ticks * 1e6,
+                "master_loop_us_per_tick": rest / ticks * 1e6, "parts": parts}
+
+
+def profile_table(profile: dict) -> str:
+    """A :meth:`TickProfile.as_dict` as a text table, largest part first."""
+    total = profile["total_us_per_tick"]
+    lines = [f"  {'part':30} {'calls':>8} {'us/call':>9} {'us/tick':>9} {'share':>7}"]
+    for name, p in profile["parts"].items():
+        lines.append(f"  {name:30} {p['calls']:8d} {p['us_per_call']:9.2f} {p['us_per_tick']:9.2f} "
+                     f"{p['us_per_tick'] / total:7.1%}")
+    rest = profile["master_loop_us_per_tick"]
+    lines.append(f"  {'master loop (the rest)':30} {profile['ticks']:8d} {'':9} {rest:9.2f} {rest / total:7.1%}")
+    lines.append(f"  {'total':30} {'':8} {'':9} {total:9.2f}")
+    return "\n".join(lines)
+
+
+class Schedule:
+    """Which blocks fire at each tick, worked out once per run.
+
+    A block fires when ``k >= offset`` and ``(k - offset) % period == 0``.
+    Past the largest offset the pattern repeats with the least common
+    multiple ``L`` of the periods, so the due blocks of tick k are those of
+    phase ``k % L``: one list lookup per tick instead of a test per block.
+    Blocks whose ``output`` or ``update`` is the base class's no-op are left
+    out of that list. Ticks before the largest offset, and diagrams whose
+    ``L`` is too long to tabulate, are checked block by block.
+    """
+
+    MAX_PHASES = 100_000
+
+    def __init__(self, built: BuiltDiagram, timings: TickProfile | None = None):
+        from .block import Block
+
+        self.entries = []
+        for b in built.blocks:
+            u, y = built.inputs[b.name], built.outputs[b.name]
+            out_fn, up_fn = b.output, b.update
+            if timings is not None:
+                out_fn, up_fn = timings.timed(f"{b.name}.output", out_fn), timings.timed(f"{b.name}.update", up_fn)
+            output = (out_fn, u, y) if type(b).output is not Block.output else None
+            update = (up_fn, u) if type(b).update is not Block.update else None
+            self.entries.append((b.period, b.offset, output, update))
+        periods = [e[0] for e in self.entries] or [1]
+        self.length = math.lcm(*periods)
+        self.warmup = max((e[1] for e in self.entries), default=0)
+        self.phases = None
+        if self.length <= self.MAX_PHASES:
+            self.phases = [self._scan(phase + self.length * (self.warmup // self.length + 1))
+                           for phase in range(self.length)]
+
+    def _scan(self, k: int) -> tuple[list, list]:
+        fired = [(o, up) for period, offset, o, up in self.entries if k >= offset and (k - offset) % period == 0]
+        return [o for o, _ in fired if o is not None], [up for _, up in fired if up is not None]
+
+    def due(self, k: int) -> tuple[list, list]:
+        """``(outputs, updates)`` due at tick k: ``(fn, u, y)`` and ``(fn, u)`` tuples."""
+        if self.phases is None or k < self.warmup:
+            return self._scan(k)
+        return self.phases[k % self.length]
+
+
 class Master:
     """Steps a diagram on integer ticks.
 
@@ -85,7 +180,7 @@ class Master:
                 for block in self.built.blocks]
 
     def run(self, duration: float, recorder=None, progress: Progress | None = None,
-            progress_every: int = 0) -> RunResult:
+            progress_every: int = 0, profile: TickProfile | None = None) -> RunResult:
         """Run for ``duration`` seconds.
 
         Parameters
@@ -97,6 +192,8 @@ class Master:
             ``close()``; it is flushed whatever happens.
         progress
             Called as ``progress(k, n)`` every ``progress_every`` ticks.
+        profile
+            If given, filled with the time each block method and the recorder took.
 
         Raises
         ------
@@ -105,22 +202,29 @@ class Master:
         """
         n = ticks_for(duration, self.h)
         built = self.built
-        entries = [(b, b.period, b.offset, built.inputs[b.name], built.outputs[b.name])
-                   for b in built.blocks]
         memory = built.memory
         built.initialize_memory()
+        schedule = Schedule(built, profile)
         k = -1
+        start = time.perf_counter()
         try:
             for block, ctx in zip(built.blocks, self._contexts(), strict=True):
                 block.reset(ctx)
             decimation = recorder.decimation if recorder is not None else 0
+            if profile is not None and recorder is not None:
+                recorder.sample = profile.timed("recorder.sample", recorder.sample)
             every = progress_every if progress is not None else 0
+            # A NaN or inf anywhere makes the dot product with ones non-finite (half a sum's cost).
+            t0, h, isfinite, total, ones = self.t0, self.h, math.isfinite, memory.dot, np.ones_like(memory)
+            phases, length, warmup = schedule.phases, schedule.length, schedule.warmup
+            if phases is None:
+                warmup = n + 1      # no table: every tick is checked block by block
             for k in range(n + 1):
-                t = self.t0 + k * self.h
-                for block, period, offset, u, y in entries:
-                    if k >= offset and (k - offset) % period == 0:
-                        block.output(t, u, y)
-                if not math.isfinite(memory.sum()):
+                t = t0 + k * h
+                outputs, updates = phases[k % length] if k >= warmup else schedule.due(k)
+                for output, u, y in outputs:
+                    output(t, u, y)
+                if not isfinite(total(ones)):
                     if recorder is not None:
                         recorder.sample(k, t)
                     self._non_finite(k, t)
@@ -130,9 +234,8 @@ class Master:
                     progress(k, n)
                 if k == n:
                     break
-                for block, period, offset, u, _ in entries:
-                    if k >= offset and (k - offset) % period == 0:
-                        block.update(t, u)
+                for update, u in updates:
+                    update(t, u)
         except KeyboardInterrupt as exc:
             raise Interrupted(f"interrupted by the user at t={self.time(max(k, 0)):.6g} s (tick {k})",
                               k, self.time(max(k, 0))) from exc
@@ -146,6 +249,9 @@ class Master:
             raise RunError(f"{type(exc).__name__} at t={self.time(max(k, 0)):.6g} s (tick {k}): {exc}",
                            k, self.time(max(k, 0))) from exc
         finally:
+            if profile is not None:
+                profile.total += time.perf_counter() - start
+                profile.ticks += k + 1
             for block in built.blocks:
                 try:
                     block.finish()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import fnmatch
 import json
 import os
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -122,6 +123,10 @@ class Recorder:
         self._values = np.empty((chunk_rows, len(index)))
         self._ticks = np.empty(chunk_rows, dtype=np.int64)
         self._times = np.empty(chunk_rows)
+        self._spare: tuple | None = None    # the other chunk buffer, once its write has finished
+        self._writing: Future | None = None
+        self._failed = False
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
         self._row = 0
         self._part = 0
         self.rows_written = 0
@@ -143,29 +148,59 @@ class Recorder:
             self.flush()
 
     def flush(self) -> None:
-        """Write the rows sampled since the last flush as one part file."""
+        """Hand the rows sampled since the last flush to the writer thread, as one part file.
+
+        Arrow encodes and writes the part with the GIL released, so the run
+        goes on on another core while it is written; sampling continues into
+        the other of two chunk buffers. Parts are written in order, each
+        under a hidden name and then renamed, so a reader never sees half a part.
+        """
+        n = self._row
+        if n == 0 or self._failed:          # after a failed write no later part: a log with a hole misleads
+            return
+        self._wait()                        # at most one part in flight: its buffers come back
+        chunk = (self._ticks, self._times, self._values)
+        part = self.folder / f"part-{self._part:05d}.parquet"
+        self._writing = self._writer.submit(self._write, chunk, n, part)
+        if self._spare is None:
+            self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
+        self._ticks, self._times, self._values = self._spare
+        self._spare = chunk
+        self._part += 1
+        self._row = 0
+
+    def _write(self, chunk: tuple, n: int, final: Path) -> int:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        n = self._row
-        if n == 0:
-            return
-        arrays = [pa.array(self._ticks[:n]), pa.array(self._times[:n])]
-        arrays += [pa.array(self._values[:n, j]) for j in range(len(self.columns))]
+        ticks, times, values = chunk
+        arrays = [pa.array(ticks[:n]), pa.array(times[:n])]
+        arrays += [pa.array(values[:n, j]) for j in range(len(self.columns))]
         table = pa.Table.from_arrays(arrays, schema=self._schema)
-        final = self.folder / f"part-{self._part:05d}.parquet"
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
         pq.write_table(table, partial)
         os.replace(partial, final)
-        self._part += 1
-        self.rows_written += n
-        self._row = 0
+        return n
+
+    def _wait(self) -> None:
+        """Wait for the part in flight; count its rows, or raise its error."""
+        writing, self._writing = self._writing, None
+        if writing is not None:
+            try:
+                self.rows_written += writing.result()
+            except BaseException:
+                self._failed = True         # raised once, here; the parts before it stay
+                raise
 
     def close(self) -> None:
-        """Flush what is left; the log is complete."""
+        """Flush what is left and wait until every part is on disk; the log is complete."""
         if not self.closed:
-            self.flush()
             self.closed = True
+            try:
+                self.flush()
+                self._wait()
+            finally:
+                self._writer.shutdown(wait=True)
 
 
 class Log:

@@ -23,7 +23,7 @@ from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, RunError, StudyError
 from .fmu import FmuBlock, FmuFile, open_fmu
 from .fmubuild import build_fmu, find_plant
-from .master import Master, ticks_for
+from .master import Master, TickProfile, ticks_for
 from .metrics import compare, compute_metric
 from .progress import ProgressBar
 from .recorder import Recorder, load_log, select_signals
@@ -191,11 +191,13 @@ class StudyRun:
 
 
 def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
-              progress: bool = True, report: bool = True) -> StudyRun:
+              progress: bool = True, report: bool = True, profile: bool = False) -> StudyRun:
     """Run a study's cases one after the other and write the result folder.
 
     Never raises for a failed run: the error is in the returned
     :class:`StudyRun` and in ``summary.json``, which is always written.
+    With ``profile``, each case's entry gets the time per tick of every
+    block method and of the recorder (:class:`cosim.master.TickProfile`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -209,7 +211,7 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
     try:
         selected = [study.case(n) for n in cases] if cases else list(study.cases)
         for case in selected:
-            entry = _run_case(study, case, out, fmus, progress, run)
+            entry = _run_case(study, case, out, fmus, progress, run, profile)
             summary["cases"][case.name] = entry
             summary["sim_time_s"] += entry.get("sim_time_s", 0.0)
             if run.error is not None:
@@ -237,7 +239,7 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
 
 
 def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progress: bool,
-              run: StudyRun) -> dict[str, Any]:
+              run: StudyRun, profile: bool = False) -> dict[str, Any]:
     blocks, built = build_case(study, case, fmus)
     folder = out / case.name / "log"
     entry: dict[str, Any] = {"status": "ok", "description": case.description, "metrics": {},
@@ -254,9 +256,10 @@ def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progres
         master = Master(built, case.step, case.start_time, case.seed)
         n = ticks_for(case.duration, case.step)
         bar = ProgressBar(case.name) if progress else None
+        timings = TickProfile() if profile else None
         start = time.perf_counter()
         try:
-            result = master.run(case.duration, recorder, bar, max(1, n // 500))
+            result = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
             entry["sim_time_s"] = result.t_end - case.start_time
         except RunError as exc:
             entry.update(status="failed", error=str(exc), stopped_at_s=exc.time)
@@ -266,6 +269,8 @@ def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progres
             if bar is not None:
                 bar.close()
         entry["wall_time_s"] = time.perf_counter() - start
+        if timings is not None:
+            entry["profile"] = timings.as_dict()
         entry["rows"] = recorder.rows_written
         if recorder.rows_written:
             run.logs[case.name] = folder

@@ -38,6 +38,17 @@ def test_run_writes_summary_logs_and_report(tmp_path):
     assert log.metadata["blocks"]["plant"]["fmu_sha256"]
 
 
+def test_profile_prints_where_a_tick_goes_and_keeps_it_in_the_summary(tmp_path):
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--profile", "--quiet",
+                 "--set", "study.duration=3.0")
+    assert done.returncode == 0, done.stderr
+    assert "real-time factor" in done.stdout and "plant.update" in done.stdout and "master loop" in done.stdout
+    profile = json.loads((tmp_path / "summary.json").read_text())["cases"]["pd"]["profile"]
+    assert profile["ticks"] == 3001
+    assert profile["parts"]["plant.update"]["calls"] == 3000    # the last tick computes outputs only
+    assert profile["parts"]["controller.output"]["calls"] == 1501   # period 2
+
+
 def test_one_case_only_and_unknown_case(tmp_path):
     done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet",
                  "--set", "study.duration=2.5")

@@ -218,3 +218,36 @@ def test_block_parameters_cannot_shadow_the_firing_schedule():
     master.run(0.25)  # ticks 0 and 1: fires at tick 1 only
     assert (sine.period, sine.offset) == (2, 1)
     assert np.allclose(master.built.outputs["s"].y, [1.5, 2.5])
+
+
+@pytest.mark.parametrize("tabulated", [True, False], ids=["phase-table", "block-by-block"])
+def test_mixed_periods_and_offsets_fire_exactly_as_the_rule_says(tabulated, monkeypatch):
+    """The precomputed schedule (or its fallback) fires a block at k >= offset, (k - offset) % period == 0."""
+    from cosim.master import Schedule
+
+    if not tabulated:
+        monkeypatch.setattr(Schedule, "MAX_PHASES", 1)
+    d = Diagram()
+    specs = [(1, 0), (2, 1), (3, 4), (5, 0), (7, 9), (4, 13)]
+    clocks = [d.add(Clock(f"c{i}", period=p, offset=o)) for i, (p, o) in enumerate(specs)]
+    Master(d, 0.01).run(1.0)
+    for clock, (period, offset) in zip(clocks, specs, strict=True):
+        ticks = [round(t / 0.01) for t in clock.fired]
+        assert ticks == [k for k in range(101) if k >= offset and (k - offset) % period == 0]
+
+
+def test_the_tick_profile_counts_every_firing_and_the_whole_run():
+    from cosim.master import TickProfile, profile_table
+
+    d = Diagram()
+    d.add(Clock("fast", period=1))
+    d.add(Clock("slow", period=4, offset=2))
+    profile = TickProfile()
+    Master(d, 0.01).run(1.0, profile=profile)
+    figures = profile.as_dict()
+    assert figures["ticks"] == 101
+    assert figures["parts"]["fast.output"]["calls"] == 101
+    assert figures["parts"]["slow.output"]["calls"] == len(range(2, 101, 4))
+    assert "fast.update" not in figures["parts"]            # the base class's no-op is never called
+    assert 0 < sum(p["us_per_tick"] for p in figures["parts"].values()) < figures["total_us_per_tick"]
+    assert "slow.output" in profile_table(figures)

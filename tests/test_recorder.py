@@ -93,3 +93,42 @@ def test_recorder_does_not_overwrite_an_existing_log(tmp_path):
     with pytest.raises(InputError, match="already holds a log"):
         Recorder(tmp_path / "log", built)
     assert len(load_log(tmp_path / "log")) == 2
+
+
+def test_parts_written_behind_the_run_come_back_complete_and_in_order(tmp_path):
+    """The writer thread takes each chunk while sampling goes on: 1001 rows in 13 parts, none lost or reordered."""
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Sine("s", amplitude=[1.0, 2.0], frequency=3.0, unit="m"))
+    d.add(Constant("c", value=[5.0], unit="m"))
+    built = d.build()
+    recorder = Recorder(tmp_path / "log", built, chunk_rows=80)
+    Master(built, 1e-3).run(1.0, recorder=recorder)
+    assert recorder.closed and recorder.rows_written == 1001
+    log = load_log(tmp_path / "log")
+    assert list(log.tick) == list(range(1001))
+    assert np.allclose(log["s.y"][:, 1], 2.0 * np.sin(2 * np.pi * 3.0 * log.t))
+    assert len(list((tmp_path / "log").glob("part-*.parquet"))) == 13
+    assert not list((tmp_path / "log").glob(".*tmp"))
+
+
+def test_a_failing_part_write_is_reported_at_close_and_earlier_parts_stay(tmp_path, monkeypatch):
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Constant("c", value=[1.0], unit="m"))
+    built = d.build()
+    recorder = Recorder(tmp_path / "log", built, chunk_rows=10)
+    real_write = recorder._write
+
+    def write(chunk, n, final):
+        if final.name == "part-00002.parquet":
+            raise OSError("disk full")
+        return real_write(chunk, n, final)
+
+    monkeypatch.setattr(recorder, "_write", write)
+    with pytest.raises(RunError, match="disk full"):
+        Master(built, 1e-3).run(0.05, recorder=recorder)
+    assert sorted(p.name for p in (tmp_path / "log").glob("part-*.parquet")) == ["part-00000.parquet",
+                                                                               "part-00001.parquet"]

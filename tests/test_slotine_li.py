@@ -162,3 +162,19 @@ def test_dh_robot_energies_match_the_tree():
     pin.computeAllTerms(pm, pd, q, qd)
     assert np.isclose(potential_energy(wam, q), pin.computePotentialEnergy(pm, pd, q), rtol=1e-12)
     assert np.isclose(kinetic_energy(wam, q, qd, rotors=False), pin.computeKineticEnergy(pm, pd, q, qd), rtol=1e-12)
+
+
+@pytest.mark.parametrize("which", ["wam4", "chain7", "chain16"])
+def test_tick_equals_pinocchio_rnea_and_regressor_routes(which):
+    """The benchmark's peers compute the same things: 1/4 [Y(v+v_r) - Y(v-v_r)] + Y(0, a_r), Y a and Y^T s."""
+    from controllers.bench import Case
+
+    tree = from_robot(robot("wam4")) if which == "wam4" else \
+        random_tree(int(which[5:]), np.random.default_rng(3), prismatic=0.0, branching=False)
+    case = Case(tree, seed=4)
+    assert case.check() < 1e-9
+    tau, rate = case.links_only()
+    tau_y, rate_y = case.regressor()
+    assert np.max(np.abs(tau_y - tau)) < 1e-9 * np.max(np.abs(tau))
+    if which != "wam4":             # same body frames: the rates compare entry by entry
+        assert np.max(np.abs(rate_y - rate)) < 1e-9 * np.max(np.abs(rate))

@@ -25,6 +25,8 @@ void mb_link_transform(int i, double q, double R[9], double p[3]);
 void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
              int with_gravity, double *tau);
 void mb_mass_matrix(const arm_inertia *in, const double *q, double *H);
+/* Both at once, the link transforms computed once: H(q) and the bias C(q, qd) qd + G(q). */
+void mb_mass_matrix_and_bias(const arm_inertia *in, const double *q, const double *qd, double *H, double *bias);
 int mb_cholesky_solve(double *A, double *b, int n);
 double mb_potential_energy(const arm_inertia *in, const double *q);
 void mb_tip_position(const double *q, double tip[3]);

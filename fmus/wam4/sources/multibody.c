@@ -87,9 +87,15 @@ void mb_inertia(const double *payload_mass, const double *payload_com,
     }
 }
 
-void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
-             int with_gravity, double *tau) {
-    double R[NJ][9], r_off[NJ][3], F[NJ][3], N[NJ][3];
+/* Every link's DH transform at q: R, p of frame i in frame i-1. */
+static void link_transforms(const double *q, double R[NJ][9], double p[NJ][3]) {
+    int i;
+    for (i = 0; i < NJ; i++) mb_link_transform(i, q[i], R[i], p[i]);
+}
+
+static void rnea_at(const arm_inertia *in, double R[NJ][9], double P[NJ][3], const double *qd,
+                    const double *qdd, int with_gravity, double *tau) {
+    double r_off[NJ][3], F[NJ][3], N[NJ][3];
     double w[3] = {0, 0, 0}, wd[3] = {0, 0, 0}, a[3] = {0, 0, 0};
     double f[3] = {0, 0, 0}, n[3] = {0, 0, 0};
     int i, k;
@@ -97,8 +103,7 @@ void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const dou
         for (k = 0; k < 3; k++) a[k] = -ROBOT_GRAVITY[k];
     }
     for (i = 0; i < NJ; i++) {          /* upward: velocities and accelerations */
-        double p[3], z[3], w_prev[3], tmp[3], tmp2[3], ac[3], Iw[3], Iwd[3];
-        mb_link_transform(i, q[i], R[i], p);
+        double *p = P[i], z[3], w_prev[3], tmp[3], tmp2[3], ac[3], Iw[3], Iwd[3];
         z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];   /* R^T e_z */
         mat_t_vec(R[i], p, r_off[i]);
         mat_t_vec(R[i], w, w_prev);
@@ -140,84 +145,88 @@ void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const dou
     }
 }
 
-/* Spatial helpers: 6x6 row-major, motion vectors [w; v]. */
-static void spatial_inertia(double m, const double c[3], const double I[9], double S[36]) {
-    double C[9] = {0, -c[2], c[1], c[2], 0, -c[0], -c[1], c[0], 0};  /* [c]x */
-    int r, s, k;
-    memset(S, 0, 36 * sizeof(double));
-    for (r = 0; r < 3; r++)
-        for (s = 0; s < 3; s++) {
-            double cc = 0;
-            for (k = 0; k < 3; k++) cc += C[3 * r + k] * C[3 * s + k];  /* [c]x [c]x^T */
-            S[6 * r + s] = I[3 * r + s] + m * cc;
-            S[6 * r + 3 + s] = m * C[3 * r + s];
-            S[6 * (r + 3) + s] = m * C[3 * s + r];
-        }
-    for (r = 0; r < 3; r++) S[6 * (r + 3) + 3 + r] = m;
+void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
+             int with_gravity, double *tau) {
+    double R[NJ][9], p[NJ][3];
+    link_transforms(q, R, p);
+    rnea_at(in, R, p, qd, qdd, with_gravity, tau);
 }
 
-/* Motion transform from frame i-1 to frame i: [[R^T, 0], [-R^T [p]x, R^T]]. */
-static void motion_transform(const double R[9], const double p[3], double X[36]) {
-    double P[9] = {0, -p[2], p[1], p[2], 0, -p[0], -p[1], p[0], 0};
-    int r, s, k;
-    memset(X, 0, 36 * sizeof(double));
-    for (r = 0; r < 3; r++)
-        for (s = 0; s < 3; s++) {
-            double rp = 0;
-            for (k = 0; k < 3; k++) rp += R[3 * k + r] * P[3 * k + s];
-            X[6 * r + s] = R[3 * s + r];
-            X[6 * (r + 3) + 3 + s] = R[3 * s + r];
-            X[6 * (r + 3) + s] = -rp;
-        }
-}
-
-void mb_mass_matrix(const arm_inertia *in, const double *q, double *H) {
-    double X[NJ][36], Ic[NJ][36], S[NJ][6];
+/* The composite-rigid-body algorithm in 3x3 form. A (composite) body is its
+ * mass m, first moment h = m c and rotational inertia J about its frame's
+ * origin, which is the spatial inertia [[J, [h]x], [[h]x^T, m]]. Moved into
+ * the parent's frame (point r of frame i at R r + p in frame i-1), with
+ * g = R h:  h' = g + m p,  J' = R J R^T + 2 (g.p) 1 - p g^T - g p^T
+ * + m (|p|^2 1 - p p^T)  (the spatial X^T I X without 6x6 products). A
+ * child's force [n; f] in the parent's frame is [R n + p x R f; R f]. */
+static void mass_matrix_at(const arm_inertia *in, double R[NJ][9], double P[NJ][3], double *H) {
+    double m[NJ], h[NJ][3], J[NJ][9], S[NJ][6];
     int i, j, r, s, k;
     for (i = 0; i < NJ; i++) {
-        double R[9], p[3], z[3], rr[3], zr[3];
-        mb_link_transform(i, q[i], R, p);
-        motion_transform(R, p, X[i]);
-        spatial_inertia(in->m[i], in->c[i], in->I[i], Ic[i]);
-        z[0] = R[6]; z[1] = R[7]; z[2] = R[8];
-        mat_t_vec(R, p, rr);
+        const double *c = in->c[i];
+        double z[3], rr[3], zr[3], cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+        m[i] = in->m[i];
+        for (r = 0; r < 3; r++) {
+            h[i][r] = m[i] * c[r];
+            for (s = 0; s < 3; s++)
+                J[i][3 * r + s] = in->I[i][3 * r + s] + m[i] * ((r == s) * cc - c[r] * c[s]);
+        }
+        z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];   /* joint axis z_(i-1) in frame i */
+        mat_t_vec(R[i], P[i], rr);
         cross(z, rr, zr);               /* velocity of o_i for a unit joint rate */
         for (k = 0; k < 3; k++) { S[i][k] = z[k]; S[i][3 + k] = zr[k]; }
     }
-    for (i = NJ - 1; i > 0; i--) {      /* composite inertias: Ic_{i-1} += X^T Ic_i X */
-        double T[36];
-        for (r = 0; r < 6; r++)
-            for (s = 0; s < 6; s++) {
-                double acc = 0;
-                for (k = 0; k < 6; k++) acc += Ic[i][6 * r + k] * X[i][6 * k + s];
-                T[6 * r + s] = acc;
-            }
-        for (r = 0; r < 6; r++)
-            for (s = 0; s < 6; s++) {
-                double acc = 0;
-                for (k = 0; k < 6; k++) acc += X[i][6 * k + r] * T[6 * k + s];
-                Ic[i - 1][6 * r + s] += acc;
-            }
+    for (i = NJ - 1; i > 0; i--) {      /* composite inertias: body i into body i-1 */
+        const double *Ri = R[i], *p = P[i];
+        double g[3], RJ[9], gp, pp;
+        mat_vec(Ri, h[i], g);
+        gp = g[0] * p[0] + g[1] * p[1] + g[2] * p[2];
+        pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+        for (r = 0; r < 3; r++)
+            for (s = 0; s < 3; s++)
+                RJ[3 * r + s] = Ri[3 * r] * J[i][s] + Ri[3 * r + 1] * J[i][3 + s] + Ri[3 * r + 2] * J[i][6 + s];
+        for (r = 0; r < 3; r++)
+            for (s = 0; s < 3; s++)
+                J[i - 1][3 * r + s] += RJ[3 * r] * Ri[3 * s] + RJ[3 * r + 1] * Ri[3 * s + 1]
+                                     + RJ[3 * r + 2] * Ri[3 * s + 2]
+                                     + (r == s) * (2.0 * gp + m[i] * pp) - p[r] * g[s] - g[r] * p[s]
+                                     - m[i] * p[r] * p[s];
+        for (r = 0; r < 3; r++) h[i - 1][r] += g[r] + m[i] * p[r];
+        m[i - 1] += m[i];
     }
     for (i = 0; i < NJ; i++) {
-        double F[6], G[6];
-        for (r = 0; r < 6; r++) {
-            F[r] = 0;
-            for (k = 0; k < 6; k++) F[r] += Ic[i][6 * r + k] * S[i][k];
-        }
-        H[NJ * i + i] = 0;
-        for (r = 0; r < 6; r++) H[NJ * i + i] += S[i][r] * F[r];
-        for (j = i; j > 0; j--) {       /* carry the force to the parent: F = X_j^T F */
-            for (r = 0; r < 6; r++) {
-                G[r] = 0;
-                for (k = 0; k < 6; k++) G[r] += X[j][6 * k + r] * F[k];
-            }
-            memcpy(F, G, sizeof F);
-            H[NJ * i + (j - 1)] = 0;
-            for (r = 0; r < 6; r++) H[NJ * i + (j - 1)] += S[j - 1][r] * F[r];
+        double n[3], f[3], hl[3], hz[3], Jz[3];
+        const double *z = S[i], *l = &S[i][3];
+        mat_vec(J[i], z, Jz);           /* F = I_i S_i = [J z + h x l; m l - h x z] */
+        cross(h[i], l, hl);
+        cross(h[i], z, hz);
+        for (k = 0; k < 3; k++) { n[k] = Jz[k] + hl[k]; f[k] = m[i] * l[k] - hz[k]; }
+        H[NJ * i + i] = z[0] * n[0] + z[1] * n[1] + z[2] * n[2] + l[0] * f[0] + l[1] * f[1] + l[2] * f[2];
+        for (j = i; j > 0; j--) {       /* carry the force to the parent */
+            double Rn[3], Rf[3], pf[3];
+            mat_vec(R[j], n, Rn);
+            mat_vec(R[j], f, Rf);
+            cross(P[j], Rf, pf);
+            for (k = 0; k < 3; k++) { n[k] = Rn[k] + pf[k]; f[k] = Rf[k]; }
+            H[NJ * i + (j - 1)] = S[j - 1][0] * n[0] + S[j - 1][1] * n[1] + S[j - 1][2] * n[2]
+                                + S[j - 1][3] * f[0] + S[j - 1][4] * f[1] + S[j - 1][5] * f[2];
             H[NJ * (j - 1) + i] = H[NJ * i + (j - 1)];
         }
     }
+}
+
+void mb_mass_matrix(const arm_inertia *in, const double *q, double *H) {
+    double R[NJ][9], p[NJ][3];
+    link_transforms(q, R, p);
+    mass_matrix_at(in, R, p, H);
+}
+
+void mb_mass_matrix_and_bias(const arm_inertia *in, const double *q, const double *qd, double *H, double *bias) {
+    double R[NJ][9], p[NJ][3], zero[NJ];
+    memset(zero, 0, sizeof zero);
+    link_transforms(q, R, p);
+    mass_matrix_at(in, R, p, H);
+    rnea_at(in, R, p, qd, zero, 1, bias);
 }
 
 int mb_cholesky_solve(double *A, double *b, int n) {

@@ -85,14 +85,12 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     const double *r = inst->r;
     const double *q = &x[Q], *qd = &x[QD], *om = &x[OM];
     arm_inertia in;
-    double H[NJ * NJ], tau_joint[NJ], motor_side[NJ], bias[NJ], zero[NJ], lag[NJ];
+    double H[NJ * NJ], tau_joint[NJ], motor_side[NJ], bias[NJ], lag[NJ];
     double motor_velocity[NJ];
     int i, j;
-    memset(zero, 0, sizeof zero);
     memset(out, 0, sizeof *out);
     arm_inertia_now(inst, &in);
-    mb_mass_matrix(&in, q, H);
-    mb_rnea(&in, q, qd, zero, 1, bias);
+    mb_mass_matrix_and_bias(&in, q, qd, H, bias);
     for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, &lag[i]);
     if (rigid(inst)) {
         diff_joint_to_motor(qd, motor_velocity);
