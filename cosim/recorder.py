@@ -123,6 +123,9 @@ class Recorder:
         self._values = np.empty((chunk_rows, len(index)))
         self._ticks = np.empty(chunk_rows, dtype=np.int64)
         self._times = np.empty(chunk_rows)
+        self._rows = list(self._values)     # row views made once: a view per sample costs more than the copy
+        contiguous = len(index) > 0 and np.array_equal(self._index, np.arange(index[0], index[0] + len(index)))
+        self._span = slice(index[0], index[0] + len(index)) if contiguous else None
         self._spare: tuple | None = None    # the other chunk buffer, once its write has finished
         self._writing: Future | None = None
         self._failed = False
@@ -140,7 +143,10 @@ class Recorder:
     def sample(self, k: int, t: float) -> None:
         """Copy the recorded signals at tick ``k`` into the current chunk."""
         row = self._row
-        np.take(self._memory, self._index, out=self._values[row])
+        if self._span is not None:          # one contiguous block of memory: a slice copy
+            self._rows[row][:] = self._memory[self._span]
+        else:
+            self._memory.take(self._index, out=self._rows[row])
         self._ticks[row] = k
         self._times[row] = t
         self._row = row + 1
@@ -165,6 +171,7 @@ class Recorder:
         if self._spare is None:
             self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
         self._ticks, self._times, self._values = self._spare
+        self._rows = list(self._values)
         self._spare = chunk
         self._part += 1
         self._row = 0

@@ -90,7 +90,18 @@ void mb_inertia(const double *payload_mass, const double *payload_com,
 /* Every link's DH transform at q: R, p of frame i in frame i-1. */
 static void link_transforms(const double *q, double R[NJ][9], double p[NJ][3]) {
     int i;
-    for (i = 0; i < NJ; i++) mb_link_transform(i, q[i], R[i], p[i]);
+    /* The twists are compile-time constants: with the loop unrolled the
+     * compiler folds their cosines and sines, leaving one sincos per joint. */
+#pragma GCC unroll 16
+    for (i = 0; i < NJ; i++) {
+        double ct = cos(q[i] + JOINT_THETA_OFFSET[i]), st = sin(q[i] + JOINT_THETA_OFFSET[i]);
+        double ca = cos(JOINT_ALPHA[i]), sa = sin(JOINT_ALPHA[i]), a = JOINT_A[i];
+        double *Ri = R[i];
+        Ri[0] = ct; Ri[1] = -st * ca; Ri[2] = st * sa;
+        Ri[3] = st; Ri[4] = ct * ca;  Ri[5] = -ct * sa;
+        Ri[6] = 0;  Ri[7] = sa;       Ri[8] = ca;
+        p[i][0] = a * ct; p[i][1] = a * st; p[i][2] = JOINT_D[i];
+    }
 }
 
 static void rnea_at(const arm_inertia *in, double R[NJ][9], double P[NJ][3], const double *qd,
