@@ -123,8 +123,8 @@ def bench_simulate_fmu(fmu: Path, ticks: int) -> float:
 WAM_STEP = 2.5e-4
 
 
-def bench_wam_master(fmu: Path, ticks: int, repeats: int = 5) -> float:
-    """Per-tick seconds of the master stepping the WAM FMU alone, all its outputs recorded."""
+def wam_master_run(fmu: Path, ticks: int):
+    """A callable running the master over ``ticks`` WAM steps, every output recorded; and a closer."""
     import tempfile
 
     from .recorder import Recorder
@@ -134,30 +134,50 @@ def bench_wam_master(fmu: Path, ticks: int, repeats: int = 5) -> float:
     d.add(Constant("hold", value=[0.0] * 4, unit="N.m"))
     d.connect("hold.y", "plant.tau_cmd")
     built = d.build()
-    best = np.inf
-    try:
-        for _ in range(repeats):
-            with tempfile.TemporaryDirectory() as folder:
-                recorder = Recorder(Path(folder) / "log", built, ["plant.*"], 1)
-                start = time.perf_counter()
-                Master(built, WAM_STEP).run(ticks * WAM_STEP, recorder)
-                best = min(best, time.perf_counter() - start)
-    finally:
-        block.close()
-    return best / ticks
-
-
-def bench_wam_fmpy(fmu: Path, ticks: int, repeats: int = 5) -> float:
-    """Per-step seconds of ``fmpy.simulate_fmu`` on the same FMU, recording every output."""
-    from fmpy import read_model_description, simulate_fmu
-
-    md = read_model_description(str(fmu))
 
     def run():
-        simulate_fmu(str(fmu), stop_time=ticks * WAM_STEP, step_size=WAM_STEP, output_interval=WAM_STEP,
+        with tempfile.TemporaryDirectory() as folder:
+            recorder = Recorder(Path(folder) / "log", built, ["plant.*"], 1)
+            Master(built, WAM_STEP).run(ticks * WAM_STEP, recorder)
+
+    return run, block.close
+
+
+def wam_fmpy_run(fmu: Path, ticks: int):
+    """A callable running ``fmpy.simulate_fmu`` on the same FMU and step, recording every output; and a closer."""
+    import shutil
+
+    from fmpy import extract, read_model_description, simulate_fmu
+
+    md = read_model_description(str(fmu))
+    unzipped = extract(str(fmu))    # once, as FmuBlock does: the unzip is not part of a step
+
+    def run():
+        simulate_fmu(unzipped, stop_time=ticks * WAM_STEP, step_size=WAM_STEP, output_interval=WAM_STEP,
                      model_description=md)
 
-    return _best(run, repeats=repeats) / ticks
+    return run, lambda: shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def bench_wam(fmu: Path, ticks: int, repeats: int = 7) -> tuple[float, float]:
+    """Best per-step seconds of the master and of simulate_fmu, timed in alternation.
+
+    Alternating the two puts both through the same slow and fast spells of a
+    shared machine, so their ratio is steadier than either time.
+    """
+    master, close_master = wam_master_run(fmu, ticks)
+    fmpy_run, close_fmpy = wam_fmpy_run(fmu, ticks)
+    best = [np.inf, np.inf]
+    try:
+        for _ in range(repeats):
+            for i, fn in enumerate((master, fmpy_run)):
+                start = time.perf_counter()
+                fn()
+                best[i] = min(best[i], time.perf_counter() - start)
+    finally:
+        close_master()
+        close_fmpy()
+    return best[0] / ticks, best[1] / ticks
 
 
 def bench_fig5() -> dict:
@@ -206,16 +226,16 @@ def main(argv: list[str] | None = None) -> dict:
     from .master import profile_table
 
     p = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n")[0])
-    p.add_argument("--ticks", type=int, default=2000, help="WAM steps per timed run (default 2000 = 0.5 s)")
+    p.add_argument("--ticks", type=int, default=20_000, help="WAM steps per timed run (default 20000 = 5 s)")
     p.add_argument("--json", help="also write the figures to this file")
     p.add_argument("--msd", action="store_true", help="also time FmuBlock against FMPy's wrappers on the msd FMU")
     args = p.parse_args(argv)
     fmu = build_fmu(ROOT / "fmus" / "wam4", 3)
-    master = bench_wam_master(fmu, args.ticks)
-    fmpy_step = bench_wam_fmpy(fmu, args.ticks)
+    master, fmpy_step = bench_wam(fmu, args.ticks)
     results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
     results.update(bench_fig5())
-    print(f"WAM plant FMU alone, per 0.25 ms step (best of 5 x {args.ticks} steps, every output recorded):")
+    print(f"WAM plant FMU alone, per 0.25 ms step (best of 7 x {args.ticks} steps, alternating; every output "
+          "recorded):")
     print(f"  master tick          {results['master_tick_us']:8.2f} us")
     print(f"  fmpy.simulate_fmu    {results['fmpy_step_us']:8.2f} us")
     print(f"  ratio_vs_fmpy        {results['ratio_vs_fmpy']:8.3f}")

@@ -135,6 +135,10 @@ class Block:
     inputs: tuple[Port, ...] = ()
     outputs: tuple[Port, ...] = ()
     feedthrough: bool = True
+    #: True for a block whose outputs never change during a run (a constant
+    #: source: no inputs, no state): the master computes them at its first
+    #: firing only.
+    constant_output: bool = False
 
     def __init__(self, name: str, *, period: int = 1, offset: int = 0):
         if not isinstance(name, str) or not _NAME.match(name):

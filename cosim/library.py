@@ -32,6 +32,7 @@ class Constant(Block):
     """Output ``y`` = ``value`` at all times."""
 
     feedthrough = False
+    constant_output = True
 
     def __init__(self, name: str, *, value: float | Sequence[float] = 0.0, size: int | None = None,
                  unit: str = "", **kw):

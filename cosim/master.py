@@ -108,8 +108,9 @@ class Schedule:
     multiple ``L`` of the periods, so the due blocks of tick k are those of
     phase ``k % L``: one list lookup per tick instead of a test per block.
     Blocks whose ``output`` or ``update`` is the base class's no-op are left
-    out of that list. Ticks before the largest offset, and diagrams whose
-    ``L`` is too long to tabulate, are checked block by block.
+    out of that list, and a constant source's output (``constant_output``)
+    is computed at its first firing only. Ticks before the largest offset,
+    and diagrams whose ``L`` is too long to tabulate, are checked block by block.
     """
 
     MAX_PHASES = 100_000
@@ -125,17 +126,19 @@ class Schedule:
                 out_fn, up_fn = timings.timed(f"{b.name}.output", out_fn), timings.timed(f"{b.name}.update", up_fn)
             output = (out_fn, u, y) if type(b).output is not Block.output else None
             update = (up_fn, u) if type(b).update is not Block.update else None
-            self.entries.append((b.period, b.offset, output, update))
+            self.entries.append((b.period, b.offset, output, update, bool(b.constant_output and not b.inputs)))
         periods = [e[0] for e in self.entries] or [1]
         self.length = math.lcm(*periods)
-        self.warmup = max((e[1] for e in self.entries), default=0)
+        # Past every offset, and past the one firing of each constant source's output.
+        self.warmup = max((e[1] + e[4] for e in self.entries), default=0)
         self.phases = None
         if self.length <= self.MAX_PHASES:
             self.phases = [self._scan(phase + self.length * (self.warmup // self.length + 1))
                            for phase in range(self.length)]
 
     def _scan(self, k: int) -> tuple[list, list]:
-        fired = [(o, up) for period, offset, o, up in self.entries if k >= offset and (k - offset) % period == 0]
+        fired = [(None if once and k > offset else o, up) for period, offset, o, up, once in self.entries
+                 if k >= offset and (k - offset) % period == 0]
         return [o for o, _ in fired if o is not None], [up for _, up in fired if up is not None]
 
     def due(self, k: int) -> tuple[list, list]:

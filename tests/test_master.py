@@ -251,3 +251,20 @@ def test_the_tick_profile_counts_every_firing_and_the_whole_run():
     assert "fast.update" not in figures["parts"]            # the base class's no-op is never called
     assert 0 < sum(p["us_per_tick"] for p in figures["parts"].values()) < figures["total_us_per_tick"]
     assert "slow.output" in profile_table(figures)
+
+
+def test_a_constant_source_is_computed_once_and_holds_its_value(tmp_path):
+    from cosim import Recorder, load_log
+    from cosim.master import TickProfile
+
+    d = Diagram()
+    d.add(Constant("c", value=[2.5, -1.0], unit="m", offset=3))
+    d.add(Gain("g", k=2.0, size=2, unit_in="m", unit_out="m"))
+    d.connect("c.y", "g.u")
+    built = d.build()
+    profile = TickProfile()
+    Master(built, 0.01).run(0.2, recorder=Recorder(tmp_path / "log", built), profile=profile)
+    assert profile.calls["c.output"] == 1
+    log = load_log(tmp_path / "log")
+    assert np.all(log["c.y"][:3] == 0.0) and np.all(log["c.y"][3:] == [2.5, -1.0])   # from its offset on
+    assert np.all(log["g.y"][3:] == [5.0, -2.0])

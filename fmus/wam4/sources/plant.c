@@ -29,6 +29,7 @@ typedef struct {
     contact_result contact;
     box_result box;
     double box_acc[3], p_floor;
+    double H_links[NJ * NJ];    /* the links' mass matrix (outputs only: for the kinetic energy) */
 } arm_rates;
 
 static const double *P(const cm_instance *inst, int vr) { return &inst->r[vr]; }
@@ -91,6 +92,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     memset(out, 0, sizeof *out);
     arm_inertia_now(inst, &in);
     mb_mass_matrix_and_bias(&in, q, qd, H, bias);
+    if (!dx) memcpy(out->H_links, H, sizeof H);
     for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, &lag[i]);
     if (rigid(inst)) {
         diff_joint_to_motor(qd, motor_velocity);
@@ -290,9 +292,9 @@ cm_status cm_model_outputs(cm_instance *inst) {
             return CM_ERROR;
         }
     }
-    arm_rates_at(inst, x, NULL, &rates);
+    arm_rates_at(inst, x, NULL, &rates);    /* with dx NULL it also leaves the tip and H */
     arm_inertia_now(inst, &in);
-    mb_mass_matrix(&in, &x[Q], H);
+    memcpy(H, rates.H_links, sizeof H);
     for (i = 0; i < NJ; i++) {
         r[VR_q + i] = x[Q + i];
         r[VR_qd + i] = x[QD + i];
@@ -312,7 +314,7 @@ cm_status cm_model_outputs(cm_instance *inst) {
     }
     diff_motor_to_joint(&r[VR_theta_m_meas], measured);
     memcpy(&r[VR_q_meas], measured, sizeof measured);
-    mb_tip_position(&x[Q], &r[VR_tip]);
+    memcpy(&r[VR_tip], rates.tip, sizeof rates.tip);
     r[VR_E_kinetic] = kinetic;
     r[VR_E_potential] = mb_potential_energy(&in, &x[Q]);
     r[VR_E_cable] = cable;
