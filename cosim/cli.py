@@ -44,6 +44,35 @@ def _run(args: argparse.Namespace) -> int:
     return run.exit_code
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    if args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    sweep = load_sweep(args.study, args.set or [])
+    out = Path(args.out) if args.out else Path("results") / f"{Path(args.study).stem}_sweep"
+    tty = sys.stderr.isatty() and not args.quiet
+
+    def progress(done: int, total: int, failed: int) -> None:
+        if args.quiet:
+            return
+        text = f"sweep {Path(args.study).name}: {done}/{total} runs finished, {failed} failed"
+        print(("\r" if tty else "") + text, end="" if tty else "\n", file=sys.stderr, flush=True)
+
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
+        (f"{args.workers} worker processes" if args.workers > 1 else "this process")
+    if not args.quiet:
+        print(f"{len(sweep.runs)} runs over {', '.join(sweep.keys)} on {where}", file=sys.stderr)
+    result = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, base_settings=args.set or [],
+                       retry_failed=args.retry_failed, progress=progress)
+    if tty:
+        print(file=sys.stderr)
+    if not args.quiet:
+        print(f"{result.ran} runs done in {result.wall_time_s:.1f} s, {result.skipped} already finished, "
+              f"{result.failed} failed; table {out / 'sweep.csv'}, report {result.report}")
+    return 1 if result.failed else 0
+
+
 def _short(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -162,6 +191,15 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--profile", action="store_true",
                      help="time every block method and the recorder, per tick (adds ~0.1 us per call)")
     run.set_defaults(func=_run)
+    sweep = sub.add_parser("sweep", help="run a study's [sweep]: every run in its own folder, a table and a report")
+    sweep.add_argument("study", help="the study's TOML file, with a [sweep] table")
+    sweep.add_argument("--out", help="result folder (default results/<study>_sweep)")
+    sweep.add_argument("--workers", type=int, default=1, help="local worker processes (default 1: this process)")
+    sweep.add_argument("--scheduler", help="address of a Dask distributed scheduler to run on instead")
+    sweep.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting of every run")
+    sweep.add_argument("--retry-failed", action="store_true", help="re-run runs that failed before")
+    sweep.add_argument("--quiet", action="store_true", help="no progress, no summary line")
+    sweep.set_defaults(func=_sweep)
     audit = sub.add_parser("audit", help="recompute a run's energy and passivity audits from its logs")
     audit.add_argument("run_dir", help="a result folder written by cosim run")
     audit.set_defaults(func=_audit)
@@ -200,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("cosim: interrupted", file=sys.stderr)
+        print("cosim: interrupted (a sweep resumes where it stopped when run again)", file=sys.stderr)
         return 1
 
 

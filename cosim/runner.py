@@ -57,7 +57,7 @@ class FmuFiles:
             path = Path(ref)
             return path if path.is_absolute() else (self.study.folder / path)
         try:
-            folder = find_plant(ref, [self.study.folder / "fmus", self.study.folder.parent / "fmus"])
+            folder = find_plant(ref, [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
         return build_fmu(folder, spec.fmi_version)

@@ -29,6 +29,7 @@ DEFAULT_CASE = "default"
 _STUDY = {
     "name": key(str), "description": key(str), "duration": key(float, required=True),
     "step": key(float, required=True), "start_time": key(float), "seed": key(int),
+    "extends": key(str),
 }
 _BLOCK = {
     "type": key(str), "period": key(int), "offset": key(int), "parameters": key(dict),
@@ -57,9 +58,9 @@ _AUDIT_KEYS = {
 _TOP = {
     "study": key(dict, required=True), "plant": key(dict), "blocks": key(dict), "audits": key(dict),
     "wires": key(dict), "record": key(dict), "metrics": key(dict), "report": key(dict),
-    "cases": key(dict), "comparisons": key(dict),
+    "cases": key(dict), "comparisons": key(dict), "sweep": key(dict),
 }
-_CASE = {k: Key(v.types) for k, v in _TOP.items() if k not in ("cases", "comparisons")}
+_CASE = {k: Key(v.types) for k, v in _TOP.items() if k not in ("cases", "comparisons", "sweep")}
 _CASE["description"] = key(str)
 _COMPARISON = re.compile(r"^\s*(\w+)\.(\w+)\s*([/\-])\s*(\w+)\.(\w+)\s*$")
 
@@ -153,11 +154,17 @@ class Study:
     settings: tuple[str, ...] = ()
     report_paths: tuple[tuple[str, str], ...] = ()    # (x, y) signal elements, e.g. ("arm.x[0]", "arm.x[2]")
     report_units: Mapping[str, str] = field(default_factory=dict)  # recorded unit -> shown unit
+    extends: tuple[Path, ...] = ()    # the files this one extends, nearest first
 
     @property
     def folder(self) -> Path:
         """The folder of the study file (relative paths start here)."""
         return self.path.parent
+
+    @property
+    def folders(self) -> tuple[Path, ...]:
+        """This file's folder, then those of the files it extends (where plants are looked up)."""
+        return (self.folder, *(p.parent for p in self.extends))
 
     def case(self, name: str) -> CaseConfig:
         """The case called ``name``."""
@@ -204,6 +211,48 @@ def _merge(base: dict, override: Mapping) -> dict:
     return out
 
 
+def _read(path: Path) -> tuple[dict, bytes]:
+    if not path.is_file():
+        raise StudyError(f"study file not found: {path}")
+    raw_bytes = path.read_bytes()
+    try:
+        return tomllib.loads(raw_bytes.decode("utf-8")), raw_bytes
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def _read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
+    """The study's tables over those of the files it extends (``[study] extends``), its hash and the chain.
+
+    Tables merge key by key, this file's values winning; the hash covers
+    every file of the chain, so editing a base changes the study's identity.
+    """
+    data, raw = _read(path)
+    digest = hashlib.sha256(raw)
+    chain: list[Path] = []
+    layers = [data]
+    current = path
+    while isinstance(layers[-1].get("study"), dict) and "extends" in layers[-1]["study"]:
+        target = layers[-1]["study"]["extends"]
+        if not isinstance(target, str):
+            raise StudyError(f"{current}: study.extends: expected a file name, got {target!r}")
+        base = (current.parent / target).resolve()
+        if base in chain or base == path.resolve():
+            raise StudyError(f"{current}: study.extends: '{target}' extends itself through {base.name}")
+        if not base.is_file():
+            raise StudyError(f"{current}: study.extends: no study file {base}")
+        base_data, base_raw = _read(base)
+        digest.update(b"\0" + base_raw)
+        chain.append(base)
+        layers.append(base_data)
+        current = base
+    merged = layers[-1]
+    for layer in reversed(layers[:-1]):
+        merged = _merge(merged, layer)
+    merged.get("study", {}).pop("extends", None)
+    return merged, digest.hexdigest(), tuple(chain)
+
+
 def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
     """Read and check a study file.
 
@@ -220,13 +269,7 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
         Naming the file, the key and what was expected.
     """
     path = Path(path)
-    if not path.is_file():
-        raise StudyError(f"study file not found: {path}")
-    raw_bytes = path.read_bytes()
-    try:
-        data = tomllib.loads(raw_bytes.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from exc
+    data, digest, chain = _read_chain(path)
     settings = tuple(settings)
     for text in settings:
         keys, value = parse_setting(text)
@@ -248,7 +291,7 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
         cases = [_case(data, path, DEFAULT_CASE, "", "")]
     study = data["study"]
     comparisons = tuple(_comparison(n, t, path, cases) for n, t in comparisons_raw.items())
-    return Study(path=path.resolve(), sha256=hashlib.sha256(raw_bytes).hexdigest(),
+    return Study(path=path.resolve(), sha256=digest, extends=chain,
                  name=study.get("name", path.stem), description=study.get("description", ""),
                  cases=tuple(cases), comparisons=comparisons, report_format=fmt, settings=settings,
                  report_paths=_report_paths(report.get("paths", []), path),

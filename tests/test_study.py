@@ -223,3 +223,31 @@ from_first = true
     above = log["ctrl.e"] > 0.0
     expected = float(np.mean(above[np.flatnonzero(above)[0]:]))
     assert run.summary["cases"]["default"]["metrics"]["positive_share"] == pytest.approx(expected)
+
+
+def test_a_study_extends_another_and_its_identity_covers_both(tmp_path):
+    from cosim.study import load_study
+
+    base = tmp_path / "base.toml"
+    base.write_text((STUDIES / "msd_pd.toml").read_text())
+    child = tmp_path / "child.toml"
+    child.write_text('[study]\nextends = "base.toml"\nname = "child"\nduration = 4.0\n'
+                     '[plant]\nparameters = { m = 3.0 }\n')
+    study = load_study(child)
+    assert study.name == "child" and study.extends == (base.resolve(),)
+    case = study.case("pd")
+    assert case.duration == 4.0 and case.step == 0.001                      # own value, inherited value
+    plant = next(b for b in case.blocks if b.name == "plant")
+    assert plant.parameters["m"] == 3.0 and plant.parameters["k"] == 4.0    # tables merge key by key
+    assert study.folders == (tmp_path, tmp_path)
+    first = study.sha256
+    base.write_text(base.read_text().replace("k = 4.0", "k = 5.0"))
+    assert load_study(child).sha256 != first                                # editing the base changes it
+    loop = tmp_path / "loop.toml"
+    loop.write_text('[study]\nextends = "loop.toml"\nduration = 1.0\nstep = 0.1\n')
+    with pytest.raises(StudyError, match="extends itself"):
+        load_study(loop)
+    orphan = tmp_path / "orphan.toml"
+    orphan.write_text('[study]\nextends = "missing.toml"\n')
+    with pytest.raises(StudyError, match="no study file .*missing.toml"):
+        load_study(orphan)

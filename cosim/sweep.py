@@ -1,0 +1,496 @@
+"""Parameter sweeps: many runs of one study, on a process pool or a Dask cluster.
+
+A study's ``[sweep]`` table lists settings to vary, with the same dotted keys
+as ``cosim run --set`` (so any study setting: plant parameters, block
+parameters, a case's overrides):
+
+.. code-block:: toml
+
+    [sweep.grid]                       # every combination
+    "plant.parameters.payload_mass" = [0.0, 1.0, 2.0, 3.0]
+
+    [sweep.random]                     # seeded samples (combined with every grid point)
+    samples = 4
+    seed = 1
+    uniform = { "plant.parameters.cable_stiffness" = [2e3, 8e3] }
+    choice = { "blocks.adaptive.parameters.gamma" = [30.0, 100.0] }
+
+Each run is the study with its settings applied, run in its own folder
+``runs/<id>``; ``id`` is a hash of the study file and the run's resolved
+settings, so re-running a sweep skips every run whose folder already holds a
+finished result with the same hash (an interrupted sweep completes only the
+missing runs). A failing run is recorded as failed, with its reason, and the
+others go on. The sweep writes ``sweep.csv`` and ``sweep.parquet`` (one row
+per run: its settings, status and every case's metrics and comparisons) and
+``sweep.md``, a report plotting each metric against each swept setting.
+
+Runs execute in this process (``workers = 1``), on a local process pool, or
+on a Dask distributed cluster (``scheduler`` = its address). Every run is
+the same deterministic computation wherever it executes, so the tables agree
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import CosimError, StudyError
+
+DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice")
+TABLE_NAME = "sweep"
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One run of a sweep: its position, its settings and its identity."""
+
+    index: int
+    settings: tuple[tuple[str, Any], ...]    # (dotted key, value), in the sweep's key order
+    run_id: str
+
+    def setting_texts(self) -> list[str]:
+        """The settings as ``--set`` strings (values in TOML)."""
+        return [f"{key}={toml_value(value)}" for key, value in self.settings]
+
+
+@dataclass
+class Sweep:
+    """A study's sweep: the study file, the swept keys and the runs."""
+
+    study_path: Path
+    keys: tuple[str, ...]
+    runs: list[SweepRun] = field(default_factory=list)
+    plot_metrics: tuple[str, ...] = ()
+    cases: tuple[str, ...] = ()          # the cases each run runs (all when empty)
+
+
+def toml_value(value: Any) -> str:
+    """``value`` written as TOML (numbers keep every digit, so the run sees exactly this value)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise StudyError(f"sweep: cannot write {value!r} as a setting")
+
+
+def _check_key(key: str, where: str) -> None:
+    parts = key.split(".")
+    if len(parts) < 2 or not all(parts):
+        raise StudyError(f"{where}: '{key}' is not a dotted setting like plant.parameters.payload_mass")
+
+
+def _grid(table: dict, where: str) -> list[dict[str, Any]]:
+    for key, values in table.items():
+        _check_key(key, f"{where}.grid")
+        if not isinstance(values, list) or not values:
+            raise StudyError(f"{where}.grid.{key}: expected a non-empty list of values")
+    keys = list(table)
+    return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(table[k] for k in keys))]
+
+
+def _draw(kind: str, key: str, spec: Any, rng: np.random.Generator, where: str) -> Any:
+    if kind == "choice":
+        if not isinstance(spec, list) or not spec:
+            raise StudyError(f"{where}.choice.{key}: expected a non-empty list")
+        return spec[int(rng.integers(len(spec)))]
+    if not (isinstance(spec, list) and len(spec) == 2 and all(isinstance(x, int | float) for x in spec)):
+        raise StudyError(f"{where}.{kind}.{key}: expected [low, high] (normal: [mean, sd]), got {spec!r}")
+    a, b = float(spec[0]), float(spec[1])
+    if kind == "uniform":
+        if not a < b:
+            raise StudyError(f"{where}.uniform.{key}: low must be below high, got {spec!r}")
+        return float(rng.uniform(a, b))
+    if kind == "loguniform":
+        if not 0 < a < b:
+            raise StudyError(f"{where}.loguniform.{key}: expected 0 < low < high, got {spec!r}")
+        return float(math.exp(rng.uniform(math.log(a), math.log(b))))
+    if not b >= 0:
+        raise StudyError(f"{where}.normal.{key}: the standard deviation must be >= 0, got {b!r}")
+    return float(rng.normal(a, b))
+
+
+def _random(table: dict, where: str) -> list[dict[str, Any]]:
+    unknown = set(table) - {"samples", "seed", *DISTRIBUTIONS}
+    if unknown:
+        raise StudyError(f"{where}.random: unknown keys {sorted(unknown)} (expected samples, seed and "
+                         f"distributions {', '.join(DISTRIBUTIONS)})")
+    samples, seed = table.get("samples"), table.get("seed", 0)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise StudyError(f"{where}.random.samples: expected a whole number >= 1, got {samples!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise StudyError(f"{where}.random.seed: expected an integer, got {seed!r}")
+    draws = [(kind, key, spec) for kind in DISTRIBUTIONS for key, spec in table.get(kind, {}).items()]
+    if not draws:
+        raise StudyError(f"{where}.random: no distribution given (uniform, loguniform, normal or choice)")
+    for _, key, _ in draws:
+        _check_key(key, f"{where}.random")
+    rng = np.random.default_rng(seed)   # one stream, drawn sample by sample: more samples keep the first ones
+    return [{key: _draw(kind, key, spec, rng, f"{where}.random") for kind, key, spec in draws}
+            for _ in range(samples)]
+
+
+def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ()) -> str:
+    """The run's id: a hash of the study as the run resolves it.
+
+    That is every table of the study and the files it extends, with the
+    run's settings applied and the ``[sweep]`` table left out, written
+    canonically; and the cases it runs. Editing the sweep (adding points,
+    changing others) therefore leaves the ids of unchanged runs as they were.
+    """
+    from .study import _apply_setting, _read_chain, parse_setting
+
+    data = _read_chain(path)[0]
+    for text in settings:
+        keys, value = parse_setting(text)
+        _apply_setting(data, keys, value, text)
+    data.pop("sweep", None)
+    text = json.dumps({"study": data, "cases": list(cases)}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
+    """Expand a study's ``[sweep]`` table into runs, checking each run's study.
+
+    Raises
+    ------
+    StudyError
+        If the study has no ``[sweep]``, a key or distribution is malformed,
+        or a run's settings make an invalid study (named with the run).
+    """
+    from .study import _read_chain, load_study
+
+    path = Path(path)
+    base = load_study(path, base_settings)           # the study itself is valid
+    data = _read_chain(path)[0]
+    where = f"{path}: sweep"
+    table = data.get("sweep")
+    if not isinstance(table, dict) or not ({"grid", "random"} & set(table)):
+        raise StudyError(f"{path}: no [sweep.grid] or [sweep.random] table to sweep over")
+    unknown = set(table) - {"grid", "random", "metrics", "cases"}
+    if unknown:
+        raise StudyError(f"{where}: unknown keys {sorted(unknown)} (expected grid, random, metrics, cases)")
+    cases = tuple(table.get("cases", ()))
+    for name in cases:
+        base.case(name)                              # raises naming the missing case
+    points = _grid(table["grid"], where) if "grid" in table else [{}]
+    samples = _random(table["random"], where) if "random" in table else [{}]
+    keys = tuple(dict.fromkeys([*points[0], *samples[0]]))
+    clash = set(points[0]) & set(samples[0])
+    if clash:
+        raise StudyError(f"{where}: {sorted(clash)} both in the grid and drawn at random")
+    sweep = Sweep(study_path=path.resolve(), keys=keys, plot_metrics=tuple(table.get("metrics", ())),
+                  cases=cases)
+    for index, (point, sample) in enumerate(itertools.product(points, samples)):
+        values = {**point, **sample}
+        settings = tuple((k, values[k]) for k in keys)
+        run = SweepRun(index, settings, "")
+        texts = [*base_settings, *run.setting_texts()]
+        try:
+            load_study(path, texts)
+        except StudyError as exc:
+            raise StudyError(f"{where}: run {index} ({', '.join(run.setting_texts())}): {exc}") from None
+        sweep.runs.append(SweepRun(index, settings, run_identity(path, texts, cases)))
+    return sweep
+
+
+# --- running ---------------------------------------------------------------
+
+
+def run_one(study_path: str, settings: list[str], folder: str, run_id: str,
+            cases: list[str] | None = None) -> dict[str, Any]:
+    """Run one sweep point into ``folder`` and return its row (never raises for a failed run).
+
+    Module-level and argument-only, so that a process pool or a Dask worker
+    can call it.
+    """
+    import shutil
+
+    from .runner import run_study
+    from .study import load_study
+
+    start = time.perf_counter()
+    out = Path(folder)
+    if out.exists():        # an interrupted or failed attempt: stale by definition
+        shutil.rmtree(out)
+    row: dict[str, Any] = {"run_id": run_id, "status": "failed", "error": None}
+    try:
+        study = load_study(study_path, settings)
+        run = run_study(study, out, cases or None, progress=False, report=False)
+        summary = run.summary
+        row["status"] = summary["status"]
+        row["error"] = summary["error"]
+        row["metrics"] = {name: c.get("metrics", {}) for name, c in summary["cases"].items()}
+        row["audits_passed"] = {name: c.get("audits_passed") for name, c in summary["cases"].items()}
+        row["comparisons"] = summary["metrics"]
+    except (CosimError, OSError, ValueError) as exc:
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # noqa: BLE001 - a sweep records any run's failure and goes on
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["wall_time_s"] = time.perf_counter() - start
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_run.json").write_text(json.dumps({**row, "settings": settings}, indent=2) + "\n")
+    return row
+
+
+def finished_row(folder: Path, run_id: str) -> dict[str, Any] | None:
+    """The row a previous sweep left in ``folder`` for this run, if it finished."""
+    record = folder / "sweep_run.json"
+    if not record.is_file():
+        return None
+    try:
+        row = json.loads(record.read_text())
+    except json.JSONDecodeError:
+        return None
+    if row.get("run_id") != run_id or row.get("status") not in ("ok", "failed"):
+        return None
+    row.pop("settings", None)
+    return row
+
+
+Progress = Callable[[int, int, int], None]
+
+
+def run_sweep(sweep: Sweep, out_dir: Path | str, workers: int = 1, scheduler: str | None = None,
+              base_settings: Iterable[str] = (), retry_failed: bool = False,
+              progress: Progress | None = None) -> SweepResult:
+    """Run every missing run of ``sweep`` and write the table and the report.
+
+    Parameters
+    ----------
+    workers
+        1: in this process, one run after the other; more: a local process
+        pool of that size (ignored with ``scheduler``).
+    scheduler
+        Address of a Dask distributed scheduler (``tcp://host:8786``); its
+        workers need this package installed and the study's files.
+    retry_failed
+        Re-run runs that failed before (by default a failed run is finished).
+    progress
+        Called as ``progress(done, total, failed)`` after each run.
+    """
+    out = Path(out_dir)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    base_settings = list(base_settings)
+    rows: dict[int, dict[str, Any]] = {}
+    pending = []
+    for run in sweep.runs:
+        previous = finished_row(out / "runs" / run.run_id, run.run_id)
+        if previous is not None and not (retry_failed and previous["status"] == "failed"):
+            rows[run.index] = {**previous, "resumed": True}
+        else:
+            pending.append(run)
+    skipped = len(rows)
+    total = len(sweep.runs)
+
+    def finish(run: SweepRun, row: dict[str, Any]) -> None:
+        rows[run.index] = {**row, "resumed": False}
+        write_table(sweep, rows, out)
+        if progress is not None:
+            progress(len(rows), total, sum(r["status"] != "ok" for r in rows.values()))
+
+    def args(run: SweepRun) -> tuple:
+        return (str(sweep.study_path), [*base_settings, *run.setting_texts()], str(out / "runs" / run.run_id),
+                run.run_id, list(sweep.cases))
+
+    start = time.perf_counter()
+    if progress is not None:
+        progress(len(rows), total, sum(r["status"] != "ok" for r in rows.values()))
+    if scheduler:
+        _run_on_dask(pending, args, finish, scheduler)
+    elif workers > 1 and len(pending) > 1:
+        _run_on_pool(pending, args, finish, workers)
+    else:
+        for run in pending:
+            finish(run, run_one(*args(run)))
+    wall = time.perf_counter() - start
+    write_table(sweep, rows, out)
+    report = write_report(sweep, rows, out)
+    return SweepResult(out, rows, skipped=skipped, ran=len(pending), wall_time_s=wall, report=report)
+
+
+def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # spawn: a fresh interpreter per worker, not a fork of this one with its threads and open FMUs.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(run_one, *args(run)): run for run in pending}
+        try:
+            for future in as_completed(futures):
+                finish(futures[future], future.result())
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+
+
+def _run_on_dask(pending: list[SweepRun], args, finish, scheduler: str) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise CosimError("--scheduler needs Dask's 'distributed' package: pip install distributed") from None
+    with Client(scheduler, set_as_default=False) as client:
+        futures = {client.submit(run_one, *args(run), pure=False, key=f"cosim-run-{run.run_id}-{time.time_ns()}"):
+                   run for run in pending}
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                finish(futures[future], future.result())
+        except BaseException:
+            client.cancel(list(futures))
+            raise
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did."""
+
+    out_dir: Path
+    rows: dict[int, dict[str, Any]]
+    skipped: int
+    ran: int
+    wall_time_s: float
+    report: Path | None = None
+
+    @property
+    def failed(self) -> int:
+        """How many runs failed."""
+        return sum(r["status"] != "ok" for r in self.rows.values())
+
+
+# --- the table and the report ---------------------------------------------
+
+
+def _flat(prefix: str, value: Any) -> dict[str, Any]:
+    if isinstance(value, list):
+        return {f"{prefix}[{i}]": v for i, v in enumerate(value)}
+    return {prefix: value}
+
+
+def table_rows(sweep: Sweep, rows: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One flat dict per run, in sweep order: settings, status, metrics as ``case.metric[i]``, comparisons."""
+    out = []
+    for run in sweep.runs:
+        row = rows.get(run.index)
+        if row is None:
+            continue
+        flat: dict[str, Any] = {"index": run.index, "run_id": run.run_id, "status": row["status"],
+                                "error": row.get("error") or ""}
+        flat.update({key: (json.dumps(v) if isinstance(v, list) else v) for key, v in run.settings})
+        for case, metrics in (row.get("metrics") or {}).items():
+            for name, value in metrics.items():
+                flat.update(_flat(f"{case}.{name}", value))
+        for name, value in (row.get("comparisons") or {}).items():
+            flat.update(_flat(name, value))
+        flat["wall_time_s"] = row.get("wall_time_s", float("nan"))
+        out.append(flat)
+    return out
+
+
+def write_table(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> None:
+    """``sweep.csv`` and ``sweep.parquet``, rewritten whole (through a temporary file) after every run."""
+    import csv
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    flat = table_rows(sweep, rows)
+    columns = list(dict.fromkeys(k for row in flat for k in row))
+    tmp = out / f".{TABLE_NAME}.csv.tmp"
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        for row in flat:
+            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+    tmp.replace(out / f"{TABLE_NAME}.csv")
+    arrays = {}
+    for col in columns:
+        values = [row.get(col) for row in flat]
+        if all(v is None or (isinstance(v, int | float) and not isinstance(v, bool)) for v in values):
+            arrays[col] = pa.array([float("nan") if v is None else float(v) for v in values], pa.float64())
+        else:
+            arrays[col] = pa.array(["" if v is None else str(v) for v in values], pa.string())
+    tmp = out / f".{TABLE_NAME}.parquet.tmp"
+    pq.write_table(pa.table(arrays), tmp)
+    tmp.replace(out / f"{TABLE_NAME}.parquet")
+
+
+def load_table(out: Path | str):
+    """The sweep table as a pandas DataFrame (from ``sweep.parquet``)."""
+    import pandas as pd
+
+    return pd.read_parquet(Path(out) / f"{TABLE_NAME}.parquet")
+
+
+def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Path:
+    """``sweep.md``: each metric against each numeric swept setting, one line per case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index]["status"] == "ok"]
+    failed = [(run, rows[run.index]) for run in sweep.runs
+              if run.index in rows and rows[run.index]["status"] != "ok"]
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    lines = [f"# Sweep of {sweep.study_path.name}", "",
+             f"{len(sweep.runs)} runs over {', '.join(f'`{k}`' for k in sweep.keys)}: "
+             f"{len(ok)} ok, {len(failed)} failed, {len(sweep.runs) - len(ok) - len(failed)} not run.",
+             "", f"Table: `{TABLE_NAME}.csv`, `{TABLE_NAME}.parquet`.", ""]
+    if failed:
+        lines += ["## Failed runs", ""]
+        lines += [f"- run {run.index} ({', '.join(run.setting_texts())}): {row.get('error')}" for run, row in failed]
+        lines.append("")
+    numeric = [k for k in sweep.keys
+               if all(isinstance(dict(run.settings)[k], int | float) for run, _ in ok) and ok]
+    cases = list(dict.fromkeys(c for _, row in ok for c in (row.get("metrics") or {})))
+    metric_names = list(dict.fromkeys(m for _, row in ok for ms in (row.get("metrics") or {}).values() for m in ms))
+    if sweep.plot_metrics:
+        metric_names = [m for m in metric_names if m in sweep.plot_metrics]
+    for key in numeric:
+        lines += [f"## Against `{key}`", ""]
+        for name in metric_names:
+            series = {}
+            for case in cases:
+                points = sorted((dict(run.settings)[key], row["metrics"].get(case, {}).get(name))
+                                for run, row in ok if name in row["metrics"].get(case, {}))
+                if points:
+                    series[case] = points
+            if not series:
+                continue
+            width = max(np.size(v) for pts in series.values() for _, v in pts)
+            fig, axes = plt.subplots(1, width, figsize=(3.2 * width + 1, 3.0), squeeze=False)
+            for j, ax in enumerate(axes[0]):
+                for case, pts in series.items():
+                    xs = [x for x, _ in pts]
+                    ys = [np.atleast_1d(v)[j] if np.size(v) > j else np.nan for _, v in pts]
+                    ax.plot(xs, ys, "o-", label=case)
+                shown = [y for line in ax.get_lines() for y in line.get_ydata() if np.isfinite(y)]
+                if shown and min(shown) > 0 and max(shown) > 100 * min(shown):
+                    ax.set_yscale("log")        # errors that span decades: a linear axis hides the small ones
+                ax.set_xlabel(key.split(".")[-1])
+                ax.set_title(name + (f"[{j}]" if width > 1 else ""), fontsize=9)
+                ax.grid(True, alpha=0.3)
+            axes[0][0].legend(fontsize=8)
+            fig.tight_layout()
+            file = plots / f"{name}_vs_{key.replace('.', '_')}.png"
+            fig.savefig(file, dpi=90)
+            plt.close(fig)
+            lines += [f"![{name} against {key}](plots/{file.name})", ""]
+    report = out / f"{TABLE_NAME}.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report
