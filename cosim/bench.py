@@ -15,10 +15,13 @@
 - ``fig5_profile_us_per_tick``: where a tick of the adaptive case goes
   (:class:`cosim.master.TickProfile`).
 
-With ``--msd`` it also times, on the mass-spring-damper FMU (FMI 2.0 and
-3.0), FmuBlock's own path against FMPy's ``setReal/doStep/getReal`` wrappers
-and ``simulate_fmu``. Every figure is the best of several repeats: this
-machine's timings vary by tens of per cent from run to run.
+With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
+each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``:
+wall times, speed-ups and whether the tables agree. With ``--msd`` it also
+times, on the mass-spring-damper FMU (FMI 2.0 and 3.0), FmuBlock's own path
+against FMPy's ``setReal/doStep/getReal`` wrappers and ``simulate_fmu``.
+Every figure is the best of several repeats: this machine's timings vary by
+tens of per cent from run to run.
 """
 
 from __future__ import annotations
@@ -204,6 +207,52 @@ def bench_fig5() -> dict:
             "fig5_profile_us_per_tick": profiled.summary["cases"]["adaptive"]["profile"]}
 
 
+SWEEP_STUDY = """[study]
+extends = "{base}"
+duration = 3.0
+[sweep.grid]
+"plant.parameters.payload_mass" = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+"""
+
+
+def bench_sweep(workers: int = 2) -> dict:
+    """An 8-run sweep (the payload sweep, 3 s each) on 1 worker, a local pool and a Dask LocalCluster.
+
+    Returns the wall times, the speed-ups over 1 worker and whether the three
+    tables' metrics are identical.
+    """
+    import tempfile
+
+    import pandas as pd
+
+    from .sweep import load_sweep, run_sweep
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as folder:
+        study = Path(folder) / "sweep8.toml"
+        study.write_text(SWEEP_STUDY.format(base=ROOT / "studies" / "payload_sweep.toml"))
+        tables = {}
+        for label, options in (("one", {}), ("pool", {"workers": workers}), ("dask", {})):
+            target = Path(folder) / label
+            if label == "dask":
+                from distributed import LocalCluster
+
+                with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+                    result = run_sweep(load_sweep(study), target, scheduler=cluster.scheduler_address)
+            else:
+                result = run_sweep(load_sweep(study), target, **options)
+            if result.failed or result.ran != 8:
+                raise SystemExit(f"error: the benchmark sweep on '{label}' ran {result.ran} runs, "
+                                 f"{result.failed} failed")
+            out[f"sweep_{label}_wall_s"] = result.wall_time_s
+            tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
+    out["sweep_speedup_pool"] = out["sweep_one_wall_s"] / out["sweep_pool_wall_s"]
+    out["sweep_speedup_dask"] = out["sweep_one_wall_s"] / out["sweep_dask_wall_s"]
+    out["sweep_tables_identical"] = bool(tables["one"].equals(tables["pool"]) and tables["one"].equals(tables["dask"]))
+    return out
+
+
 def bench_msd(ticks: int) -> dict:
     """FmuBlock against FMPy's wrappers and simulate_fmu on the mass-spring-damper FMU."""
     results = {}
@@ -229,6 +278,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--ticks", type=int, default=20_000, help="WAM steps per timed run (default 20000 = 5 s)")
     p.add_argument("--json", help="also write the figures to this file")
     p.add_argument("--msd", action="store_true", help="also time FmuBlock against FMPy's wrappers on the msd FMU")
+    p.add_argument("--sweep", action="store_true",
+                   help="also time an 8-run sweep on 1 worker, 2 pool workers and a 2-worker Dask LocalCluster")
     args = p.parse_args(argv)
     fmu = build_fmu(ROOT / "fmus" / "wam4", 3)
     master, fmpy_step = bench_wam(fmu, args.ticks)
@@ -250,6 +301,12 @@ def main(argv: list[str] | None = None) -> dict:
         for name, r in results["msd"].items():
             print(f"{name:6}{r['fmublock_us']:10.2f}us{r['fmpy_wrappers_us']:14.2f}us"
                   f"{r['simulate_fmu_us']:13.2f}us{r['master_tick_us']:12.2f}us")
+    if args.sweep:
+        results.update(bench_sweep())
+        print(f"8-run sweep: 1 worker {results['sweep_one_wall_s']:.1f} s, 2-process pool "
+              f"{results['sweep_pool_wall_s']:.1f} s (x{results['sweep_speedup_pool']:.2f}), Dask LocalCluster "
+              f"{results['sweep_dask_wall_s']:.1f} s (x{results['sweep_speedup_dask']:.2f}); tables identical: "
+              f"{results['sweep_tables_identical']}")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return results

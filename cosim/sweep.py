@@ -327,7 +327,10 @@ def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # spawn: a fresh interpreter per worker, not a fork of this one with its threads and open FMUs.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # One BLAS thread per worker: the runs' matrices are tiny, and idle BLAS threads spin on the
+    # cores the other workers need (the variables are read when a worker imports numpy).
+    with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers,
+                                                      mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_one, *args(run)): run for run in pending}
         try:
             for future in as_completed(futures):
@@ -336,6 +339,28 @@ def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
             for future in futures:
                 future.cancel()
             raise
+
+
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class _SingleThreadedBlas:
+    """Set the BLAS thread counts to 1 (unless the user set them) while worker processes start."""
+
+    def __enter__(self):
+        import os
+
+        self.added = [name for name in BLAS_THREAD_VARIABLES if name not in os.environ]
+        for name in self.added:
+            os.environ[name] = "1"
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        for name in self.added:
+            os.environ.pop(name, None)
+        return False
 
 
 def _run_on_dask(pending: list[SweepRun], args, finish, scheduler: str) -> None:
