@@ -73,6 +73,18 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if result.failed else 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from .check import check_study
+
+    report = check_study(args.study, args.set or [])
+    for line in report.lines:
+        print(line)
+    for problem in report.problems:
+        print(f"cosim: problem: {problem}", file=sys.stderr)
+    print(f"{args.study}: " + ("ok" if report.ok else f"{len(report.problems)} problem(s)"))
+    return 0 if report.ok else 2
+
+
 def _short(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -191,6 +203,10 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--profile", action="store_true",
                      help="time every block method and the recorder, per tick (adds ~0.1 us per call)")
     run.set_defaults(func=_run)
+    check = sub.add_parser("check", help="verify a study's wiring and FMU interfaces without running it")
+    check.add_argument("study", help="the study's TOML file")
+    check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting")
+    check.set_defaults(func=_check)
     sweep = sub.add_parser("sweep", help="run a study's [sweep]: every run in its own folder, a table and a report")
     sweep.add_argument("study", help="the study's TOML file, with a [sweep] table")
     sweep.add_argument("--out", help="result folder (default results/<study>_sweep)")

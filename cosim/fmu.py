@@ -17,13 +17,14 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import logging
+import math
 import re
 import shutil
 import tempfile
 import weakref
 import zipfile
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -288,6 +289,57 @@ def _fmi2_callbacks():
     return _FMI2_CALLBACKS
 
 
+# --- port mapping: a study's names for another FMU's variables ----------------
+
+# Factors f with (value in the second unit) = f * (value in the first).
+UNIT_FACTORS = {
+    ("deg", "rad"): math.pi / 180.0, ("deg/s", "rad/s"): math.pi / 180.0, ("deg/s2", "rad/s2"): math.pi / 180.0,
+    ("rpm", "rad/s"): 2.0 * math.pi / 60.0, ("mm", "m"): 1e-3, ("cm", "m"): 1e-2, ("mm/s", "m/s"): 1e-3,
+    ("N.mm", "N.m"): 1e-3, ("mN.m", "N.m"): 1e-3, ("kN", "N"): 1e3, ("g", "kg"): 1e-3, ("kJ", "J"): 1e3,
+    ("mrad", "rad"): 1e-3, ("kW", "W"): 1e3,
+}
+
+
+def unit_factor(unit_from: str, unit_to: str) -> float | None:
+    """``f`` with value[unit_to] = f * value[unit_from]; None if the units are not convertible."""
+    if unit_from == unit_to or not unit_from or not unit_to:
+        return 1.0
+    if (unit_from, unit_to) in UNIT_FACTORS:
+        return UNIT_FACTORS[(unit_from, unit_to)]
+    if (unit_to, unit_from) in UNIT_FACTORS:
+        return 1.0 / UNIT_FACTORS[(unit_to, unit_from)]
+    return None
+
+
+@dataclass(frozen=True)
+class PortMap:
+    """One study port mapped onto an FMU port: ``study value = scale * FMU value``."""
+
+    name: str          # the study's port name
+    variable: str      # the FMU's port (variable base name)
+    scale: float       # gain times the unit factor
+    unit: str          # the study's unit
+
+
+def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, str | None]]:
+    """``(study name, FMU variable, gain, unit)`` from a study's ``ports`` table, checked."""
+    out = []
+    for name, spec in ports.items():
+        if isinstance(spec, str):
+            spec = {"variable": spec}
+        if not isinstance(spec, dict) or "variable" not in spec:
+            raise InputError(f"ports.{name} of FMU {fmu_name}: expected a variable name or "
+                             "{ variable = ..., gain = ..., unit = ... }")
+        unknown = set(spec) - {"variable", "gain", "unit"}
+        if unknown:
+            raise InputError(f"ports.{name}: unknown keys {sorted(unknown)} (expected variable, gain, unit)")
+        gain = spec.get("gain", 1.0)
+        if isinstance(gain, bool) or not isinstance(gain, int | float) or gain == 0 or not math.isfinite(gain):
+            raise InputError(f"ports.{name}.gain: expected a finite non-zero number, got {gain!r}")
+        out.append((name, str(spec["variable"]), float(gain), spec.get("unit")))
+    return out
+
+
 # --- the block ---------------------------------------------------------------
 
 _instance_counter = 0
@@ -324,7 +376,7 @@ class FmuBlock(Block):
 
     def __init__(self, name: str, fmu: Path | str | FmuFile, *, parameters: dict | None = None,
                  start: dict | None = None, period: int = 1, offset: int = 0,
-                 logging: bool = False, feedthrough: bool | None = None):
+                 logging: bool = False, feedthrough: bool | None = None, ports: dict | None = None):
         super().__init__(name, period=period, offset=offset)
         self._owns_file = not isinstance(fmu, FmuFile)
         self.file = open_fmu(fmu) if self._owns_file else fmu
@@ -337,8 +389,13 @@ class FmuBlock(Block):
         in_ports, in_members = group_ports(variables, "input")
         out_ports, out_members = group_ports(variables, "output")
         roles = power_ports(self.file.unzip_dir / "modelDescription.xml")
-        self.inputs = tuple(_with_role(p, roles) for p in in_ports)
-        self.outputs = tuple(_with_role(p, roles) for p in out_ports)
+        in_ports = [_with_role(p, roles) for p in in_ports]
+        out_ports = [_with_role(p, roles) for p in out_ports]
+        self.port_maps: dict[str, PortMap] = {}
+        if ports:
+            in_ports, out_ports = self._map_ports(ports, in_ports, out_ports)
+        self.inputs = tuple(in_ports)
+        self.outputs = tuple(out_ports)
         self.ignored = [v.name for v in variables if v.causality in ("input", "output")
                         and v.type not in _REAL_TYPES]  # only Float64 signals become ports
         self._in_vars = [v for group in in_members for v in group]
@@ -350,6 +407,38 @@ class FmuBlock(Block):
         self._terminated = False
 
     # --- set-up (not per tick) --------------------------------------------
+
+    def _map_ports(self, ports: dict, in_ports: list[Port], out_ports: list[Port]) -> tuple[list, list]:
+        """Rename FMU ports to the study's names, with their gain and unit conversion."""
+        fmu_name = self.file.path.name
+        by_name = {p.name: p for p in (*in_ports, *out_ports)}
+        renamed: dict[str, str] = {}
+        for name, variable, gain, unit in parse_port_maps(ports, fmu_name):
+            if variable not in by_name:
+                raise InputError(f"ports.{name}: FMU {fmu_name} has no input or output '{variable}'"
+                                 + closest(variable, list(by_name)))
+            if variable in renamed.values():
+                raise InputError(f"ports.{name}: FMU variable '{variable}' is already mapped")
+            port = by_name[variable]
+            factor = unit_factor(port.unit, unit) if unit is not None else 1.0
+            if factor is None:
+                raise InputError(f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
+                                 f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})")
+            renamed[name] = variable
+            self.port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit)
+        taken = set(by_name) - set(renamed.values())
+        clash = taken & set(renamed)
+        if clash:
+            raise InputError(f"ports: {sorted(clash)} already name other ports of FMU {fmu_name}")
+        back = {v: k for k, v in renamed.items()}
+
+        def rename(port: Port) -> Port:
+            if port.name not in back:
+                return replace(port, pair=back.get(port.pair, port.pair)) if port.pair else port
+            mapping = self.port_maps[back[port.name]]
+            return replace(port, name=mapping.name, unit=mapping.unit, pair=back.get(port.pair, port.pair),
+                           description=(port.description + f" (FMU variable '{port.name}')").strip())
+        return [rename(p) for p in in_ports], [rename(p) for p in out_ports]
 
     def _model_feedthrough(self, md: Any) -> bool:
         inputs = {id(v) for v in self._in_vars}
@@ -469,15 +558,20 @@ class FmuBlock(Block):
         u, y = self._bound
         version = self.file.fmi_version
         views = [u[p.name] for p in self.inputs]
+        # A mapped port's FMU value is the study's value over its scale (study = scale * FMU).
+        inverse = [1.0 / self.port_maps[p.name].scale if p.name in self.port_maps else None for p in self.inputs]
         contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:], strict=False))
-        if views and contiguous:
+        if views and contiguous and all(i is None or i == 1.0 for i in inverse):
             self._in_copies = []  # the sources already lie in FMU order
             in_address = views[0].ctypes.data
         else:
             self._in_buffer = np.zeros(len(self._in_vars))
             in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in self.inputs])
-            self._in_copies = [(self._in_buffer[a:b], v) for a, b, v in zip(offsets, offsets[1:], views, strict=True)]
+            self._in_copies = [(self._in_buffer[a:b], v, i if i != 1.0 else None)
+                               for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)]
+        self._out_scaled = [(y[p.name], self.port_maps[p.name].scale) for p in self.outputs
+                            if p.name in self.port_maps and self.port_maps[p.name].scale != 1.0]
         # Whole argument lists, built once; FMI 3 repeats the value count.
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
         self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
@@ -534,8 +628,11 @@ class FmuBlock(Block):
     # --- per tick -------------------------------------------------------------
 
     def _set_inputs(self, t: float) -> None:
-        for dst, src in self._in_copies:
-            dst[:] = src
+        for dst, src, inverse in self._in_copies:
+            if inverse is None:
+                dst[:] = src
+            else:
+                np.multiply(src, inverse, out=dst)
         status = self._set_fn(*self._set_args)
         if status:
             self._status(status, "set inputs", t)
@@ -551,6 +648,8 @@ class FmuBlock(Block):
         status = self._get_fn(*self._get_args)
         if status:
             self._status(status, "get outputs", t)
+        for values, scale in self._out_scaled:
+            values *= scale
 
     def update(self, t: float, u: Signals) -> None:
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""

@@ -92,7 +92,7 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
             file = fmus.get(fmus.path_for(spec, _dotted(spec)))
             return cls(spec.name, file, parameters=dict(spec.parameters), start=dict(spec.start),
                        period=spec.period, offset=spec.offset, logging=spec.logging,
-                       feedthrough=spec.feedthrough)
+                       feedthrough=spec.feedthrough, ports=dict(spec.ports))
         _check_parameters(cls, spec, where)
         return cls(spec.name, period=spec.period, offset=spec.offset, **spec.parameters)
     except StudyError:

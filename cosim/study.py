@@ -34,9 +34,9 @@ _STUDY = {
 _BLOCK = {
     "type": key(str), "period": key(int), "offset": key(int), "parameters": key(dict),
     "fmu": key(str), "fmi_version": key(int), "start": key(dict), "feedthrough": key(bool),
-    "logging": key(bool), "description": key(str),
+    "logging": key(bool), "description": key(str), "ports": key(dict),
 }
-_FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging")
+_FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging", "ports")
 _RECORD = {"signals": key(list), "decimation": key(int), "chunk_rows": key(int)}
 _METRIC = {
     "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str, list),
@@ -79,6 +79,7 @@ class BlockSpec:
     start: Mapping[str, Any] = field(default_factory=dict)
     feedthrough: bool | None = None
     logging: bool = False
+    ports: Mapping[str, Any] = field(default_factory=dict)   # study port -> FMU variable (an FMU block)
 
 
 @dataclass(frozen=True)
@@ -221,11 +222,16 @@ def _read(path: Path) -> tuple[dict, bytes]:
         raise StudyError(f"{path}: not valid TOML: {exc}") from exc
 
 
+REPLACED_BY_EXTENSION = ("cases", "comparisons")
+
+
 def _read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
     """The study's tables over those of the files it extends (``[study] extends``), its hash and the chain.
 
-    Tables merge key by key, this file's values winning; the hash covers
-    every file of the chain, so editing a base changes the study's identity.
+    Tables merge key by key, this file's values winning, except ``[cases]``
+    and ``[comparisons]``: a file that has them replaces the base's. The hash
+    covers every file of the chain, so editing a base changes the study's
+    identity.
     """
     data, raw = _read(path)
     digest = hashlib.sha256(raw)
@@ -248,7 +254,9 @@ def _read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
         current = base
     merged = layers[-1]
     for layer in reversed(layers[:-1]):
-        merged = _merge(merged, layer)
+        # A file that names its own cases (or comparisons) replaces the base's list: it says which runs it is.
+        base = {k: v for k, v in merged.items() if k not in REPLACED_BY_EXTENSION or k not in layer}
+        merged = _merge(base, layer)
     merged.get("study", {}).pop("extends", None)
     return merged, digest.hexdigest(), tuple(chain)
 
@@ -375,6 +383,7 @@ def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:
             fmi_version=table.get("fmi_version", 3),
             start=MappingProxyType(dict(table.get("start", {}))),
             feedthrough=table.get("feedthrough"), logging=table.get("logging", False),
+            ports=MappingProxyType(dict(table.get("ports", {}))),
         ))
     if not specs:
         raise StudyError(f"{path}: the study has neither [plant] nor [blocks]")

@@ -221,3 +221,54 @@ def test_loop_through_a_feedthrough_fmu_is_an_algebraic_loop(faulty_fmu):
     d.connect("g.y", "plant.u")
     with pytest.raises(DiagramError, match="algebraic loop through feedthrough blocks: .*plant.*g|g.*plant"):
         d.build()
+
+
+def _pushed(msd_fmu, version, ports, force, input_name, output_name):
+    d = Diagram()
+    d.add(FmuBlock("plant", msd_fmu[version], parameters={"m": 1.0, "k": 4.0, "c": 0.4}, ports=ports))
+    d.add(Constant("f", value=force, unit="N"))
+    d.connect("f.y", f"plant.{input_name}")
+    built = d.build()
+    rows = []
+
+    class Sink:
+        def sample(self, k, t):
+            rows.append(built.memory[built.slices[f"plant.{output_name}"]].copy())
+        decimation = 1
+
+        def flush(self):
+            pass
+
+        def close(self):
+            pass
+
+    Master(built, 1e-3).run(0.5, recorder=Sink())
+    return np.array(rows)[:, 0], d
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_mapped_ports_take_the_studys_names_units_and_signs(msd_fmu, version):
+    """A study's names for an FMU's variables: study value = gain x unit factor x FMU value, both ways."""
+    plain, _ = _pushed(msd_fmu, version, None, 2.0, "F", "x")
+    ports = {"push": {"variable": "F", "gain": -1.0}, "position": {"variable": "x", "unit": "mm"}}
+    mapped, d = _pushed(msd_fmu, version, ports, -2.0, "push", "position")
+    assert np.max(np.abs(mapped - 1000.0 * plain)) < 1e-12 * np.max(np.abs(1000.0 * plain))
+    block = d.blocks["plant"] if isinstance(d.blocks, dict) else next(b for b in d.blocks if b.name == "plant")
+    assert [p.name for p in block.inputs] == ["push"]
+    units = {p.name: p.unit for p in block.outputs}
+    assert units["position"] == "mm" and units["v"] == "m/s" and "x" not in units
+    push = block.inputs[0]
+    assert push.role == "effort" and push.pair == "v"            # the power bond follows the rename
+
+
+@pytest.mark.parametrize("ports,message", [
+    ({"push": "Force"}, "has no input or output 'Force'; valid names: D, E, F"),
+    ({"position": {"variable": "x", "unit": "kg"}}, "'x' is in 'm', which does not convert to 'kg'"),
+    ({"a": "x", "b": "x"}, "'x' is already mapped"),
+    ({"v": "x"}, r"\['v'\] already name other ports"),
+    ({"push": {"variable": "F", "gain": 0.0}}, "finite non-zero number"),
+    ({"push": {"variable": "F", "scale": 2.0}}, r"unknown keys \['scale'\]"),
+])
+def test_bad_port_maps_are_named(msd_fmu, ports, message):
+    with pytest.raises(InputError, match=message):
+        FmuBlock("plant", msd_fmu[3], ports=ports)

@@ -1,0 +1,86 @@
+"""``cosim check STUDY``: a study's interface to its FMUs, verified before anything runs.
+
+For every case it opens each FMU (the binary for this platform must be in
+it), builds every block, applies the study's port maps (each mapped variable
+must exist; its unit must convert to the study's), and wires the diagram
+(every input connected once, sizes and units equal on every wire, inputs
+wired to inputs of the FMU and outputs from its outputs). Problems are
+collected case by case and named, each with the study key it comes from;
+nothing is simulated and no result folder is written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import CosimError
+
+
+@dataclass
+class CheckReport:
+    """What :func:`check_study` found."""
+
+    study: Path
+    problems: list[str] = field(default_factory=list)
+    lines: list[str] = field(default_factory=list)     # what was checked, for the user
+
+    @property
+    def ok(self) -> bool:
+        """No problem found."""
+        return not self.problems
+
+
+def _fmu_lines(block) -> list[str]:
+    """The FMU's ports as the study sees them, with any mapping."""
+    from .fmu import FmuBlock
+
+    if not isinstance(block, FmuBlock):
+        return []
+    md = block.file.model_description
+    lines = [f"  {block.name}: {block.file.path.name} (FMI {block.file.fmi_version}, {md.modelName}), "
+             f"{len(block.inputs)} input and {len(block.outputs)} output ports"]
+    variables = {v.name: v for v in md.modelVariables}
+    for port in (*block.inputs, *block.outputs):
+        mapping = block.port_maps.get(port.name)
+        if mapping is None:
+            continue
+        fmu_var = variables.get(mapping.variable) or variables.get(f"{mapping.variable}[1]")
+        causality = getattr(fmu_var, "causality", "?")
+        variability = getattr(fmu_var, "variability", "?")
+        lines.append(f"    {port.name} [{port.unit}] = {mapping.scale:g} x FMU '{mapping.variable}' "
+                     f"({causality}, {variability})")
+    return lines
+
+
+def check_study(path: Path | str, settings: list[str] | None = None) -> CheckReport:
+    """Check every case of a study against its FMUs; never raises for a problem it can name."""
+    from .runner import FmuFiles, build_case
+    from .study import load_study
+
+    report = CheckReport(Path(path))
+    try:
+        study = load_study(path, settings or [])
+    except CosimError as exc:
+        report.problems.append(str(exc))
+        return report
+    fmus = FmuFiles(study)
+    try:
+        for case in study.cases:
+            try:
+                blocks, built = build_case(study, case, fmus)
+            except CosimError as exc:
+                report.problems.append(f"case {case.name}: {exc}")
+                continue
+            try:
+                wires = len(case.wires)
+                report.lines.append(f"case {case.name}: {len(blocks)} blocks, {wires} wires: ok")
+                if case is study.cases[0]:
+                    for block in blocks:
+                        report.lines += _fmu_lines(block)
+            finally:
+                for block in blocks:
+                    block.close()
+    finally:
+        fmus.close()
+    return report
