@@ -193,7 +193,7 @@ def parse_setting(text: str) -> tuple[list[str], Any]:
     return keys, value
 
 
-def _apply_setting(data: dict, keys: list[str], value: Any, text: str) -> None:
+def apply_setting(data: dict, keys: list[str], value: Any, text: str) -> None:
     table = data
     for k in keys[:-1]:
         table = table.setdefault(k, {})
@@ -225,7 +225,7 @@ def _read(path: Path) -> tuple[dict, bytes]:
 REPLACED_BY_EXTENSION = ("cases", "comparisons")
 
 
-def _read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
+def read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
     """The study's tables over those of the files it extends (``[study] extends``), its hash and the chain.
 
     Tables merge key by key, this file's values winning, except ``[cases]``
@@ -277,11 +277,11 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
         Naming the file, the key and what was expected.
     """
     path = Path(path)
-    data, digest, chain = _read_chain(path)
+    data, digest, chain = read_chain(path)
     settings = tuple(settings)
     for text in settings:
         keys, value = parse_setting(text)
-        _apply_setting(data, keys, value, text)
+        apply_setting(data, keys, value, text)
     check_table(data, _TOP, path, "")
     cases_raw = data.pop("cases", {})
     comparisons_raw = data.pop("comparisons", {})

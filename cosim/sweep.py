@@ -151,12 +151,12 @@ def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ())
     canonically; and the cases it runs. Editing the sweep (adding points,
     changing others) therefore leaves the ids of unchanged runs as they were.
     """
-    from .study import _apply_setting, _read_chain, parse_setting
+    from .study import apply_setting, parse_setting, read_chain
 
-    data = _read_chain(path)[0]
+    data = read_chain(path)[0]
     for text in settings:
         keys, value = parse_setting(text)
-        _apply_setting(data, keys, value, text)
+        apply_setting(data, keys, value, text)
     data.pop("sweep", None)
     text = json.dumps({"study": data, "cases": list(cases)}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -171,11 +171,11 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
         If the study has no ``[sweep]``, a key or distribution is malformed,
         or a run's settings make an invalid study (named with the run).
     """
-    from .study import _read_chain, load_study
+    from .study import load_study, read_chain
 
     path = Path(path)
     base = load_study(path, base_settings)           # the study itself is valid
-    data = _read_chain(path)[0]
+    data = read_chain(path)[0]
     where = f"{path}: sweep"
     table = data.get("sweep")
     if not isinstance(table, dict) or not ({"grid", "random"} & set(table)):
