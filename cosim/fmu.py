@@ -588,6 +588,7 @@ class FmuBlock(Block):
             self._call_setup(self._slave.reset, "reset")
         self._initialized = self._terminated = False
         self._dt = ctypes.c_double(ctx.dt)
+        self._t = ctypes.c_double(ctx.t0)
         self.messages.clear()
         self.warnings = self._warnings_logged = 0
         for var, value in self._settings:
@@ -655,7 +656,8 @@ class FmuBlock(Block):
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
         if self._has_inputs and not self.feedthrough:
             self._set_inputs(t)
-        status = self._step_fn(self._comp, ctypes.c_double(t), self._dt, *self._step_tail)
+        self._t.value = t               # one ctypes double, reused: no allocation per step
+        status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
         if status:
             self._status(status, "doStep", t)
         if self._terminate_flag is not None and self._terminate_flag.value:
