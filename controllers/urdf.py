@@ -1,0 +1,379 @@
+"""A URDF arm as the project's robot file, and so as a plant FMU built from the same C sources.
+
+``python -m controllers.urdf ARM.urdf --tip LINK --name NAME --out fmus/NAME``
+writes ``robot.toml`` (standard DH, which the plant sources and the
+controllers read) and an ``fmu.toml`` that extends ``fmus/wam4``: the serial-
+arm sources, this arm's numbers. ``cosim fmu build fmus/NAME`` then builds it.
+
+The conversion, for the chain of revolute joints from the URDF's root to
+``tip``:
+
+- every joint axis is placed in the root frame with all joints at zero, and
+  standard DH frames are fitted to the axis lines: frame i-1's z on joint i's
+  axis, x_i along the common normal of axes i and i+1 (through frame i-1's
+  origin when they are parallel; along z_(i-1) x z_i when they intersect),
+  the last frame at the tip link's origin. ``theta_offset`` makes q = 0 the
+  URDF's zero, and each z points along the URDF axis, so the joint angles are
+  the URDF's;
+- each DH body is a joint's child link with everything rigidly attached to
+  it (fixed joints, and joints off the chain, such as a gripper's fingers,
+  held at zero), its mass, COM and inertia re-expressed in its DH frame;
+- the base frame is frame 0 (z along joint 1), gravity expressed in it;
+- the URDF has no motors: each joint gets a geared motor (``gear`` : 1,
+  rotor inertia ``rotor_inertia``), a stiff transmission (joint-side
+  stiffness ``joint_stiffness``) and the URDF's damping and friction, if any.
+  These defaults are stated in the robot file; edit them there.
+
+Only revolute (and continuous) joints on the chain are supported; a
+prismatic or floating joint there is an error naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+EPS = 1e-9
+# Arms of the example-robot-data package (pip install example-robot-data): URDF and tip link.
+EXAMPLE_ARMS = {"panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+                "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0")}
+
+
+def example_robot_urdf(name: str) -> tuple[Path, str]:
+    """The URDF file and tip link of an arm of the example-robot-data package."""
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    if name not in EXAMPLE_ARMS:
+        raise ValueError(f"no example arm '{name}'; known: {sorted(EXAMPLE_ARMS)}")
+    try:
+        robots = Path(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots"))
+    except PackageNotFoundError:
+        raise ValueError("the example-robot-data package is not installed: pip install example-robot-data") from None
+    relative, tip = EXAMPLE_ARMS[name]
+    return robots / relative, tip
+
+
+@dataclass
+class UrdfJoint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    origin: np.ndarray            # 4x4 in the parent link's frame
+    axis: np.ndarray
+    lower: float = -math.pi
+    upper: float = math.pi
+    effort: float = 100.0
+    damping: float = 0.0
+    friction: float = 0.0
+
+
+@dataclass
+class UrdfLink:
+    name: str
+    mass: float = 0.0
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))        # in the link frame
+    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # about the COM, link frame
+
+
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _origin(element) -> np.ndarray:
+    T = np.eye(4)
+    if element is not None:
+        T[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
+        T[:3, :3] = _rpy(*[float(v) for v in element.get("rpy", "0 0 0").split()])
+    return T
+
+
+def parse_urdf(path: Path | str) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
+    """Links and joints of a URDF (inertials in each link's frame)."""
+    root = ET.parse(path).getroot()
+    links = {}
+    for el in root.findall("link"):
+        link = UrdfLink(el.get("name"))
+        inertial = el.find("inertial")
+        if inertial is not None:
+            T = _origin(inertial.find("origin"))
+            link.mass = float(inertial.find("mass").get("value"))
+            i = inertial.find("inertia")
+            v = {k: float(i.get(k, 0.0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
+            tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                               [v["ixz"], v["iyz"], v["izz"]]])
+            link.com, link.inertia = T[:3, 3].copy(), T[:3, :3] @ tensor @ T[:3, :3].T
+        links[link.name] = link
+    joints = {}
+    for el in root.findall("joint"):
+        axis = el.find("axis")
+        joint = UrdfJoint(el.get("name"), el.get("type"), el.find("parent").get("link"), el.find("child").get("link"),
+                          _origin(el.find("origin")),
+                          np.array([float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]))
+        limit, dynamics = el.find("limit"), el.find("dynamics")
+        if limit is not None and joint.kind == "revolute":
+            joint.lower, joint.upper = float(limit.get("lower", -math.pi)), float(limit.get("upper", math.pi))
+        if limit is not None:
+            joint.effort = float(limit.get("effort", joint.effort))
+        if dynamics is not None:
+            joint.damping = float(dynamics.get("damping", 0.0))
+            joint.friction = float(dynamics.get("friction", 0.0))
+        joints[joint.name] = joint
+    return links, joints
+
+
+def _zero_pose(links: dict, joints: dict) -> tuple[str, dict[str, np.ndarray]]:
+    """The root link and every link's 4x4 pose in the root frame with all joints at zero."""
+    children = {j.child for j in joints.values()}
+    roots = [name for name in links if name not in children]
+    if len(roots) != 1:
+        raise ValueError(f"the URDF must have one root link, found {roots}")
+    pose = {roots[0]: np.eye(4)}
+    pending = list(joints.values())
+    while pending:
+        ready = [j for j in pending if j.parent in pose]
+        if not ready:
+            raise ValueError(f"joints {[j.name for j in pending]} hang from links outside the tree")
+        for j in ready:
+            pose[j.child] = pose[j.parent] @ j.origin
+            pending.remove(j)
+    return roots[0], pose
+
+
+def _chain(joints: dict, root: str, tip: str, links: dict) -> list[UrdfJoint]:
+    if tip not in links:
+        from cosim.errors import closest
+
+        raise ValueError(f"no link '{tip}' in the URDF" + closest(tip, list(links)))
+    by_child = {j.child: j for j in joints.values()}
+    path, link = [], tip
+    while link != root:
+        joint = by_child[link]
+        path.append(joint)
+        link = joint.parent
+    return path[::-1]
+
+
+def _lumped(body_links: list[str], links: dict, pose: dict) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, COM and inertia about the COM (root frame, zero pose) of rigidly joined links."""
+    mass = sum(links[n].mass for n in body_links)
+    if mass <= 0.0:
+        return 0.0, np.zeros(3), np.zeros((3, 3))
+    coms = {n: pose[n][:3, :3] @ links[n].com + pose[n][:3, 3] for n in body_links}
+    com = sum(links[n].mass * coms[n] for n in body_links) / mass
+    inertia = np.zeros((3, 3))
+    for n in body_links:
+        R, r = pose[n][:3, :3], coms[n] - com
+        inertia += R @ links[n].inertia @ R.T + links[n].mass * (r @ r * np.eye(3) - np.outer(r, r))
+    return mass, com, inertia
+
+
+def _bodies(chain: list[UrdfJoint], joints: dict, links: dict) -> list[list[str]]:
+    """The links each chain joint moves, up to the next chain joint."""
+    moving = {j.name for j in chain}
+    children: dict[str, list[UrdfJoint]] = {}
+    for j in joints.values():
+        children.setdefault(j.parent, []).append(j)
+    bodies = []
+    for joint in chain:
+        members, stack = [], [joint.child]
+        while stack:
+            name = stack.pop()
+            members.append(name)
+            stack += [j.child for j in children.get(name, []) if j.name not in moving]
+        bodies.append(members)
+    return bodies
+
+
+def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray, base_x: np.ndarray):
+    """Standard DH frames fitted to joint axis lines: (R, o) of frames 0..n, and (alpha, a, d, theta0) per joint."""
+    n = len(axes)
+    z0 = axes[0]
+    o0 = points[0] - (points[0] @ z0) * z0      # the point of axis 1 nearest the root origin
+    x0 = base_x - (base_x @ z0) * z0
+    if np.linalg.norm(x0) < 1e-6:
+        x0 = np.array([0.0, 1.0, 0.0]) - z0[1] * z0
+    x0 /= np.linalg.norm(x0)
+    frames = [(np.column_stack([x0, np.cross(z0, x0), z0]), o0)]
+    params = []
+    for i in range(n):
+        R_prev, o_prev = frames[-1]
+        x_prev, z_prev = R_prev[:, 0], R_prev[:, 2]
+        if i + 1 < n:
+            z, p = axes[i + 1], points[i + 1]
+            cross = np.cross(z_prev, z)
+            if np.linalg.norm(cross) > EPS:       # skew or intersecting: the common normal
+                w = o_prev - p
+                b, d_, e = z_prev @ z, z_prev @ w, z @ w
+                denom = 1.0 - b * b
+                s, t = (b * e - d_) / denom, (e - b * d_) / denom
+                P, Q = o_prev + s * z_prev, p + t * z
+                a = np.linalg.norm(Q - P)
+                x = (Q - P) / a if a > EPS else cross / np.linalg.norm(cross)
+            else:                                 # parallel: the normal through o_(i-1)
+                s = 0.0
+                P = o_prev
+                Q = p + ((o_prev - p) @ z) * z
+                a = np.linalg.norm(Q - P)
+                x = (Q - P) / a if a > EPS else x_prev
+        else:                                     # the last frame: at the tip link's origin, z along axis n
+            z = z_prev
+            s = (tip - o_prev) @ z_prev
+            P = o_prev + s * z_prev
+            radial = tip - P
+            a = np.linalg.norm(radial)
+            x = radial / a if a > EPS else x_prev
+            Q = P + a * x
+        d = s
+        alpha = math.atan2(np.cross(z_prev, z) @ x, z_prev @ z)
+        theta0 = math.atan2(np.cross(x_prev, x) @ z_prev, x_prev @ x)
+        frames.append((np.column_stack([x, np.cross(z, x), z]), Q))
+        params.append((alpha, a, d, theta0))
+    return frames, params
+
+
+def robot_tables(urdf: Path | str, tip: str, name: str, gear: float = 100.0, rotor_inertia: float = 1e-5,
+                 joint_stiffness: float = 3e4, gravity=(0.0, 0.0, -9.81)) -> dict:
+    """The robot file's tables (for ``tomllib``-style dumping) of the URDF chain from its root to ``tip``."""
+    links, joints = parse_urdf(urdf)
+    root, pose = _zero_pose(links, joints)
+    chain = _chain(joints, root, tip, links)
+    for j in chain:
+        if j.kind not in ("revolute", "continuous", "fixed"):
+            raise ValueError(f"joint '{j.name}' on the chain is {j.kind}: only revolute joints are supported")
+    moving = [j for j in chain if j.kind != "fixed"]
+    if not moving:
+        raise ValueError(f"no revolute joint between '{root}' and '{tip}'")
+    points, axes = [], []
+    for j in moving:
+        T = pose[j.parent] @ j.origin
+        axis = T[:3, :3] @ (j.axis / np.linalg.norm(j.axis))
+        points.append(T[:3, 3])
+        axes.append(axis / np.linalg.norm(axis))
+    frames, params = _dh_frames(points, axes, pose[tip][:3, 3], np.array([1.0, 0.0, 0.0]))
+    bodies = _bodies(moving, joints, links)
+    n = len(moving)
+    joint_tables = []
+    for i, (j, (alpha, a, d, theta0), body) in enumerate(zip(moving, params, bodies, strict=True)):
+        R, o = frames[i + 1]
+        mass, com, inertia = _lumped(body, links, pose)
+        c, I_ = R.T @ (com - o), R.T @ inertia @ R
+        joint_tables.append({
+            "name": j.name, "alpha": alpha, "a": a, "d": d, "theta_offset": theta0,
+            "q_min": j.lower if j.kind == "revolute" else -math.pi,
+            "q_max": j.upper if j.kind == "revolute" else math.pi,
+            "mass": mass, "com": [float(x) for x in c],
+            "inertia": [float(I_[0, 0]), float(I_[1, 1]), float(I_[2, 2]), float(I_[0, 1]), float(I_[0, 2]),
+                        float(I_[1, 2])],
+        })
+    R0 = frames[0][0]
+    motor_stiffness = joint_stiffness / gear**2
+    return {
+        "robot": {"name": name, "description": f"{name} from {Path(urdf).name} (root '{root}' to '{tip}'), "
+                  "standard DH fitted by controllers.urdf", "dof": n,
+                  "gravity": [float(x) for x in R0.T @ np.asarray(gravity, dtype=float)],
+                  "source_urdf": str(Path(urdf).name), "tip_link": tip,
+                  "base_rotation": [float(x) for x in R0.ravel()], "base_origin": [float(x) for x in frames[0][1]]},
+        "joint": joint_tables,
+        "tool": {"alpha": 0.0, "a": 0.0, "d": 0.0, "theta_offset": 0.0},
+        "postures": {"home": [0.5 * (t["q_min"] + t["q_max"]) for t in joint_tables]},   # mid-range
+        "transmission": {"j2mp": (np.eye(n) * gear).tolist(), "cable_stiffness": [motor_stiffness] * n,
+                         "cable_damping": [1e-4] * n},
+        "motor": {"rotor_inertia": [rotor_inertia] * n,
+                  "torque_limit": [max(j.effort, 1e-3) / gear for j in moving],
+                  "viscous": [1e-4] * n, "current_loop_bandwidth": 2 * math.pi * 1000.0, "ripple": 0.0,
+                  "ripple_periods": 8.0},
+        "friction": {"viscous": [j.damping for j in moving], "coulomb_positive": [j.friction for j in moving],
+                     "coulomb_negative": [j.friction for j in moving], "velocity": 0.01},
+        "sensor": {"resolver_counts": 65536},
+        "simulation": {"internal_step": 5e-5},
+    }
+
+
+def _toml(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float | int):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r}")
+
+
+def write_robot_file(tables: dict, path: Path, header: str = "") -> None:
+    """``robot.toml`` from :func:`robot_tables`."""
+    lines = [f"# {line}".rstrip() for line in header.splitlines()] + [""]
+    for key, table in tables.items():
+        if key == "joint":
+            continue
+        lines.append(f"[{key}]")
+        lines += [f"{k} = {_toml(v)}" for k, v in table.items()]
+        lines.append("")
+        if key == "robot":
+            for joint in tables["joint"]:
+                lines.append("[[joint]]")
+                lines += [f"{k} = {_toml(v)}" for k, v in joint.items()]
+                lines.append("")
+    path.write_text("\n".join(lines))
+
+
+FMU_TOML = """# {name}: the serial-arm plant of fmus/wam4 (same C sources and variables) with
+# this folder's robot file, generated from {urdf} by controllers.urdf.
+
+[model]
+extends = "../wam4"
+identifier = "{name}"
+description = "{name} arm from {urdf}, built from the serial-arm sources of fmus/wam4"
+data = "robot.toml"
+"""
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m controllers.urdf", description=__doc__.split("\n")[0])
+    parser.add_argument("urdf", help="a URDF file, or the name of an example-robot-data arm "
+                        f"({', '.join(sorted(EXAMPLE_ARMS))})")
+    parser.add_argument("--tip", help="the last link of the arm (e.g. panda_hand_tcp, tool0)")
+    parser.add_argument("--name", help="plant name, a C identifier (default: the example's name)")
+    parser.add_argument("--out", type=Path, required=True, help="plant folder to write (robot.toml, fmu.toml)")
+    parser.add_argument("--gear", type=float, default=100.0, help="motor gear ratio per joint (default 100)")
+    args = parser.parse_args(argv)
+    if args.urdf in EXAMPLE_ARMS:
+        try:
+            urdf, tip = example_robot_urdf(args.urdf)
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}") from None
+        args.name, args.tip = args.name or args.urdf, args.tip or tip
+        args.urdf = urdf
+    else:
+        args.urdf = Path(args.urdf)
+        if not args.urdf.is_file():
+            raise SystemExit(f"error: no URDF file {args.urdf} (nor an example arm: {sorted(EXAMPLE_ARMS)})")
+        if not args.tip or not args.name:
+            raise SystemExit("error: --tip and --name are required with a URDF file")
+    if not args.name.isidentifier():
+        raise SystemExit(f"error: --name {args.name!r} must be an identifier")
+    try:
+        tables = robot_tables(args.urdf, args.tip, args.name, gear=args.gear)
+    except ValueError as exc:
+        raise SystemExit(f"error: {args.urdf}: {exc}") from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_robot_file(tables, args.out / "robot.toml",
+                     f"{args.name}: generated by python -m controllers.urdf from {args.urdf.name}.\n"
+                     "Kinematics and inertias from the URDF; the motor, transmission and friction\n"
+                     "data are the converter's defaults (the URDF has none): edit them here.")
+    (args.out / "fmu.toml").write_text(FMU_TOML.format(name=args.name, urdf=args.urdf.name))
+    print(f"{args.out / 'robot.toml'}: {tables['robot']['dof']} joints; build with: cosim fmu build {args.out}")
+
+
+if __name__ == "__main__":
+    main()
