@@ -2,9 +2,10 @@
 
 For every case it opens each FMU (the binary for this platform must be in
 it), builds every block, applies the study's port maps (each mapped variable
-must exist; its unit must convert to the study's), and wires the diagram
-(every input connected once, sizes and units equal on every wire, inputs
-wired to inputs of the FMU and outputs from its outputs). Problems are
+must exist; its unit must convert to the study's; a mapped FMU input must be
+wired as an input and be able to change every step, a mapped output read as
+an output), and wires the diagram (every input connected once, sizes and
+units equal on every wire). Problems are
 collected case by case and named, each with the study key it comes from;
 nothing is simulated and no result folder is written.
 """
@@ -53,6 +54,53 @@ def _fmu_lines(block) -> list[str]:
     return lines
 
 
+def _mapping_problems(case, blocks) -> list[str]:
+    """Port maps used against their FMU variable's causality, or onto inputs that cannot change per step."""
+    from .fmu import FmuBlock
+
+    problems = []
+    for block in blocks:
+        if not isinstance(block, FmuBlock) or not block.port_maps:
+            continue
+        variables = {v.name: v for v in block.file.model_description.modelVariables}
+        inputs = {p.name for p in block.inputs}
+        for name, mapping in block.port_maps.items():
+            var = variables.get(mapping.variable) or variables.get(f"{mapping.variable}[1]")
+            endpoint = f"{block.name}.{name}"
+            as_input = endpoint in case.wires
+            as_output = endpoint in case.wires.values()
+            if name in inputs and as_output:
+                problems.append(f"{block.name}.ports.{name}: maps FMU input '{mapping.variable}', but the study "
+                                f"reads {endpoint} as an output")
+            if name not in inputs and as_input:
+                problems.append(f"{block.name}.ports.{name}: maps FMU {var.causality} '{mapping.variable}', but "
+                                f"the study wires {endpoint} as an input")
+            if name in inputs and var.variability not in ("continuous", "discrete"):
+                problems.append(f"{block.name}.ports.{name}: FMU input '{mapping.variable}' has variability "
+                                f"'{var.variability}': it cannot take a new value every step")
+    return problems
+
+
+def _case_mapping_problems(study, case, fmus) -> list[str]:
+    from .fmu import FmuBlock
+    from .runner import make_block
+
+    blocks = []
+    try:
+        for spec in case.blocks:
+            if spec.ports:
+                try:
+                    block = make_block(spec, fmus)
+                except CosimError:
+                    continue        # named when the case is built
+                if isinstance(block, FmuBlock):
+                    blocks.append(block)
+        return _mapping_problems(case, blocks)
+    finally:
+        for block in blocks:
+            block.close()
+
+
 def check_study(path: Path | str, settings: list[str] | None = None) -> CheckReport:
     """Check every case of a study against its FMUs; never raises for a problem it can name."""
     from .runner import FmuFiles, build_case
@@ -67,10 +115,13 @@ def check_study(path: Path | str, settings: list[str] | None = None) -> CheckRep
     fmus = FmuFiles(study)
     try:
         for case in study.cases:
+            mapped = _case_mapping_problems(study, case, fmus)
+            report.problems += [f"case {case.name}: {p}" for p in mapped]
             try:
                 blocks, built = build_case(study, case, fmus)
             except CosimError as exc:
-                report.problems.append(f"case {case.name}: {exc}")
+                if not mapped:      # a map used the wrong way round also breaks the wiring: said above
+                    report.problems.append(f"case {case.name}: {exc}")
                 continue
             try:
                 wires = len(case.wires)

@@ -83,3 +83,28 @@ def test_cli_check_exits_0_on_a_good_study_and_2_listing_problems(tmp_path):
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2
     assert bad.stderr.count("cosim: problem:") == 2 and "case p:" in bad.stderr and "case pd:" in bad.stderr
+
+
+def test_a_port_map_used_against_its_causality_is_named(tmp_path, msd_fmu):
+    path = tmp_path / "backwards.toml"
+    path.write_text(f"""[study]
+duration = 1.0
+step = 0.001
+[plant]
+fmu = "{msd_fmu[3]}"
+[plant.ports]
+push = "F"
+position = "x"
+[blocks.hold]
+type = "Constant"
+parameters = {{ value = 1.0, unit = "m" }}
+[blocks.watch]
+type = "Gain"
+parameters = {{ unit_in = "N", unit_out = "N" }}
+[wires]
+"plant.position" = "hold.y"
+"watch.u" = "plant.push"
+""")
+    problems = check_study(path).problems
+    assert any("maps FMU output 'x', but the study wires plant.position as an input" in p for p in problems)
+    assert any("maps FMU input 'F', but the study reads plant.push as an output" in p for p in problems)
