@@ -170,16 +170,20 @@ import numpy as np
 from controllers.compiled import CompiledSlotineLi
 from controllers.model import from_robot
 from controllers.robot_files import robot
-c = CompiledSlotineLi(from_robot(robot("wam4")))
+model = from_robot(robot("wam4"))
 t1 = time.perf_counter()
-c.step(np.zeros(c.layout.size), np.zeros(c.layout.size))
+c = CompiledSlotineLi(model)        # compiles, or loads numba's cache, before its first tick
 t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
 
 
 def startup() -> dict:
-    """numba's compile time in a first process (empty cache) and the first call with the cache warm (s)."""
+    """numba's compile time in a first process (empty cache) and the load with the cache warm (s).
+
+    Both are the time :class:`CompiledSlotineLi` takes to construct, which is
+    when the pass is compiled or loaded.
+    """
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         runs = []
