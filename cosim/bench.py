@@ -237,8 +237,12 @@ def bench_sweep(workers: int = 2) -> dict:
             if label == "dask":
                 from distributed import LocalCluster
 
-                with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                from .sweep import _SingleThreadedBlas
+
+                # Its workers start with one BLAS thread each, as cosim sweep's own pool does (start
+                # Dask workers with OPENBLAS_NUM_THREADS=1 for the same reason).
+                with _SingleThreadedBlas(), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                         dashboard_address=None) as cluster:
                     result = run_sweep(load_sweep(study), target, scheduler=cluster.scheduler_address)
             else:
                 result = run_sweep(load_sweep(study), target, **options)

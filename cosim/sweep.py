@@ -326,11 +326,15 @@ def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # spawn: a fresh interpreter per worker, not a fork of this one with its threads and open FMUs.
+    # Workers fork from a fresh, single-threaded server process that has imported the engine once
+    # ("forkserver"; "spawn" where there is none), never from this process with its threads and FMUs.
     # One BLAS thread per worker: the runs' matrices are tiny, and idle BLAS threads spin on the
-    # cores the other workers need (the variables are read when a worker imports numpy).
-    with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers,
-                                                      mp_context=multiprocessing.get_context("spawn")) as pool:
+    # cores the other workers need (the variables are read when the server imports numpy).
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if context.get_start_method() == "forkserver":
+        context.set_forkserver_preload(["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep"])
+    with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = {pool.submit(run_one, *args(run)): run for run in pending}
         try:
             for future in as_completed(futures):
