@@ -154,6 +154,12 @@ def _row6(A, k, c):
 
 
 @njit(cache=True, inline="always")
+def _row9(A, k, c):
+    return A[k, c], A[k, c + 1], A[k, c + 2], A[k, c + 3], A[k, c + 4], A[k, c + 5], A[k, c + 6], A[k, c + 7], \
+        A[k, c + 8]
+
+
+@njit(cache=True, inline="always")
 def _put6(A, k, c, x):
     A[k, c], A[k, c + 1], A[k, c + 2], A[k, c + 3], A[k, c + 4], A[k, c + 5] = x
 
@@ -162,9 +168,8 @@ def _put6(A, k, c, x):
 def _body_transform(geometry, k, q):
     """``X = X_after X_J(q) X_before`` of body k as ``(E, r)``, composed in 3x3 form."""
     g = geometry
-    E_a = (g[k, 2], g[k, 3], g[k, 4], g[k, 5], g[k, 6], g[k, 7], g[k, 8], g[k, 9], g[k, 10])
-    E_b = (g[k, 14], g[k, 15], g[k, 16], g[k, 17], g[k, 18], g[k, 19], g[k, 20], g[k, 21], g[k, 22])
-    r_a = (g[k, 11], g[k, 12], g[k, 13])
+    E_a, E_b = _row9(g, k, E_AFTER), _row9(g, k, E_BEFORE)
+    r_a = (g[k, R_AFTER], g[k, R_AFTER + 1], g[k, R_AFTER + 2])
     if g[k, TYPE] == 0.0:              # revolute about z: E_J = Rz(q)^T, r_J = 0
         c, s = np.cos(q), np.sin(q)
         E_j = (c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0)
@@ -176,7 +181,7 @@ def _body_transform(geometry, k, q):
     # X2 X1 = (E2 E1, r1 + E1^T r2): first X_J X_before, then X_after on top.
     t0, t1, t2 = _rotate_back(E_b, r_j[0], r_j[1], r_j[2])
     u0, u1, u2 = _rotate_back(E_jb, r_a[0], r_a[1], r_a[2])
-    r = (g[k, 23] + t0 + u0, g[k, 24] + t1 + u1, g[k, 25] + t2 + u2)
+    r = (g[k, R_BEFORE] + t0 + u0, g[k, R_BEFORE + 1] + t1 + u1, g[k, R_BEFORE + 2] + t2 + u2)
     return _matmul3(E_a, E_jb), r
 
 
@@ -206,7 +211,8 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
     m = int(constants[C_ROTORS])
     eps = constants[C_EPS]
     q, qd, qd_r, qdd_r, s = x[0], x[1], x[2], x[3], x[4]
-    base = (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5])
+    base = (constants[C_BASE], constants[C_BASE + 1], constants[C_BASE + 2], constants[C_BASE + 3],
+            constants[C_BASE + 4], constants[C_BASE + 5])
     for k in range(n):                  # upward: eqs. 8-10 in body k's frame
         E, r = _body_transform(geometry, k, q[k])
         for i in range(9):
@@ -255,8 +261,7 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
             out[rate0 + j] = -P[j] * (b1[i] - 0.5 * (b2[i] + b3[i]))
         p = int(geometry[k, PARENT])
         if p >= 0:
-            E = (work[k, 0], work[k, 1], work[k, 2], work[k, 3], work[k, 4], work[k, 5], work[k, 6],
-                 work[k, 7], work[k, 8])
+            E = _row9(work, k, W_E)
             r = (work[k, W_R], work[k, W_R + 1], work[k, W_R + 2])
             Fp = _force_back(E, r, F)
             Fq = _row6(work, p, W_F)

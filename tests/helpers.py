@@ -69,3 +69,30 @@ class ActiveDamper(Block):
 
     def output(self, t, u, y):
         y.f[0] = self.c * u.v[0] if t >= self.on else 0.0
+
+
+def initial_outputs(fmu, parameters, tau_m):
+    """An arm plant FMU's outputs right after initialization, with motor torque ``tau_m`` applied."""
+    from cosim import Diagram, FmuBlock, Master
+    from cosim.library import Constant
+
+    n = len(tau_m)
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters, start={"tau_cmd": list(tau_m)}))
+    d.add(Constant("u", value=list(tau_m), unit="N.m", size=n))
+    d.connect("u.y", "plant.tau_cmd")
+    master = Master(d, 2.5e-4)
+    master.run(0.0)
+    out = {name: master.built.outputs["plant"][name].copy() for name in master.built.outputs["plant"]}
+    block.close()
+    return out
+
+
+
+IDEAL = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0)   # an arm plant without its extras
+
+
+def lossless(n):
+    """Arm plant parameters with every friction and damping zero."""
+    return dict(joint_viscous=[0.0] * n, coulomb_positive=[0.0] * n, coulomb_negative=[0.0] * n,
+                motor_viscous=[0.0] * n, cable_damping=[0.0] * n)

@@ -14,18 +14,11 @@ from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Sine
 
 from .conftest import ROOT
+from .helpers import IDEAL, initial_outputs, lossless
 
 VERSIONS = [2, 3]
 WAM = ROOT / "fmus" / "wam4"
 PLANAR = ROOT / "fmus" / "planar2"
-IDEAL = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0)
-
-
-def lossless(n):
-    return dict(joint_viscous=[0.0] * n, coulomb_positive=[0.0] * n, coulomb_negative=[0.0] * n,
-                motor_viscous=[0.0] * n, cable_damping=[0.0] * n)
-
-
 @pytest.fixture(scope="module")
 def wam_fmu(_private_fmu_cache):
     return {v: build_fmu(WAM, v) for v in VERSIONS}
@@ -34,20 +27,6 @@ def wam_fmu(_private_fmu_cache):
 @pytest.fixture(scope="module")
 def wam():
     return load_robot(WAM / "robot.toml")
-
-
-def initial_outputs(fmu, parameters, tau_m):
-    """Outputs right after initialization with motor torque ``tau_m`` applied."""
-    n = len(tau_m)
-    d = Diagram()
-    block = d.add(FmuBlock("plant", fmu, parameters=parameters, start={"tau_cmd": list(tau_m)}))
-    d.add(Constant("u", value=list(tau_m), unit="N.m", size=n))
-    d.connect("u.y", "plant.tau_cmd")
-    master = Master(d, 2.5e-4)
-    master.run(0.0)
-    out = {name: master.built.outputs["plant"][name].copy() for name in master.built.outputs["plant"]}
-    block.close()
-    return out
 
 
 def random_state(rng, n):

@@ -19,26 +19,31 @@ def _study(tmp_path, extra: str, name: str = "s.toml") -> str:
     return str(path)
 
 
-def test_a_good_study_and_its_port_map_pass_and_are_described(tmp_path, msd_fmu):
-    path = tmp_path / "mapped.toml"
+def _mapped_study(path, fmu, ports: str, hold_unit: str, watch_unit: str, wires: str):
+    """The msd FMU under a port map, fed by a constant and read by a gain."""
     path.write_text(f"""[study]
 duration = 1.0
 step = 0.001
 [plant]
-fmu = "{msd_fmu[3]}"
+fmu = "{fmu}"
 [plant.ports]
-push = {{ variable = "F", gain = -1.0 }}
-position = {{ variable = "x", unit = "mm" }}
+{ports}
 [blocks.hold]
 type = "Constant"
-parameters = {{ value = -1.0, unit = "N" }}
+parameters = {{ value = -1.0, unit = "{hold_unit}" }}
 [blocks.watch]
 type = "Gain"
-parameters = {{ k = 1.0, unit_in = "mm", unit_out = "mm" }}
+parameters = {{ k = 1.0, unit_in = "{watch_unit}", unit_out = "{watch_unit}" }}
 [wires]
-"plant.push" = "hold.y"
-"watch.u" = "plant.position"
+{wires}
 """)
+    return path
+
+
+def test_a_good_study_and_its_port_map_pass_and_are_described(tmp_path, msd_fmu):
+    path = _mapped_study(tmp_path / "mapped.toml", msd_fmu[3],
+                         'push = { variable = "F", gain = -1.0 }\nposition = { variable = "x", unit = "mm" }',
+                         "N", "mm", '"plant.push" = "hold.y"\n"watch.u" = "plant.position"')
     report = check_study(path)
     assert report.ok, report.problems
     text = "\n".join(report.lines)
@@ -86,25 +91,8 @@ def test_cli_check_exits_0_on_a_good_study_and_2_listing_problems(tmp_path):
 
 
 def test_a_port_map_used_against_its_causality_is_named(tmp_path, msd_fmu):
-    path = tmp_path / "backwards.toml"
-    path.write_text(f"""[study]
-duration = 1.0
-step = 0.001
-[plant]
-fmu = "{msd_fmu[3]}"
-[plant.ports]
-push = "F"
-position = "x"
-[blocks.hold]
-type = "Constant"
-parameters = {{ value = 1.0, unit = "m" }}
-[blocks.watch]
-type = "Gain"
-parameters = {{ unit_in = "N", unit_out = "N" }}
-[wires]
-"plant.position" = "hold.y"
-"watch.u" = "plant.push"
-""")
+    path = _mapped_study(tmp_path / "backwards.toml", msd_fmu[3], 'push = "F"\nposition = "x"', "m", "N",
+                         '"plant.position" = "hold.y"\n"watch.u" = "plant.push"')
     problems = check_study(path).problems
     assert any("maps FMU output 'x', but the study wires plant.position as an input" in p for p in problems)
     assert any("maps FMU input 'F', but the study reads plant.push as an output" in p for p in problems)

@@ -82,8 +82,9 @@ def test_bad_sweeps_are_named_before_anything_runs(tmp_path, text, message):
 
 
 def _metrics(out):
-    table = pd.read_parquet(out / "sweep.parquet")
-    return table.drop(columns=["wall_time_s"])
+    from cosim.sweep import load_table
+
+    return load_table(out).drop(columns=["wall_time_s"])
 
 
 def test_each_run_has_its_folder_a_failure_is_recorded_and_a_rerun_resumes(tmp_path):

@@ -13,6 +13,7 @@ from controllers.robot import load_robot
 from controllers.urdf import example_robot_urdf, robot_tables, write_robot_file
 
 from .conftest import ROOT
+from .helpers import IDEAL, initial_outputs, lossless
 
 pin = pytest.importorskip("pinocchio")
 ARMS = ["panda", "ur5"]
@@ -112,9 +113,7 @@ def test_random_urdf_chains_agree_with_pinocchio(seed, tmp_path):
 @pytest.mark.parametrize("arm", ARMS)
 def test_the_urdf_plant_fmu_accelerates_as_pinocchio_says(arm, _private_fmu_cache):
     """The arm built from the WAM's C sources with the URDF's numbers: rigid, lossless, against aba + armature."""
-    from cosim import Diagram, FmuBlock, Master
     from cosim.fmubuild import build_fmu
-    from cosim.library import Constant
 
     fmu = build_fmu(ROOT / "fmus" / arm, 3)
     robot = load_robot(ROOT / "fmus" / arm / "robot.toml")
@@ -126,17 +125,8 @@ def test_the_urdf_plant_fmu_accelerates_as_pinocchio_says(arm, _private_fmu_cach
     for _ in range(3):
         q, qd = rng.uniform(-1.0, 1.0, n), rng.normal(0.0, 1.0, n)
         tau_m = rng.uniform(-0.5, 0.5, n) * np.array(robot.data["motor"]["torque_limit"])   # not clipped
-        parameters = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0, q0=list(q),
-                          qd0=list(qd), joint_viscous=[0.0] * n, coulomb_positive=[0.0] * n,
-                          coulomb_negative=[0.0] * n, motor_viscous=[0.0] * n, cable_damping=[0.0] * n)
-        d = Diagram()
-        block = d.add(FmuBlock("plant", fmu, parameters=parameters, start={"tau_cmd": list(tau_m)}))
-        d.add(Constant("u", value=list(tau_m), unit="N.m", size=n))
-        d.connect("u.y", "plant.tau_cmd")
-        master = Master(d, 2.5e-4)
-        master.run(0.0)
-        qdd = master.built.outputs["plant"]["qdd"].copy()
-        block.close()
+        out = initial_outputs(fmu, {**IDEAL, **lossless(n), "q0": list(q), "qd0": list(qd)}, tau_m)
+        qdd = out["qdd"]
         oracle = pin.aba(model, data, q, qd, robot.j2mp.T @ tau_m)
         assert np.max(np.abs(qdd - oracle)) < 1e-9 * np.max(np.abs(oracle))
 
