@@ -154,6 +154,13 @@ class AdaptiveFeedforward(Block):
         ``"compiled"`` (default): the numba pass of :mod:`controllers.compiled`;
         ``"numpy"``: the readable reference of :mod:`controllers.slotine_li`.
         Both give the same numbers.
+    regressor_on
+        ``"actual"`` (default, the paper's): ``Y(q, qd, qd_r, qdd_r)``.
+        ``"desired"``: ``Y(q_d, qd_d, qd_d, qdd_d)`` (Sadegh and Horowitz's
+        desired compensation), with inputs ``q_d, qd_d, qdd_d``: the
+        feedforward then holds no measured velocity (eq. 2's ``-Lambda H qd~``
+        and the Coriolis terms on ``qd``); the rate is ``-P Y_d^T s``, the
+        regressor formed analytically (O(n^2)) at the adaptation rate.
     """
 
     feedthrough = True
@@ -162,10 +169,14 @@ class AdaptiveFeedforward(Block):
                  gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
                  parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
                  base_gains: str = "projected", freeze_when_saturated: bool = False,
-                 initial_friction: str = "robot_file", implementation: str = "compiled", **kw):
+                 initial_friction: str = "robot_file", implementation: str = "compiled",
+                 regressor_on: str = "actual", **kw):
         super().__init__(name, **kw)
         if implementation not in IMPLEMENTATIONS:
             raise InputError(f"{name}.implementation must be one of {sorted(IMPLEMENTATIONS)}, got {implementation!r}")
+        if regressor_on not in ("actual", "desired"):
+            raise InputError(f"{name}.regressor_on must be 'actual' or 'desired', got {regressor_on!r}")
+        self.regressor_on = regressor_on
         robot_model = load_robot(robot)
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
@@ -199,6 +210,8 @@ class AdaptiveFeedforward(Block):
             self._unit = (self.P > 0).astype(float)
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
                        Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
+        if regressor_on == "desired":
+            self.inputs += (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
         self.freeze_when_saturated = bool(freeze_when_saturated)
         if self.freeze_when_saturated:
             self.inputs += (Port("saturated", n, "", description="SlidingPD.saturated", feedthrough=False),)
@@ -259,7 +272,14 @@ class AdaptiveFeedforward(Block):
         s = u.s
         if self.dead_zone > 0:
             s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
-        if self.P_matrix is None:
+        if self.regressor_on == "desired":
+            Y = regressor(self.model, u.q_d, u.qd_d, u.qd_d, u.qdd_d, self.controller.friction_eps)
+            tau, unit_rate = Y @ self.a_hat, -(Y.T @ s)
+            if self.P_matrix is None:
+                self.rate[:] = self.P * unit_rate
+            else:
+                self.rate[self.base.independent] = self.P_matrix @ unit_rate[self.base.independent]
+        elif self.P_matrix is None:
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
             self.rate[:] = rate
         else:                           # -Y_base^T s from the recursion, then the gain matrix

@@ -263,3 +263,29 @@ def test_initial_friction_can_be_zero():
     friction = slice(-12, None)
     assert np.any(with_friction.initial[friction] != 0) and np.all(without.initial[friction] == 0)
     assert np.array_equal(with_friction.initial[:-12], without.initial[:-12])
+
+
+def test_desired_compensation_uses_the_desired_trajectory_only():
+    """regressor_on = "desired": tau = Y(q_d, qd_d, qd_d, qdd_d) a_hat, rate = -P Y_d^T s; no measured q or qd."""
+    from cosim.block import Signals
+    from cosim.errors import InputError
+
+    block = AdaptiveFeedforward("a", initial="robot_file", parametrization="full", regressor_on="desired",
+                                gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]}, gamma=10.0)
+    assert [p.name for p in block.inputs][-3:] == ["q_d", "qd_d", "qdd_d"]
+    block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    rng = np.random.default_rng(4)
+    q_d, qd_d, qdd_d, s = rng.normal(size=(4, 4))
+    y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
+    outputs = []
+    for q, qd in (rng.normal(size=(2, 4)), rng.normal(size=(2, 4))):   # measured state changes, nothing else
+        u = Signals({"q": q, "qd": qd, "qd_r": rng.normal(size=4), "qdd_r": rng.normal(size=4), "s": s,
+                     "q_d": q_d, "qd_d": qd_d, "qdd_d": qdd_d})
+        block.output(0.0, u, y)
+        outputs.append((y.tau_ff.copy(), block.rate.copy()))
+    assert np.array_equal(outputs[0][0], outputs[1][0]) and np.array_equal(outputs[0][1], outputs[1][1])
+    Y = regressor(block.model, q_d, qd_d, qd_d, qdd_d, block.controller.friction_eps)
+    assert np.allclose(outputs[0][0], Y @ block.initial, rtol=1e-12, atol=1e-12)
+    assert np.allclose(outputs[0][1], -block.P * (Y.T @ s), rtol=1e-12, atol=1e-14)
+    with pytest.raises(InputError, match="regressor_on"):
+        AdaptiveFeedforward("b", regressor_on="filtered")
