@@ -210,6 +210,8 @@ def bench_fig5() -> dict:
 SWEEP_STUDY = """[study]
 extends = "{base}"
 duration = 3.0
+[sweep]
+cases = ["pd", "adaptive"]
 [sweep.grid]
 "plant.parameters.payload_mass" = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
 """
