@@ -16,8 +16,9 @@
   (:class:`cosim.master.TickProfile`).
 
 With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
-each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``:
-wall times, speed-ups and whether the tables agree. With ``--msd`` it also
+each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``,
+twice each in alternation: best wall times, speed-ups and whether the tables
+agree. With ``--msd`` it also
 times, on the mass-spring-damper FMU (FMI 2.0 and 3.0), FmuBlock's own path
 against FMPy's ``setReal/doStep/getReal`` wrappers and ``simulate_fmu``.
 Every figure is the best of several repeats: this machine's timings vary by
@@ -217,44 +218,43 @@ cases = ["pd", "adaptive"]
 """
 
 
-def bench_sweep(workers: int = 2) -> dict:
+def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
     """An 8-run sweep (the payload sweep, 3 s each) on 1 worker, a local pool and a Dask LocalCluster.
 
-    Returns the wall times, the speed-ups over 1 worker and whether the three
-    tables' metrics are identical.
+    Each configuration runs ``repeats`` times, in alternation, and keeps its
+    best wall time. Returns the times, the speed-ups over 1 worker and whether
+    the tables' metrics are identical.
     """
     import tempfile
 
     import pandas as pd
 
-    from .sweep import load_sweep, run_sweep
+    from .sweep import _SingleThreadedBlas, load_sweep, run_sweep
 
-    out: dict = {}
+    best: dict[str, float] = {}
+    tables = {}
     with tempfile.TemporaryDirectory() as folder:
         study = Path(folder) / "sweep8.toml"
         study.write_text(SWEEP_STUDY.format(base=ROOT / "studies" / "payload_sweep.toml"))
-        tables = {}
-        for label, options in (("one", {}), ("pool", {"workers": workers}), ("dask", {})):
-            target = Path(folder) / label
-            if label == "dask":
-                from distributed import LocalCluster
+        # Its workers start with one BLAS thread each, as cosim sweep's own pool does (start Dask
+        # workers with OPENBLAS_NUM_THREADS=1 for the same reason).
+        from distributed import LocalCluster
 
-                from .sweep import _SingleThreadedBlas
-
-                # Its workers start with one BLAS thread each, as cosim sweep's own pool does (start
-                # Dask workers with OPENBLAS_NUM_THREADS=1 for the same reason).
-                with _SingleThreadedBlas(), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                         dashboard_address=None) as cluster:
-                    result = run_sweep(load_sweep(study), target, scheduler=cluster.scheduler_address)
-            else:
-                result = run_sweep(load_sweep(study), target, **options)
-            if result.failed or result.ran != 8:
-                raise SystemExit(f"error: the benchmark sweep on '{label}' ran {result.ran} runs, "
-                                 f"{result.failed} failed")
-            out[f"sweep_{label}_wall_s"] = result.wall_time_s
-            tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
-    out["sweep_speedup_pool"] = out["sweep_one_wall_s"] / out["sweep_pool_wall_s"]
-    out["sweep_speedup_dask"] = out["sweep_one_wall_s"] / out["sweep_dask_wall_s"]
+        with _SingleThreadedBlas(), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                 dashboard_address=None) as cluster:
+            for attempt in range(repeats):
+                for label, options in (("one", {}), ("pool", {"workers": workers}),
+                                       ("dask", {"scheduler": cluster.scheduler_address})):
+                    target = Path(folder) / f"{label}{attempt}"
+                    result = run_sweep(load_sweep(study), target, **options)
+                    if result.failed or result.ran != 8:
+                        raise SystemExit(f"error: the benchmark sweep on '{label}' ran {result.ran} runs, "
+                                         f"{result.failed} failed")
+                    best[label] = min(best.get(label, float("inf")), result.wall_time_s)
+                    tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
+    out = {f"sweep_{label}_wall_s": seconds for label, seconds in best.items()}
+    out["sweep_speedup_pool"] = best["one"] / best["pool"]
+    out["sweep_speedup_dask"] = best["one"] / best["dask"]
     out["sweep_tables_identical"] = bool(tables["one"].equals(tables["pool"]) and tables["one"].equals(tables["dask"]))
     return out
 
