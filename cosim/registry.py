@@ -34,6 +34,11 @@ def _builtin() -> dict[str, type[Block]]:
     return types
 
 
+def block_modules() -> list[str]:
+    """The modules that registered block types live in (what a worker process may import ahead)."""
+    return sorted({ep.module for ep in _entry_points().values()})
+
+
 def available() -> list[str]:
     """Every registered type name."""
     return sorted({*_builtin(), *_entry_points()})

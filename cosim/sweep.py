@@ -333,7 +333,10 @@ def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if context.get_start_method() == "forkserver":
-        context.set_forkserver_preload(["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep"])
+        from .registry import block_modules
+
+        context.set_forkserver_preload(["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep",
+                                        *block_modules()])
     with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = {pool.submit(run_one, *args(run)): run for run in pending}
         try:
