@@ -9,6 +9,7 @@ The summary contract (other tools rely on it): ``status`` ("ok" or
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import json
 import platform
@@ -22,7 +23,7 @@ from . import registry
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, RunError, StudyError
 from .fmu import FmuBlock, FmuFile, open_fmu
-from .fmubuild import build_fmu, find_plant
+from .fmubuild import build_fmu, find_plant, load_plant_spec, source_digest
 from .master import Master, TickProfile, ticks_for
 from .metrics import compare, compute_metric
 from .progress import ProgressBar
@@ -52,15 +53,36 @@ class FmuFiles:
 
     def path_for(self, spec: BlockSpec, dotted: str) -> Path:
         """The ``.fmu`` a block names: a file, or a plant under ``fmus/`` built here."""
+        file = self._file(spec)
+        return file if file is not None else build_fmu(self._plant_folder(spec, dotted), spec.fmi_version)
+
+    def content_id(self, spec: BlockSpec, dotted: str) -> str:
+        """What a block's FMU is, without building it: a hash of a plant's sources, or of an FMU file.
+
+        A result computed with one plant is then never taken for another's
+        (a sweep resumes only runs whose plant is unchanged).
+        """
+        file = self._file(spec)
+        if file is None:
+            folder = self._plant_folder(spec, dotted)
+            return "sources:" + source_digest(load_plant_spec(folder), spec.fmi_version)[:16]
+        if not file.is_file():
+            raise StudyError(f"{self.study.path}: {dotted}.fmu: no such file {file}")
+        return "file:" + hashlib.sha256(file.read_bytes()).hexdigest()[:16]
+
+    def _file(self, spec: BlockSpec) -> Path | None:
         ref = spec.fmu or ""
         if ref.endswith(".fmu") or "/" in ref:
             path = Path(ref)
             return path if path.is_absolute() else (self.study.folder / path)
+        return None
+
+    def _plant_folder(self, spec: BlockSpec, dotted: str) -> Path:
         try:
-            folder = find_plant(ref, [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
+            return find_plant(spec.fmu or "",
+                              [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
-        return build_fmu(folder, spec.fmi_version)
 
     def get(self, path: Path) -> FmuFile:
         """Open ``path`` once per study."""
@@ -74,6 +96,14 @@ class FmuFiles:
         for file in self._open.values():
             file.close()
         self._open.clear()
+
+
+def fmu_content_ids(study: Study, cases: list[str] | None = None) -> dict[str, str]:
+    """``"case.plant"`` -> :meth:`FmuFiles.content_id` for every FMU block of the cases run."""
+    fmus = FmuFiles(study)
+    selected = [study.case(n) for n in cases] if cases else list(study.cases)
+    return {f"{case.name}.{_dotted(spec)}": fmus.content_id(spec, _dotted(spec))
+            for case in selected for spec in case.blocks if spec.fmu}
 
 
 def _dotted(spec: BlockSpec) -> str:

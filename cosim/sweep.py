@@ -16,9 +16,10 @@ parameters, a case's overrides):
     choice = { "blocks.adaptive.parameters.gamma" = [30.0, 100.0] }
 
 Each run is the study with its settings applied, run in its own folder
-``runs/<id>``; ``id`` is a hash of the study file and the run's resolved
-settings, so re-running a sweep skips every run whose folder already holds a
-finished result with the same hash (an interrupted sweep completes only the
+``runs/<id>``; ``id`` is a hash of the study file, the run's resolved
+settings and its plants (their C sources, or the FMU file), so re-running a
+sweep skips every run whose folder already holds a finished result with the
+same hash (an interrupted sweep completes only the
 missing runs). A failing run is recorded as failed, with its reason, and the
 others go on. The sweep writes ``sweep.csv`` and ``sweep.parquet`` (one row
 per run: its settings, status and every case's metrics and comparisons) and
@@ -144,21 +145,27 @@ def _random(table: dict, where: str) -> list[dict[str, Any]]:
 
 
 def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ()) -> str:
-    """The run's id: a hash of the study as the run resolves it.
+    """The run's id: a hash of the study as the run resolves it and of the plants it runs.
 
     That is every table of the study and the files it extends, with the
     run's settings applied and the ``[sweep]`` table left out, written
-    canonically; and the cases it runs. Editing the sweep (adding points,
-    changing others) therefore leaves the ids of unchanged runs as they were.
+    canonically; the cases it runs; and what each FMU is (its plant's
+    sources, or the FMU file's bytes: :func:`cosim.runner.fmu_content_ids`).
+    Editing the sweep (adding points, changing others) therefore leaves the
+    ids of unchanged runs as they were, and editing a plant's C sources
+    makes every run that uses it new.
     """
-    from .study import apply_setting, parse_setting, read_chain
+    from .runner import fmu_content_ids
+    from .study import apply_setting, load_study, parse_setting, read_chain
 
+    settings = list(settings)
     data = read_chain(path)[0]
     for text in settings:
         keys, value = parse_setting(text)
         apply_setting(data, keys, value, text)
     data.pop("sweep", None)
-    text = json.dumps({"study": data, "cases": list(cases)}, sort_keys=True, default=str)
+    plants = fmu_content_ids(load_study(path, settings), list(cases) or None)
+    text = json.dumps({"study": data, "cases": list(cases), "fmus": plants}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -123,8 +123,10 @@ def _wait_for_parts(folder, timeout=60):
 
 def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path, faulty_fmu):
     study = _faulty_study(tmp_path, faulty_fmu[3], duration=3600.0, chunk_rows=500)
+    # A shell's background job inherits SIGINT ignored; the child must see Ctrl-C as a terminal user would.
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"),
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_for_parts(tmp_path / "out" / "default" / "log")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

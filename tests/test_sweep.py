@@ -155,3 +155,24 @@ def test_cosim_sweep_cli_writes_the_table_and_names_bad_input(tmp_path):
     assert bad.returncode == 2 and "no [sweep.grid] or [sweep.random]" in bad.stderr
     record = json.loads(next((tmp_path / "out" / "runs").glob("*/sweep_run.json")).read_text())
     assert record["status"] == "ok" and any(s.startswith("plant.parameters.m=") for s in record["settings"])
+
+
+def test_a_run_id_changes_with_its_plant_sources_or_fmu_file_and_only_then(tmp_path):
+    import shutil
+
+    from cosim.fmubuild import build_fmu
+
+    shutil.copytree(ROOT / "fmus" / "msd", tmp_path / "fmus" / "msd_copy")
+    path = _study(tmp_path, GRID, extra='[plant]\nfmu = "msd_copy"')
+    ids = [r.run_id for r in load_sweep(path).runs]
+    assert [r.run_id for r in load_sweep(path).runs] == ids
+    source = tmp_path / "fmus" / "msd_copy" / "sources" / "msd.c"
+    source.write_text(source.read_text() + "\n/* edited */\n")
+    edited = [r.run_id for r in load_sweep(path).runs]
+    assert not set(edited) & set(ids)                   # every run of the edited plant is new
+
+    fmu = build_fmu(tmp_path / "fmus" / "msd_copy", out_dir=tmp_path / "built")
+    by_file = _study(tmp_path, GRID, "by_file.toml", extra=f'[plant]\nfmu = "{fmu}"')
+    file_ids = [r.run_id for r in load_sweep(by_file).runs]
+    fmu.write_bytes(fmu.read_bytes() + b"\0")           # another FMU file under the same name
+    assert not set(r.run_id for r in load_sweep(by_file).runs) & set(file_ids)
