@@ -13,6 +13,7 @@ carries no lag.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
@@ -50,43 +51,64 @@ class JointSensing(Block):
             inputs += [Port("q_d", n, "rad"), Port("qd_d", n, "rad/s")]
         self.inputs = tuple(inputs)
         self.outputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"))
-        self._q = np.zeros(n)
-        self._signal = np.zeros(n)
+        self.n = n
 
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
-        self.decay = np.exp(-self.bandwidth * ctx.dt)
-        self._one_minus_decay = 1 - self.decay
-        self.rate = np.zeros_like(self._q)   # filtered derivative
-        self._next_rate = np.zeros_like(self._q)
-        self._step = np.zeros_like(self._q)
-        self.previous = np.zeros_like(self._q)  # differentiated signal at the last firing
+        self.decay = float(np.exp(-self.bandwidth * ctx.dt))
+        # Rows: the filtered derivative, the next one (computed by output), the
+        # differentiated signal at the last firing, and at this one.
+        self._state = np.zeros((4, self.n))
         self._started = False
+        self._unused = np.zeros(self.n)     # q_d, qd_d in position mode
 
-    def _differentiated(self, u: Signals) -> np.ndarray:
-        np.dot(self.motor_to_joint, u.theta_m, out=self._q)
-        if self.mode == "error":
-            return np.subtract(self._q, u.q_d, out=self._signal)
-        return self._q
+    @property
+    def rate(self) -> np.ndarray:
+        """The filtered derivative of the differentiated signal at the last firing."""
+        return self._state[RATE]
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        signal = self._differentiated(u)
-        if self._started:   # rate = decay rate + (1 - decay) (signal - previous) / dt, in place
-            np.subtract(signal, self.previous, out=self._step)
-            self._step *= self._one_minus_decay    # the same rounding as the formula, term by term
-            self._step /= self.dt
-            np.multiply(self.rate, self.decay, out=self._next_rate)
-            self._next_rate += self._step
-        else:
-            self._next_rate[:] = self.rate
-        y.q[:] = self._q
-        if self.mode == "error":
-            np.add(self._next_rate, u.qd_d, out=y.qd)
-        else:
-            y.qd[:] = self._next_rate
-        self._latest = signal
+        error = self.mode == "error"
+        q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)
+        _filtered_difference(self.motor_to_joint, u.theta_m, q_d, qd_d, error, self._started, self.decay,
+                             self.dt, self._state, y.q, y.qd)
 
     def update(self, t: float, u: Signals) -> None:
-        self.rate, self._next_rate = self._next_rate, self.rate
-        self.previous[:] = self._latest
+        _commit(self._state)
         self._started = True
+
+
+RATE, NEXT_RATE, PREVIOUS, LATEST = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, decay, dt, state, q, qd):
+    """One firing of :class:`JointSensing`: ``q = inv(j2mp) theta_m`` and the filtered derivative.
+
+    ``rate' = decay rate + (1 - decay) (signal - previous) / dt`` with
+    ``signal = q`` or ``q - q_d``; ``qd`` is that rate, plus ``qd_d`` in
+    error mode. The next rate goes into ``state[NEXT_RATE]`` and the signal
+    into ``state[LATEST]`` for :meth:`JointSensing.update`.
+    """
+    n = q.shape[0]
+    one_minus_decay = 1.0 - decay
+    for i in range(n):
+        angle = 0.0
+        for j in range(n):
+            angle += motor_to_joint[i, j] * theta_m[j]
+        q[i] = angle
+        signal = angle - q_d[i] if error else angle
+        if started:
+            state[NEXT_RATE, i] = state[RATE, i] * decay + (signal - state[PREVIOUS, i]) * one_minus_decay / dt
+        else:
+            state[NEXT_RATE, i] = state[RATE, i]
+        state[LATEST, i] = signal
+        qd[i] = state[NEXT_RATE, i] + qd_d[i] if error else state[NEXT_RATE, i]
+
+
+@njit(cache=True)
+def _commit(state):
+    """The firing's results become the filter's state: rate <- next rate, previous <- latest."""
+    for i in range(state.shape[1]):
+        state[RATE, i] = state[NEXT_RATE, i]
+        state[PREVIOUS, i] = state[LATEST, i]

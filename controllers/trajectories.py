@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from cosim.block import Block, Port, Signals
 from cosim.errors import InputError
@@ -59,7 +60,6 @@ class JointSine(Block):
         if np.any(self.centre - np.abs(self.amplitude) < lo) or np.any(self.centre + np.abs(self.amplitude) > hi):
             raise InputError(f"{name}: centre +- amplitude leaves the joint limits {list(zip(lo, hi, strict=True))}")
         self.outputs = (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
-        self._angle, self._sin, self._cos = np.zeros(n), np.zeros(n), np.zeros(n)
 
     def _blend(self, t: float) -> tuple[float, float, float]:
         """The ramp and its first two time derivatives."""
@@ -72,23 +72,17 @@ class JointSine(Block):
                 (60 * x - 180 * x**2 + 120 * x**3) / T**2)
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        angle, s, c = self._angle, self._sin, self._cos
-        np.add(self.phase, self.omega * t, out=angle)
-        np.sin(angle, out=s)
-        np.cos(angle, out=c)
-        if self.ramp <= 0.0 or t >= self.ramp:
-            # The steady sinusoid in place, rounded exactly as the general formulas below with b = 1.
-            A, w = self.amplitude, self.omega
-            np.multiply(A, s, out=y.q_d)
-            y.q_d += self.centre
-            np.multiply(c, w, out=y.qd_d)
-            y.qd_d *= A
-            np.multiply(s, w * w, out=y.qdd_d)
-            y.qdd_d *= A
-            np.negative(y.qdd_d, out=y.qdd_d)
-            return
         b, bd, bdd = self._blend(t)
-        w, A = self.omega, self.amplitude
-        y.q_d[:] = self.centre + A * b * s
-        y.qd_d[:] = A * (bd * s + b * w * c)
-        y.qdd_d[:] = A * (bdd * s + 2 * bd * w * c - b * w * w * s)
+        _sinusoid(t, self.omega, self.phase, self.amplitude, self.centre, b, bd, bdd, y.q_d, y.qd_d, y.qdd_d)
+
+
+@njit(cache=True)
+def _sinusoid(t, omega, phase, amplitude, centre, b, bd, bdd, q_d, qd_d, qdd_d):
+    """``q_d = centre + b A sin(omega t + phase)`` and its two exact derivatives, with the ramp ``b(t)``."""
+    w = omega
+    for i in range(q_d.shape[0]):
+        angle = phase[i] + w * t
+        s, c, A = np.sin(angle), np.cos(angle), amplitude[i]
+        q_d[i] = centre[i] + A * b * s
+        qd_d[i] = A * (bd * s + b * w * c)
+        qdd_d[i] = A * (bdd * s + 2 * bd * w * c - b * w * w * s)
