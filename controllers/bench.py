@@ -17,7 +17,9 @@ seeded random revolute chains of n = 4, 7, 16, 32, 64 bodies. Before timing,
 each route's outputs are checked equal to the tick's (torque, and the
 adaptation rate mapped to Pinocchio's parameter order); the bench stops if
 they are not. It also measures numba's compile time in a fresh process with
-an empty cache, and the start-up with that cache warm.
+an empty cache, the start-up with that cache warm, and
+``study_numba_cached_s``: what a whole ``cosim run`` of the fig5 study spends
+loading every compiled function it uses from the warm cache.
 """
 
 from __future__ import annotations
@@ -177,21 +179,51 @@ t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
 
+# A whole `cosim run` of the fig5 study's adaptive case (1.05 s simulated), with
+# the time spent in numba's compile-or-load of every compiled function summed.
+_STUDY = """
+import sys, tempfile, time
+from numba.core.dispatcher import Dispatcher
+spent = [0.0]
+compile_for_args = Dispatcher._compile_for_args
+def timed(self, *args, **kws):
+    start = time.perf_counter()
+    try:
+        return compile_for_args(self, *args, **kws)
+    finally:
+        spent[0] += time.perf_counter() - start
+Dispatcher._compile_for_args = timed
+from cosim.cli import main
+with tempfile.TemporaryDirectory() as out:
+    code = main(["run", sys.argv[1], "--out", out, "--quiet", "--case", "adaptive", "--set", "study.duration=1.05"])
+print(code, spent[0])
+"""
+
 
 def startup() -> dict:
     """numba's compile time in a first process (empty cache) and the load with the cache warm (s).
 
-    Both are the time :class:`CompiledSlotineLi` takes to construct, which is
-    when the pass is compiled or loaded.
+    Both are measured twice: for the time :class:`CompiledSlotineLi` takes to
+    construct, which is when the pass is compiled or loaded; and for a whole
+    ``cosim run`` of the fig5 study, summed over every compiled function it
+    calls (the pass, the sensing filter, the trajectory).
     """
+    study = str(Path(__file__).resolve().parents[1] / "studies" / "fig5_joint_sine.toml")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        runs = []
+        runs, study_runs = [], []
         for _ in range(2):
             out = subprocess.run([sys.executable, "-c", _START], env=env, capture_output=True, text=True, check=True)
             runs.append([float(x) for x in out.stdout.split()])
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", _STUDY, study], env=env, capture_output=True, text=True,
+                                 check=True)
+            code, seconds = out.stdout.split()[-2:]
+            if code != "0":
+                raise RuntimeError(f"cosim run {study} failed in the start-up benchmark: {out.stderr}")
+            study_runs.append(float(seconds))
     return {"compile_first_process_s": runs[0][1], "first_call_cached_s": runs[1][1],
-            "import_s": runs[1][0]}
+            "import_s": runs[1][0], "study_numba_cached_s": study_runs[1]}
 
 
 def table(result: dict) -> str:
@@ -205,7 +237,7 @@ def table(result: dict) -> str:
     for n, t, r, y in rows:
         lines.append(f"{'n=' + str(n):>8} {t:9.2f} {r:15.2f} {y:17.2f} {t / r:9.3f} {t / y:13.4f}")
     for key in ("ratio_vs_rnea3_n7", "ratio_vs_regressor_n7", "ratio_vs_rnea3_n64", "slope_16_64",
-                "compile_first_process_s", "first_call_cached_s"):
+                "compile_first_process_s", "first_call_cached_s", "study_numba_cached_s"):
         if key in result:
             lines.append(f"{key} = {result[key]:.4g}")
     return "\n".join(lines)
