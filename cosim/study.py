@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import os
 import re
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -225,6 +226,26 @@ def _read(path: Path) -> tuple[dict, bytes]:
 REPLACED_BY_EXTENSION = ("cases", "comparisons")
 
 
+def _fmu_tables(data: dict) -> Iterator[dict]:
+    """The tables of a study file that may name an FMU: the plant and blocks, also inside cases."""
+    for scope in (data, *(c for c in (data.get("cases") or {}).values() if isinstance(c, dict))):
+        if isinstance(scope.get("plant"), dict):
+            yield scope["plant"]
+        yield from (b for b in (scope.get("blocks") or {}).values() if isinstance(b, dict))
+
+
+def _rebase_fmu_files(data: dict, folder: Path, study_folder: Path) -> None:
+    """Make a base file's relative ``.fmu`` paths relative to the extending study's folder.
+
+    A path in a file is relative to that file; the study resolves FMU paths
+    from its own folder, so a base's paths are rewritten to mean the same file.
+    """
+    for table in _fmu_tables(data):
+        ref = table.get("fmu")
+        if isinstance(ref, str) and (ref.endswith(".fmu") or "/" in ref) and not Path(ref).is_absolute():
+            table["fmu"] = os.path.relpath((folder / ref).resolve(), study_folder.resolve())
+
+
 def read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
     """The study's tables over those of the files it extends (``[study] extends``), its hash and the chain.
 
@@ -248,6 +269,7 @@ def read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
         if not base.is_file():
             raise StudyError(f"{current}: study.extends: no study file {base}")
         base_data, base_raw = _read(base)
+        _rebase_fmu_files(base_data, base.parent, path.parent)
         digest.update(b"\0" + base_raw)
         chain.append(base)
         layers.append(base_data)

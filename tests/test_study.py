@@ -251,3 +251,23 @@ def test_a_study_extends_another_and_its_identity_covers_both(tmp_path):
     orphan.write_text('[study]\nextends = "missing.toml"\n')
     with pytest.raises(StudyError, match="no study file .*missing.toml"):
         load_study(orphan)
+
+
+def test_a_base_studys_relative_fmu_path_means_the_file_next_to_the_base(tmp_path):
+    from cosim.fmubuild import build_fmu
+
+    from .conftest import ROOT
+
+    base_folder, child_folder = tmp_path / "lab" / "studies", tmp_path / "elsewhere"
+    base_folder.mkdir(parents=True)
+    child_folder.mkdir()
+    build_fmu(ROOT / "fmus" / "msd", out_dir=tmp_path / "lab" / "plants")      # lab/plants/msd.fmu
+    text = (STUDIES / "msd_pd.toml").read_text().replace('fmu = "msd"', 'fmu = "../plants/msd.fmu"')
+    assert '"../plants/msd.fmu"' in text
+    (base_folder / "base.toml").write_text(text)
+    child = child_folder / "child.toml"
+    child.write_text(f'[study]\nextends = "{base_folder / "base.toml"}"\nduration = 2.5\n')
+    plant = next(b for b in load_study(child).case("pd").blocks if b.name == "plant")
+    assert (child_folder / plant.fmu).resolve() == (tmp_path / "lab" / "plants" / "msd.fmu").resolve()
+    run = run_study(load_study(child), tmp_path / "out", progress=False, report=False)
+    assert run.error is None, run.error
