@@ -12,7 +12,7 @@ from controllers.model import from_robot
 from controllers.robot import load_robot
 from controllers.urdf import example_robot_urdf, robot_tables, write_robot_file
 
-from .conftest import ROOT
+from .conftest import ROOT, STUDIES
 from .helpers import IDEAL, initial_outputs, lossless
 
 pin = pytest.importorskip("pinocchio")
@@ -142,3 +142,17 @@ def test_unsupported_chains_and_unknown_links_are_named(tmp_path):
         robot_tables(urdf, "c", "s")
     with pytest.raises(ValueError, match="no link 'cc' in the URDF"):
         robot_tables(urdf, "cc", "s")
+
+
+def test_the_panda_from_its_urdf_runs_figure_5_and_adaptation_pays(cosim_run):
+    # The first 5 s of studies/panda_joint_sine.toml (a 2 s sinusoid, ramped in over 1 s).
+    result = cosim_run(STUDIES / "panda_joint_sine.toml",
+                       settings=["study.duration=5.0", "metrics.rms_error_last_2s_deg.start=3.0"])
+    result.assert_ok()
+    assert all(all(v["passed"] for v in audits.values()) for audits in result.summary["audits"].values())
+    improvement = np.array(result.summary["metrics"]["improvement_last_2s"])
+    # t = 3-5 s: 3 (joint 5) to 47; the 10 s study's last 2 s: 15 to 155
+    assert improvement.shape == (7,) and np.all(improvement > 2.5) and np.median(improvement) > 7, improvement
+    growth_pd = np.array(result.summary["metrics"]["payload_error_growth_pd"])
+    growth_adaptive = np.array(result.summary["metrics"]["payload_error_growth_adaptive"])
+    assert np.max(growth_pd) > 1.2 and np.max(growth_pd) > np.max(growth_adaptive)
