@@ -17,6 +17,8 @@ unmodeled dynamics V need not be monotone: the verdict then says how far.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from cosim.audits import Verdict, running_integral, worst_drawdown
@@ -24,11 +26,11 @@ from cosim.errors import StudyError
 from cosim.recorder import Log
 
 from .adaptive import robot_friction
-from .closed_forms import mass_matrix, rotor_inertia_matrix
+from .compiled import CompiledSlotineLi
 from .model import from_robot
 from .parameters import rule_base
 from .robot_files import robot
-from .slotine_li import SlotineLi, true_parameters
+from .slotine_li import true_parameters
 
 _KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance",
          "samples"}
@@ -53,6 +55,22 @@ def _parameter_energy(meta: dict, P: np.ndarray):
         return lambda a_err: 0.5 * a_err[idx] @ inverse @ a_err[idx]
     adapted = P > 0
     return lambda a_err: 0.5 * np.sum(a_err[adapted] ** 2 / P[adapted])
+
+
+def inertia_product(tree):
+    """``(q, v, a) -> (H(q) + R) v``, the inertia (rotors included) times v, by one compiled pass.
+
+    Table 1 with ``qd = qd_r = 0``, ``qdd_r = v`` and no gravity leaves only
+    the inertial term ``Y(q, 0, 0, v) a = (H + R) v``, the friction terms
+    vanishing with the reference velocity: no mass matrix is formed.
+    """
+    pass_ = CompiledSlotineLi(replace(tree, gravity=np.zeros(3)))
+    zero, no_gain = np.zeros(tree.n), np.zeros(pass_.layout.size)
+
+    def product(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return pass_.tick(q, zero, zero, v, zero, a, no_gain)[0]
+
+    return product
 
 
 def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
@@ -87,15 +105,15 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     qd_r, qdd_r = log[f"{reference}.qd_r"][pick], log[f"{reference}.qdd_r"][pick]
     adapted = P > 0
     parameter_energy = _parameter_energy(meta, P)
-    R = rotor_inertia_matrix(tree)
-    controller = SlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
+    controller = CompiledSlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
+    inertia = inertia_product(tree)
     zero, no_gain = np.zeros(tree.n), np.zeros(P.size)
     kinetic = np.empty(len(t))
     parameter = np.empty(len(t))
     coupling = np.empty(len(t))  # s^T Y a~
     for k in range(len(t)):
         a_err = a_hat[k] - a_true
-        kinetic[k] = 0.5 * s[k] @ (mass_matrix(tree, q[k]) + R) @ s[k]
+        kinetic[k] = 0.5 * s[k] @ inertia(q[k], s[k], a_true)
         parameter[k] = parameter_energy(a_err)
         Ya = controller.tick(q[k], qd[k], qd_r[k], qdd_r[k], zero, np.where(adapted, a_err, 0.0), no_gain)[0]
         coupling[k] = s[k] @ Ya

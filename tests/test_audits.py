@@ -167,3 +167,21 @@ def test_a_bond_on_an_input_port_audits_the_signal_wired_to_it(cosim_run):
     assert bonds["plant.F"] == {"effort": "controller.u", "flow": "plant.v"}
     verdict = result.summary["audits"]["pd"]["plant_passivity"]
     assert verdict["passed"] and verdict["detail"]["effort"] == "controller.u"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_storage_audits_inertia_product_is_the_mass_matrix_with_rotors(seed):
+    from controllers.audits import inertia_product
+    from controllers.closed_forms import mass_matrix, rotor_inertia_matrix
+    from controllers.model import from_robot, random_tree
+    from controllers.robot_files import robot
+    from controllers.slotine_li import true_parameters
+
+    rng = np.random.default_rng(seed)
+    for tree in (from_robot(robot("wam4")), random_tree(7, rng, rotors=3)):
+        a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))   # friction must drop out
+        product = inertia_product(tree)
+        for _ in range(5):
+            q, v = rng.uniform(-np.pi, np.pi, tree.n), rng.normal(size=tree.n)
+            expected = (mass_matrix(tree, q) + rotor_inertia_matrix(tree)) @ v
+            assert np.allclose(product(q, v, a), expected, rtol=1e-12, atol=1e-12)
