@@ -20,6 +20,29 @@ _DEGREES = {"rad": ("deg", 180.0 / 3.141592653589793), "rad/s": ("deg/s", 180.0 
             "rad/s2": ("deg/s2", 180.0 / 3.141592653589793)}
 
 
+# A plot is at most about 720 pixels wide: more points than this per line only cost drawing time.
+MAX_LINE_POINTS = 2000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, points: int = MAX_LINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """A long series thinned for plotting: each bucket's minimum and maximum, in time order.
+
+    Every extreme of ``y`` stays on the plot (a spike is not averaged away);
+    a series of at most ``2 points`` samples is returned as it is.
+    """
+    n = len(t)
+    if n <= 2 * points:
+        return t, y
+    size = n // points
+    whole = (n // size) * size
+    tb, yb = t[:whole].reshape(-1, size), y[:whole].reshape(-1, size)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first, second, rows = np.minimum(lo, hi), np.maximum(lo, hi), np.arange(len(tb))
+    t_out = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    y_out = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.concatenate([t_out, t[whole:]]), np.concatenate([y_out, y[whole:]])
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
@@ -95,7 +118,7 @@ def _plot(signal: str, logs: dict[str, Log], path: Path, units: dict[str, str] |
             continue
         values = factor * log[signal].reshape(len(log), -1)
         for i in range(n):
-            axes[i, 0].plot(log.t, values[:, i], label=case, linewidth=1)
+            axes[i, 0].plot(*envelope(log.t, values[:, i]), label=case, linewidth=1)
     for i in range(n):
         axes[i, 0].set_ylabel(f"[{i}] ({unit})" if n > 1 else f"({unit})" if unit else "")
         axes[i, 0].grid(True, alpha=0.3)
@@ -122,22 +145,22 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
     kind = verdict["kind"]
     if kind == "energy_balance":
         E, W, D = (log[spec[k]].reshape(len(t), -1)[:, 0] for k in ("stored", "supplied", "dissipated"))
-        ax.plot(t, E - E[0], label="stored change")
-        ax.plot(t, W - W[0], label="supplied")
-        ax.plot(t, D - D[0], label="dissipated")
-        ax.plot(t, (E - E[0]) - (W - W[0]) + (D - D[0]), label="residual", color="k")
+        ax.plot(*envelope(t, E - E[0]), label="stored change")
+        ax.plot(*envelope(t, W - W[0]), label="supplied")
+        ax.plot(*envelope(t, D - D[0]), label="dissipated")
+        ax.plot(*envelope(t, (E - E[0]) - (W - W[0]) + (D - D[0])), label="residual", color="k")
     elif kind == "passivity":
         detail = verdict["detail"]
         e, f = (log[detail[k]].reshape(len(t), -1) for k in ("effort", "flow"))
-        ax.plot(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1)),
+        ax.plot(*envelope(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1))),
                 label="energy supplied to the port")
         ax.axhline(-verdict["detail"].get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
     elif kind == "interface":
         from .audits import interface_energy
 
         injected, work = interface_energy(log, spec)
-        ax.plot(t, work, label="work through the hold")
-        ax.plot(t, injected, label="energy injected by the hold", color="k")
+        ax.plot(*envelope(t, work), label="work through the hold")
+        ax.plot(*envelope(t, injected), label="energy injected by the hold", color="k")
     elif kind == "storage" and "series" in verdict["detail"]:
         series = verdict["detail"]["series"]
         ax.plot(series["t"], series["V"], label="V (eq. 5)")

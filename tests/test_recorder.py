@@ -132,3 +132,18 @@ def test_a_failing_part_write_is_reported_at_close_and_earlier_parts_stay(tmp_pa
         Master(built, 1e-3).run(0.05, recorder=recorder)
     assert sorted(p.name for p in (tmp_path / "log").glob("part-*.parquet")) == ["part-00000.parquet",
                                                                                "part-00001.parquet"]
+
+
+def test_the_plot_envelope_keeps_every_extreme_in_time_order():
+    from cosim.report import envelope
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 10.0, 20001)
+    y = np.sin(t) + 0.01 * rng.normal(size=t.size)
+    y[12345] = 5.0                                   # a one-sample spike
+    t_out, y_out = envelope(t, y, points=500)
+    assert len(t_out) <= 2 * 500 + 40 and np.all(np.diff(t_out) >= 0)
+    assert y_out.max() == 5.0 and y_out.min() == y.min()
+    assert set(zip(t_out.tolist(), y_out.tolist())) <= set(zip(t.tolist(), y.tolist()))   # only real samples
+    short = np.arange(10.0)
+    assert envelope(short, short, points=500)[1] is short
