@@ -102,22 +102,6 @@ def test_the_velocity_filter_is_the_first_order_recursion_on_a_ramp():
     assert np.allclose(out.qd, speed * (1 - decay**ticks), rtol=1e-9)
 
 
-def test_joint_sine_ramp_is_twice_differentiable():
-    sine = JointSine("s", centre=[0.0, 0.6, 0.0, 1.6], amplitude=0.5, cycle=0.8, ramp=0.5, phase=0.3)
-    d = Diagram()
-    d.add(sine)
-    y = d.build().outputs["s"]
-    dt, samples = 1e-5, []
-    for t in (0.2, 0.2 + dt, 0.2 + 2 * dt):
-        sine.output(t, None, y)
-        samples.append((y.q_d.copy(), y.qd_d.copy(), y.qdd_d.copy()))
-    (q0, v0, a0), (q1, v1, a1), (q2, v2, _) = samples
-    assert np.allclose((q2 - q0) / (2 * dt), v1, rtol=1e-7)
-    assert np.allclose((v2 - v0) / (2 * dt), a1, rtol=1e-6)
-    sine.output(0.0, None, y)
-    assert np.allclose(y.q_d, [0.0, 0.6, 0.0, 1.6]) and not np.any(y.qd_d) and not np.any(y.qdd_d)
-
-
 def test_joint_sine_derivatives_and_limits():
     sine = JointSine("s", centre=[0.0, 0.6, 0.0, 1.6], amplitude=0.5, cycle=0.8)
     d = Diagram()

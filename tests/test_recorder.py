@@ -144,6 +144,6 @@ def test_the_plot_envelope_keeps_every_extreme_in_time_order():
     t_out, y_out = envelope(t, y, points=500)
     assert len(t_out) <= 2 * 500 + 40 and np.all(np.diff(t_out) >= 0)
     assert y_out.max() == 5.0 and y_out.min() == y.min()
-    assert set(zip(t_out.tolist(), y_out.tolist())) <= set(zip(t.tolist(), y.tolist()))   # only real samples
+    assert set(zip(t_out.tolist(), y_out.tolist(), strict=True)) <= set(zip(t.tolist(), y.tolist(), strict=True))
     short = np.arange(10.0)
     assert envelope(short, short, points=500)[1] is short
