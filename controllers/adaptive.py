@@ -359,6 +359,9 @@ class SlidingPD(Block):
         n = self.kd.size
         if np.any(self.kd < 0):
             raise InputError(f"{name}.kd must be non-negative")
+        if torque_limit is not None and np.size(torque_limit) not in (1, n):
+            raise InputError(f"{name}: kd has {n} values and torque_limit {np.size(torque_limit)}; "
+                             "give one of each per joint")
         self.limit = None if torque_limit is None else vector_of(torque_limit, n, f"{name}.torque_limit")
         self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
         self.outputs = (Port("tau", n, "N.m", role="effort"),

@@ -228,8 +228,20 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
     :class:`StudyRun` and in ``summary.json``, which is always written.
     With ``profile``, each case's entry gets the time per tick of every
     block method and of the recorder (:class:`cosim.master.TickProfile`).
+
+    Raises
+    ------
+    StudyError, InputError
+        Before anything runs or is written, for a case the study does not
+        have or an output folder that already holds one of the cases' logs
+        (whose ``summary.json`` is then left as it was).
     """
     out = Path(out_dir)
+    selected = [study.case(n) for n in cases] if cases else list(study.cases)
+    for case in selected:
+        if any((out / case.name / "log").glob("part-*.parquet")):
+            raise InputError(f"{out / case.name / 'log'} already holds a log; choose another output folder "
+                             "(nothing was run or overwritten)")
     out.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
     summary: dict[str, Any] = {"status": "ok", "study": str(study.path), "error": None,
@@ -239,7 +251,6 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
     run = StudyRun(summary, out)
     fmus = FmuFiles(study)
     try:
-        selected = [study.case(n) for n in cases] if cases else list(study.cases)
         for case in selected:
             entry = _run_case(study, case, out, fmus, progress, run, profile)
             summary["cases"][case.name] = entry

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CosimError, StudyError
+from .errors import CosimError, InputError, StudyError
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice")
 TABLE_NAME = "sweep"
@@ -377,12 +377,19 @@ class _SingleThreadedBlas:
         return False
 
 
+DASK_CONNECT_TIMEOUT_S = 20
+
+
 def _run_on_dask(pending: list[SweepRun], args, finish, scheduler: str) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise CosimError("--scheduler needs Dask's 'distributed' package: pip install distributed") from None
-    with Client(scheduler, set_as_default=False) as client:
+    try:
+        client = Client(scheduler, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc})") from None
+    with client:
         futures = {client.submit(run_one, *args(run), pure=False, key=f"cosim-run-{run.run_id}-{time.time_ns()}"):
                    run for run in pending}
         try:

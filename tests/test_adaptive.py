@@ -243,11 +243,14 @@ def test_estimates_are_held_while_a_torque_is_clipped():
 def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
     from controllers.adaptive import SlidingVariable
     from cosim.block import Signals
+    from cosim.errors import InputError
 
     pd = SlidingPD("pd", kd=[10.0, 10.0], torque_limit=[5.0, 50.0])
     y = Signals({"tau": np.zeros(2), "saturated": np.zeros(2)})
     pd.output(0.0, Signals({"s": np.array([1.0, 1.0]), "tau_ff": np.zeros(2)}), y)
     assert np.array_equal(y.tau, [-5.0, -10.0]) and np.array_equal(y.saturated, [1.0, 0.0])
+    with pytest.raises(InputError, match="kd has 2 values and torque_limit 4"):
+        SlidingPD("pd", kd=[10.0, 10.0], torque_limit=[5.0, 50.0, 5.0, 5.0])
     u = Signals({"qd": np.array([1.0, 2.0]), "qd_r": np.array([0.5, 0.5]), "qdd_r": np.array([10.0, -10.0]),
                  "t_r": np.array([0.1])})
     for extrapolate, expected in ((False, [0.5, 1.5]), (True, [0.5 - 10.0 * 0.002, 1.5 + 10.0 * 0.002])):

@@ -54,8 +54,19 @@ def test_one_case_only_and_unknown_case(tmp_path):
                  "--set", "study.duration=2.5")
     assert done.returncode == 0, done.stderr
     assert list(json.loads((tmp_path / "summary.json").read_text())["cases"]) == ["pd"]
-    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path / "x", "--case", "pdd", "--quiet")
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path / "x", "--case", "pdd")
     assert done.returncode == 2 and "no case named 'pdd'; did you mean 'pd'" in done.stderr
+    assert done.stdout == "" and not (tmp_path / "x").exists()             # nothing run, nothing written
+
+
+def test_a_used_output_folder_is_refused_and_its_results_kept(tmp_path):
+    first = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet",
+                  "--set", "study.duration=2.5")
+    assert first.returncode == 0, first.stderr
+    summary = (tmp_path / "summary.json").read_text()
+    again = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--set", "study.duration=2.5")
+    assert again.returncode == 2 and f"{tmp_path / 'pd' / 'log'} already holds a log" in again.stderr
+    assert again.stdout == "" and (tmp_path / "summary.json").read_text() == summary
 
 
 def test_metric_window_after_the_end_is_rejected_before_running(tmp_path):

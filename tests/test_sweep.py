@@ -176,3 +176,18 @@ def test_a_run_id_changes_with_its_plant_sources_or_fmu_file_and_only_then(tmp_p
     file_ids = [r.run_id for r in load_sweep(by_file).runs]
     fmu.write_bytes(fmu.read_bytes() + b"\0")           # another FMU file under the same name
     assert not set(r.run_id for r in load_sweep(by_file).runs) & set(file_ids)
+
+
+def test_an_unreachable_dask_scheduler_is_named_and_nothing_is_lost(tmp_path, monkeypatch):
+    from cosim import sweep as sweep_module
+    from cosim.errors import InputError
+
+    monkeypatch.setattr(sweep_module, "DASK_CONNECT_TIMEOUT_S", 1)
+    path = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0]')
+    run_sweep(load_sweep(path), tmp_path / "out", workers=1)
+    table = (tmp_path / "out" / "sweep.csv").read_text()
+    more = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0, 2.0]', "more.toml")  # one run to do
+    for address in ("tcp://127.0.0.1:1", "not-a-scheduler://x"):
+        with pytest.raises(InputError, match=r"--scheduler .*: cannot reach a Dask scheduler there"):
+            run_sweep(load_sweep(more), tmp_path / "out", scheduler=address)
+    assert (tmp_path / "out" / "sweep.csv").read_text() == table
