@@ -14,7 +14,9 @@ from __future__ import annotations
 import fnmatch
 import json
 import os
+import signal as posix_signals
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -161,28 +163,30 @@ class Recorder:
         the other of two chunk buffers. Parts are written in order, each
         under a hidden name and then renamed, so a reader never sees half a part.
         """
-        n = self._row
-        if n == 0 or self._failed:          # after a failed write no later part: a log with a hole misleads
+        if self._row == 0 or self._failed:  # after a failed write no later part: a log with a hole misleads
             return
         self._wait()                        # at most one part in flight: its buffers come back
-        chunk = (self._ticks, self._times, self._values)
-        part = self.folder / f"part-{self._part:05d}.parquet"
-        self._writing = self._writer.submit(self._write, chunk, n, part)
-        if self._spare is None:
-            self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
-        self._ticks, self._times, self._values = self._spare
-        self._rows = list(self._values)
-        self._spare = chunk
-        self._part += 1
-        self._row = 0
+        # Handing the chunk over and swapping buffers is one step: a Ctrl-C between the two
+        # would have the chunk written twice (or never) by the flush on close.
+        with _ctrl_c_deferred():
+            n, chunk = self._row, (self._ticks, self._times, self._values)
+            part = self.folder / f"part-{self._part:05d}.parquet"
+            self._writing = self._writer.submit(self._write, chunk, n, part)
+            if self._spare is None:
+                self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
+            self._ticks, self._times, self._values = self._spare
+            self._rows = list(self._values)
+            self._spare = chunk
+            self._part += 1
+            self._row = 0
 
     def _write(self, chunk: tuple, n: int, final: Path) -> int:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         ticks, times, values = chunk
-        arrays = [pa.array(ticks[:n]), pa.array(times[:n])]
-        arrays += [pa.array(values[:n, j]) for j in range(len(self.columns))]
+        arrays = [_arrow_column(ticks[:n], np.int64), _arrow_column(times[:n], np.float64)]
+        arrays += [_arrow_column(values[:n, j], np.float64) for j in range(len(self.columns))]
         table = pa.Table.from_arrays(arrays, schema=self._schema)
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
         pq.write_table(table, partial)
@@ -190,14 +194,22 @@ class Recorder:
         return n
 
     def _wait(self) -> None:
-        """Wait for the part in flight; count its rows, or raise its error."""
-        writing, self._writing = self._writing, None
-        if writing is not None:
-            try:
-                self.rows_written += writing.result()
-            except BaseException:
-                self._failed = True         # raised once, here; the parts before it stay
-                raise
+        """Wait for the part in flight; count its rows, or raise its error.
+
+        Interrupted while waiting (Ctrl-C), the part stays in flight: the next
+        wait, on close, finds it there.
+        """
+        writing = self._writing
+        if writing is None:
+            return
+        try:
+            written = writing.result()
+        except BaseException:
+            if writing.done():              # the write itself failed: raised once, here; the parts before it stay
+                self._writing, self._failed = None, True
+            raise
+        self._writing = None
+        self.rows_written += written
 
     def close(self) -> None:
         """Flush what is left and wait until every part is on disk; the log is complete."""
@@ -222,8 +234,8 @@ class Log:
         self._table = table
         self.metadata = meta
         self.layout: dict[str, dict[str, Any]] = meta.get("signals", {})
-        self.t = table.column("t").to_numpy()
-        self.tick = table.column("tick").to_numpy()
+        self.t = self._column("t")
+        self.tick = self._column("tick")
 
     @property
     def signals(self) -> list[str]:
@@ -246,12 +258,44 @@ class Log:
             raise KeyError(f"signal '{signal}' was not recorded" + closest(signal, self.layout))
         columns = self.layout[signal]["columns"]
         if len(columns) == 1:
-            return self._table.column(columns[0]).to_numpy()
-        return np.column_stack([self._table.column(c).to_numpy() for c in columns])
+            return self._column(columns[0])
+        return np.column_stack([self._column(c) for c in columns])
+
+    def _column(self, name: str) -> np.ndarray:
+        """One column as numpy, read from its buffer: Arrow's to_numpy imports pandas (0.2 s) first."""
+        column = self._table.column(name).combine_chunks()
+        if column.null_count:           # never written by the recorder; Arrow knows what to do
+            return column.to_numpy(zero_copy_only=False)
+        dtype = np.dtype(column.type.to_pandas_dtype())
+        values = np.frombuffer(column.buffers()[1], dtype=dtype, count=len(column),
+                               offset=column.offset * dtype.itemsize)
+        values.flags.writeable = False  # a view of the log itself, as to_numpy's would be
+        return values
 
     def to_pandas(self):
         """The whole log as a pandas DataFrame (one column per scalar)."""
         return self._table.to_pandas()
+
+
+@contextmanager
+def _ctrl_c_deferred():
+    """Hold SIGINT back over a few statements that must not be split (POSIX; elsewhere a no-op)."""
+    if not hasattr(posix_signals, "pthread_sigmask"):
+        yield
+        return
+    previous = posix_signals.pthread_sigmask(posix_signals.SIG_BLOCK, {posix_signals.SIGINT})
+    try:
+        yield
+    finally:
+        posix_signals.pthread_sigmask(posix_signals.SIG_SETMASK, previous)
+
+
+def _arrow_column(values: np.ndarray, dtype: type):
+    """An Arrow array of a numpy column, from its buffer (pa.array would import pandas, 0.2 s)."""
+    import pyarrow as pa
+
+    values = np.ascontiguousarray(values, dtype=dtype)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
 
 
 def load_log(folder: Path | str) -> Log:
@@ -268,7 +312,9 @@ def load_log(folder: Path | str) -> Log:
     parts = sorted(folder.glob("part-*.parquet"))
     if not parts:
         raise FileNotFoundError(f"{folder} holds no log parts")
-    table = pq.read_table(folder)
-    table = table.sort_by("tick")  # datasets do not promise file order
+    import pyarrow as pa
+
+    # Part by part rather than pq.read_table(folder), whose dataset path imports pandas (0.3 s).
+    table = pa.concat_tables([pq.ParquetFile(part).read() for part in parts]).sort_by("tick")
     meta = json.loads(pq.read_schema(parts[0]).metadata[META_KEY])
     return Log(table, meta)

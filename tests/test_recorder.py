@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -147,3 +148,30 @@ def test_the_plot_envelope_keeps_every_extreme_in_time_order():
     assert set(zip(t_out.tolist(), y_out.tolist(), strict=True)) <= set(zip(t.tolist(), y.tolist(), strict=True))
     short = np.arange(10.0)
     assert envelope(short, short, points=500)[1] is short
+
+
+def test_ctrl_c_at_any_moment_leaves_every_tick_once(tmp_path):
+    """Real SIGINTs at random moments of a run with tiny chunks: the log is every tick up to the stop, once."""
+    import signal
+    import threading
+
+    from cosim.errors import Interrupted
+    from cosim.library import Constant
+
+    rng = np.random.default_rng(1)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # also where a shell ignores SIGINT
+    try:
+        for attempt in range(40):
+            d = Diagram()
+            d.add(Constant("c", value=[1.0, 2.0]))
+            built = d.build()
+            recorder = Recorder(tmp_path / f"log{attempt}", built, chunk_rows=7)
+            timer = threading.Timer(rng.uniform(0.01, 0.05), os.kill, (os.getpid(), signal.SIGINT))
+            timer.start()
+            with pytest.raises(Interrupted):
+                Master(built, 1e-3).run(3600.0, recorder=recorder)
+            timer.join()
+            log = load_log(tmp_path / f"log{attempt}")
+            assert len(log) > 0 and list(log.tick) == list(range(len(log))), attempt
+    finally:
+        signal.signal(signal.SIGINT, previous)
