@@ -28,6 +28,9 @@ def _run(args: argparse.Namespace) -> int:
         for name, entry in summary["cases"].items():
             figures = ", ".join(f"{k}={_short(v)}" for k, v in entry.get("metrics", {}).items())
             print(f"{name}: {entry['status']}" + (f"  {figures}" if figures else ""))
+            verdicts = summary["audits"].get(name, {})
+            if verdicts:
+                print("  audits: " + ", ".join(_verdict(audit, v) for audit, v in verdicts.items()))
     for name, entry in summary["cases"].items():
         if "profile" in entry:
             from .master import profile_table
@@ -42,6 +45,13 @@ def _run(args: argparse.Namespace) -> int:
     if run.error is not None:
         print(f"cosim: error: {run.error}", file=sys.stderr)
     return run.exit_code
+
+
+def _verdict(name: str, verdict: dict) -> str:
+    """``name pass`` or ``name FAIL (worst W > tolerance T)``."""
+    if verdict["passed"]:
+        return f"{name} pass"
+    return f"{name} FAIL (worst {_short(verdict['worst'])} > {_short(verdict['tolerance'])})"
 
 
 def _sweep(args: argparse.Namespace) -> int:
