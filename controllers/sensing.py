@@ -62,11 +62,6 @@ class JointSensing(Block):
         self._started = False
         self._unused = np.zeros(self.n)     # q_d, qd_d in position mode
 
-    @property
-    def rate(self) -> np.ndarray:
-        """The filtered derivative of the differentiated signal at the last firing."""
-        return self._state[RATE]
-
     def output(self, t: float, u: Signals, y: Signals) -> None:
         error = self.mode == "error"
         q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)

@@ -105,10 +105,10 @@ def _short(value) -> str:
 
 def _audit(args: argparse.Namespace) -> int:
     from .audits import run_audits
-    from .recorder import load_log
+    from .recorder import holds_log, load_log
 
     run_dir = Path(args.run_dir)
-    logs = sorted(p for p in run_dir.glob("*/log") if any(p.glob("part-*.parquet")))
+    logs = sorted(p for p in run_dir.glob("*/log") if holds_log(p))
     if not logs:
         raise InputError(f"{run_dir} holds no case logs (expected <case>/log/part-*.parquet)")
     all_passed, rows = True, []

@@ -105,7 +105,7 @@ class Recorder:
             raise InputError("record.decimation and record.chunk_rows must be >= 1")
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
-        if any(self.folder.glob("part-*.parquet")):
+        if holds_log(self.folder):
             raise InputError(f"{self.folder} already holds a log; choose another output folder")
         self.decimation = decimation
         self.chunk_rows = chunk_rows
@@ -275,6 +275,11 @@ class Log:
     def to_pandas(self):
         """The whole log as a pandas DataFrame (one column per scalar)."""
         return self._table.to_pandas()
+
+
+def holds_log(folder: Path) -> bool:
+    """Whether ``folder`` already holds (part of) a log."""
+    return any(folder.glob("part-*.parquet"))
 
 
 @contextmanager

@@ -27,8 +27,8 @@ from .fmubuild import build_fmu, find_plant, load_plant_spec, source_digest
 from .master import Master, TickProfile, ticks_for
 from .metrics import compare, compute_metric
 from .progress import ProgressBar
-from .recorder import Recorder, load_log, select_signals
-from .study import BlockSpec, CaseConfig, Study, audit_signals
+from .recorder import Recorder, holds_log, load_log, select_signals
+from .study import BlockSpec, CaseConfig, Study, audit_signals, names_fmu_file
 
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
@@ -72,7 +72,7 @@ class FmuFiles:
 
     def _file(self, spec: BlockSpec) -> Path | None:
         ref = spec.fmu or ""
-        if ref.endswith(".fmu") or "/" in ref:
+        if names_fmu_file(ref):
             path = Path(ref)
             return path if path.is_absolute() else (self.study.folder / path)
         return None
@@ -101,7 +101,7 @@ class FmuFiles:
 def fmu_content_ids(study: Study, cases: list[str] | None = None) -> dict[str, str]:
     """``"case.plant"`` -> :meth:`FmuFiles.content_id` for every FMU block of the cases run."""
     fmus = FmuFiles(study)
-    selected = [study.case(n) for n in cases] if cases else list(study.cases)
+    selected = study.selected(cases)
     return {f"{case.name}.{_dotted(spec)}": fmus.content_id(spec, _dotted(spec))
             for case in selected for spec in case.blocks if spec.fmu}
 
@@ -237,9 +237,9 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
         (whose ``summary.json`` is then left as it was).
     """
     out = Path(out_dir)
-    selected = [study.case(n) for n in cases] if cases else list(study.cases)
+    selected = study.selected(cases)
     for case in selected:
-        if any((out / case.name / "log").glob("part-*.parquet")):
+        if holds_log(out / case.name / "log"):
             raise InputError(f"{out / case.name / 'log'} already holds a log; choose another output folder "
                              "(nothing was run or overwritten)")
     out.mkdir(parents=True, exist_ok=True)

@@ -175,6 +175,10 @@ class Study:
                 return case
         raise StudyError(f"{self.path}: no case named '{name}'" + closest(name, [c.name for c in self.cases]))
 
+    def selected(self, names: Iterable[str] | None = None) -> list[CaseConfig]:
+        """The cases called ``names`` (every case if none), in that order; an unknown name raises."""
+        return [self.case(n) for n in names] if names else list(self.cases)
+
 
 # --- loading ---------------------------------------------------------------
 
@@ -226,6 +230,11 @@ def _read(path: Path) -> tuple[dict, bytes]:
 REPLACED_BY_EXTENSION = ("cases", "comparisons")
 
 
+def names_fmu_file(ref: str) -> bool:
+    """Whether a block's ``fmu`` is a file path (``*.fmu`` or with a ``/``) rather than a plant name."""
+    return ref.endswith(".fmu") or "/" in ref
+
+
 def _fmu_tables(data: dict) -> Iterator[dict]:
     """The tables of a study file that may name an FMU: the plant and blocks, also inside cases."""
     for scope in (data, *(c for c in (data.get("cases") or {}).values() if isinstance(c, dict))):
@@ -242,7 +251,7 @@ def _rebase_fmu_files(data: dict, folder: Path, study_folder: Path) -> None:
     """
     for table in _fmu_tables(data):
         ref = table.get("fmu")
-        if isinstance(ref, str) and (ref.endswith(".fmu") or "/" in ref) and not Path(ref).is_absolute():
+        if isinstance(ref, str) and names_fmu_file(ref) and not Path(ref).is_absolute():
             table["fmu"] = os.path.relpath((folder / ref).resolve(), study_folder.resolve())
 
 

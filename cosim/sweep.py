@@ -19,11 +19,11 @@ Each run is the study with its settings applied, run in its own folder
 ``runs/<id>``; ``id`` is a hash of the study file, the run's resolved
 settings and its plants (their C sources, or the FMU file), so re-running a
 sweep skips every run whose folder already holds a finished result with the
-same hash (an interrupted sweep completes only the
-missing runs). A failing run is recorded as failed, with its reason, and the
-others go on. The sweep writes ``sweep.csv`` and ``sweep.parquet`` (one row
-per run: its settings, status and every case's metrics and comparisons) and
-``sweep.md``, a report plotting each metric against each swept setting.
+same hash (an interrupted sweep completes only the missing runs). A failing
+run is recorded as failed, with its reason, and the others go on. The sweep
+writes ``sweep.csv`` and ``sweep.parquet`` (one row per run: its settings,
+status and every case's metrics and comparisons) and ``sweep.md``, a report
+plotting each metric against each swept setting.
 
 Runs execute in this process (``workers = 1``), on a local process pool, or
 on a Dask distributed cluster (``scheduler`` = its address). Every run is
@@ -144,7 +144,7 @@ def _random(table: dict, where: str) -> list[dict[str, Any]]:
             for _ in range(samples)]
 
 
-def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ()) -> str:
+def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = (), study=None) -> str:
     """The run's id: a hash of the study as the run resolves it and of the plants it runs.
 
     That is every table of the study and the files it extends, with the
@@ -153,7 +153,8 @@ def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ())
     sources, or the FMU file's bytes: :func:`cosim.runner.fmu_content_ids`).
     Editing the sweep (adding points, changing others) therefore leaves the
     ids of unchanged runs as they were, and editing a plant's C sources
-    makes every run that uses it new.
+    makes every run that uses it new. ``study`` is the run's study if the
+    caller has it loaded already.
     """
     from .runner import fmu_content_ids
     from .study import apply_setting, load_study, parse_setting, read_chain
@@ -164,7 +165,7 @@ def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = ())
         keys, value = parse_setting(text)
         apply_setting(data, keys, value, text)
     data.pop("sweep", None)
-    plants = fmu_content_ids(load_study(path, settings), list(cases) or None)
+    plants = fmu_content_ids(study or load_study(path, settings), list(cases) or None)
     text = json.dumps({"study": data, "cases": list(cases), "fmus": plants}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -207,10 +208,10 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
         run = SweepRun(index, settings, "")
         texts = [*base_settings, *run.setting_texts()]
         try:
-            load_study(path, texts)
+            study = load_study(path, texts)
         except StudyError as exc:
             raise StudyError(f"{where}: run {index} ({', '.join(run.setting_texts())}): {exc}") from None
-        sweep.runs.append(SweepRun(index, settings, run_identity(path, texts, cases)))
+        sweep.runs.append(SweepRun(index, settings, run_identity(path, texts, cases, study)))
     return sweep
 
 
