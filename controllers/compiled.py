@@ -4,7 +4,8 @@
 (which stays as the readable numpy reference the tests compare against),
 written for speed:
 
-- one upward loop (eqs. 8-10: ``v``, ``w``, ``wd`` in each body's frame) and
+- one upward loop (eqs. 8-10: ``v``, ``w``, ``wd`` in each body's frame, and
+  the sliding velocity ``e`` from the ``s`` given) and
   one downward loop (the link forces ``f``, their sums ``F``, the torques and
   the adaptation rates ``-P e^T f``), with every 6-vector a tuple of floats
   kept in registers and every transform in ``(E, r)`` form, never a 6x6
@@ -30,9 +31,10 @@ from .slotine_li import ParameterLayout
 # Columns of the packed geometry, one row per body.
 PARENT, TYPE, E_AFTER, R_AFTER, E_BEFORE, R_BEFORE, AXIS = 0, 1, 2, 11, 14, 23, 26
 GEOMETRY_COLUMNS = 32
-# Columns of the workspace, one row per body: the composed transform (E, r), v, w, wd, F.
-W_E, W_R, W_V, W_W, W_WD, W_F = 0, 9, 12, 18, 24, 30
-WORKSPACE_COLUMNS = 36
+# Columns of the workspace, one row per body: the composed transform (E, r), v, w, wd, F and the spatial
+# sliding velocity e.
+W_E, W_R, W_V, W_W, W_WD, W_F, W_S = 0, 9, 12, 18, 24, 30, 36
+WORKSPACE_COLUMNS = 42
 # The constants: base acceleration (6), friction smoothing, rotor count, then kd (n), rotor map (m x n).
 C_BASE, C_EPS, C_ROTORS, C_KD = 0, 6, 7, 8
 
@@ -204,8 +206,8 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
         Parameters ``[links (n x 10) | rotors (m) | friction (n x 3)]`` and the diagonal gains.
     out : (n + p,)
         Written: ``[tau | rate]``.
-    work : (n, 36)
-        Scratch (transforms, ``v, w, wd, F``).
+    work : (n, 42)
+        Scratch (transforms, ``v, w, wd, F, e``).
     """
     n = x.shape[1]
     m = int(constants[C_ROTORS])
@@ -224,8 +226,9 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
         if p >= 0:
             vp, wp, wdp = _motion(E, r, _row6(work, p, W_V)), _motion(E, r, _row6(work, p, W_W)), \
                 _motion(E, r, _row6(work, p, W_WD))
+            ep = _motion(E, r, _row6(work, p, W_S))
         else:
-            vp, wp, wdp = (0.0,) * 6, (0.0,) * 6, _motion(E, r, base)
+            vp, wp, wdp, ep = (0.0,) * 6, (0.0,) * 6, _motion(E, r, base), (0.0,) * 6
         v = (vp[0] + d[0] * qd[k], vp[1] + d[1] * qd[k], vp[2] + d[2] * qd[k],
              vp[3] + d[3] * qd[k], vp[4] + d[4] * qd[k], vp[5] + d[5] * qd[k])
         c = _cross_motion(v, dqr)
@@ -236,6 +239,8 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
                               wdp[2] + d[2] * qdd_r[k] + c[2], wdp[3] + d[3] * qdd_r[k] + c[3],
                               wdp[4] + d[4] * qdd_r[k] + c[4], wdp[5] + d[5] * qdd_r[k] + c[5]))
         _put6(work, k, W_F, (0.0,) * 6)
+        _put6(work, k, W_S, (ep[0] + d[0] * s[k], ep[1] + d[1] * s[k], ep[2] + d[2] * s[k],
+                             ep[3] + d[3] * s[k], ep[4] + d[4] * s[k], ep[5] + d[5] * s[k]))
     rate0 = n                           # out = [tau | rate]
     for k in range(n - 1, -1, -1):      # downward: link forces, torques, adaptation
         ak = (a[10 * k], a[10 * k + 1], a[10 * k + 2], a[10 * k + 3], a[10 * k + 4], a[10 * k + 5],
@@ -252,7 +257,7 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
              F[4] + Iy[4] + 0.5 * (g1[4] + g2[4]), F[5] + Iy[5] + 0.5 * (g1[5] + g2[5]))
         d = _row6(geometry, k, AXIS)
         out[k] = d[0] * F[0] + d[1] * F[1] + d[2] * F[2] + d[3] * F[3] + d[4] * F[4] + d[5] * F[5]
-        e = (v[0] - w[0], v[1] - w[1], v[2] - w[2], v[3] - w[3], v[4] - w[4], v[5] - w[5])
+        e = _row6(work, k, W_S)     # e = v - w, propagated from the s given (a dead zone shapes it)
         b1 = _bilinear(e, y)
         b2 = _bilinear(_cross_motion(v, e), w)
         b3 = _bilinear(_cross_motion(w, e), v)

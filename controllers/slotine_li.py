@@ -3,7 +3,9 @@
 One upward pass propagates, in each body's own frame, the spatial velocity
 ``v`` (eq. 8), the reference velocity ``w`` (eq. 9), the reference
 acceleration ``wd`` (eq. 10, gravity as the base acceleration
-``wd_0 = -g_0``) and the spatial sliding velocity ``e = v - w``. One downward
+``wd_0 = -g_0``) and the spatial sliding velocity ``e = v - w``, propagated
+from the ``s`` given (``e_k = X e_p + d_k s_k``, the same when ``s = qd -
+qd_r``, and the s a dead zone has shaped when not). One downward
 pass sums the link forces
 
     f_k = I_k wd_k + 1/2 (v_k x* I_k w_k + w_k x* I_k v_k + I_k (w_k x v_k)),
@@ -100,7 +102,7 @@ def friction_basis(qd_r: float, eps: float) -> tuple[float, float]:
 def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
               q, qd, qd_r, qdd_r, s, a_links, a_rotors, a_friction, kd, friction_eps,
               P_links, P_rotors, P_friction, tau, rate_links, rate_rotors, rate_friction,
-              Xup, v, w, wd, F):
+              Xup, v, w, wd, F, e):
     """One Table-1 pass: ``tau = Y a - K_D s`` and ``rate = -P Y^T s``, in O(n).
 
     All arguments are arrays (outputs and workspace preallocated); see
@@ -116,10 +118,12 @@ def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
             v[k] = X @ v[p] + d * qd[k]
             w[k] = X @ w[p] + d * qd_r[k]
             wd[k] = X @ wd[p] + d * qdd_r[k] + cross_motion(v[k], d * qd_r[k])
+            e[k] = X @ e[p] + d * s[k]
         else:
             v[k] = d * qd[k]
             w[k] = d * qd_r[k]
             wd[k] = X @ base_acc + d * qdd_r[k] + cross_motion(v[k], d * qd_r[k])
+            e[k] = d * s[k]
     for k in range(n):
         F[k] = 0.0
     for k in range(n - 1, -1, -1):          # downward: link forces, torques, adaptation
@@ -130,9 +134,8 @@ def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
         f = inertia @ wd[k] + 0.5 * (cross_force(v[k], Iw) + cross_force(w[k], Iv) + inertia @ wxv)
         F[k] += f
         tau[k] = axes[k] @ F[k]
-        e = v[k] - w[k]
-        rate = (inertia_bilinear(e, wd[k] + 0.5 * wxv) - 0.5 * inertia_bilinear(cross_motion(v[k], e), w[k])
-                - 0.5 * inertia_bilinear(cross_motion(w[k], e), v[k]))
+        rate = (inertia_bilinear(e[k], wd[k] + 0.5 * wxv) - 0.5 * inertia_bilinear(cross_motion(v[k], e[k]), w[k])
+                - 0.5 * inertia_bilinear(cross_motion(w[k], e[k]), v[k]))
         rate_links[k] = -P_links[k] * rate
         p = parent[k]
         if p >= 0:
@@ -176,7 +179,7 @@ class SlotineLi:
         self.tau = np.zeros(n)
         self.rate = np.zeros(self.layout.size)
         self._workspace = (np.zeros((n, 6, 6)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)),
-                           np.zeros((n, 6)))
+                           np.zeros((n, 6)), np.zeros((n, 6)))
 
     def tick(self, q, qd, qd_r, qdd_r, s, a_hat, P) -> tuple[np.ndarray, np.ndarray]:
         """Torque ``Y a_hat - K_D s`` and adaptation rate ``-P Y^T s`` (P diagonal, as a vector).

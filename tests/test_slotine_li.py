@@ -95,17 +95,18 @@ def test_regressor_times_parameters_is_the_torque(tree):
 
 @pytest.mark.parametrize("tree", TREES, ids=IDS)
 def test_adaptation_rate_is_minus_P_Y_transpose_s_and_KD_enters(tree):
+    """For the s given, which a dead zone or a filter may have made other than qd - qd_r."""
     rng = np.random.default_rng(4)
     a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))
     kd = rng.uniform(1.0, 5.0, tree.n)
     P = rng.uniform(0.5, 2.0, a.size)
     controller = SlotineLi(tree, kd=kd, friction_eps=0.02)
     for q, qd, qd_r, qdd_r in states(tree, 3, seed=5):
-        s = qd - qd_r
         Y = regressor(tree, q, qd, qd_r, qdd_r, friction_eps=0.02)
-        tau, rate = controller.tick(q, qd, qd_r, qdd_r, s, a, P)
-        assert np.allclose(rate, -P * (Y.T @ s), rtol=1e-9, atol=1e-12 * np.max(np.abs(Y.T @ s)))
-        assert np.allclose(tau, Y @ a - kd * s, rtol=1e-9, atol=1e-9)
+        for s in (qd - qd_r, rng.normal(size=tree.n)):
+            tau, rate = controller.tick(q, qd, qd_r, qdd_r, s, a, P)
+            assert np.allclose(rate, -P * (Y.T @ s), rtol=1e-9, atol=1e-12 * np.max(np.abs(Y.T @ s)))
+            assert np.allclose(tau, Y @ a - kd * s, rtol=1e-9, atol=1e-9)
 
 
 def test_spatial_algebra_identities():
@@ -138,7 +139,7 @@ def test_compiled_tick_equals_the_numpy_reference(tree, eps):
     a += rng.normal(0.0, 0.1, a.size)   # estimates away from the truth, as in a run
     P = rng.uniform(0.1, 3.0, a.size)
     for q, qd, qd_r, qdd_r in states(tree, 3, seed=5):
-        s = qd - qd_r
+        s = qd - qd_r + rng.normal(0.0, 0.5, tree.n)    # the s given, not qd - qd_r
         tau, rate = (x.copy() for x in reference.tick(q, qd, qd_r, qdd_r, s, a, P))
         tau_c, rate_c = compiled.tick(q, qd, qd_r, qdd_r, s, a, P)
         assert np.max(np.abs(tau_c - tau)) < 1e-12 * max(1.0, np.max(np.abs(tau)))
