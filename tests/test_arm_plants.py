@@ -126,7 +126,7 @@ def test_energy_balance_with_inputs_friction_ripple_and_cables(wam_fmu, tmp_path
 def test_transmission_and_resolver_outputs(wam_fmu, wam, tmp_path):
     source = Sine("u", amplitude=[0.3, 0.3, 0.3, 0.2], frequency=1.0, unit="N.m")
     log = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6]}, source, 1.0, tmp_path, decimation=8)
-    step = 2 * np.pi / 65536
+    step = 2 * np.pi / wam.data["sensor"]["resolver_counts"]   # 4096: the paper's 12-bit resolvers
     meas = log["plant.theta_m_meas"]
     counts = meas / step
     assert np.max(np.abs(counts - np.round(counts))) < 1e-6  # on the resolver grid
@@ -138,6 +138,34 @@ def test_transmission_and_resolver_outputs(wam_fmu, wam, tmp_path):
     rigid = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "rigid": 1.0}, source, 0.5, tmp_path / "r")
     assert np.allclose(rigid["plant.theta_m"], rigid["plant.q"] @ wam.j2mp.T, atol=1e-9)
     assert np.allclose(rigid["plant.omega_m"], rigid["plant.qd"] @ wam.j2mp.T, atol=1e-9)
+
+
+@pytest.mark.parametrize("extra", [{}, {"rigid": 1.0}, {"payload_mass": 3.0}], ids=["cables", "rigid", "3 kg"])
+def test_plant_starts_in_static_equilibrium_with_the_resolvers_at_q0(wam_fmu, wam, extra, tmp_path):
+    """start_in_equilibrium: at rest with every acceleration zero, the measured angles at q0 (within half a
+    count), the links sagged by the cables' stretch, and the arm stays at rest while the motors' torque is
+    held. The older start (links at q0, cables pre-stretched, motors unpowered) fails both checks: its
+    resolvers read the stretch and its rotors spring back."""
+    q0 = np.array([0.0, 0.6, 0.0, 1.6])
+    count = 2 * np.pi / wam.data["sensor"]["resolver_counts"]
+    ripple, periods = wam.data["motor"]["ripple"], wam.data["motor"]["ripple_periods"]
+    held = None
+    for equilibrium in (1.0, 0.0):
+        params = {"q0": list(q0), "start_in_equilibrium": equilibrium, **extra}
+        out = initial_outputs(wam_fmu[3], params, [0.0] * 4)
+        if held is None:         # the command that holds it: the current loop's torque before the ripple
+            held = out["tau_m"] / (1.0 + ripple * np.sin(periods * out["theta_m"]))
+            assert np.max(np.abs(out["qdd"])) < 1e-9
+            sag = out["q"] - q0
+            assert (np.max(np.abs(sag)) == 0.0) == ("rigid" in extra)
+        reads_q0 = np.max(np.abs(wam.j2mp @ (out["q_meas"] - q0))) <= count / 2 + 1e-12
+        log = run_logged(wam_fmu[3], params, Constant("u", value=list(held), unit="N.m"), 0.5,
+                         tmp_path / str(equilibrium))
+        stays = np.max(np.abs(log["plant.qd"])) < 1e-9 and np.max(np.abs(log["plant.q"] - out["q"])) < 1e-12
+        if "rigid" in extra:     # no stretch to read, but the old start's current loop holds nothing
+            assert reads_q0 and stays == (equilibrium == 1.0)
+        else:
+            assert reads_q0 == stays == (equilibrium == 1.0), (equilibrium, reads_q0, stays)
 
 
 @pytest.mark.parametrize("version", VERSIONS)

@@ -249,6 +249,39 @@ cm_status cm_model_check(cm_instance *inst) {
     return CM_OK;
 }
 
+/* The static equilibrium under gravity with the motors at j2mp q0, so the
+ * resolvers read q0: the links sag until the cables hold them,
+ * j2mp^T K (j2mp q0 - j2mp q) = G(q), solved by fixed-point iteration on q
+ * (the sag is small against the lever arms: it contracts fast), and the
+ * current loop's torque is the cables' (divided by the ripple factor at
+ * that motor angle, so the applied torque is exactly the cables'). A rigid
+ * plant keeps q = q0 and holds G(q0). Left in `q`, `theta` and `torque`. */
+static void static_equilibrium(cm_instance *inst, double *q, double *theta, double *torque) {
+    const double *r = inst->r;
+    double zero[NJ], gravity[NJ], stretch[NJ], sag[NJ];
+    arm_inertia in;
+    int i, k;
+    memset(zero, 0, sizeof zero);
+    arm_inertia_now(inst, &in);
+    for (i = 0; i < NJ; i++) q[i] = r[VR_q0 + i];
+    diff_joint_to_motor(q, theta);
+    for (k = 0; k < 100; k++) {
+        double change = 0.0;
+        mb_rnea(&in, q, zero, zero, 1, gravity);
+        if (diff_joint_to_motor_torque(gravity, torque) != 0) return;   /* torque: the cables' (motor side) */
+        if (rigid(inst)) break;
+        for (i = 0; i < NJ; i++) stretch[i] = torque[i] / r[VR_cable_stiffness + i];
+        if (diff_motor_to_joint(stretch, sag) != 0) return;
+        for (i = 0; i < NJ; i++) {
+            double next = r[VR_q0 + i] - sag[i];
+            change = fmax(change, fabs(next - q[i]));
+            q[i] = next;
+        }
+        if (change < 1e-15) break;
+    }
+    for (i = 0; i < NJ; i++) torque[i] /= 1.0 + r[VR_ripple] * sin(r[VR_ripple_periods] * theta[i]);
+}
+
 void cm_model_start(cm_instance *inst) {
     const double *r = inst->r;
     double *x = inst->x, gravity[NJ], zero[NJ], cable[NJ];
@@ -267,7 +300,9 @@ void cm_model_start(cm_instance *inst) {
         x[BOX + i] = r[VR_box_pose0 + i];
         x[BOX + 3 + i] = r[VR_box_velocity0 + i];
     }
-    if (!rigid(inst)) {
+    if (r[VR_start_in_equilibrium] != 0.0) {
+        static_equilibrium(inst, &x[Q], &x[TH], &x[TAU]);
+    } else if (!rigid(inst)) {
         /* Start the cables stretched to hold the links against gravity, so a
          * run does not begin with a jolt: j2mp^T K stretch = G(q0). */
         arm_inertia_now(inst, &in);
