@@ -164,3 +164,25 @@ def test_gain_search_tells_stable_from_unstable():
     wild = trial(study, [1.0, 1.0, 40.0, 1.0], 2.5, "pd", None, 10.0, 10.0)
     assert calm.stable, calm.reason
     assert not wild.stable and "joint 3" in wild.reason
+
+
+@pytest.mark.slow
+def test_nonlinear_stability_boundary_brackets_the_analytic_bound():
+    """On the full plant, each joint is stable at 0.85 and unstable at 1.15 of the python-control bound
+    (the search's two independent answers agree within 15 %; measured 0.88-0.93 at its 10 % resolution).
+    At 0.85 the resolvers' noise fills more than half of the torque spectrum above 10 Hz, which the
+    former judge (that share alone) called unstable: the limit-clipping oscillation is what tells."""
+    from controllers.tune_pd import analytic_bounds, loop_setup, trial
+
+    study = STUDIES / "wam_pd_sine.toml"
+    bounds = analytic_bounds(loop_setup(study), [0.0])
+    for joint in range(4):
+        def at(factor, joint=joint):
+            return [factor * bounds[joint] if i == joint else 1.0 for i in range(4)]
+
+        near, beyond = trial(study, at(0.85), 2.5, "pd", None, 10.0, 10.0), trial(study, at(1.15), 2.5, "pd", None,
+                                                                                 10.0, 10.0)
+        assert near.stable, (joint, near.reason)
+        assert not beyond.stable and f"joint {joint + 1}" in beyond.reason, (joint, beyond.reason)
+    share = int(near.reason.split("at most ")[1].split(" %")[0])    # joint 4, the last: the noisiest
+    assert share > 50, near.reason
