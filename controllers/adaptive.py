@@ -26,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
@@ -34,6 +35,7 @@ from ._checks import vector_of
 from .compiled import CompiledSlotineLi
 from .model import TreeModel, from_robot
 from .parameters import BaseParameters, rule_base
+from .physical import MirrorMap
 from .robot_files import robot as load_robot
 from .slotine_li import SlotineLi, regressor, true_parameters
 
@@ -49,34 +51,115 @@ def robot_friction(robot_model) -> np.ndarray | None:
 class JointReference(Block):
     """Eqs. 2-3: reference velocity, reference acceleration and sliding variable.
 
+    With an anti-alias filter (``anti_alias`` > 0 or ``anti_alias_average``
+    > 0) it also gives what the 200 Hz adaptation loop should sample: the
+    same quantities with the measured velocity error ``qd - qd_d`` low-passed
+    (LP, run at this block's rate): ``qd_f = qd_d + LP(qd - qd_d)``,
+    ``qdd_r_f = qdd_d - Lambda LP(qd - qd_d)`` and ``s_f = LP(qd - qd_d) +
+    Lambda (q - q_d)``. The known desired motion passes exactly; what the
+    filter removes is the part of the measurement a 200 Hz sampler would
+    alias: quantization noise of the differentiated resolvers and the P.D.
+    loop's own lightly damped modes (../shared/control-notes.md). Filtering
+    ``s`` itself would put the filter's lag on the desired motion too. LP is
+    ``anti_alias_order`` first-order stages at ``anti_alias`` rad/s, after the
+    mean of the last ``anti_alias_average`` samples: averaging over one
+    period of the sampler that follows (10 samples at 2 kHz for 200 Hz) puts
+    zeros at its rate and every multiple of it, so nothing near them
+    aliases to low frequency.
+
     Parameters
     ----------
     n
         Number of joints.
     lambda_
         Diagonal of Lambda (1/s), one per joint or one for all.
+    anti_alias
+        Corner (rad/s) of the first-order stages; 0: none.
+    anti_alias_order
+        Number of first-order stages (1 or 2).
+    anti_alias_average
+        Number of this block's samples averaged (a moving mean); 0 or 1: none.
     """
 
-    def __init__(self, name: str, *, n: int = 4, lambda_: float | Sequence[float] = 50.0, **kw):
+    def __init__(self, name: str, *, n: int = 4, lambda_: float | Sequence[float] = 50.0,
+                 anti_alias: float = 0.0, anti_alias_order: int = 1, anti_alias_average: int = 0, **kw):
         super().__init__(name, **kw)
         self.lam = vector_of(lambda_, n, f"{name}.lambda_")
         if np.any(self.lam <= 0):
             raise InputError(f"{name}.lambda_ must be positive")
+        if not anti_alias >= 0:
+            raise InputError(f"{name}.anti_alias must be >= 0 (rad/s; 0: off), got {anti_alias!r}")
+        if anti_alias_order not in (1, 2):
+            raise InputError(f"{name}.anti_alias_order must be 1 or 2, got {anti_alias_order!r}")
+        if not (isinstance(anti_alias_average, int) and anti_alias_average >= 0):
+            raise InputError(f"{name}.anti_alias_average must be a whole number of samples >= 0, "
+                             f"got {anti_alias_average!r}")
+        self.anti_alias, self.order = float(anti_alias), int(anti_alias_order) if anti_alias > 0 else 0
+        self.window = max(int(anti_alias_average), 1)
+        self.filtered = self.anti_alias > 0 or self.window > 1
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"),
                        Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
-        self.outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"),
-                        Port("e", n, "rad", description="q_d - q"))
-        self._rate_error = np.zeros(n)
+        outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"),
+                   Port("e", n, "rad", description="q_d - q"))
+        if self.filtered:
+            outputs += (Port("qd_f", n, "rad/s", description="qd_d + LP(qd - qd_d)"),
+                        Port("qdd_r_f", n, "rad/s2", description="qdd_d - Lambda LP(qd - qd_d)"),
+                        Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"))
+        self.outputs = outputs
+        self._stages = np.zeros((2, self.order, n))     # committed, next
+        self._history = np.zeros((self.window, n))      # the last samples, for the mean
+        self._latest = np.zeros(n)
+        self._unused = (np.zeros(n), np.zeros(n), np.zeros(n))   # the filtered outputs' places when off
+        self._decay, self._slot = 1.0, 0
+
+    def reset(self, ctx: RunContext) -> None:
+        self._decay = float(np.exp(-self.anti_alias * ctx.dt))
+        self._stages[:] = 0.0
+        self._history[:] = 0.0
+        self._slot = 0
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        lam, rate_error = self.lam, self._rate_error
-        np.subtract(u.q_d, u.q, out=y.e)
-        np.multiply(lam, y.e, out=y.qd_r)           # qd_r = qd_d + lam e
-        y.qd_r += u.qd_d
-        np.subtract(u.qd, u.qd_d, out=rate_error)   # qdd_r = qdd_d - lam (qd - qd_d)
-        rate_error *= lam
-        np.subtract(u.qdd_d, rate_error, out=y.qdd_r)
-        np.subtract(u.qd, y.qd_r, out=y.s)
+        filtered = (y.qd_f, y.qdd_r_f, y.s_f) if self.filtered else self._unused
+        _reference(self.lam, u.q, u.qd, u.q_d, u.qd_d, u.qdd_d, y.e, y.qd_r, y.qdd_r, y.s, self.filtered,
+                   self._decay, self._history, self._slot, self._stages, self._latest, *filtered)
+
+    def update(self, t: float, u: Signals) -> None:
+        if self.order:
+            self._stages[0] = self._stages[1]
+        if self.window > 1:
+            self._history[self._slot] = self._latest
+            self._slot = (self._slot + 1) % self.window
+
+
+@njit(cache=True)
+def _reference(lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay, history, slot, stages, latest,
+               qd_f, qdd_r_f, s_f):
+    """One firing of :class:`JointReference` in one compiled call: eqs. 2-3, and with ``filtered`` the
+    anti-aliased outputs from the mean of the window (this sample and the ``window - 1`` before it, the
+    oldest in ``history[slot]`` left out) through the first-order ``stages`` (committed row 0, next row 1)."""
+    window, order = history.shape[0], stages.shape[1]
+    for i in range(q.shape[0]):
+        error = q_d[i] - q[i]
+        e[i] = error
+        qd_r[i] = qd_d[i] + lam[i] * error          # eq. 2: qd_r = qd_d - lam (q - q_d)
+        s[i] = qd[i] - qd_r[i]                      # eq. 3
+        rate_error = qd[i] - qd_d[i]
+        qdd_r[i] = qdd_d[i] - lam[i] * rate_error
+        if not filtered:
+            continue
+        latest[i] = rate_error
+        signal = rate_error
+        if window > 1:                              # summed in numpy's order: the figures stay bit-identical
+            total = 0.0
+            for k in range(window):
+                total += history[k, i]
+            signal = (total - history[slot, i] + rate_error) / window
+        for stage in range(order):
+            signal = decay * stages[0, stage, i] + (1.0 - decay) * signal
+            stages[1, stage, i] = signal
+        qd_f[i] = qd_d[i] + signal
+        qdd_r_f[i] = qdd_d[i] - lam[i] * signal
+        s_f[i] = signal - lam[i] * error
 
 
 def eq40_gains(model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14,
@@ -133,6 +216,28 @@ class AdaptiveFeedforward(Block):
         Adaptation stops for components with ``|s_i|`` below this (rad/s).
     parameter_bound
         If set, every estimate is held within +-bound.
+    projection
+        ``"none"`` (the paper's law) or ``"nonnegative"``: the friction
+        coefficients and the rotor inertias that are parameters of their own
+        (not grouped into a base combination) are kept >= 0, as physics has
+        them, by clipping after each step. Their gains form a diagonal block
+        of P (no base combination shares them), so the clip is the projection
+        in eq. 5's metric and cannot raise V's parameter term. It removes the
+        drift of opposite-signed Coulomb estimates (a near-constant torque
+        offset traded against the gravity parameters) that measured as the
+        long-run burst of Figure 5.
+    physically_consistent
+        Keep every body's estimate realisable (positive-definite
+        pseudo-inertia) and the rotor and friction estimates positive, by the
+        mirror descent of :mod:`controllers.physical`: the integrator
+        integrates ``theta = int -Y^T s dt`` and ``a_hat`` is the point where
+        the barrier potential's gradient is theta (the paper's ``a_hat = P
+        theta`` away from the boundary). Needs ``parametrization = "full"``
+        (consistency is a property of each body's 10 parameters, not of their
+        base combinations) and starts from psi's minimiser, a small feasible
+        body per link, since ``a_hat = 0`` is on the boundary.
+    barrier
+        The barrier's weight mu (J) with ``physically_consistent``.
     initial
         ``"zero"`` (the paper: no parameter knowledge) or ``"robot_file"``: the robot
         file's parameters, for tests and audits only.
@@ -170,13 +275,16 @@ class AdaptiveFeedforward(Block):
                  parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
                  base_gains: str = "projected", freeze_when_saturated: bool = False,
                  initial_friction: str = "robot_file", implementation: str = "compiled",
-                 regressor_on: str = "actual", **kw):
+                 regressor_on: str = "actual", projection: str = "none", physically_consistent: bool = False,
+                 barrier: float = 1e-3, **kw):
         super().__init__(name, **kw)
         if implementation not in IMPLEMENTATIONS:
             raise InputError(f"{name}.implementation must be one of {sorted(IMPLEMENTATIONS)}, got {implementation!r}")
         if regressor_on not in ("actual", "desired"):
             raise InputError(f"{name}.regressor_on must be 'actual' or 'desired', got {regressor_on!r}")
         self.regressor_on = regressor_on
+        if projection not in ("none", "nonnegative"):
+            raise InputError(f"{name}.projection must be 'none' or 'nonnegative', got {projection!r}")
         robot_model = load_robot(robot)
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
@@ -208,6 +316,10 @@ class AdaptiveFeedforward(Block):
         if self.base is not None:
             self.P, self.P_matrix = self._base_gains(self.P, base_gains)
             self._unit = (self.P > 0).astype(float)
+        self.nonnegative = self._nonnegative_indices() if projection == "nonnegative" else None
+        self.mirror = None
+        if physically_consistent:
+            self.mirror = self._mirror(name, parametrization, initial, projection, regressor_on, barrier)
         self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
                        Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
         if regressor_on == "desired":
@@ -217,6 +329,31 @@ class AdaptiveFeedforward(Block):
             self.inputs += (Port("saturated", n, "", description="SlidingPD.saturated", feedthrough=False),)
         self.frozen_steps = 0
         self.outputs = (Port("tau_ff", n, "N.m"), Port("a_hat", p, "", description="parameter estimates"))
+
+    def _mirror(self, name: str, parametrization: str, initial: str, projection: str, regressor_on: str,
+                barrier: float) -> MirrorMap:
+        """The mirror map of ``physically_consistent``, after checking the settings it needs."""
+        if parametrization != "full":
+            raise InputError(f"{name}.physically_consistent needs parametrization = 'full': consistency is a "
+                             "property of each body's 10 parameters, not of their base combinations")
+        if initial != "zero" or projection != "none" or regressor_on != "actual" or self.bound is not None:
+            raise InputError(f"{name}.physically_consistent keeps the estimates consistent itself: it takes "
+                             "initial = 'zero', projection = 'none', no parameter_bound and regressor_on = 'actual'")
+        if not barrier > 0:
+            raise InputError(f"{name}.barrier must be > 0 (J), got {barrier!r}")
+        return MirrorMap(self.P, self.model.n, len(self.model.rotor_inertia), barrier)
+
+    def _nonnegative_indices(self) -> np.ndarray:
+        """Friction coefficients and rotor inertias, where each is a parameter of its own."""
+        layout = self.controller.layout
+        n = self.model.n
+        own = np.arange(10 * n, layout.size)         # rotors, then friction
+        if self.base is None:
+            return own
+        mapping, independent = self.base.mapping, list(self.base.independent)
+        alone = [i for i in own if i in independent
+                 and np.count_nonzero(mapping[independent.index(i)]) == 1]
+        return np.array(alone, dtype=int)
 
     def _base_gains(self, P_full: np.ndarray, rule: str) -> tuple[np.ndarray, np.ndarray | None]:
         """Gains of the base parameters: the diagonal in their places (zero elsewhere), and a matrix.
@@ -263,7 +400,12 @@ class AdaptiveFeedforward(Block):
 
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
-        self.a_hat = np.zeros(self.controller.layout.size) if self.initial is None else self.initial.copy()
+        size = self.controller.layout.size
+        self.a_hat = np.zeros(size) if self.initial is None else self.initial.copy()
+        if self.mirror is not None:             # the integrator integrates theta; a_hat follows from it
+            self.theta = np.zeros(size)
+            self.a_hat = self.mirror.estimates(self.theta)
+            self._all = np.ones(size)
         self.previous_rate = None
         self.rate = np.zeros_like(self.a_hat)
         self.frozen_steps = 0
@@ -279,6 +421,9 @@ class AdaptiveFeedforward(Block):
                 self.rate[:] = self.P * unit_rate
             else:
                 self.rate[self.base.independent] = self.P_matrix @ unit_rate[self.base.independent]
+        elif self.mirror is not None:   # the unit-gain rate -Y^T s, the rate of theta
+            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._all)
+            self.rate[:] = rate
         elif self.P_matrix is None:
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
             self.rate[:] = rate
@@ -295,14 +440,19 @@ class AdaptiveFeedforward(Block):
             self.frozen_steps += 1
             self.previous_rate = None       # restart Adams-Bashforth with Euler afterwards
             return
+        integrated = self.a_hat if self.mirror is None else self.theta
         if self.previous_rate is None:      # first step: Euler
-            self.a_hat += self.dt * self.rate
+            integrated += self.dt * self.rate
             self.previous_rate = self.rate.copy()
         else:                               # second-order Adams-Bashforth
-            self.a_hat += self.dt * (1.5 * self.rate - 0.5 * self.previous_rate)
+            integrated += self.dt * (1.5 * self.rate - 0.5 * self.previous_rate)
             self.previous_rate[:] = self.rate
+        if self.mirror is not None:
+            self.a_hat[:] = self.mirror.estimates(self.theta)
         if self.bound is not None:
             np.clip(self.a_hat, -self.bound, self.bound, out=self.a_hat)
+        if self.nonnegative is not None:
+            self.a_hat[self.nonnegative] = np.maximum(self.a_hat[self.nonnegative], 0.0)
 
     def finish(self) -> None:
         """Logs how often saturation held the estimates."""
@@ -316,7 +466,10 @@ class AdaptiveFeedforward(Block):
         """Adds the parameter names, the gains, how many are adapted and the base set's grouping."""
         meta = {**super().metadata(), "parameters": self.controller.layout.names(),
                 "adapted": self.adapted_count, "P": self.P.tolist(),
-                "friction_eps": self.controller.friction_eps, "parametrization": self.parametrization}
+                "friction_eps": self.controller.friction_eps, "parametrization": self.parametrization,
+                "physically_consistent": self.mirror is not None}
+        if self.mirror is not None:
+            meta["barrier"] = self.mirror.mu
         if self.base is not None:
             meta["base_parameters"] = dict(self.base.expressions())
         if self.P_matrix is not None:

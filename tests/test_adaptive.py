@@ -67,9 +67,22 @@ def test_fig5_end_to_end_short(cosim_run):
     assert all(0.7 < r < 1.3 for r in comparisons["rms_torque_ratio"])
     pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
     assert len(pd["rms_error_after_1s_deg"]) == 4 and len(adaptive["rms_torque"]) == 4
-    assert abs(adaptive["energy_residual"]) < 1e-5
+    work = float(result.log("adaptive")["plant.W_in"][-1])
+    assert abs(adaptive["energy_residual"]) < 2e-7 * work       # measured 1.1e-7 of 187 J
     meta = result.log("adaptive").metadata["blocks"]["adaptive"]
     assert meta["parametrization"] == "base" and meta["adapted"] == 37    # 25 inertial + 12 friction
+
+
+def test_fig5_energy_residual_is_the_plants_fourth_order_truncation(cosim_run):
+    """E - E0 - W + D of the plant on Figure 5 is its RK4 error: halving the internal step divides it by about
+    16 (measured 17). The paper's 4096-count resolvers make the torques noisier than 16-bit ones did, and the
+    residual grew with them (2e-5 J in 3 s); a modelling error in the energy bookkeeping would not converge."""
+    settings = ["study.duration=3.0"]
+    coarse = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=settings)
+    fine = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
+                     settings=[*settings, "plant.parameters.internal_step=2.5e-5"])
+    residuals = [abs(r.metrics("adaptive")["energy_residual"]) for r in (coarse, fine)]
+    assert residuals[1] < residuals[0] / 8, residuals
 
 
 def test_reference_velocity_and_sliding_variable():
@@ -85,6 +98,57 @@ def test_reference_velocity_and_sliding_variable():
     assert np.allclose(y.qd_r, [0.4 + 10 * 0.1, -0.2 + 20 * -0.2])      # eq. 2
     assert np.allclose(y.qdd_r, [3.0 - 10 * 0.1, -1.0 - 20 * -0.3])    # its derivative
     assert np.allclose(y.s, u.qd - y.qd_r)                              # eq. 3
+
+
+def test_anti_aliased_outputs_pass_the_desired_motion_and_null_the_sampler_rate():
+    """The period mean: a velocity error oscillating at the 200 Hz sampler's rate (or a multiple) averages
+    to exactly zero, a constant one passes; qd_d and qdd_d pass untouched; the unfiltered outputs are eq. 2-3."""
+    from cosim.block import Signals
+
+    lam = np.array([10.0, 20.0])
+    block = JointReference("r", n=2, lambda_=lam, anti_alias_average=10, period=2)
+    block.reset(RunContext(0.0, 2.5e-4, 5e-4, np.random.default_rng(0)))
+    names = ("qd_r", "qdd_r", "s", "e", "qd_f", "qdd_r_f", "s_f")
+    y = Signals({name: np.zeros(2) for name in names})
+    q_d, qd_d, qdd_d = np.array([1.0, 2.0]), np.array([0.4, -0.2]), np.array([3.0, -1.0])
+    offset = np.array([0.05, -0.02])
+    for k in range(40):
+        t = 5e-4 * k
+        ripple = 0.3 * np.array([np.sin(2 * np.pi * 200 * t + 0.3), np.cos(2 * np.pi * 400 * t)])
+        u = Signals({"q": q_d - 0.01, "qd": qd_d + offset + ripple, "q_d": q_d, "qd_d": qd_d, "qdd_d": qdd_d})
+        block.output(t, u, y)
+        block.update(t, u)
+    assert np.allclose(y.qd_f, qd_d + offset, atol=1e-12)
+    assert np.allclose(y.qdd_r_f, qdd_d - lam * offset, atol=1e-12)
+    assert np.allclose(y.s_f, offset - lam * 0.01, atol=1e-12)      # q - q_d = -0.01: s_f = LP(qd~) + lam q~
+    assert np.allclose(y.s, u.qd - y.qd_r) and not np.allclose(y.s, y.s_f)     # the P.D. still sees it all
+
+
+def test_projection_keeps_friction_and_rotor_estimates_nonnegative():
+    """A sliding variable that pushes the friction estimates negative: clipped at 0 with the projection,
+    negative without; the other estimates take the same steps either way on the first step."""
+    from cosim.block import Signals
+
+    trajectory = {"centre": [0.0, 0.6, 0.0, 1.6]}
+    free = AdaptiveFeedforward("f", gain_trajectory=trajectory, gamma=50.0)
+    held = AdaptiveFeedforward("h", gain_trajectory=trajectory, gamma=50.0, projection="nonnegative")
+    assert len(held.nonnegative) == 15       # rotors 2-3-4 (rotor 1 is grouped into link1.Jyy) and 12 friction
+    q, qd_r, qdd_r = np.array([0.1, 0.6, -0.2, 1.5]), 0.8 * np.ones(4), np.zeros(4)
+    s = 0.3 * np.ones(4)                     # qd above qd_r > 0: the rate of Ds+ and Dv is -P s (...) < 0
+    estimates = []
+    for block in (free, held):
+        block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+        y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
+        u = Signals({"q": q, "qd": qd_r + s, "qd_r": qd_r, "qdd_r": qdd_r, "s": s})
+        for _ in range(5):
+            block.output(0.0, u, y)
+            block.update(0.0, u)
+        estimates.append(block.a_hat.copy())
+    friction = slice(-12, None)
+    assert np.min(estimates[0][friction]) < 0 and np.min(estimates[1][friction]) == 0.0
+    assert np.all(estimates[1][held.nonnegative] >= 0.0)
+    with pytest.raises(Exception, match="projection"):
+        AdaptiveFeedforward("x", projection="box")
 
 
 def test_sliding_pd_is_the_pd_with_kp_equal_kd_lambda():
@@ -154,20 +218,49 @@ def test_low_pass_has_its_corner_where_it_says():
     assert y.y[0] == pytest.approx(1 - np.exp(-1), rel=1e-3)
 
 
-def test_fig5_adaptive_stays_bounded_for_60_seconds(cosim_run):
-    """The long-run drift of ../shared/control-notes.md: 10 s would hide it."""
-    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                       settings=["study.duration=60.0", "record.decimation=40"])
-    result.assert_ok()
-    log = result.log("adaptive")
-    e = np.degrees(log["reference.e"])
+def _bounded(log) -> tuple[bool, str]:
+    """No burst: every 10 s window's RMS error within 1.5 times the [10 s, 20 s) window's and under 0.01 deg,
+    and the largest parameter norm of the second half within 1.25 times that of [T/6, T/2)."""
+    t, e = log.t, np.degrees(log["reference.e"])
+    norm = np.linalg.norm(log["adaptive.a_hat"], axis=1)
 
     def rms(a, b):
-        m = (log.t >= a) & (log.t < b)
+        m = (t >= a) & (t < b)
         return np.sqrt(np.mean(e[m] ** 2, axis=0))
 
-    assert np.all(rms(59, 60) < 1.5 * rms(9, 10))
-    assert np.all(rms(59, 60) < 0.01)  # degrees
+    reference = rms(10, 20)
+    for start in np.arange(10.0, t[-1] - 9.999, 10.0):
+        window = rms(start, start + 10)
+        if np.any(window > 1.5 * reference) or np.any(window > 0.01):
+            return False, f"RMS error {np.round(window, 4)} deg in [{start:g}, {start + 10:g}) s"
+    end = t[-1]
+    early, late = np.max(norm[(t >= end / 6) & (t < end / 2)]), np.max(norm[t >= end / 2])
+    if late > 1.25 * early:
+        return False, f"parameter norm {early:.3g} -> {late:.3g}"
+    return True, "bounded"
+
+
+@pytest.mark.slow
+def test_fig5_adaptive_stays_bounded_for_120_seconds(cosim_run):
+    """The long-run drift of ../shared/control-notes.md: 10 s would hide it (studies/fig5_long.toml runs 600 s)."""
+    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
+                       settings=["study.duration=120.0", "record.decimation=40"])
+    result.assert_ok()
+    bounded, reason = _bounded(result.log("adaptive"))
+    assert bounded, reason
+
+
+def test_the_boundedness_check_trips_on_a_law_that_drifts(cosim_run):
+    """The same check on a law that bursts early (eq. 40 on the base regressor at gamma 3000, without dead
+    zone or projection: its estimates run away within seconds)."""
+    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
+                       settings=["study.duration=30.0", "record.decimation=40",
+                                 "blocks.adaptive.parameters.base_gains='eq40'",
+                                 "blocks.adaptive.parameters.gamma=3000.0",
+                                 "blocks.adaptive.parameters.dead_zone=0.0",
+                                 "blocks.adaptive.parameters.projection='none'"])
+    bounded, reason = _bounded(result.log("adaptive"))
+    assert not bounded, reason
 
 
 def _drive(block: AdaptiveFeedforward, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +333,27 @@ def test_estimates_are_held_while_a_torque_is_clipped():
     assert block.frozen_steps == 1
 
 
+@pytest.mark.parametrize("implementation", ["compiled", "numpy"])
+@pytest.mark.parametrize("parametrization", ["base", "full"])
+def test_dead_zone_stops_every_adaptation_rate_inside_it(implementation, parametrization):
+    """Inside the dead zone no parameter moves: the link rates come from the s given, not from qd - qd_r."""
+    from cosim.block import Signals
+
+    block = AdaptiveFeedforward("a", gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]}, gamma=50.0, dead_zone=0.05,
+                                implementation=implementation, parametrization=parametrization)
+    block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    rng = np.random.default_rng(11)
+    y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
+    q, qd_r, qdd_r = rng.uniform(-1.0, 1.0, 4), rng.normal(size=4), rng.normal(size=4)
+    for s, moves in ((rng.uniform(-0.04, 0.04, 4), False), (np.array([0.0, 0.0, 0.2, 0.0]), True)):
+        u = Signals({"q": q, "qd": qd_r + s, "qd_r": qd_r, "qdd_r": qdd_r, "s": s})
+        block.output(0.0, u, y)
+        assert np.any(block.rate != 0.0) == moves, (s, np.abs(block.rate).max())
+        before = block.a_hat.copy()
+        block.update(0.0, u)
+        assert (not np.array_equal(before, block.a_hat)) == moves
+
+
 def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
     from controllers.adaptive import SlidingVariable
     from cosim.block import Signals
@@ -292,3 +406,43 @@ def test_desired_compensation_uses_the_desired_trajectory_only():
     assert np.allclose(outputs[0][1], -block.P * (Y.T @ s), rtol=1e-12, atol=1e-14)
     with pytest.raises(InputError, match="regressor_on"):
         AdaptiveFeedforward("b", regressor_on="filtered")
+
+
+def _consistency(result):
+    from controllers.physical import smallest_eigenvalues
+
+    log = result.log("adaptive")
+    a_hat = log["adaptive.a_hat"]
+    links = a_hat[:, :40].reshape(len(a_hat), 4, 10)
+    return smallest_eigenvalues(links), a_hat[:, 40:], log
+
+
+def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run):
+    """Figure 5 with the mirror-descent law (controllers.physical), from psi's minimiser (a small feasible body:
+    a_hat = 0 is a massless body, on the boundary): every pseudo-inertia positive definite, rotors and
+    friction positive, at every logged sample. The paper's law on the same run, from a_hat = 0, leaves the
+    set, so the check can fail; and both track."""
+    common = ["study.duration=5.0", "record.decimation=20", "blocks.adaptive.parameters.parametrization='full'",
+              "blocks.adaptive.parameters.projection='none'", "blocks.adaptive.parameters.dead_zone=0.0"]
+    consistent = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
+                           settings=[*common, "blocks.adaptive.parameters.physically_consistent=true"])
+    plain = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=common)
+    consistent.assert_ok()
+    plain.assert_ok()
+    eigenvalues, others, log = _consistency(consistent)
+    assert log.metadata["blocks"]["adaptive"]["physically_consistent"] is True
+    assert np.min(eigenvalues) > 0 and np.min(others) > 0
+    assert np.min(_consistency(plain)[0]) < 0
+    for result in (consistent, plain):
+        assert max(result.metrics("adaptive")["rms_error_after_1s_deg"]) < 0.02     # P.D.: 0.06-0.14 deg
+
+
+def test_physically_consistent_settings_are_checked():
+    from cosim.errors import InputError
+
+    with pytest.raises(InputError, match="parametrization = 'full'"):
+        AdaptiveFeedforward("a", physically_consistent=True)
+    with pytest.raises(InputError, match="projection"):
+        AdaptiveFeedforward("a", physically_consistent=True, parametrization="full", projection="nonnegative")
+    with pytest.raises(InputError, match="barrier"):
+        AdaptiveFeedforward("a", physically_consistent=True, parametrization="full", barrier=0.0)
