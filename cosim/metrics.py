@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .errors import StudyError
@@ -21,9 +19,10 @@ _REDUCERS = {
 }
 
 
-def _plain(value: np.ndarray) -> float | list[float]:
+def _plain(value: np.ndarray) -> float | list:
+    """A float, or (nested) lists of floats: per element, and per window of an ``every`` metric."""
     value = np.asarray(value, dtype=float)
-    return float(value) if value.ndim == 0 else [float(v) for v in value]
+    return float(value) if value.ndim == 0 else value.tolist()
 
 
 def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
@@ -107,4 +106,4 @@ def compare(comparison: Comparison, metrics: dict[str, dict]) -> float | list[fl
     with np.errstate(divide="ignore", invalid="ignore"):
         value = left / right if comparison.op == "/" else left - right
     out = _plain(value)
-    return out if not isinstance(out, float) or math.isfinite(out) else None
+    return out if np.all(np.isfinite(value)) or not isinstance(out, float) else None

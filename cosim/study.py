@@ -366,7 +366,7 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
         wires = _wires(data.get("wires", {}), path)
         record = check_table(data.get("record", {}), _RECORD, path, "record")
         metrics = tuple(_metric(n, t, path) for n, t in data.get("metrics", {}).items())
-        audits = {n: _audit(n, t, path) for n, t in data.get("audits", {}).items()}
+        audits = {n: spec for n, t in data.get("audits", {}).items() if (spec := _audit(n, t, path)) is not None}
         report = data.get("report", {})
     except StudyError as exc:
         raise StudyError(f"{exc}{where}") from None
@@ -447,10 +447,17 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
                       float(table.get("above", 0.0)), bool(table.get("from_first", False)))
 
 
-def _audit(name: str, table: Any, path: Path) -> dict[str, Any]:
+def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
+    """The audit's table, checked; None when ``enabled = false`` (an extending study's way to drop one)."""
     where = f"{path}: audits.{name}"
     if not isinstance(table, dict):
         raise StudyError(f"{where}: expected a table")
+    enabled = table.get("enabled", True)
+    if not isinstance(enabled, bool):
+        raise StudyError(f"{where}.enabled: expected true or false, got {enabled!r}")
+    if not enabled:
+        return None
+    table = {k: v for k, v in table.items() if k != "enabled"}
     kind = table.get("kind")
     if kind not in _AUDIT_KEYS:
         raise StudyError(f"{where}.kind: {kind!r}" + closest(str(kind), _AUDIT_KEYS))
