@@ -10,6 +10,10 @@ adaptation balance of eq. 35, ``int -s^T Y a~ dt = Delta 1/2 a~^T P^-1 a~``,
 which checks the adaptation law and its integrator (Y a~ is evaluated by the
 same recursion, with a~ in place of the estimates).
 
+A log of ``physically_consistent`` adaptation is refused: that law's storage
+holds the Bregman divergence of its barrier potential in place of eq. 5's
+parameter term (controllers.physical).
+
 The verdict passes when V never rises by more than ``tolerance`` times V(0)
 over any window (the worst window is the largest rise). On a plant with
 unmodeled dynamics V need not be monotone: the verdict then says how far.
@@ -87,6 +91,10 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     meta = log.metadata.get("blocks", {}).get(adaptive)
     if not meta or "P" not in meta:
         raise StudyError(f"audits.{name}: block '{adaptive}' left no adaptation gains in the log metadata")
+    if meta.get("physically_consistent"):
+        raise StudyError(f"audits.{name}: block '{adaptive}' adapted with physically_consistent = true, whose "
+                         "storage holds the Bregman divergence of its barrier potential, not eq. 5's "
+                         "1/2 a~^T P^-1 a~; this audit does not compute it")
     P = np.array(meta["P"])
     for signal in (f"{adaptive}.a_hat", f"{reference}.s", f"{reference}.qd_r", f"{reference}.qdd_r",
                    f"{plant}.q", f"{plant}.qd"):

@@ -425,7 +425,8 @@ def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run)
     common = ["study.duration=5.0", "record.decimation=20", "blocks.adaptive.parameters.parametrization='full'",
               "blocks.adaptive.parameters.projection='none'", "blocks.adaptive.parameters.dead_zone=0.0"]
     consistent = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                           settings=[*common, "blocks.adaptive.parameters.physically_consistent=true"])
+                           settings=[*common, "blocks.adaptive.parameters.physically_consistent=true",
+                                     "cases.adaptive.audits.lyapunov.enabled=false"])     # eq. 5's V: refused
     plain = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=common)
     consistent.assert_ok()
     plain.assert_ok()
@@ -435,6 +436,11 @@ def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run)
     assert np.min(_consistency(plain)[0]) < 0
     for result in (consistent, plain):
         assert max(result.metrics("adaptive")["rms_error_after_1s_deg"]) < 0.02     # P.D.: 0.06-0.14 deg
+    from controllers.audits import slotine_li_storage
+    from cosim.errors import StudyError
+
+    with pytest.raises(StudyError, match="Bregman"):     # eq. 5's V is not this law's storage: refused, not wrong
+        slotine_li_storage(log, "lyapunov", {"kind": "storage", "type": "SlotineLiStorage", "kd": [1.0] * 4})
 
 
 def test_physically_consistent_settings_are_checked():
