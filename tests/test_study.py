@@ -271,3 +271,40 @@ def test_a_base_studys_relative_fmu_path_means_the_file_next_to_the_base(tmp_pat
     assert (child_folder / plant.fmu).resolve() == (tmp_path / "lab" / "plants" / "msd.fmu").resolve()
     run = run_study(load_study(child), tmp_path / "out", progress=False, report=False)
     assert run.error is None, run.error
+
+
+def test_an_extending_study_drops_a_base_audit_and_compares_windows_per_element(tmp_path):
+    """``enabled = false`` removes a base audit (and must be a boolean); a comparison of two per-window
+    metrics is per window, per element."""
+    base = BASE + """
+[audits.plant_energy]
+kind = "energy_balance"
+stored = "plant.E"
+supplied = "plant.W"
+dissipated = "plant.D"
+
+[metrics.err_windows]
+kind = "rms"
+signal = "ctrl.e"
+every = 0.05
+
+[cases.a]
+[cases.b]
+[cases.b.blocks.ctrl.parameters]
+kp = 100.0
+
+[comparisons]
+ratio = "a.err_windows / b.err_windows"
+"""
+    _study(tmp_path, base, "base.toml")
+    ran = run_study(load_study(tmp_path / "base.toml"), tmp_path / "base_out", progress=False)
+    assert ran.error is None and "plant_energy" in ran.summary["audits"]["a"]
+    child = _study(tmp_path, '[study]\nextends = "base.toml"\n[audits.plant_energy]\nenabled = false\n', "child.toml")
+    study = load_study(child)
+    assert "plant_energy" not in study.case("a").audits
+    run = run_study(study, tmp_path / "out", progress=False)
+    assert run.error is None
+    a, b = (run.summary["cases"][c]["metrics"]["err_windows"] for c in ("a", "b"))
+    assert run.summary["metrics"]["ratio"] == pytest.approx([x / y for x, y in zip(a, b, strict=True)])
+    _rejects(tmp_path, base + '[audits.other]\nkind = "energy_balance"\nstored = "plant.E"\nsupplied = "plant.W"\n'
+             'dissipated = "plant.D"\nenabled = "no"\n', "audits.other.enabled: expected true or false")
