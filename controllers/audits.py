@@ -12,7 +12,7 @@ same recursion, with a~ in place of the estimates).
 
 A log of ``physically_consistent`` adaptation is refused: that law's storage
 holds the Bregman divergence of its barrier potential in place of eq. 5's
-parameter term (controllers.physical).
+parameter term (controllers.dynamics.physical).
 
 The verdict passes when V never rises by more than ``tolerance`` times V(0)
 over any window (the worst window is the largest rise). On a plant with
@@ -29,12 +29,12 @@ from cosim.audits import Verdict, running_integral, worst_drawdown
 from cosim.errors import StudyError
 from cosim.recorder import Log
 
-from .adaptive import robot_friction
-from .compiled import CompiledSlotineLi
-from .model import from_robot
-from .parameters import rule_base
-from .robot_files import robot
-from .slotine_li import true_parameters
+from .blocks.adaptive import robot_friction
+from .dynamics.compiled import CompiledSlotineLi
+from .dynamics.parameters import rule_base
+from .dynamics.robot_files import robot
+from .dynamics.slotine_li import true_parameters
+from .dynamics.tree import from_robot
 
 _KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance",
          "samples"}

@@ -7,7 +7,10 @@ e.g. a robot file): the builder writes every number in it into ``cm_data.h``,
 and variables take sizes and start values from it by reference
 (``start = "@motor.torque_limit"``), so the data file stays the single source
 of truth. ``[model] extends`` reuses another plant folder's variables and
-sources, so one set of sources builds plants from different data files.
+sources, so one set of sources builds plants from different data files:
+``fmus/arm`` holds the serial-arm sources and variables, and each robot
+folder names it (by plant name, ``extends = "arm"``, or by a relative path)
+beside its own robot file.
 The builder generates the model description and
 ``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
 adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
@@ -30,6 +33,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
 
@@ -150,7 +154,7 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
     source_folder = None
     data_base = folder  # a data path is relative to the fmu.toml that names it
     if "extends" in data["model"]:
-        base = (folder / data["model"]["extends"]).resolve()
+        base = _base_folder(folder, data["model"]["extends"], path)
         base_data = _read_toml(base / "fmu.toml")
         files.append(base / "fmu.toml")
         model = {**base_data.get("model", {}), **model}
@@ -165,6 +169,10 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
     if not variables_raw:
         raise BuildError(f"{path}: no [[variable]] tables")
     data_file = (data_base / model["data"]).resolve() if "data" in model else None
+    if data_file is None and any(_references(v) for v in variables_raw):
+        raise BuildError(f"{path}: model.data: the variables take values from a data file ('@table.key') but "
+                         f"none is named; {folder.name} is a base for robot folders (extends = "
+                         f"\"{folder.name}\", data = \"robot.toml\"), not a plant of its own")
     values = _read_toml(data_file) if data_file else {}
     if data_file:
         files.append(data_file)
@@ -213,6 +221,28 @@ def lookup(data: dict, dotted: str) -> object:
         else:
             raise KeyError(f"'{part}' of '{dotted}'")
     return value
+
+
+def _base_folder(folder: Path, extends: str, path: Path) -> Path:
+    """The plant folder ``[model] extends`` names: a bare name is a plant on the search path
+    (``extends = "arm"``, so a plant folder builds wherever it is written), anything else a
+    path relative to ``folder``."""
+    if _NAME.match(extends):
+        try:
+            return find_plant(extends).resolve()
+        except BuildError as exc:
+            raise BuildError(f"{path}: model.extends: {exc}") from None
+    base = (folder / extends).resolve()
+    if not (base / "fmu.toml").is_file():
+        raise BuildError(f"{path}: model.extends: {base} is not a plant folder (no fmu.toml)")
+    if base == folder:
+        raise BuildError(f"{path}: model.extends: the folder extends itself")
+    return base
+
+
+def _references(table: object) -> bool:
+    """Whether a variable table takes its size or start from the data file."""
+    return isinstance(table, dict) and any(isinstance(table.get(k), str) for k in ("start", "size"))
 
 
 def _resolve(table: object, values: dict, path: Path, index: int) -> object:
@@ -491,11 +521,8 @@ def build_description(spec: PlantSpec, source_files: list[str]) -> str:
 
 
 def cache_dir() -> Path:
-    """Where built FMUs are kept: ``$COSIM_CACHE_DIR`` or the user cache."""
-    if os.environ.get("COSIM_CACHE_DIR"):
-        return Path(os.environ["COSIM_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "adaptive-cosim" / "fmus"
+    """Where built FMUs are kept: ``$COSIM_CACHE_DIR`` or the user cache (``cosim.cache``)."""
+    return fmu_cache_dir()
 
 
 def source_digest(spec: PlantSpec, fmi_version: int) -> str:

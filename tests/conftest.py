@@ -12,14 +12,26 @@ STUDIES = ROOT / "studies"
 TEST_FMUS = Path(__file__).resolve().parent / "fmus"
 
 
+def shared_fmu_cache() -> Path:
+    """The tests' FMU cache: ``$COSIM_TEST_CACHE_DIR``, else ``<user cache>/adaptive-cosim/test-fmus``.
+
+    Builds are keyed by the hash of everything that goes into them, so the
+    cache is shared between test sessions (CMake runs once per plant change,
+    not once per session) and kept apart from the user's own FMU cache.
+    """
+    from cosim.cache import cache_root
+
+    return Path(os.environ.get("COSIM_TEST_CACHE_DIR") or cache_root() / "test-fmus")
+
+
 @pytest.fixture(scope="session", autouse=True)
-def _private_fmu_cache(tmp_path_factory: pytest.TempPathFactory):
-    """Build into a session cache so tests never depend on a user's cache.
+def _private_fmu_cache():
+    """Build into the tests' cache so tests never depend on a user's cache.
 
     Subprocesses (CLI tests) inherit the variable.
     """
     old = os.environ.get("COSIM_CACHE_DIR")
-    os.environ["COSIM_CACHE_DIR"] = str(tmp_path_factory.mktemp("fmu-cache"))
+    os.environ["COSIM_CACHE_DIR"] = str(shared_fmu_cache())
     yield
     if old is None:
         os.environ.pop("COSIM_CACHE_DIR", None)

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.adaptive import AdaptiveFeedforward, JointReference, SlidingPD, eq40_gains
-from controllers.closed_forms import mass_matrix, rotor_inertia_matrix
-from controllers.model import from_robot
-from controllers.parameters import rule_base
-from controllers.robot_files import robot
-from controllers.slotine_li import regressor, true_parameters
-from controllers.trajectories import JointSine
+from controllers.blocks.adaptive import AdaptiveFeedforward, JointReference, SlidingPD, eq40_gains
+from controllers.blocks.trajectories import JointSine
+from controllers.dynamics.closed_forms import mass_matrix, rotor_inertia_matrix
+from controllers.dynamics.parameters import rule_base
+from controllers.dynamics.robot_files import robot
+from controllers.dynamics.slotine_li import regressor, true_parameters
+from controllers.dynamics.tree import from_robot
 from cosim.block import RunContext
 from cosim.library import LowPass
 
@@ -355,7 +355,7 @@ def test_dead_zone_stops_every_adaptation_rate_inside_it(implementation, paramet
 
 
 def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
-    from controllers.adaptive import SlidingVariable
+    from controllers.blocks.adaptive import SlidingVariable
     from cosim.block import Signals
     from cosim.errors import InputError
 
@@ -409,7 +409,7 @@ def test_desired_compensation_uses_the_desired_trajectory_only():
 
 
 def _consistency(result):
-    from controllers.physical import smallest_eigenvalues
+    from controllers.dynamics.physical import smallest_eigenvalues
 
     log = result.log("adaptive")
     a_hat = log["adaptive.a_hat"]
@@ -418,7 +418,8 @@ def _consistency(result):
 
 
 def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run):
-    """Figure 5 with the mirror-descent law (controllers.physical), from psi's minimiser (a small feasible body:
+    """Figure 5 with the mirror-descent law (controllers.dynamics.physical), from
+    psi's minimiser (a small feasible body:
     a_hat = 0 is a massless body, on the boundary): every pseudo-inertia positive definite, rotors and
     friction positive, at every logged sample. The paper's law on the same run, from a_hat = 0, leaves the
     set, so the check can fail; and both track."""

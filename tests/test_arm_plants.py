@@ -7,8 +7,8 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
-from controllers.dynamics import forward_dynamics
-from controllers.robot import load_robot
+from controllers.dynamics.arm_dynamics import forward_dynamics
+from controllers.dynamics.robot import load_robot
 from cosim import Diagram, FmuBlock, Master, Recorder, load_log
 from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Sine
@@ -36,7 +36,7 @@ def random_state(rng, n):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_rigid_accelerations_match_python_and_pinocchio(wam_fmu, wam, version):
     pin = pytest.importorskip("pinocchio")
-    from controllers.pinocchio_model import to_pinocchio
+    from controllers.dynamics.pinocchio_model import to_pinocchio
 
     pm, pd = to_pinocchio(wam)
     rng = np.random.default_rng(version)

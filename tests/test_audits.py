@@ -172,10 +172,10 @@ def test_a_bond_on_an_input_port_audits_the_signal_wired_to_it(cosim_run):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_storage_audits_inertia_product_is_the_mass_matrix_with_rotors(seed):
     from controllers.audits import inertia_product
-    from controllers.closed_forms import mass_matrix, rotor_inertia_matrix
-    from controllers.model import from_robot, random_tree
-    from controllers.robot_files import robot
-    from controllers.slotine_li import true_parameters
+    from controllers.dynamics.closed_forms import mass_matrix, rotor_inertia_matrix
+    from controllers.dynamics.robot_files import robot
+    from controllers.dynamics.slotine_li import true_parameters
+    from controllers.dynamics.tree import from_robot, random_tree
 
     rng = np.random.default_rng(seed)
     for tree in (from_robot(robot("wam4")), random_tree(7, rng, rotors=3)):

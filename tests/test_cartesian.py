@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.cartesian import (
+from controllers.blocks.cartesian import (
     CartesianReference,
     CartesianSquare,
     damping,
@@ -22,10 +22,10 @@ from controllers.cartesian import (
     row_qr,
     triplet_error,
 )
-from controllers.kinematics import Chain, chain_of, tip_state
-from controllers.model import random_chain
-from controllers.robot import dh_transform
-from controllers.robot_files import robot
+from controllers.dynamics.kinematics import Chain, chain_of, tip_state
+from controllers.dynamics.robot import dh_transform
+from controllers.dynamics.robot_files import robot
+from controllers.dynamics.tree import random_chain
 from cosim.block import RunContext, Signals
 from cosim.errors import InputError, RunError
 
@@ -45,7 +45,7 @@ def _pinocchio_tool(chain: Chain):
     """Pinocchio model of a chain with its tool frame."""
     import pinocchio as pin
 
-    from controllers.pinocchio_model import _se3_of_motion_transform, tree_to_pinocchio
+    from controllers.dynamics.pinocchio_model import _se3_of_motion_transform, tree_to_pinocchio
 
     pm, _ = tree_to_pinocchio(chain.tree)
     k = chain.body
@@ -59,7 +59,7 @@ def test_pose_jacobian_and_its_rate_agree_with_pinocchio(which):
     import pinocchio as pin
 
     if which == "wam":
-        from controllers.pinocchio_model import to_pinocchio
+        from controllers.dynamics.pinocchio_model import to_pinocchio
 
         chain = chain_of(robot("wam4"))
         pm, data = to_pinocchio(robot("wam4"))
@@ -387,7 +387,7 @@ def test_fig6_end_to_end_short(cosim_run):
 
 
 def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
-    from controllers.cartesian import CartesianWaypoints
+    from controllers.blocks.cartesian import CartesianWaypoints
 
     path = CartesianWaypoints("w", q0=[-0.6144, 1.369, 0.4301, 1.2998], points=[[0.7, -0.3, -0.2], [0.7, 0.3, -0.2]],
                               durations=[0.8, 1.2], blend=0.4)

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.cartesian import CartesianReference
-from controllers.impedance import ImpedanceReference
-from controllers.kinematics import tip_state
+from controllers.blocks.cartesian import CartesianReference
+from controllers.blocks.impedance import ImpedanceReference
+from controllers.dynamics.kinematics import tip_state
 from cosim.block import RunContext, Signals
 from cosim.errors import InputError
 

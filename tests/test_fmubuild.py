@@ -67,3 +67,38 @@ def test_plant_spec_errors_name_the_key(tmp_path):
 def test_unknown_plant_name_suggests_known_ones():
     with pytest.raises(BuildError, match="no plant named 'mds'; did you mean 'msd'"):
         find_plant("mds")
+
+
+def test_the_arm_plant_is_a_base_every_robot_folder_extends():
+    """fmus/arm holds the serial-arm sources and variables; each robot folder only its robot file."""
+    for name in ("wam4", "panda", "ur5", "planar2"):
+        spec = load_plant_spec(ROOT / "fmus" / name)
+        assert spec.sources_dir == (ROOT / "fmus" / "arm" / "sources").resolve()
+        assert spec.identifier == name and spec.data_file == (ROOT / "fmus" / name / "robot.toml").resolve()
+        assert sorted(p.name for p in (ROOT / "fmus" / name).iterdir()) == ["fmu.toml", "robot.toml"]
+    with pytest.raises(BuildError, match=r"fmus/arm/fmu.toml: model.data: .*a base for robot folders"):
+        load_plant_spec(ROOT / "fmus" / "arm")
+
+
+def test_a_plant_folder_outside_fmus_extends_the_arm_by_name(tmp_path):
+    """The URDF converter writes a plant folder anywhere; it extends the arm by plant name and builds."""
+    from controllers.tools.urdf import main
+
+    main(["panda", "--out", str(tmp_path / "my_panda"), "--name", "my_panda"])
+    spec = load_plant_spec(tmp_path / "my_panda")
+    assert spec.identifier == "my_panda" and spec.sources_dir == (ROOT / "fmus" / "arm" / "sources").resolve()
+    assert len(spec.variables) == len(load_plant_spec(ROOT / "fmus" / "panda").variables)
+
+
+def test_extends_errors_name_the_file_and_key(tmp_path):
+    folder = tmp_path / "p"
+    folder.mkdir()
+    (folder / "fmu.toml").write_text('[model]\nextends = "armm"\nidentifier = "p"\ndata = "robot.toml"\n')
+    with pytest.raises(BuildError, match=r"p/fmu.toml: model.extends: no plant named 'armm'.*arm"):
+        load_plant_spec(folder)
+    (folder / "fmu.toml").write_text('[model]\nextends = "../nowhere"\nidentifier = "p"\n')
+    with pytest.raises(BuildError, match=r"model.extends: .*nowhere is not a plant folder"):
+        load_plant_spec(folder)
+    (folder / "fmu.toml").write_text('[model]\nextends = "."\nidentifier = "p"\n')
+    with pytest.raises(BuildError, match=r"model.extends: the folder extends itself"):
+        load_plant_spec(folder)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.pd import JointPD
-from controllers.robot_files import robot
-from controllers.sensing import JointSensing
-from controllers.trajectories import JointSine
-from controllers.transmission import JointToMotor
+from controllers.blocks.pd import JointPD
+from controllers.blocks.sensing import JointSensing
+from controllers.blocks.trajectories import JointSine
+from controllers.blocks.transmission import JointToMotor
+from controllers.dynamics.robot_files import robot
 from cosim import Diagram, Master
 from cosim.block import Block, Port
 from cosim.errors import InputError
@@ -157,7 +157,7 @@ def test_wam_pd_study_end_to_end(cosim_run):
 
 
 def test_gain_search_tells_stable_from_unstable():
-    from controllers.tune_pd import trial
+    from controllers.tools.tune_pd import trial
 
     study = STUDIES / "wam_pd_sine.toml"
     calm = trial(study, [1.0] * 4, 2.5, "pd", None, 10.0, 10.0)
@@ -172,7 +172,7 @@ def test_nonlinear_stability_boundary_brackets_the_analytic_bound():
     (the search's two independent answers agree within 15 %; measured 0.88-0.93 at its 10 % resolution).
     At 0.85 the resolvers' noise fills more than half of the torque spectrum above 10 Hz, which the
     former judge (that share alone) called unstable: the limit-clipping oscillation is what tells."""
-    from controllers.tune_pd import analytic_bounds, loop_setup, trial
+    from controllers.tools.tune_pd import analytic_bounds, loop_setup, trial
 
     study = STUDIES / "wam_pd_sine.toml"
     bounds = analytic_bounds(loop_setup(study), [0.0])

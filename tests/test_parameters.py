@@ -10,9 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.model import PRISMATIC, TreeModel, from_robot, homogeneous_to_motion, random_chain, random_tree
-from controllers.parameters import (
-    main,
+from controllers.dynamics.parameters import (
     numerical_base,
     reachable_sets,
     rule_base,
@@ -20,9 +18,11 @@ from controllers.parameters import (
     transfer_matrix,
     unobservable_conditions,
 )
-from controllers.robot import dh_transform
-from controllers.robot_files import robot
-from controllers.spatial import parameters_of
+from controllers.dynamics.robot import dh_transform
+from controllers.dynamics.robot_files import robot
+from controllers.dynamics.spatial import parameters_of
+from controllers.dynamics.tree import PRISMATIC, TreeModel, from_robot, homogeneous_to_motion, random_chain, random_tree
+from controllers.tools.parameters import main
 
 
 def no_rotors(tree: TreeModel) -> TreeModel:

@@ -1,4 +1,4 @@
-"""The linearised sampled-data P.D. loop (controllers.pd_loop) against the nonlinear plant FMU and itself."""
+"""The linearised sampled-data P.D. loop (controllers.analysis.pd_loop) against the nonlinear plant FMU and itself."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controllers.pd import JointPD
-from controllers.pd_loop import ControllerSettings, PlantSettings, lifted_loop, margins, stability_bound
-from controllers.robot_files import robot
-from controllers.sensing import JointSensing
-from controllers.transmission import JointToMotor
+from controllers.analysis.pd_loop import ControllerSettings, PlantSettings, lifted_loop, margins, stability_bound
+from controllers.blocks.pd import JointPD
+from controllers.blocks.sensing import JointSensing
+from controllers.blocks.transmission import JointToMotor
+from controllers.dynamics.robot_files import robot
 from cosim import Diagram, FmuBlock, Master
 from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Step

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.closed_forms import coriolis_matrix, gravity_vector, mass_matrix, rnea, rotor_inertia_matrix
-from controllers.model import from_robot, random_tree
-from controllers.robot_files import robot
-from controllers.slotine_li import SlotineLi, regressor, true_parameters
-from controllers.spatial import crf, crm, inertia_bilinear, inertia_from_parameters, placement_matrices
+from controllers.dynamics.closed_forms import coriolis_matrix, gravity_vector, mass_matrix, rnea, rotor_inertia_matrix
+from controllers.dynamics.robot_files import robot
+from controllers.dynamics.slotine_li import SlotineLi, regressor, true_parameters
+from controllers.dynamics.spatial import crf, crm, inertia_bilinear, inertia_from_parameters, placement_matrices
+from controllers.dynamics.tree import from_robot, random_tree
 
 pin = pytest.importorskip("pinocchio")
 
@@ -39,7 +39,7 @@ def links_only(tree):
 
 @pytest.mark.parametrize("tree", TREES, ids=IDS)
 def test_recursion_equals_closed_forms_and_pinocchio(tree):
-    from controllers.pinocchio_model import tree_to_pinocchio
+    from controllers.dynamics.pinocchio_model import tree_to_pinocchio
 
     pm, pd = tree_to_pinocchio(tree)
     controller = SlotineLi(tree)
@@ -130,7 +130,7 @@ def compiled_cases():
 @pytest.mark.parametrize("tree,eps", list(compiled_cases()), ids=lambda c: getattr(c, "name", str(c)))
 def test_compiled_tick_equals_the_numpy_reference(tree, eps):
     """The numba pass gives the reference's torque and rates: trees, prismatic joints, rotors, friction, K_D."""
-    from controllers.compiled import CompiledSlotineLi
+    from controllers.dynamics.compiled import CompiledSlotineLi
 
     rng = np.random.default_rng(tree.n)
     kd = rng.uniform(0.0, 5.0, tree.n)
@@ -147,15 +147,15 @@ def test_compiled_tick_equals_the_numpy_reference(tree, eps):
 
 
 def test_compiled_rejects_a_wrong_kd():
-    from controllers.compiled import CompiledSlotineLi
+    from controllers.dynamics.compiled import CompiledSlotineLi
 
     with pytest.raises(ValueError, match="kd must have 4 entries"):
         CompiledSlotineLi(from_robot(robot("wam4")), kd=np.ones(3))
 
 
 def test_dh_robot_energies_match_the_tree():
-    from controllers.dynamics import kinetic_energy, potential_energy
-    from controllers.pinocchio_model import to_pinocchio
+    from controllers.dynamics.arm_dynamics import kinetic_energy, potential_energy
+    from controllers.dynamics.pinocchio_model import to_pinocchio
 
     wam = robot("wam4")
     pm, pd = to_pinocchio(wam)
@@ -168,7 +168,7 @@ def test_dh_robot_energies_match_the_tree():
 @pytest.mark.parametrize("which", ["wam4", "chain7", "chain16"])
 def test_tick_equals_pinocchio_rnea_and_regressor_routes(which):
     """The benchmark's peers compute the same things: 1/4 [Y(v+v_r) - Y(v-v_r)] + Y(0, a_r), Y a and Y^T s."""
-    from controllers.bench import Case
+    from controllers.tools.bench import Case
 
     tree = from_robot(robot("wam4")) if which == "wam4" else \
         random_tree(int(which[5:]), np.random.default_rng(3), prismatic=0.0, branching=False)

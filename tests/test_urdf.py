@@ -7,10 +7,10 @@ import tomllib
 import numpy as np
 import pytest
 
-from controllers.closed_forms import gravity_vector, mass_matrix, rnea
-from controllers.model import from_robot
-from controllers.robot import load_robot
-from controllers.urdf import example_robot_urdf, robot_tables, write_robot_file
+from controllers.dynamics.closed_forms import gravity_vector, mass_matrix, rnea
+from controllers.dynamics.robot import load_robot
+from controllers.dynamics.tree import from_robot
+from controllers.dynamics.urdf import example_robot_urdf, robot_tables, write_robot_file
 
 from .conftest import ROOT, STUDIES
 from .helpers import IDEAL, initial_outputs, lossless
@@ -63,7 +63,7 @@ def test_the_committed_plant_folder_is_what_the_converter_writes(arm, tmp_path):
     write_robot_file(robot_tables(urdf, tip, arm), tmp_path / "robot.toml")
     fresh = tomllib.loads((tmp_path / "robot.toml").read_text())
     committed = tomllib.loads((ROOT / "fmus" / arm / "robot.toml").read_text())
-    assert fresh == committed, "regenerate with: python -m controllers.urdf " + arm + " --out fmus/" + arm
+    assert fresh == committed, "regenerate with: python -m controllers.tools.urdf " + arm + " --out fmus/" + arm
 
 
 def _random_urdf(path, rng, n):

@@ -1,6 +1,6 @@
 """The Table-1 recursion compiled: one numba call per control tick.
 
-:func:`slotine_li_tick` is the same pass as :func:`controllers.slotine_li.recursion`
+:func:`slotine_li_tick` is the same pass as :func:`controllers.dynamics.slotine_li.recursion`
 (which stays as the readable numpy reference the tests compare against),
 written for speed:
 
@@ -14,8 +14,8 @@ written for speed:
   arrays, because each array argument costs about 40 ns of numba dispatch;
 - outputs written in place: ``out = [tau (n) | rate (p)]``.
 
-:class:`CompiledSlotineLi` packs a :class:`~controllers.model.TreeModel` once
-and has the same ``tick`` as :class:`~controllers.slotine_li.SlotineLi`.
+:class:`CompiledSlotineLi` packs a :class:`~controllers.dynamics.tree.TreeModel` once
+and has the same ``tick`` as :class:`~controllers.dynamics.slotine_li.SlotineLi`.
 Compiled functions are cached on disk (``cache=True``), so only the first
 process on a machine pays the compilation.
 """
@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .model import TreeModel
 from .slotine_li import ParameterLayout
+from .tree import TreeModel
 
 # Columns of the packed geometry, one row per body.
 PARENT, TYPE, E_AFTER, R_AFTER, E_BEFORE, R_BEFORE, AXIS = 0, 1, 2, 11, 14, 23, 26
@@ -294,7 +294,7 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
 
 
 class CompiledSlotineLi:
-    """:class:`~controllers.slotine_li.SlotineLi` on the compiled pass, with its packed arrays.
+    """:class:`~controllers.dynamics.slotine_li.SlotineLi` on the compiled pass, with its packed arrays.
 
     Parameters
     ----------

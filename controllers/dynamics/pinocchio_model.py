@@ -50,10 +50,10 @@ def _se3_of_motion_transform(X: np.ndarray):
 
 
 def tree_to_pinocchio(tree):
-    """Build ``(pin.Model, pin.Data)`` of a :class:`controllers.model.TreeModel` (no rotors)."""
+    """Build ``(pin.Model, pin.Data)`` of a :class:`controllers.dynamics.tree.TreeModel` (no rotors)."""
     import pinocchio as pin
 
-    from .model import REVOLUTE
+    from .tree import REVOLUTE
 
     pm = pin.Model()
     pm.gravity = pin.Motion(np.array(tree.gravity), np.zeros(3))

@@ -10,7 +10,7 @@ from numba import njit
 from cosim.block import Block, Port, Signals
 from cosim.errors import InputError
 
-from .robot_files import robot as load
+from ..dynamics.robot_files import robot as load
 
 
 class JointSine(Block):

@@ -9,7 +9,7 @@
   O(n) pass; ``a_hat`` is integrated with second-order Adams-Bashforth, as on
   the real arm. ``a_hat(0) = 0`` by default. P follows eq. 40 along the
   desired trajectory. Only the base parameters (section 2.3,
-  ``controllers.parameters``) are adapted by default: the others are held at
+  ``controllers.dynamics.parameters``) are adapted by default: the others are held at
   zero, their content carried by the base parameters they group into. A dead
   zone on s and parameter bounds, against drift, are available and off by
   default.
@@ -31,13 +31,13 @@ from numba import njit
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
+from ..dynamics.compiled import CompiledSlotineLi
+from ..dynamics.parameters import BaseParameters, rule_base
+from ..dynamics.physical import MirrorMap
+from ..dynamics.robot_files import robot as load_robot
+from ..dynamics.slotine_li import SlotineLi, regressor, true_parameters
+from ..dynamics.tree import TreeModel, from_robot
 from ._checks import vector_of
-from .compiled import CompiledSlotineLi
-from .model import TreeModel, from_robot
-from .parameters import BaseParameters, rule_base
-from .physical import MirrorMap
-from .robot_files import robot as load_robot
-from .slotine_li import SlotineLi, regressor, true_parameters
 
 
 def robot_friction(robot_model) -> np.ndarray | None:
@@ -229,7 +229,7 @@ class AdaptiveFeedforward(Block):
     physically_consistent
         Keep every body's estimate realisable (positive-definite
         pseudo-inertia) and the rotor and friction estimates positive, by the
-        mirror descent of :mod:`controllers.physical`: the integrator
+        mirror descent of :mod:`controllers.dynamics.physical`: the integrator
         integrates ``theta = int -Y^T s dt`` and ``a_hat`` is the point where
         the barrier potential's gradient is theta (the paper's ``a_hat = P
         theta`` away from the boundary). Needs ``parametrization = "full"``
@@ -256,8 +256,8 @@ class AdaptiveFeedforward(Block):
         The base parameters' gains from eq. 40 (see :meth:`_base_gains`):
         ``"projected"`` (default), ``"diagonal"`` or ``"eq40"``.
     implementation
-        ``"compiled"`` (default): the numba pass of :mod:`controllers.compiled`;
-        ``"numpy"``: the readable reference of :mod:`controllers.slotine_li`.
+        ``"compiled"`` (default): the numba pass of :mod:`controllers.dynamics.compiled`;
+        ``"numpy"``: the readable reference of :mod:`controllers.dynamics.slotine_li`.
         Both give the same numbers.
     regressor_on
         ``"actual"`` (default, the paper's): ``Y(q, qd, qd_r, qdd_r)``.

@@ -29,7 +29,7 @@ parameters per joint). The parameter vector is laid out as
 
 This module is the readable numpy reference (:func:`recursion`;
 :class:`SlotineLi` packs a model into its arrays once). The controller runs
-the same pass compiled, from :mod:`controllers.compiled`; the tests hold the
+the same pass compiled, from :mod:`controllers.dynamics.compiled`; the tests hold the
 two to the same numbers.
 """
 
@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import TreeModel, joint_transform
 from .spatial import (
     PARAMETER_NAMES,
     crf,
@@ -49,6 +48,7 @@ from .spatial import (
     inertia_from_parameters,
     placement_matrices,
 )
+from .tree import TreeModel, joint_transform
 
 FRICTION_NAMES = ("Ds_pos", "Ds_neg", "Dv")
 _PLACEMENT = placement_matrices()

@@ -42,26 +42,21 @@ torque cannot be a function of one joint's velocity.
 **Numerically** (:func:`numerical_base`): QR with column pivoting of
 regressors stacked at random states (Gautier's method).
 
-``python -m controllers.parameters ROBOT_FILE [--json]`` prints the base
+``python -m controllers.tools.parameters ROBOT_FILE [--json]`` prints the base
 parameters with their grouping, the rule-based count and the numerical
 rank.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
-from cosim.errors import InputError
-
-from .model import PRISMATIC, TreeModel, from_robot, joint_transform
-from .robot_files import robot
 from .slotine_li import ParameterLayout, regressor
 from .spatial import placement_matrices
+from .tree import PRISMATIC, TreeModel, joint_transform
 
 # Paper-style short names of the 10 link parameters (eq. 11's order), for base names like ZZ2R.
 SHORT_NAMES = ("XX", "YY", "ZZ", "XY", "XZ", "YZ", "MX", "MY", "MZ", "M")
@@ -462,33 +457,3 @@ def summary(tree: TreeModel) -> dict:
             "numerical_rank": check["numerical_rank"], "torque_mismatch": check["torque_mismatch"],
             "column_space_residual": check["column_space_residual"],
             "parameters": [{"name": n, "expression": e} for n, e in base.expressions()]}
-
-
-def main(argv: list[str] | None = None) -> dict:
-    """Print a robot file's base parameters, their count and the numerical rank."""
-    p = argparse.ArgumentParser(prog="python -m controllers.parameters", description=__doc__.split("\n")[0])
-    p.add_argument("robot_file", help="a robot file, or a plant name such as wam4")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--no-rotors", action="store_true", help="leave the rotor inertias out")
-    args = p.parse_args(argv)
-    try:
-        tree = from_robot(robot(args.robot_file))
-    except InputError as exc:
-        p.exit(2, f"error: {exc}\n")
-    if args.no_rotors:
-        tree = replace(tree, rotor_map=np.zeros((0, tree.n)), rotor_inertia=np.zeros(0))
-    result = summary(tree)
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return result
-    agree = "agrees" if result["count"] == result["numerical_rank"] else "DISAGREES"
-    print(f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
-          f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
-          f"numerical rank {result['numerical_rank']} ({agree})")
-    for item in result["parameters"]:
-        print(f"  {item['name']:<8} = {item['expression']}")
-    return result
-
-
-if __name__ == "__main__":
-    main()

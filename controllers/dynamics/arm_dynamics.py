@@ -1,10 +1,10 @@
-"""Rigid-body dynamics of a DH RobotModel, through its tree (``controllers.model``).
+"""Rigid-body dynamics of a DH RobotModel, through its tree (``controllers.dynamics.tree``).
 
 Thin conveniences over the spatial closed forms and RNEA of
-``controllers.closed_forms`` for the quantities the plant is checked
+``controllers.dynamics.closed_forms`` for the quantities the plant is checked
 against: the mass matrix, forward dynamics with the reflected rotors, and the
 energies. They serve tests, audits and gain design; the control loop uses
-the recursion of Table 1 (``controllers.slotine_li``).
+the recursion of Table 1 (``controllers.dynamics.slotine_li``).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import closed_forms
-from .model import from_robot
 from .robot import RobotModel
+from .tree import from_robot
 
 
 def rnea(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
@@ -50,3 +50,19 @@ def kinetic_energy(model: RobotModel, q: np.ndarray, qd: np.ndarray, rotors: boo
     """``1/2 qd^T H qd`` (J), with the rotors' share if ``rotors``."""
     H = mass_matrix(model, q) + (model.reflected_rotor_inertia() if rotors else 0.0)
     return float(0.5 * qd @ H @ qd)
+
+
+def transmission_modes(model: RobotModel, q: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """Undamped natural frequencies (Hz) of the arm with cables, linearised at ``q``.
+
+    The coordinates are joint angles q and motor angles theta_m; the cable
+    stiffness K (motor side) couples ``theta_m - j2mp q``.
+    """
+    n = model.dof
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = mass_matrix(model, q)
+    M[n:, n:] = np.diag(model.rotor_inertia)
+    T = np.hstack([-model.j2mp, np.eye(n)])  # stretch = T @ [q; theta_m]
+    K = T.T @ np.diag(stiffness) @ T
+    eig = np.linalg.eigvals(np.linalg.solve(M, K))
+    return np.sort(np.sqrt(np.abs(eig.real)))[n:] / (2 * np.pi)  # n rigid modes are zero

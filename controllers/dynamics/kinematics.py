@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import TreeModel, from_robot, joint_transform
 from .robot import RobotModel, dh_transform
 from .spatial import cross_motion, skew
+from .tree import TreeModel, from_robot, joint_transform
 
 
 @dataclass(frozen=True)

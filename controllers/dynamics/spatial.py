@@ -5,7 +5,7 @@ Motion vectors are ``[angular; linear]`` (eq. 41). Force vectors are stored
 moment]``: the paper's transpose operator (eq. 44) exists so that ``F^T v``
 is power, and with this order the ordinary transpose already is. Every
 function is plain numpy on small arrays (the compiled pass,
-:mod:`controllers.compiled`, has its own tuple forms of them).
+:mod:`controllers.dynamics.compiled`, has its own tuple forms of them).
 
 The spatial inertia of a link is linear in its 10 inertial parameters
 ``a = [Jxx, Jyy, Jzz, Jxy, Jxz, Jyz, px, py, pz, m]`` (eq. 11), where ``J`` is

@@ -20,7 +20,7 @@ class JointPD(Block):
         Gains per joint (N.m/rad, N.m.s/rad).
     scale
         Multiplies both gains: one number, or one per joint (what the gain
-        search of ``controllers.tune_pd`` varies).
+        search of ``controllers.tools.tune_pd`` varies).
     torque_limit
         Joint torque saturation per joint (N.m), or None.
     """

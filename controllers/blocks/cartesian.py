@@ -33,9 +33,9 @@ import scipy.linalg
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError, RunError
 
+from ..dynamics.kinematics import Chain, chain_of, tip_pose, tip_state
+from ..dynamics.robot_files import robot as load_robot
 from ._checks import vector_of
-from .kinematics import Chain, chain_of, tip_pose, tip_state
-from .robot_files import robot as load_robot
 
 # --------------------------------------------------------------------------- references (eqs. 19, 28)
 
@@ -172,7 +172,7 @@ class CartesianReference(Block):
     robot
         Plant name or robot-file path (kinematics, tool frame, joint limits).
     chain
-        Instead of a robot file, a :class:`~controllers.kinematics.Chain`
+        Instead of a robot file, a :class:`~controllers.dynamics.kinematics.Chain`
         (from Python; no joint limits then).
     task
         ``"position"`` (3-D tip position) or ``"pose"`` (position and

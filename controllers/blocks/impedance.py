@@ -37,7 +37,7 @@ from .cartesian import CartesianReference, pinv_apply
 
 
 class ImpedanceReference(CartesianReference):
-    """:class:`~controllers.cartesian.CartesianReference` with eqs. 38-39 along a surface normal.
+    """:class:`~controllers.blocks.cartesian.CartesianReference` with eqs. 38-39 along a surface normal.
 
     Parameters
     ----------
@@ -60,7 +60,7 @@ class ImpedanceReference(CartesianReference):
         ``friction_velocity``, m/s), adapted by ``mu_hat' = -P y^T s`` with
         ``P = friction_gain``; adds an input ``s``.
     **kw
-        Everything :class:`~controllers.cartesian.CartesianReference` takes (position task only).
+        Everything :class:`~controllers.blocks.cartesian.CartesianReference` takes (position task only).
     """
 
     def __init__(self, name: str, *, normal: str | Sequence[float] = "estimated", stiffness: float = 400.0,

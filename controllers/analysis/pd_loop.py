@@ -1,6 +1,6 @@
 """The joint P.D. loop linearised: the sampled-data model that python-control analyses.
 
-The plant is the arm FMU's (``fmus/wam4/sources``) linearised at rest at a
+The plant is the arm FMU's (``fmus/arm/sources``) linearised at rest at a
 posture: the links' mass matrix ``M(q)`` (payload included), gravity's
 stiffness ``dG/dq``, joint viscous friction, the cables (stiffness and
 damping at each motor shaft, through ``j2mp`` and the 2-3 differential),
@@ -12,7 +12,7 @@ torque ripple and the resolver quantization (a noise, not a dynamic).
 
 The controller is the one the studies run on the master: every tick ``h``
 (4 kHz) the resolvers are read and the velocity is the first-order low pass
-of the backward difference (:class:`controllers.sensing.JointSensing`);
+of the backward difference (:class:`controllers.blocks.sensing.JointSensing`);
 every ``pd_period`` ticks (2 kHz) the P.D. of eq. 6 with ``a_hat = 0``,
 ``tau = -K_D (qd~ + Lambda q~)``, is computed from that tick's sample, turned
 into motor torques by ``inv(j2mp)^T`` and held (zero-order hold), after
@@ -38,9 +38,9 @@ import control
 import numpy as np
 from scipy.linalg import expm
 
-from .closed_forms import gravity_vector, mass_matrix
-from .model import from_robot
-from .robot import RobotModel
+from ..dynamics.closed_forms import gravity_vector, mass_matrix
+from ..dynamics.robot import RobotModel
+from ..dynamics.tree import from_robot
 
 
 @dataclass(frozen=True)
@@ -215,7 +215,7 @@ class LiftedLoop:
     def step(self, joint: int, amplitude: float, periods: int) -> np.ndarray:
         """Measured joint angles, per period, after a step of ``amplitude`` in one joint's ``q_d``.
 
-        The P.D. of :class:`controllers.pd.JointPD` on position-mode sensing:
+        The P.D. of :class:`controllers.blocks.pd.JointPD` on position-mode sensing:
         the step adds ``Kp amplitude`` to that joint's torque and nothing to
         the velocity term. Shape ``(periods, n)``; row 0 is the sample at the step.
         """
@@ -279,7 +279,7 @@ def stability_bound(robot: RobotModel, postures, controller: ControllerSettings,
 
     Bisection of the spectral radius of the closed one-period map; the factor
     multiplies that joint's ``K_D`` and so ``K_D Lambda`` too, as the
-    nonlinear search of :mod:`controllers.tune_pd` does. 0 if the given gains
+    nonlinear search of :mod:`controllers.tools.tune_pd` does. 0 if the given gains
     are already unstable at factor 0+; ``inf`` if stable up to ``high``.
     """
     base = np.ones(robot.dof) if controller.scale is None else np.asarray(controller.scale, float)

@@ -7,7 +7,7 @@ zero-order hold (../shared/control-notes.md), not by the rigid-body model.
 This tool finds it twice, independently:
 
 - **by analysis**: the loop linearised with python-control
-  (:mod:`controllers.pd_loop`), built from the study's own settings (plant
+  (:mod:`controllers.analysis.pd_loop`), built from the study's own settings (plant
   parameters, sensing bandwidth, master step, P.D. period), at postures
   along the study's sinusoid and at each ``--payload``: per joint, the
   largest factor on its gains (the other joints at scale 1) for which every
@@ -32,7 +32,7 @@ all scales shrink by 0.95 until it is). ``--report DIR`` writes
 poles at the chosen gains, and a Bode plot of each joint's loop with its
 gain and phase margin.
 
-``python -m controllers.tune_pd studies/wam_pd_sine.toml [--payload 3] [--json FILE] [--report DIR]``
+``python -m controllers.tools.tune_pd studies/wam_pd_sine.toml [--payload 3] [--json FILE] [--report DIR]``
 """
 
 from __future__ import annotations
@@ -49,8 +49,8 @@ from cosim.recorder import load_log
 from cosim.runner import run_study
 from cosim.study import CaseConfig, load_study
 
-from .pd_loop import ControllerSettings, LiftedLoop, PlantSettings, lifted_loop, margins, stability_bound
-from .robot_files import robot
+from ..analysis.pd_loop import ControllerSettings, LiftedLoop, PlantSettings, lifted_loop, margins, stability_bound
+from ..dynamics.robot_files import robot
 
 DEG = 180.0 / np.pi
 
@@ -347,7 +347,7 @@ def search(study_path: Path, duration: float = 4.0, pd_block: str = "pd", case: 
 
 def main(argv: list[str] | None = None) -> dict:
     """Command line of the search."""
-    p = argparse.ArgumentParser(prog="python -m controllers.tune_pd", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m controllers.tools.tune_pd", description=__doc__.split("\n")[0])
     p.add_argument("study")
     p.add_argument("--pd-block", default="pd")
     p.add_argument("--case")

@@ -5,14 +5,13 @@ frozen :class:`RobotModel`: standard DH kinematics, link inertial data (the
 true parameters, for tests and audits only: controllers get none unless a
 study asks), gravity, rotor inertias and the joint-motor transmission maps.
 
-``python -m controllers.robot ROBOT_FILE --modes`` prints the first
-transmission mode of each joint, the figures the robot file's chosen cable
-stiffnesses are argued from.
+``python -m controllers.tools.robot ROBOT_FILE --modes`` prints the first
+transmission mode of each joint (``arm_dynamics.transmission_modes``), the
+figures the robot file's chosen cable stiffnesses are argued from.
 """
 
 from __future__ import annotations
 
-import argparse
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -167,41 +166,3 @@ def load_robot(path: Path | str) -> RobotModel:
     if len(links) != n or j2mp.shape != (n, n) or rotor.shape != (n,):
         raise ValueError(f"{path}: robot.dof = {n} but the joints, j2mp or rotor_inertia disagree")
     return RobotModel(robot["name"], links, tool_dh, gravity, j2mp, rotor, data, path)
-
-
-def transmission_modes(model: RobotModel, q: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
-    """Undamped natural frequencies (Hz) of the arm with cables, linearised at ``q``.
-
-    The coordinates are joint angles q and motor angles theta_m; the cable
-    stiffness K (motor side) couples ``theta_m - j2mp q``.
-    """
-    from .dynamics import mass_matrix
-
-    n = model.dof
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = mass_matrix(model, q)
-    M[n:, n:] = np.diag(model.rotor_inertia)
-    T = np.hstack([-model.j2mp, np.eye(n)])  # stretch = T @ [q; theta_m]
-    K = T.T @ np.diag(stiffness) @ T
-    eig = np.linalg.eigvals(np.linalg.solve(M, K))
-    return np.sort(np.sqrt(np.abs(eig.real)))[n:] / (2 * np.pi)  # n rigid modes are zero
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Print a robot file's model and, with ``--modes``, its transmission modes."""
-    p = argparse.ArgumentParser(prog="python -m controllers.robot")
-    p.add_argument("robot_file")
-    p.add_argument("--modes", action="store_true", help="transmission mode frequencies at the postures")
-    args = p.parse_args(argv)
-    model = load_robot(args.robot_file)
-    print(f"{model.name}: {model.dof} joints, tip at q=0: {np.round(model.tip_position(np.zeros(model.dof)), 4)}")
-    print("reflected rotor inertia diagonal:", np.round(np.diag(model.reflected_rotor_inertia()), 4))
-    if args.modes:
-        k = np.array(model.data["transmission"]["cable_stiffness"], dtype=float)
-        for name, q in model.data.get("postures", {}).items():
-            f = transmission_modes(model, np.array(q, dtype=float), k)
-            print(f"transmission modes at {name} {q}: {np.round(f, 1)} Hz")
-
-
-if __name__ == "__main__":
-    main()

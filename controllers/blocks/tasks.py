@@ -10,7 +10,7 @@ from functools import cache
 
 import numpy as np
 
-from .robot_files import robot
+from ..dynamics.robot_files import robot
 
 
 @cache

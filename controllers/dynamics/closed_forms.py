@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import TreeModel, joint_transform
 from .spatial import cross_force, cross_motion, inertia_from_parameters
+from .tree import TreeModel, joint_transform
 
 
 def _base_frame(model: TreeModel, q: np.ndarray, qd: np.ndarray, parameters: np.ndarray):

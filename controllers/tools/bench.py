@@ -1,8 +1,8 @@
 """Benchmark: the compiled adaptive tick against Pinocchio's best routes, measured in the same run.
 
-``python -m controllers.bench [--json FILE] [--quick]`` times, per call:
+``python -m controllers.tools.bench [--json FILE] [--quick]`` times, per call:
 
-- ``tick``: :func:`controllers.compiled.slotine_li_tick`, the Table-1 pass
+- ``tick``: :func:`controllers.dynamics.compiled.slotine_li_tick`, the Table-1 pass
   giving both the torque ``Y a - K_D s`` and the adaptation rate ``-P Y^T s``;
 - ``pin_rnea3``: Pinocchio's torque alone by three ``rnea`` calls,
   ``1/4 [rnea(q, v+v_r, 0) - rnea(q, v-v_r, 0)] + rnea(q, 0, a_r)`` (the
@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .compiled import CompiledSlotineLi, slotine_li_tick
-from .model import from_robot, random_tree
-from .robot_files import robot
-from .slotine_li import true_parameters
+from ..dynamics.compiled import CompiledSlotineLi, slotine_li_tick
+from ..dynamics.robot_files import robot
+from ..dynamics.slotine_li import true_parameters
+from ..dynamics.tree import from_robot, random_tree
 
 SIZES = (4, 7, 16, 32, 64)
 # Our [Jxx, Jyy, Jzz, Jxy, Jxz, Jyz, px, py, pz, m] in Pinocchio's dynamic-parameter order
@@ -68,7 +68,7 @@ class Case:
     def __init__(self, tree, seed: int):
         import pinocchio as pin
 
-        from .pinocchio_model import tree_to_pinocchio
+        from ..dynamics.pinocchio_model import tree_to_pinocchio
 
         rng = np.random.default_rng(seed)
         self.tree, self.n = tree, tree.n
@@ -169,9 +169,9 @@ _START = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from controllers.compiled import CompiledSlotineLi
-from controllers.model import from_robot
-from controllers.robot_files import robot
+from controllers.dynamics.compiled import CompiledSlotineLi
+from controllers.dynamics.tree import from_robot
+from controllers.dynamics.robot_files import robot
 model = from_robot(robot("wam4"))
 t1 = time.perf_counter()
 c = CompiledSlotineLi(model)        # compiles, or loads numba's cache, before its first tick
@@ -244,7 +244,7 @@ def table(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m controllers.bench", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m controllers.tools.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     parser.add_argument("--no-startup", action="store_true", help="skip the compile-time measurement")

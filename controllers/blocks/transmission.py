@@ -6,7 +6,7 @@ import numpy as np
 
 from cosim.block import Block, Port, Signals
 
-from .robot_files import robot as load
+from ..dynamics.robot_files import robot as load
 
 
 class JointToMotor(Block):

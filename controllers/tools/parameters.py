@@ -1,0 +1,49 @@
+"""A robot's base parameters (section 2.3): the rules' count beside the numerical rank.
+
+``python -m controllers.tools.parameters ROBOT_FILE [--json] [--no-rotors]``
+prints the base parameters with their grouping (``controllers.dynamics.parameters``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+
+import numpy as np
+
+from cosim.errors import InputError
+
+from ..dynamics.parameters import summary
+from ..dynamics.robot_files import robot
+from ..dynamics.tree import from_robot
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Print a robot file's base parameters, their count and the numerical rank."""
+    p = argparse.ArgumentParser(prog="python -m controllers.tools.parameters", description=__doc__.split("\n")[0])
+    p.add_argument("robot_file", help="a robot file, or a plant name such as wam4")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--no-rotors", action="store_true", help="leave the rotor inertias out")
+    args = p.parse_args(argv)
+    try:
+        tree = from_robot(robot(args.robot_file))
+    except InputError as exc:
+        p.exit(2, f"error: {exc}\n")
+    if args.no_rotors:
+        tree = replace(tree, rotor_map=np.zeros((0, tree.n)), rotor_inertia=np.zeros(0))
+    result = summary(tree)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return result
+    agree = "agrees" if result["count"] == result["numerical_rank"] else "DISAGREES"
+    print(f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
+          f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
+          f"numerical rank {result['numerical_rank']} ({agree})")
+    for item in result["parameters"]:
+        print(f"  {item['name']:<8} = {item['expression']}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,305 @@
+"""The stepping block: a co-simulation FMU as a :class:`~cosim.block.Block`."""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..block import Block, RunContext, Signals
+from ..errors import FmuInitError, FmuLoadError, FmuStatusError
+from .files import FmuFile, open_fmu
+from .messages import BLOCKS_BY_INSTANCE, MessageLog, fmi2_callbacks, status_name
+from .ports import REAL_TYPES, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
+from .settings import resolve_settings
+
+logger = logging.getLogger("cosim.fmu")
+
+_instance_counter = 0
+
+
+class FmuBlock(Block):
+    """A co-simulation FMU as a block.
+
+    Parameters
+    ----------
+    name
+        Block name.
+    fmu
+        Path to the ``.fmu`` or an already opened :class:`FmuFile`.
+    parameters
+        FMU parameter values by variable name (an array port's base name
+        takes a list).
+    start
+        Start values of non-parameter variables (inputs, states).
+    period, offset
+        Firing in master ticks; the FMU steps ``period * h`` each firing.
+    logging
+        Ask the FMU for debug messages (errors and warnings always arrive).
+    feedthrough
+        Override the model structure's answer to whether an output depends on
+        an input at the same instant. Without dependency information
+        co-simulation outputs are taken to depend on the state only.
+
+    Raises
+    ------
+    FmuLoadError, InputError
+        For a bad FMU or an unknown variable (with the closest names).
+    """
+
+    def __init__(self, name: str, fmu: Path | str | FmuFile, *, parameters: dict | None = None,
+                 start: dict | None = None, period: int = 1, offset: int = 0,
+                 logging: bool = False, feedthrough: bool | None = None, ports: dict | None = None):
+        super().__init__(name, period=period, offset=offset)
+        self._owns_file = not isinstance(fmu, FmuFile)
+        self.file = open_fmu(fmu) if self._owns_file else fmu
+        self._logging = bool(logging)
+        self.fmu_log = MessageLog(name)
+        self.warnings = 0
+        md = self.file.model_description
+        variables = list(md.modelVariables)
+        in_ports, in_members = group_ports(variables, "input")
+        out_ports, out_members = group_ports(variables, "output")
+        roles = power_ports(self.file.unzip_dir / "modelDescription.xml")
+        in_ports = [with_role(p, roles) for p in in_ports]
+        out_ports = [with_role(p, roles) for p in out_ports]
+        self.port_maps: dict[str, PortMap] = {}
+        if ports:
+            in_ports, out_ports, self.port_maps = map_ports(ports, in_ports, out_ports, self.file.path.name)
+        self.inputs = tuple(in_ports)
+        self.outputs = tuple(out_ports)
+        self.ignored = [v.name for v in variables if v.causality in ("input", "output")
+                        and v.type not in REAL_TYPES]  # only Float64 signals become ports
+        self._in_vars = [v for group in in_members for v in group]
+        self._out_vars = [v for group in out_members for v in group]
+        self.feedthrough = model_feedthrough(md, self._in_vars) if feedthrough is None else bool(feedthrough)
+        self._settings = resolve_settings(self.file.variables, parameters or {}, start or {}, self.file.path.name)
+        self._slave = None
+        self._initialized = False
+        self._terminated = False
+
+    # --- set-up (not per tick) --------------------------------------------
+
+    def _instantiate(self) -> None:
+        global _instance_counter
+        md, file = self.file.model_description, self.file
+        _instance_counter += 1
+        instance_name = f"{self.name}#{_instance_counter}"
+        kwargs = dict(guid=md.guid, unzipDirectory=str(file.unzip_dir),
+                      modelIdentifier=file.identifier, instanceName=instance_name)
+        try:
+            if file.fmi_version == 2:
+                from fmpy.fmi2 import FMU2Slave
+
+                self._slave = FMU2Slave(**kwargs)
+                BLOCKS_BY_INSTANCE[instance_name] = self
+                self._slave.instantiate(callbacks=fmi2_callbacks(), loggingOn=self._logging)
+            else:
+                from fmpy.fmi3 import FMU3Slave
+
+                self._slave = FMU3Slave(**kwargs)
+                self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
+        except Exception as exc:
+            raise FmuLoadError(f"FMU {file.path.name}: could not instantiate: {exc}"
+                               + self.fmu_log.tail()) from exc
+        self._bind_calls()
+
+    def _fmi3_log(self, env, status, category, message) -> None:
+        self.fmu_log.receive(status, category, message)
+
+    @property
+    def messages(self) -> deque[str]:
+        """The FMU's last messages, ``[Status] text``."""
+        return self.fmu_log.lines
+
+    def _bind_calls(self) -> None:
+        """Resolve the per-tick C functions once, from a private handle.
+
+        FMPy's function objects convert every argument through ``argtypes``;
+        the hot path instead calls fresh function objects of the same loaded
+        library with arguments converted once, which halves the call cost.
+        """
+        version = self.file.fmi_version
+        prefix, kind = ("fmi2", "Real") if version == 2 else ("fmi3", "Float64")
+        self._dll = ctypes.CDLL(self._slave.dll._name)  # same library, refcounted
+        self._set_fn, self._get_fn, self._step_fn = (
+            getattr(self._dll, f"{prefix}{name}") for name in (f"Set{kind}", f"Get{kind}", "DoStep"))
+        for fn in (self._set_fn, self._get_fn, self._step_fn):
+            fn.restype = ctypes.c_int
+        self._comp = ctypes.c_void_p(self._slave.component)
+        self._vr_in = (ctypes.c_uint * len(self._in_vars))(*[v.valueReference for v in self._in_vars])
+        self._vr_out = (ctypes.c_uint * len(self._out_vars))(*[v.valueReference for v in self._out_vars])
+        self._n_in = ctypes.c_size_t(len(self._in_vars))
+        self._n_out = ctypes.c_size_t(len(self._out_vars))
+        if version == 2:
+            self._terminate_flag = None
+            self._step_tail = (ctypes.c_int(1),)
+        else:
+            flags = [ctypes.c_bool(False) for _ in range(3)]
+            self._terminate_flag = flags[1]
+            self._last_time = ctypes.c_double(0.0)
+            self._step_tail = (ctypes.c_bool(True), *[ctypes.byref(f) for f in flags],
+                               ctypes.byref(self._last_time))
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        """Point the FMU's value buffers at the master's signal memory."""
+        self._bound = (u, y)
+        if self._slave is not None:
+            self._bind_buffers()
+
+    def _bind_buffers(self) -> None:
+        u, y = self._bound
+        version = self.file.fmi_version
+        views = [u[p.name] for p in self.inputs]
+        # A mapped port's FMU value is the study's value over its scale (study = scale * FMU).
+        inverse = [1.0 / self.port_maps[p.name].scale if p.name in self.port_maps else None for p in self.inputs]
+        contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:], strict=False))
+        if views and contiguous and all(i is None or i == 1.0 for i in inverse):
+            self._in_copies = []  # the sources already lie in FMU order
+            in_address = views[0].ctypes.data
+        else:
+            self._in_buffer = np.zeros(len(self._in_vars))
+            in_address = self._in_buffer.ctypes.data
+            offsets = np.cumsum([0] + [p.size for p in self.inputs])
+            self._in_copies = [(self._in_buffer[a:b], v, i if i != 1.0 else None)
+                               for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)]
+        self._out_scaled = [(y[p.name], self.port_maps[p.name].scale) for p in self.outputs
+                            if p.name in self.port_maps and self.port_maps[p.name].scale != 1.0]
+        # Whole argument lists, built once; FMI 3 repeats the value count.
+        in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
+        self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
+        self._get_args = (self._comp, self._vr_out, self._n_out, out_ptr) + ((self._n_out,) if version == 3 else ())
+        self._has_inputs = bool(self._in_vars)
+
+    def reset(self, ctx: RunContext) -> None:
+        """Instantiate (first run) or reset the FMU, apply settings, initialize."""
+        if self._slave is None:
+            self._instantiate()
+            if hasattr(self, "_bound"):
+                self._bind_buffers()
+        elif self._initialized:
+            self._call_setup(self._slave.reset, "reset")
+        self._initialized = self._terminated = False
+        self._dt = ctypes.c_double(ctx.dt)
+        self._t = ctypes.c_double(ctx.t0)
+        self.fmu_log.clear()
+        self.warnings = 0
+        for var, value in self._settings:
+            self._call_setup(lambda var=var, value=value: self._setter(var)([var.valueReference], [value]),
+                             f"setting '{var.name}'")
+        if self.file.fmi_version == 2:
+            self._call_setup(lambda: self._slave.setupExperiment(startTime=ctx.t0), "setupExperiment")
+            self._call_setup(self._slave.enterInitializationMode, "enterInitializationMode")
+        else:
+            self._call_setup(lambda: self._slave.enterInitializationMode(startTime=ctx.t0),
+                             "enterInitializationMode")
+        self._call_setup(self._slave.exitInitializationMode, "exitInitializationMode")
+        self._initialized = True
+
+    def _setter(self, var: Any):
+        kind = var.type
+        if self.file.fmi_version == 2:
+            name = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
+                    "Boolean": "setBoolean", "String": "setString"}[kind]
+        else:
+            name = "setInt64" if kind == "Enumeration" else f"set{kind}"
+        return getattr(self._slave, name)
+
+    def _call_setup(self, call, what: str) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            call()
+        except FMICallException as exc:
+            raise FmuInitError(f"FMU {self.name} ({self.file.path.name}) failed at {what}: {exc}"
+                               + self.fmu_log.tail()) from exc
+
+    # --- per tick -------------------------------------------------------------
+
+    def _set_inputs(self, t: float) -> None:
+        for dst, src, inverse in self._in_copies:
+            if inverse is None:
+                dst[:] = src
+            else:
+                np.multiply(src, inverse, out=dst)
+        status = self._set_fn(*self._set_args)
+        if status:
+            self._status(status, "set inputs", t)
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        """Read the FMU's outputs at ``t`` straight into the signal memory.
+
+        A feedthrough FMU is given its inputs at ``t`` first; its sources have
+        already fired this tick, so those inputs also hold for the step.
+        """
+        if self.feedthrough and self._has_inputs:
+            self._set_inputs(t)
+        status = self._get_fn(*self._get_args)
+        if status:
+            self._status(status, "get outputs", t)
+        for values, scale in self._out_scaled:
+            values *= scale
+
+    def update(self, t: float, u: Signals) -> None:
+        """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
+        if self._has_inputs and not self.feedthrough:
+            self._set_inputs(t)
+        self._t.value = t               # one ctypes double, reused: no allocation per step
+        status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
+        if status:
+            self._status(status, "doStep", t)
+        if self._terminate_flag is not None and self._terminate_flag.value:
+            raise FmuStatusError(f"FMU {self.name} requested termination at t={t:.6g} s"
+                                 + self.fmu_log.tail(), time=t)
+
+    def _status(self, status: int, what: str, t: float) -> None:
+        if status == 1:
+            self.warnings += 1
+            return  # the FMU's message was logged as a warning on arrival
+        raise FmuStatusError(f"FMU {self.name} returned {status_name(status)} from {what} at t={t:.6g} s"
+                             + self.fmu_log.tail(), time=t)
+
+    # --- life cycle -----------------------------------------------------------
+
+    def finish(self) -> None:
+        """Terminate the FMU instance (it is reset on the next run)."""
+        if self._slave is not None and self._initialized and not self._terminated:
+            self._terminated = True
+            try:
+                self._slave.terminate()
+            except Exception as exc:  # noqa: BLE001 - report, do not mask the run's outcome
+                logger.warning("FMU %s: terminate failed: %s", self.name, exc)
+
+    def close(self) -> None:
+        """Free the instance and the library; remove the extracted files."""
+        slave, self._slave = self._slave, None
+        if slave is not None:
+            from fmpy import freeLibrary
+
+            try:
+                if getattr(slave, "component", None):
+                    slave.freeInstance()  # frees the instance and FMPy's library handle
+                else:
+                    slave.freeLibrary()  # instantiation had failed
+            finally:
+                dll = self.__dict__.pop("_dll", None)
+                if dll is not None:
+                    freeLibrary(dll._handle)  # our second reference to the library
+        if self._owns_file:
+            self.file.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+    def metadata(self) -> dict[str, Any]:
+        """FMU file name, hash, FMI version and the settings applied."""
+        return {**super().metadata(), "fmu": str(self.file.path), "fmu_sha256": self.file.sha256,
+                "fmi_version": self.file.fmi_version,
+                "settings": {var.name: value for var, value in self._settings}}

@@ -1,0 +1,142 @@
+"""FMU files checked before anything runs: a zip with safe entry paths, a valid model
+description, co-simulation, a binary for this platform; extracted to a private folder."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from ..errors import FmuLoadError
+
+
+def sha256_file(path: Path) -> str:
+    """Hex SHA-256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass
+class FmuFile:
+    """An FMU that passed the pre-run checks, extracted to a private folder.
+
+    Attributes
+    ----------
+    path
+        The ``.fmu`` file.
+    sha256
+        Its hash, for the log's metadata.
+    model_description
+        FMPy's parsed model description.
+    unzip_dir
+        Where it was extracted (removed by :meth:`close`).
+    fmi_version
+        2 or 3.
+    """
+
+    path: Path
+    sha256: str
+    model_description: Any
+    unzip_dir: Path
+    fmi_version: int
+
+    @property
+    def identifier(self) -> str:
+        """The co-simulation model identifier."""
+        return self.model_description.coSimulation.modelIdentifier
+
+    @property
+    def variables(self) -> dict[str, Any]:
+        """Model variables by name."""
+        return {v.name: v for v in self.model_description.modelVariables}
+
+    def close(self) -> None:
+        """Remove the extracted files."""
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+def binary_platform(fmi_version: int) -> str:
+    """The ``binaries/`` folder name for this machine."""
+    import fmpy
+
+    return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
+
+
+def _safe_members(zf: zipfile.ZipFile, path: Path) -> list[zipfile.ZipInfo]:
+    members = zf.infolist()
+    for info in members:
+        name = info.filename
+        parts = PurePosixPath(name).parts
+        if (name.startswith(("/", "\\")) or "\\" in name or ":" in name or ".." in parts):
+            raise FmuLoadError(f"{path}: zip entry '{name}' would be extracted outside the "
+                               "extraction folder; refusing to extract this FMU")
+    return members
+
+
+def open_fmu(path: Path | str) -> FmuFile:
+    """Check and extract an FMU.
+
+    Parameters
+    ----------
+    path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    FmuFile
+
+    Raises
+    ------
+    FmuLoadError
+        For a missing file, a file that is not a zip, an unsafe entry path, a
+        missing or invalid model description, an FMU that is not
+        co-simulation FMI 2.0/3.0, or one without a binary for this platform.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    if not path.exists():
+        raise FmuLoadError(f"FMU not found: {path}")
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        raise FmuLoadError(f"{path} is not an FMU: it is not a zip archive")
+    unzip_dir = Path(tempfile.mkdtemp(prefix=f"cosim-{path.stem}-"))
+    try:
+        with zipfile.ZipFile(path) as zf:
+            members = _safe_members(zf, path)
+            if "modelDescription.xml" not in zf.namelist():
+                raise FmuLoadError(f"{path}: the archive has no modelDescription.xml")
+            zf.extractall(unzip_dir, members)
+        try:
+            md = read_model_description(str(unzip_dir), validate=True)
+        except Exception as exc:  # FMPy raises several types for a bad XML
+            raise FmuLoadError(f"{path}: invalid modelDescription.xml: {exc}") from exc
+        version = {"2.0": 2}.get(md.fmiVersion, 3 if str(md.fmiVersion).startswith("3.") else 0)
+        if not version:
+            raise FmuLoadError(f"{path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
+        if md.coSimulation is None:
+            raise FmuLoadError(f"{path}: not a co-simulation FMU (model exchange only)")
+        _check_binary(path, unzip_dir, version, md.coSimulation.modelIdentifier)
+        return FmuFile(path, sha256_file(path), md, unzip_dir, version)
+    except BaseException:
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+        raise
+
+
+def _check_binary(path: Path, unzip_dir: Path, version: int, identifier: str) -> None:
+    import fmpy
+
+    platform = binary_platform(version)
+    library = unzip_dir / "binaries" / platform / (identifier + fmpy.sharedLibraryExtension)
+    if library.is_file():
+        return
+    present = sorted(p.name for p in (unzip_dir / "binaries").glob("*") if p.is_dir())
+    have = ", ".join(present) if present else "none"
+    raise FmuLoadError(f"{path}: no binary for this platform ({platform}/{library.name}); "
+                       f"the FMU has binaries for: {have}. Rebuild it from its sources for {platform}.")

@@ -1,0 +1,198 @@
+"""Ports from an FMU's variables: scalars grouped into array ports (``q[1]``..``q[4]`` become
+``q``), power pairs from the model description, and a study's port maps (its names, gains
+and units for another tool's variables)."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..block import Port
+from ..errors import FmuLoadError, InputError, closest
+
+ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+REAL_TYPES = ("Real", "Float64")
+
+
+def _unit(var: Any) -> str:
+    if getattr(var, "unit", None):
+        return var.unit
+    declared = getattr(var, "declaredType", None)
+    return getattr(declared, "unit", None) or ""
+
+
+def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[list[Any]]]:
+    """Group an FMU's Float64 variables of one causality into ports.
+
+    ``q[1]``...``q[n]`` become one port ``q`` of size n; other names stay
+    scalar ports.
+
+    Returns
+    -------
+    ports, members
+        The ports and, for each, its variables in element order.
+
+    Raises
+    ------
+    FmuLoadError
+        If array elements are not numbered 1..n or differ in unit.
+    """
+    groups: dict[str, list[tuple[int, Any]]] = {}
+    for var in variables:
+        if var.causality != causality or var.type not in REAL_TYPES:
+            continue
+        if getattr(var, "dimensions", None):
+            raise FmuLoadError(f"{causality} '{var.name}' is an FMI 3 array variable; array variables "
+                               f"are not supported yet (scalars named '{var.name}[1]', ... are)")
+        match = ELEMENT.match(var.name)
+        base, index = (match["base"], int(match["index"])) if match else (var.name, 0)
+        groups.setdefault(base, []).append((index, var))
+    ports, members = [], []
+    for base, items in groups.items():
+        items.sort(key=lambda item: item[0])
+        indices = [i for i, _ in items]
+        if indices != [0] and indices != list(range(1, len(items) + 1)):
+            raise FmuLoadError(f"variables of port '{base}' are not numbered 1..{len(items)}: {indices}")
+        units = {_unit(v) for _, v in items}
+        if len(units) > 1:
+            raise FmuLoadError(f"elements of port '{base}' have different units: {sorted(units)}")
+        ports.append(Port(base, size=len(items), unit=units.pop(),
+                          description=items[0][1].description or ""))
+        members.append([v for _, v in items])
+    return ports, members
+
+
+def power_ports(model_description: Path) -> dict[str, tuple[str, str | None]]:
+    """Power-port roles and pairs from the FMU's vendor annotations, by port name.
+
+    The project's builder writes them (FMI 2 ``VendorAnnotations/Tool``, FMI 3
+    ``Annotations/Annotation``, both named ``adaptive-cosim``); an FMU without
+    them simply has no power ports.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(model_description).getroot()
+    except (ET.ParseError, OSError):
+        return {}
+    out = {}
+    for holder in root.iter("PowerPorts"):
+        for port in holder.iter("PowerPort"):
+            if port.get("name") and port.get("role") in ("effort", "flow"):
+                out[port.get("name")] = (port.get("role"), port.get("pair"))
+    return out
+
+
+def with_role(port: Port, roles: dict[str, tuple[str, str | None]]) -> Port:
+    if port.name not in roles:
+        return port
+    from dataclasses import replace
+
+    role, pair = roles[port.name]
+    return replace(port, role=role, pair=pair)
+
+
+# --- port mapping: a study's names for another FMU's variables ----------------
+
+# Factors f with (value in the second unit) = f * (value in the first).
+UNIT_FACTORS = {
+    ("deg", "rad"): math.pi / 180.0, ("deg/s", "rad/s"): math.pi / 180.0, ("deg/s2", "rad/s2"): math.pi / 180.0,
+    ("rpm", "rad/s"): 2.0 * math.pi / 60.0, ("mm", "m"): 1e-3, ("cm", "m"): 1e-2, ("mm/s", "m/s"): 1e-3,
+    ("N.mm", "N.m"): 1e-3, ("mN.m", "N.m"): 1e-3, ("kN", "N"): 1e3, ("g", "kg"): 1e-3, ("kJ", "J"): 1e3,
+    ("mrad", "rad"): 1e-3, ("kW", "W"): 1e3,
+}
+
+
+def unit_factor(unit_from: str, unit_to: str) -> float | None:
+    """``f`` with value[unit_to] = f * value[unit_from]; None if the units are not convertible."""
+    if unit_from == unit_to or not unit_from or not unit_to:
+        return 1.0
+    if (unit_from, unit_to) in UNIT_FACTORS:
+        return UNIT_FACTORS[(unit_from, unit_to)]
+    if (unit_to, unit_from) in UNIT_FACTORS:
+        return 1.0 / UNIT_FACTORS[(unit_to, unit_from)]
+    return None
+
+
+@dataclass(frozen=True)
+class PortMap:
+    """One study port mapped onto an FMU port: ``study value = scale * FMU value``."""
+
+    name: str          # the study's port name
+    variable: str      # the FMU's port (variable base name)
+    scale: float       # gain times the unit factor
+    unit: str          # the study's unit
+
+
+def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, str | None]]:
+    """``(study name, FMU variable, gain, unit)`` from a study's ``ports`` table, checked."""
+    out = []
+    for name, spec in ports.items():
+        if isinstance(spec, str):
+            spec = {"variable": spec}
+        if not isinstance(spec, dict) or "variable" not in spec:
+            raise InputError(f"ports.{name} of FMU {fmu_name}: expected a variable name or "
+                             "{ variable = ..., gain = ..., unit = ... }")
+        unknown = set(spec) - {"variable", "gain", "unit"}
+        if unknown:
+            raise InputError(f"ports.{name}: unknown keys {sorted(unknown)} (expected variable, gain, unit)")
+        gain = spec.get("gain", 1.0)
+        if isinstance(gain, bool) or not isinstance(gain, int | float) or gain == 0 or not math.isfinite(gain):
+            raise InputError(f"ports.{name}.gain: expected a finite non-zero number, got {gain!r}")
+        out.append((name, str(spec["variable"]), float(gain), spec.get("unit")))
+    return out
+
+
+def map_ports(ports: dict, in_ports: list[Port], out_ports: list[Port],
+              fmu_name: str) -> tuple[list[Port], list[Port], dict[str, PortMap]]:
+    """Rename FMU ports to the study's names, with their gain and unit conversion.
+
+    Returns
+    -------
+    tuple
+        The renamed inputs and outputs, and each mapped port's :class:`PortMap` by study name.
+
+    Raises
+    ------
+    InputError
+        Naming the ``ports.`` key for an unknown or doubly mapped variable, a clash or an
+        inconvertible unit.
+    """
+    port_maps: dict[str, PortMap] = {}
+    by_name = {p.name: p for p in (*in_ports, *out_ports)}
+    renamed: dict[str, str] = {}
+    for name, variable, gain, unit in parse_port_maps(ports, fmu_name):
+        if variable not in by_name:
+            raise InputError(f"ports.{name}: FMU {fmu_name} has no input or output '{variable}'"
+                             + closest(variable, list(by_name)))
+        if variable in renamed.values():
+            raise InputError(f"ports.{name}: FMU variable '{variable}' is already mapped")
+        port = by_name[variable]
+        factor = unit_factor(port.unit, unit) if unit is not None else 1.0
+        if factor is None:
+            raise InputError(f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
+                             f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})")
+        renamed[name] = variable
+        port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit)
+    taken = set(by_name) - set(renamed.values())
+    clash = taken & set(renamed)
+    if clash:
+        raise InputError(f"ports: {sorted(clash)} already name other ports of FMU {fmu_name}")
+    back = {v: k for k, v in renamed.items()}
+
+    def rename(port: Port) -> Port:
+        if port.name not in back:
+            return replace(port, pair=back.get(port.pair, port.pair)) if port.pair else port
+        mapping = port_maps[back[port.name]]
+        return replace(port, name=mapping.name, unit=mapping.unit, pair=back.get(port.pair, port.pair),
+                       description=(port.description + f" (FMU variable '{port.name}')").strip())
+    return [rename(p) for p in in_ports], [rename(p) for p in out_ports], port_maps
+
+
+def model_feedthrough(md: Any, in_vars: list[Any]) -> bool:
+    """Whether the model structure says an output depends on an input at the same instant."""
+    inputs = {id(v) for v in in_vars}
+    return any(any(id(d) in inputs for d in (u.dependencies or [])) for u in md.outputs)

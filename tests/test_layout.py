@@ -1,0 +1,141 @@
+"""The layout the tree promises: no import circles, the engine never imports the controllers,
+and every ``python -m`` command the README documents answers ``--help``."""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from .conftest import ROOT
+
+PACKAGES = ("cosim", "controllers")
+
+
+def module_files(root: Path, packages: tuple[str, ...]) -> dict[str, Path]:
+    """Every module of ``packages`` under ``root`` by dotted name."""
+    found = {}
+    for package in packages:
+        for path in sorted((root / package).rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
+            found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return found
+
+
+def imports_of(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The project modules ``name`` imports anywhere in its file, lazy imports in functions included:
+    a circle broken only by importing late is still a circle in the design."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    targets = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, *([base] if base else [])])
+            targets.add(base)
+            targets |= {f"{base}.{alias.name}" for alias in node.names}
+    return {t for t in targets if t in modules and t != name}
+
+
+def import_circles(root: Path, packages: tuple[str, ...] = PACKAGES) -> list[list[str]]:
+    """The strongly connected groups of more than one module in the import graph (Tarjan)."""
+    modules = module_files(root, packages)
+    graph = {name: imports_of(name, path, modules) for name, path in modules.items()}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                circles.append(sorted(group))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(graph)))
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_no_import_circles_in_cosim_or_controllers():
+    assert import_circles(ROOT) == []
+
+
+def test_the_circle_check_finds_a_circle(tmp_path):
+    """A defect trips it: a -> b -> c -> a through relative, absolute and lazy imports."""
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from .sub.b import f\n")
+    (pkg / "sub" / "b.py").write_text("import pkg.c\n\ndef f():\n    pass\n")
+    (pkg / "c.py").write_text("def g():\n    from . import a\n")
+    (pkg / "d.py").write_text("from .a import f\n")
+    assert import_circles(tmp_path, ("pkg",)) == [["pkg.a", "pkg.c", "pkg.sub.b"]]
+
+
+def test_the_engine_never_imports_the_controllers():
+    modules = module_files(ROOT, PACKAGES)
+    engine = {name: imports_of(name, path, modules) for name, path in modules.items() if name.startswith("cosim")}
+    assert {name: sorted(t for t in targets if t.startswith("controllers"))
+            for name, targets in engine.items() if any(t.startswith("controllers") for t in targets)} == {}
+
+
+def documented_commands() -> list[str]:
+    """The ``python -m MODULE`` commands the README shows (pytest aside)."""
+    text = (ROOT / "README.md").read_text()
+    return sorted(set(re.findall(r"python -m ((?:cosim|controllers)[\w.]*)", text)))
+
+
+def test_the_readme_documents_the_tools():
+    assert {"controllers.tools.tune_pd", "controllers.tools.parameters", "controllers.tools.urdf",
+            "controllers.tools.robot", "controllers.tools.bench", "cosim.bench"} <= set(documented_commands())
+
+
+@pytest.mark.parametrize("module", documented_commands())
+def test_each_documented_command_answers_help(module):
+    done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, cwd=ROOT,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "usage:" in done.stdout
+
+
+def test_numba_compiles_outside_the_source_tree(tmp_path):
+    """A compiled block function caches under the user cache, never beside its source, even when
+    numba was imported before the controllers."""
+    before = {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")}
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    code = ("import numba, numpy as np\n"
+            "from controllers.blocks.trajectories import _sinusoid\n"
+            "v = [np.ones(2) for _ in range(6)]\n"
+            "_sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
+            "print(numba.config.CACHE_DIR)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == str(tmp_path / "adaptive-cosim" / "numba")
+    assert list((tmp_path / "adaptive-cosim" / "numba").rglob("trajectories._sinusoid-*.nbi"))
+    assert {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")} == before
