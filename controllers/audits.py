@@ -36,8 +36,7 @@ from .dynamics.robot_files import robot
 from .dynamics.slotine_li import true_parameters
 from .dynamics.tree import from_robot
 
-_KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance",
-         "samples"}
+_KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance", "samples"}
 
 
 def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarray:
@@ -86,22 +85,31 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
         raise StudyError(f"audits.{name}.kd: required (the K_D of the sliding P.D.)")
     robot_model = robot(spec.get("robot", "wam4"))
     tree = from_robot(robot_model)
-    adaptive, reference, plant = (spec.get(k, d) for k, d in (("adaptive", "adaptive"),
-                                                               ("reference", "reference"), ("plant", "plant")))
+    adaptive, reference, plant = (
+        spec.get(k, d) for k, d in (("adaptive", "adaptive"), ("reference", "reference"), ("plant", "plant"))
+    )
     meta = log.metadata.get("blocks", {}).get(adaptive)
     if not meta or "P" not in meta:
         raise StudyError(f"audits.{name}: block '{adaptive}' left no adaptation gains in the log metadata")
     if meta.get("physically_consistent"):
-        raise StudyError(f"audits.{name}: block '{adaptive}' adapted with physically_consistent = true, whose "
-                         "storage holds the Bregman divergence of its barrier potential, not eq. 5's "
-                         "1/2 a~^T P^-1 a~; this audit does not compute it")
+        raise StudyError(
+            f"audits.{name}: block '{adaptive}' adapted with physically_consistent = true, whose "
+            "storage holds the Bregman divergence of its barrier potential, not eq. 5's "
+            "1/2 a~^T P^-1 a~; this audit does not compute it"
+        )
     P = np.array(meta["P"])
-    for signal in (f"{adaptive}.a_hat", f"{reference}.s", f"{reference}.qd_r", f"{reference}.qdd_r",
-                   f"{plant}.q", f"{plant}.qd"):
+    for signal in (
+        f"{adaptive}.a_hat",
+        f"{reference}.s",
+        f"{reference}.qd_r",
+        f"{reference}.qdd_r",
+        f"{plant}.q",
+        f"{plant}.qd",
+    ):
         if signal not in log:
             raise StudyError(f"audits.{name}: signal '{signal}' was not recorded")
     a_true = true_parameters(tree, _friction_from_plant(log, plant, robot_model, tree.n))
-    if meta.get("parametrization", "full") == "base":   # the estimates' targets are the base parameters
+    if meta.get("parametrization", "full") == "base":  # the estimates' targets are the base parameters
         base = rule_base(tree)
         a_true = base.place(base.reduce(a_true))
     kd = np.asarray(spec["kd"], dtype=float)
@@ -126,17 +134,22 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
         Ya = controller.tick(q[k], qd[k], qd_r[k], qdd_r[k], zero, np.where(adapted, a_err, 0.0), no_gain)[0]
         coupling[k] = s[k] @ Ya
     V = kinetic + parameter
-    rise, window = worst_drawdown(t, -V)   # the largest rise of V is the largest fall of -V
+    rise, window = worst_drawdown(t, -V)  # the largest rise of V is the largest fall of -V
     tol = float(spec.get("tolerance", 1e-3))
     dissipated = running_integral(t, np.einsum("ki,i,ki->k", s, kd, s))
-    eq34 = (V - V[0]) + dissipated                       # zero on the ideal plant
+    eq34 = (V - V[0]) + dissipated  # zero on the ideal plant
     eq35 = running_integral(t, -coupling) - (parameter - parameter[0])
     scale35 = max(np.max(np.abs(parameter - parameter[0])), 1e-12)
-    detail = {"V0": float(V[0]), "V_end": float(V[-1]), "largest_rise_relative": float(-rise / max(V[0], 1e-12)),
-              "eq34_residual_relative": float(np.max(np.abs(eq34)) / max(V[0], 1e-12)),
-              "eq35_residual_relative": float(np.max(np.abs(eq35)) / scale35),
-              "adapted": int(adapted.sum()), "stride": stride,
-              "series": {"t": t[::max(1, len(t) // 400)].tolist(), "V": V[::max(1, len(t) // 400)].tolist()}}
+    detail = {
+        "V0": float(V[0]),
+        "V_end": float(V[-1]),
+        "largest_rise_relative": float(-rise / max(V[0], 1e-12)),
+        "eq34_residual_relative": float(np.max(np.abs(eq34)) / max(V[0], 1e-12)),
+        "eq35_residual_relative": float(np.max(np.abs(eq35)) / scale35),
+        "adapted": int(adapted.sum()),
+        "stride": stride,
+        "series": {"t": t[:: max(1, len(t) // 400)].tolist(), "V": V[:: max(1, len(t) // 400)].tolist()},
+    }
     passed = -rise <= tol * V[0]
     if "balance_tolerance" in spec:
         passed = passed and detail["eq35_residual_relative"] <= float(spec["balance_tolerance"])

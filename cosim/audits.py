@@ -116,8 +116,9 @@ def passivity(log: Log, name: str, spec: dict) -> Verdict:
         if spec["bond"] not in bonds:
             from .errors import closest
 
-            raise StudyError(f"audits.{name}.bond: '{spec['bond']}' is not a declared power port"
-                             + closest(spec["bond"], bonds))
+            raise StudyError(
+                f"audits.{name}.bond: '{spec['bond']}' is not a declared power port" + closest(spec["bond"], bonds)
+            )
         effort, flow = bonds[spec["bond"]]["effort"], bonds[spec["bond"]]["flow"]
     e, f = _signal(log, effort, name), _signal(log, flow, name)
     sign = float(spec.get("sign", 1.0))  # -1: audit the side that delivers e . f
@@ -131,20 +132,32 @@ def passivity(log: Log, name: str, spec: dict) -> Verdict:
     fall, window = worst_drawdown(t, supplied)
     lowest = float(np.min(supplied))
     passed = lowest >= floor - tol * scale
-    return Verdict(name, "passivity", bool(passed), tol, lowest, window,
-                   {"effort": effort, "flow": flow, "initial_storage_J": initial, "available_J": -floor,
-                    "largest_drawdown_J": fall, "scale_J": float(scale)})
+    return Verdict(
+        name,
+        "passivity",
+        bool(passed),
+        tol,
+        lowest,
+        window,
+        {
+            "effort": effort,
+            "flow": flow,
+            "initial_storage_J": initial,
+            "available_J": -floor,
+            "largest_drawdown_J": fall,
+            "scale_J": float(scale),
+        },
+    )
 
 
 def interface_energy(log: Log, spec: dict, name: str = "interface") -> tuple[np.ndarray, np.ndarray]:
     """Cumulative energy injected by a hold, and cumulative work received, per log row."""
     e = _signal(log, spec["effort"], name)
-    x = _signal(log, spec["position"], name)   # the flow's integral, e.g. motor angle
+    x = _signal(log, spec["position"], name)  # the flow's integral, e.g. motor angle
     f = _signal(log, spec["flow"], name)
-    received = np.sum(e[:-1] * np.diff(x, axis=0), axis=1)          # what the plant gets
-    accounted = np.sum(e[:-1] * f[:-1], axis=1) * np.diff(log.t)    # what the sampled side books
-    return (np.concatenate([[0.0], np.cumsum(received - accounted)]),
-            np.concatenate([[0.0], np.cumsum(received)]))
+    received = np.sum(e[:-1] * np.diff(x, axis=0), axis=1)  # what the plant gets
+    accounted = np.sum(e[:-1] * f[:-1], axis=1) * np.diff(log.t)  # what the sampled side books
+    return (np.concatenate([[0.0], np.cumsum(received - accounted)]), np.concatenate([[0.0], np.cumsum(received)]))
 
 
 def interface(log: Log, name: str, spec: dict) -> Verdict:
@@ -154,9 +167,15 @@ def interface(log: Log, name: str, spec: dict) -> Verdict:
     scale = max(np.max(np.abs(work)), 1e-12)
     k = int(np.argmax(np.abs(injected)))
     tol = float(spec.get("tolerance", 1e-2))
-    return Verdict(name, "interface", bool(abs(injected[k]) <= tol * scale), tol, float(injected[k]),
-                   (float(t[0]), float(t[k])), {"relative": float(abs(injected[k]) / scale),
-                                                "final_J": float(injected[-1]), "work_J": float(work[-1])})
+    return Verdict(
+        name,
+        "interface",
+        bool(abs(injected[k]) <= tol * scale),
+        tol,
+        float(injected[k]),
+        (float(t[0]), float(t[k])),
+        {"relative": float(abs(injected[k]) / scale), "final_J": float(injected[-1]), "work_J": float(work[-1])},
+    )
 
 
 KINDS = {"energy_balance": energy_balance, "passivity": passivity, "interface": interface}
@@ -175,6 +194,5 @@ def run_audits(log: Log, specs: dict[str, dict]) -> dict[str, Verdict]:
             storage = registry.resolve_audit(spec["type"])
             verdicts[name] = storage(log, name, spec)
         else:
-            raise StudyError(f"audits.{name}.kind: '{kind}' is not one of "
-                             f"{sorted([*KINDS, 'storage'])}")
+            raise StudyError(f"audits.{name}.kind: '{kind}' is not one of {sorted([*KINDS, 'storage'])}")
     return verdicts

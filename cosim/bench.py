@@ -89,8 +89,9 @@ def bench_fmpy_wrappers(fmu: Path, version: int, ticks: int) -> float:
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     vr_in, vr_out = [vrs["F"]], [vrs[n] for n in ("x", "v", "E", "W", "D")]
     cls = FMU2Slave if version == 2 else FMU3Slave
-    slave = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName="bench")
+    slave = cls(
+        guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench"
+    )
     slave.instantiate()
     set_, get_ = (slave.setReal, slave.getReal) if version == 2 else (slave.setFloat64, slave.getFloat64)
 
@@ -118,8 +119,14 @@ def bench_simulate_fmu(fmu: Path, ticks: int) -> float:
     from fmpy import simulate_fmu
 
     def run():
-        simulate_fmu(str(fmu), stop_time=ticks * H, step_size=H, output_interval=H,
-                     start_values={"F": 1.0}, output=["x", "v", "E", "W", "D"])
+        simulate_fmu(
+            str(fmu),
+            stop_time=ticks * H,
+            step_size=H,
+            output_interval=H,
+            start_values={"F": 1.0},
+            output=["x", "v", "E", "W", "D"],
+        )
 
     return _best(run, repeats=3) / ticks
 
@@ -154,11 +161,12 @@ def wam_fmpy_run(fmu: Path, ticks: int):
     from fmpy import extract, read_model_description, simulate_fmu
 
     md = read_model_description(str(fmu))
-    unzipped = extract(str(fmu))    # once, as FmuBlock does: the unzip is not part of a step
+    unzipped = extract(str(fmu))  # once, as FmuBlock does: the unzip is not part of a step
 
     def run():
-        simulate_fmu(unzipped, stop_time=ticks * WAM_STEP, step_size=WAM_STEP, output_interval=WAM_STEP,
-                     model_description=md)
+        simulate_fmu(
+            unzipped, stop_time=ticks * WAM_STEP, step_size=WAM_STEP, output_interval=WAM_STEP, model_description=md
+        )
 
     return run, lambda: shutil.rmtree(unzipped, ignore_errors=True)
 
@@ -199,13 +207,18 @@ def bench_fig5() -> dict:
         if run.error is not None:
             raise SystemExit(f"error: the Figure-5 study failed: {run.error}")
         cases = run.summary["cases"]
-        profiled = run_study(study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False,
-                             profile=True)
+        profiled = run_study(
+            study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False, profile=True
+        )
     simulated = sum(c["sim_time_s"] for c in cases.values())
     master_wall = sum(c["wall_time_s"] for c in cases.values())
-    return {"fig5_real_time_factor": simulated / master_wall, "fig5_simulated_s": simulated,
-            "fig5_master_wall_s": master_wall, "fig5_study_wall_s": wall,
-            "fig5_profile_us_per_tick": profiled.summary["cases"]["adaptive"]["profile"]}
+    return {
+        "fig5_real_time_factor": simulated / master_wall,
+        "fig5_simulated_s": simulated,
+        "fig5_master_wall_s": master_wall,
+        "fig5_study_wall_s": wall,
+        "fig5_profile_us_per_tick": profiled.summary["cases"]["adaptive"]["profile"],
+    }
 
 
 SWEEP_STUDY = """[study]
@@ -240,16 +253,22 @@ def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
         # workers with OPENBLAS_NUM_THREADS=1 for the same reason).
         from distributed import LocalCluster
 
-        with _SingleThreadedBlas(), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                 dashboard_address=None) as cluster:
+        with (
+            _SingleThreadedBlas(),
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        ):
             for attempt in range(repeats):
-                for label, options in (("one", {}), ("pool", {"workers": workers}),
-                                       ("dask", {"scheduler": cluster.scheduler_address})):
+                for label, options in (
+                    ("one", {}),
+                    ("pool", {"workers": workers}),
+                    ("dask", {"scheduler": cluster.scheduler_address}),
+                ):
                     target = Path(folder) / f"{label}{attempt}"
                     result = run_sweep(load_sweep(study), target, **options)
                     if result.failed or result.ran != 8:
-                        raise SystemExit(f"error: the benchmark sweep on '{label}' ran {result.ran} runs, "
-                                         f"{result.failed} failed")
+                        raise SystemExit(
+                            f"error: the benchmark sweep on '{label}' ran {result.ran} runs, {result.failed} failed"
+                        )
                     best[label] = min(best.get(label, float("inf")), result.wall_time_s)
                     tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
     out = {f"sweep_{label}_wall_s": seconds for label, seconds in best.items()}
@@ -268,8 +287,10 @@ def bench_msd(ticks: int) -> dict:
         wrappers = bench_fmpy_wrappers(fmu, version, ticks)
         simulate = bench_simulate_fmu(fmu, ticks)
         results[f"fmi{version}"] = {
-            "fmublock_us": block * 1e6, "fmpy_wrappers_us": wrappers * 1e6,
-            "simulate_fmu_us": simulate * 1e6, "master_tick_us": master * 1e6,
+            "fmublock_us": block * 1e6,
+            "fmpy_wrappers_us": wrappers * 1e6,
+            "simulate_fmu_us": simulate * 1e6,
+            "master_tick_us": master * 1e6,
             "ratio_wrappers_vs_fmublock": wrappers / block,
             "ratio_simulate_fmu_vs_fmublock": simulate / block,
         }
@@ -284,35 +305,45 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--ticks", type=int, default=20_000, help="WAM steps per timed run (default 20000 = 5 s)")
     p.add_argument("--json", help="also write the figures to this file")
     p.add_argument("--msd", action="store_true", help="also time FmuBlock against FMPy's wrappers on the msd FMU")
-    p.add_argument("--sweep", action="store_true",
-                   help="also time an 8-run sweep on 1 worker, 2 pool workers and a 2-worker Dask LocalCluster")
+    p.add_argument(
+        "--sweep",
+        action="store_true",
+        help="also time an 8-run sweep on 1 worker, 2 pool workers and a 2-worker Dask LocalCluster",
+    )
     args = p.parse_args(argv)
     fmu = build_fmu(ROOT / "fmus" / "wam4", 3)
     master, fmpy_step = bench_wam(fmu, args.ticks)
     results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
     results.update(bench_fig5())
-    print(f"WAM plant FMU alone, per 0.25 ms step (best of 7 x {args.ticks} steps, alternating; every output "
-          "recorded):")
+    print(
+        f"WAM plant FMU alone, per 0.25 ms step (best of 7 x {args.ticks} steps, alternating; every output recorded):"
+    )
     print(f"  master tick          {results['master_tick_us']:8.2f} us")
     print(f"  fmpy.simulate_fmu    {results['fmpy_step_us']:8.2f} us")
     print(f"  ratio_vs_fmpy        {results['ratio_vs_fmpy']:8.3f}")
-    print(f"Figure 5 (pd + adaptive, {results['fig5_simulated_s']:g} s simulated): master runs "
-          f"{results['fig5_master_wall_s']:.2f} s, whole study {results['fig5_study_wall_s']:.2f} s; "
-          f"fig5_real_time_factor = {results['fig5_real_time_factor']:.2f}")
+    print(
+        f"Figure 5 (pd + adaptive, {results['fig5_simulated_s']:g} s simulated): master runs "
+        f"{results['fig5_master_wall_s']:.2f} s, whole study {results['fig5_study_wall_s']:.2f} s; "
+        f"fig5_real_time_factor = {results['fig5_real_time_factor']:.2f}"
+    )
     print("Where an adaptive-case tick goes:")
     print(profile_table(results["fig5_profile_us_per_tick"]))
     if args.msd:
         results["msd"] = bench_msd(20_000)
         print(f"{'msd':6}{'FmuBlock':>12}{'FMPy wrappers':>16}{'simulate_fmu':>15}{'master tick':>14}")
         for name, r in results["msd"].items():
-            print(f"{name:6}{r['fmublock_us']:10.2f}us{r['fmpy_wrappers_us']:14.2f}us"
-                  f"{r['simulate_fmu_us']:13.2f}us{r['master_tick_us']:12.2f}us")
+            print(
+                f"{name:6}{r['fmublock_us']:10.2f}us{r['fmpy_wrappers_us']:14.2f}us"
+                f"{r['simulate_fmu_us']:13.2f}us{r['master_tick_us']:12.2f}us"
+            )
     if args.sweep:
         results.update(bench_sweep())
-        print(f"8-run sweep: 1 worker {results['sweep_one_wall_s']:.1f} s, 2-process pool "
-              f"{results['sweep_pool_wall_s']:.1f} s (x{results['sweep_speedup_pool']:.2f}), Dask LocalCluster "
-              f"{results['sweep_dask_wall_s']:.1f} s (x{results['sweep_speedup_dask']:.2f}); tables identical: "
-              f"{results['sweep_tables_identical']}")
+        print(
+            f"8-run sweep: 1 worker {results['sweep_one_wall_s']:.1f} s, 2-process pool "
+            f"{results['sweep_pool_wall_s']:.1f} s (x{results['sweep_speedup_pool']:.2f}), Dask LocalCluster "
+            f"{results['sweep_dask_wall_s']:.1f} s (x{results['sweep_speedup_dask']:.2f}); tables identical: "
+            f"{results['sweep_tables_identical']}"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return results

@@ -200,6 +200,4 @@ def _find(block: Block, ports: tuple[Port, ...], name: str, kind: str) -> Port:
     for port in ports:
         if port.name == name:
             return port
-    raise DiagramError(
-        f"block '{block.name}' has no {kind} '{name}'" + closest(name, [p.name for p in ports])
-    )
+    raise DiagramError(f"block '{block.name}' has no {kind} '{name}'" + closest(name, [p.name for p in ports]))

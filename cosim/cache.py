@@ -39,8 +39,8 @@ def use_numba_cache() -> Path:
     folder = os.environ.get("NUMBA_CACHE_DIR")
     if not folder:
         folder = str(cache_root() / "numba")
-        os.environ["NUMBA_CACHE_DIR"] = folder   # worker processes inherit it
+        os.environ["NUMBA_CACHE_DIR"] = folder  # worker processes inherit it
         config = sys.modules.get("numba.core.config")
-        if config is not None:                   # numba imported first: its config has read the env already
+        if config is not None:  # numba imported first: its config has read the env already
             config.CACHE_DIR = folder
     return Path(folder)

@@ -24,7 +24,7 @@ class CheckReport:
 
     study: Path
     problems: list[str] = field(default_factory=list)
-    lines: list[str] = field(default_factory=list)     # what was checked, for the user
+    lines: list[str] = field(default_factory=list)  # what was checked, for the user
 
     @property
     def ok(self) -> bool:
@@ -39,8 +39,10 @@ def _fmu_lines(block) -> list[str]:
     if not isinstance(block, FmuBlock):
         return []
     md = block.file.model_description
-    lines = [f"  {block.name}: {block.file.path.name} (FMI {block.file.fmi_version}, {md.modelName}), "
-             f"{len(block.inputs)} input and {len(block.outputs)} output ports"]
+    lines = [
+        f"  {block.name}: {block.file.path.name} (FMI {block.file.fmi_version}, {md.modelName}), "
+        f"{len(block.inputs)} input and {len(block.outputs)} output ports"
+    ]
     variables = {v.name: v for v in md.modelVariables}
     for port in (*block.inputs, *block.outputs):
         mapping = block.port_maps.get(port.name)
@@ -49,8 +51,9 @@ def _fmu_lines(block) -> list[str]:
         fmu_var = variables.get(mapping.variable) or variables.get(f"{mapping.variable}[1]")
         causality = getattr(fmu_var, "causality", "?")
         variability = getattr(fmu_var, "variability", "?")
-        lines.append(f"    {port.name} [{port.unit}] = {mapping.scale:g} x FMU '{mapping.variable}' "
-                     f"({causality}, {variability})")
+        lines.append(
+            f"    {port.name} [{port.unit}] = {mapping.scale:g} x FMU '{mapping.variable}' ({causality}, {variability})"
+        )
     return lines
 
 
@@ -70,14 +73,20 @@ def _mapping_problems(case, blocks) -> list[str]:
             as_input = endpoint in case.wires
             as_output = endpoint in case.wires.values()
             if name in inputs and as_output:
-                problems.append(f"{block.name}.ports.{name}: maps FMU input '{mapping.variable}', but the study "
-                                f"reads {endpoint} as an output")
+                problems.append(
+                    f"{block.name}.ports.{name}: maps FMU input '{mapping.variable}', but the study "
+                    f"reads {endpoint} as an output"
+                )
             if name not in inputs and as_input:
-                problems.append(f"{block.name}.ports.{name}: maps FMU {var.causality} '{mapping.variable}', but "
-                                f"the study wires {endpoint} as an input")
+                problems.append(
+                    f"{block.name}.ports.{name}: maps FMU {var.causality} '{mapping.variable}', but "
+                    f"the study wires {endpoint} as an input"
+                )
             if name in inputs and var.variability not in ("continuous", "discrete"):
-                problems.append(f"{block.name}.ports.{name}: FMU input '{mapping.variable}' has variability "
-                                f"'{var.variability}': it cannot take a new value every step")
+                problems.append(
+                    f"{block.name}.ports.{name}: FMU input '{mapping.variable}' has variability "
+                    f"'{var.variability}': it cannot take a new value every step"
+                )
     return problems
 
 
@@ -92,7 +101,7 @@ def _case_mapping_problems(study, case, fmus) -> list[str]:
                 try:
                     block = make_block(spec, fmus)
                 except CosimError:
-                    continue        # named when the case is built
+                    continue  # named when the case is built
                 if isinstance(block, FmuBlock):
                     blocks.append(block)
         return _mapping_problems(case, blocks)
@@ -120,7 +129,7 @@ def check_study(path: Path | str, settings: list[str] | None = None) -> CheckRep
             try:
                 blocks, built = build_case(study, case, fmus)
             except CosimError as exc:
-                if not mapped:      # a map used the wrong way round also breaks the wiring: said above
+                if not mapped:  # a map used the wrong way round also breaks the wiring: said above
                     report.problems.append(f"case {case.name}: {exc}")
                 continue
             try:

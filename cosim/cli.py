@@ -21,8 +21,7 @@ def _run(args: argparse.Namespace) -> int:
 
     study = load_study(args.study, args.set or [])
     out = Path(args.out) if args.out else Path("results") / study.name
-    run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet,
-                    profile=args.profile)
+    run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet, profile=args.profile)
     summary = run.summary
     if not args.quiet:
         for name, entry in summary["cases"].items():
@@ -35,8 +34,10 @@ def _run(args: argparse.Namespace) -> int:
         if "profile" in entry:
             from .master import profile_table
 
-            print(f"{name}: {entry['wall_time_s']:.2f} s wall for {entry['sim_time_s']:g} s simulated "
-                  f"(real-time factor {entry['sim_time_s'] / entry['wall_time_s']:.2f}); per tick:")
+            print(
+                f"{name}: {entry['wall_time_s']:.2f} s wall for {entry['sim_time_s']:g} s simulated "
+                f"(real-time factor {entry['sim_time_s'] / entry['wall_time_s']:.2f}); per tick:"
+            )
             print(profile_table(entry["profile"]))
     if not args.quiet:
         for name, value in summary["metrics"].items():
@@ -69,17 +70,29 @@ def _sweep(args: argparse.Namespace) -> int:
         text = f"sweep {Path(args.study).name}: {done}/{total} runs finished, {failed} failed"
         print(("\r" if tty else "") + text, end="" if tty else "\n", file=sys.stderr, flush=True)
 
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
-        (f"{args.workers} worker processes" if args.workers > 1 else "this process")
+    where = (
+        f"Dask scheduler {args.scheduler}"
+        if args.scheduler
+        else (f"{args.workers} worker processes" if args.workers > 1 else "this process")
+    )
     if not args.quiet:
         print(f"{len(sweep.runs)} runs over {', '.join(sweep.keys)} on {where}", file=sys.stderr)
-    result = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, base_settings=args.set or [],
-                       retry_failed=args.retry_failed, progress=progress)
+    result = run_sweep(
+        sweep,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        base_settings=args.set or [],
+        retry_failed=args.retry_failed,
+        progress=progress,
+    )
     if tty:
         print(file=sys.stderr)
     if not args.quiet:
-        print(f"{result.ran} runs done in {result.wall_time_s:.1f} s, {result.skipped} already finished, "
-              f"{result.failed} failed; table {out / 'sweep.csv'}, report {result.report}")
+        print(
+            f"{result.ran} runs done in {result.wall_time_s:.1f} s, {result.skipped} already finished, "
+            f"{result.failed} failed; table {out / 'sweep.csv'}, report {result.report}"
+        )
     return 1 if result.failed else 0
 
 
@@ -123,8 +136,10 @@ def _audit(args: argparse.Namespace) -> int:
         return 0
     print(f"{'case':<16}{'audit':<22}{'kind':<16}{'result':<8}{'worst':>14}{'tolerance':>11}  window (s)")
     for case, name, v in rows:
-        print(f"{case:<16}{name:<22}{v.kind:<16}{'pass' if v.passed else 'FAIL':<8}{v.worst:>14.4g}"
-              f"{v.tolerance:>11.3g}  {v.window[0]:.4g} .. {v.window[1]:.4g}")
+        print(
+            f"{case:<16}{name:<22}{v.kind:<16}{'pass' if v.passed else 'FAIL':<8}{v.worst:>14.4g}"
+            f"{v.tolerance:>11.3g}  {v.window[0]:.4g} .. {v.window[1]:.4g}"
+        )
     return 0 if all_passed else 1
 
 
@@ -145,17 +160,29 @@ def _fmu_info(args: argparse.Namespace) -> int:
         md = file.model_description
         block = FmuBlock("fmu", file)
         info = {
-            "path": str(file.path), "sha256": file.sha256, "fmi_version": md.fmiVersion,
-            "model_name": md.modelName, "identifier": file.identifier,
-            "generation_tool": md.generationTool, "description": md.description,
+            "path": str(file.path),
+            "sha256": file.sha256,
+            "fmi_version": md.fmiVersion,
+            "model_name": md.modelName,
+            "identifier": file.identifier,
+            "generation_tool": md.generationTool,
+            "description": md.description,
             "default_step": getattr(md.defaultExperiment, "stepSize", None),
             "feedthrough": block.feedthrough,
             "not_ports": block.ignored,
             "inputs": [_port(p) for p in block.inputs],
             "outputs": [_port(p) for p in block.outputs],
-            "parameters": [{"name": v.name, "type": v.type, "start": v.start,
-                            "unit": v.unit or "", "description": v.description or ""}
-                           for v in md.modelVariables if v.causality == "parameter"],
+            "parameters": [
+                {
+                    "name": v.name,
+                    "type": v.type,
+                    "start": v.start,
+                    "unit": v.unit or "",
+                    "description": v.description or "",
+                }
+                for v in md.modelVariables
+                if v.causality == "parameter"
+            ],
         }
         block.close()
     finally:
@@ -163,8 +190,10 @@ def _fmu_info(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
-    print(f"{info['model_name']} ({info['path']})\n  FMI {info['fmi_version']} co-simulation, "
-          f"identifier {info['identifier']}, generated by {info['generation_tool']}")
+    print(
+        f"{info['model_name']} ({info['path']})\n  FMI {info['fmi_version']} co-simulation, "
+        f"identifier {info['identifier']}, generated by {info['generation_tool']}"
+    )
     print(f"  sha256 {info['sha256']}")
     for kind in ("inputs", "outputs"):
         print(f"  {kind}:")
@@ -207,11 +236,18 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("study", help="the study's TOML file")
     run.add_argument("--out", help="result folder (default results/<study name>)")
     run.add_argument("--case", help="run only this case")
-    run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override a setting, e.g. plant.parameters.m=2.0 (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. plant.parameters.m=2.0 (repeatable)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar, no summary lines")
-    run.add_argument("--profile", action="store_true",
-                     help="time every block method and the recorder, per tick (adds ~0.1 us per call)")
+    run.add_argument(
+        "--profile",
+        action="store_true",
+        help="time every block method and the recorder, per tick (adds ~0.1 us per call)",
+    )
     run.set_defaults(func=_run)
     check = sub.add_parser("check", help="verify a study's wiring and FMU interfaces without running it")
     check.add_argument("study", help="the study's TOML file")
@@ -234,8 +270,9 @@ def parser() -> argparse.ArgumentParser:
     build = fmu.add_parser("build", help="build a plant FMU from its sources")
     build.add_argument("plant", help="a plant name under fmus/ or a plant folder")
     build.add_argument("--out", help="copy the FMU into this folder")
-    build.add_argument("--fmi-version", type=int, choices=(2, 3), action="append",
-                       help="FMI version (repeatable; default 3)")
+    build.add_argument(
+        "--fmi-version", type=int, choices=(2, 3), action="append", help="FMI version (repeatable; default 3)"
+    )
     build.add_argument("--force", action="store_true", help="rebuild even if cached")
     build.set_defaults(func=_fmu_build)
     info = fmu.add_parser("info", help="describe an FMU's ports and parameters")
@@ -253,8 +290,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if getattr(args, "fmi_version", 0) is None:
         args.fmi_version = [3]
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="cosim: %(levelname)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING, format="cosim: %(levelname)s: %(message)s"
+    )
     try:
         return args.func(args)
     except InputError as exc:

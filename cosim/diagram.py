@@ -93,8 +93,7 @@ class Diagram:
 
     def _block(self, name: str, endpoint: str) -> Block:
         if name not in self.blocks:
-            raise DiagramError(f"wire endpoint {endpoint}: no block named '{name}'"
-                               + closest(name, self.blocks))
+            raise DiagramError(f"wire endpoint {endpoint}: no block named '{name}'" + closest(name, self.blocks))
         return self.blocks[name]
 
     def _check_wires(self) -> None:
@@ -107,8 +106,12 @@ class Diagram:
                 raise DiagramError(f"wire {source} -> {dest}: size {out.size} does not match size {inp.size}")
             if out.unit and inp.unit and out.unit != inp.unit:
                 raise DiagramError(f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}'")
-        missing = [f"{b.name}.{p.name}" for b in self.blocks.values() for p in b.inputs
-                   if f"{b.name}.{p.name}" not in self.wires]
+        missing = [
+            f"{b.name}.{p.name}"
+            for b in self.blocks.values()
+            for p in b.inputs
+            if f"{b.name}.{p.name}" not in self.wires
+        ]
         if missing:
             raise DiagramError("unconnected inputs: " + ", ".join(missing))
 
@@ -134,7 +137,7 @@ class Diagram:
             if state.get(name) == 2:
                 return
             if state.get(name) == 1:
-                loop = path[path.index(name):] + [name]
+                loop = path[path.index(name) :] + [name]
                 raise DiagramError("algebraic loop through feedthrough blocks: " + " -> ".join(loop))
             state[name] = 1
             for src in deps[name]:

@@ -34,8 +34,9 @@ class Constant(Block):
     feedthrough = False
     constant_output = True
 
-    def __init__(self, name: str, *, value: float | Sequence[float] = 0.0, size: int | None = None,
-                 unit: str = "", **kw):
+    def __init__(
+        self, name: str, *, value: float | Sequence[float] = 0.0, size: int | None = None, unit: str = "", **kw
+    ):
         super().__init__(name, **kw)
         n = _size(value, size)
         self.value = _vector(value, n, f"{name}.value")
@@ -50,8 +51,17 @@ class Step(Block):
 
     feedthrough = False
 
-    def __init__(self, name: str, *, time: float = 0.0, before: float | Sequence[float] = 0.0,
-                 after: float | Sequence[float] = 1.0, size: int | None = None, unit: str = "", **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        time: float = 0.0,
+        before: float | Sequence[float] = 0.0,
+        after: float | Sequence[float] = 1.0,
+        size: int | None = None,
+        unit: str = "",
+        **kw,
+    ):
         super().__init__(name, **kw)
         n = _size(after, size)
         self.time = float(time)
@@ -68,10 +78,18 @@ class Sine(Block):
 
     feedthrough = False
 
-    def __init__(self, name: str, *, amplitude: float | Sequence[float] = 1.0,
-                 frequency: float | Sequence[float] = 1.0, phase: float | Sequence[float] = 0.0,
-                 mean: float | Sequence[float] = 0.0, size: int | None = None, unit: str = "",
-                 **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        amplitude: float | Sequence[float] = 1.0,
+        frequency: float | Sequence[float] = 1.0,
+        phase: float | Sequence[float] = 0.0,
+        mean: float | Sequence[float] = 0.0,
+        size: int | None = None,
+        unit: str = "",
+        **kw,
+    ):
         super().__init__(name, **kw)
         n = size or max(int(np.size(v)) for v in (amplitude, frequency, phase, mean))
         self.amplitude = _vector(amplitude, n, f"{name}.amplitude")
@@ -90,8 +108,9 @@ class Sine(Block):
 class Gain(Block):
     """``y = k u`` (``k`` a number or one per element)."""
 
-    def __init__(self, name: str, *, k: float | Sequence[float] = 1.0, size: int = 1,
-                 unit_in: str = "", unit_out: str = "", **kw):
+    def __init__(
+        self, name: str, *, k: float | Sequence[float] = 1.0, size: int = 1, unit_in: str = "", unit_out: str = "", **kw
+    ):
         super().__init__(name, **kw)
         self.k = _vector(k, size, f"{name}.k")
         self.inputs = (Port("u", size, unit_in),)
@@ -104,8 +123,7 @@ class Gain(Block):
 class Sum(Block):
     """``y = sum_i signs[i] * u<i>`` over inputs ``u0``, ``u1``, ..."""
 
-    def __init__(self, name: str, *, signs: Sequence[float] = (1.0, -1.0), size: int = 1,
-                 unit: str = "", **kw):
+    def __init__(self, name: str, *, signs: Sequence[float] = (1.0, -1.0), size: int = 1, unit: str = "", **kw):
         super().__init__(name, **kw)
         if not signs:
             raise InputError(f"{name}.signs must list at least one sign")
@@ -131,10 +149,19 @@ class PID(Block):
     while saturated, a simple anti-windup).
     """
 
-    def __init__(self, name: str, *, kp: float | Sequence[float] = 1.0,
-                 ki: float | Sequence[float] = 0.0, kd: float | Sequence[float] = 0.0,
-                 limit: float | None = None, size: int = 1, unit_in: str = "", unit_out: str = "",
-                 **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        kp: float | Sequence[float] = 1.0,
+        ki: float | Sequence[float] = 0.0,
+        kd: float | Sequence[float] = 0.0,
+        limit: float | None = None,
+        size: int = 1,
+        unit_in: str = "",
+        unit_out: str = "",
+        **kw,
+    ):
         super().__init__(name, **kw)
         self.kp = _vector(kp, size, f"{name}.kp")
         self.ki = _vector(ki, size, f"{name}.ki")

@@ -75,16 +75,24 @@ class TickProfile:
             fn(*args)
             seconds[name] += clock() - start
             calls[name] += 1
+
         return wrapper
 
     def as_dict(self) -> dict:
         """Per-tick figures: each part's calls, µs per call and µs per tick, and the master's rest."""
         ticks = max(self.ticks, 1)
-        parts = {k: {"calls": self.calls[k], "us_per_call": v / self.calls[k] * 1e6, "us_per_tick": v / ticks * 1e6}
-                 for k, v in sorted(self.seconds.items(), key=lambda kv: -kv[1]) if self.calls[k]}
+        parts = {
+            k: {"calls": self.calls[k], "us_per_call": v / self.calls[k] * 1e6, "us_per_tick": v / ticks * 1e6}
+            for k, v in sorted(self.seconds.items(), key=lambda kv: -kv[1])
+            if self.calls[k]
+        }
         rest = self.total - sum(self.seconds.values())
-        return {"ticks": self.ticks, "total_us_per_tick": self.total / ticks * 1e6,
-                "master_loop_us_per_tick": rest / ticks * 1e6, "parts": parts}
+        return {
+            "ticks": self.ticks,
+            "total_us_per_tick": self.total / ticks * 1e6,
+            "master_loop_us_per_tick": rest / ticks * 1e6,
+            "parts": parts,
+        }
 
 
 def profile_table(profile: dict) -> str:
@@ -92,8 +100,10 @@ def profile_table(profile: dict) -> str:
     total = profile["total_us_per_tick"]
     lines = [f"  {'part':30} {'calls':>8} {'us/call':>9} {'us/tick':>9} {'share':>7}"]
     for name, p in profile["parts"].items():
-        lines.append(f"  {name:30} {p['calls']:8d} {p['us_per_call']:9.2f} {p['us_per_tick']:9.2f} "
-                     f"{p['us_per_tick'] / total:7.1%}")
+        lines.append(
+            f"  {name:30} {p['calls']:8d} {p['us_per_call']:9.2f} {p['us_per_tick']:9.2f} "
+            f"{p['us_per_tick'] / total:7.1%}"
+        )
     rest = profile["master_loop_us_per_tick"]
     lines.append(f"  {'master loop (the rest)':30} {profile['ticks']:8d} {'':9} {rest:9.2f} {rest / total:7.1%}")
     lines.append(f"  {'total':30} {'':8} {'':9} {total:9.2f}")
@@ -133,12 +143,16 @@ class Schedule:
         self.warmup = max((e[1] + e[4] for e in self.entries), default=0)
         self.phases = None
         if self.length <= self.MAX_PHASES:
-            self.phases = [self._scan(phase + self.length * (self.warmup // self.length + 1))
-                           for phase in range(self.length)]
+            self.phases = [
+                self._scan(phase + self.length * (self.warmup // self.length + 1)) for phase in range(self.length)
+            ]
 
     def _scan(self, k: int) -> tuple[list, list]:
-        fired = [(None if once and k > offset else o, up) for period, offset, o, up, once in self.entries
-                 if k >= offset and (k - offset) % period == 0]
+        fired = [
+            (None if once and k > offset else o, up)
+            for period, offset, o, up, once in self.entries
+            if k >= offset and (k - offset) % period == 0
+        ]
         return [o for o, _ in fired if o is not None], [up for _, up in fired if up is not None]
 
     def due(self, k: int) -> tuple[list, list]:
@@ -163,8 +177,7 @@ class Master:
         Seed from which each block's random generator is derived.
     """
 
-    def __init__(self, diagram: Diagram | BuiltDiagram, step: float, t0: float = 0.0,
-                 seed: int = 0):
+    def __init__(self, diagram: Diagram | BuiltDiagram, step: float, t0: float = 0.0, seed: int = 0):
         self.built = diagram.build() if isinstance(diagram, Diagram) else diagram
         ticks_for(0.0, step)
         self.h = float(step)
@@ -178,12 +191,24 @@ class Master:
     def _contexts(self) -> list[RunContext]:
         # Each block's stream depends on the seed and its name only, so adding
         # a block does not change the others' random numbers.
-        return [RunContext(self.t0, self.h, block.period * self.h,
-                           np.random.default_rng([self.seed, zlib.crc32(block.name.encode())]))
-                for block in self.built.blocks]
+        return [
+            RunContext(
+                self.t0,
+                self.h,
+                block.period * self.h,
+                np.random.default_rng([self.seed, zlib.crc32(block.name.encode())]),
+            )
+            for block in self.built.blocks
+        ]
 
-    def run(self, duration: float, recorder=None, progress: Progress | None = None,
-            progress_every: int = 0, profile: TickProfile | None = None) -> RunResult:
+    def run(
+        self,
+        duration: float,
+        recorder=None,
+        progress: Progress | None = None,
+        progress_every: int = 0,
+        profile: TickProfile | None = None,
+    ) -> RunResult:
         """Run for ``duration`` seconds.
 
         Parameters
@@ -221,7 +246,7 @@ class Master:
             t0, h, isfinite, total, ones = self.t0, self.h, math.isfinite, memory.dot, np.ones_like(memory)
             phases, length, warmup = schedule.phases, schedule.length, schedule.warmup
             if phases is None:
-                warmup = n + 1      # no table: every tick is checked block by block
+                warmup = n + 1  # no table: every tick is checked block by block
             for k in range(n + 1):
                 t = t0 + k * h
                 outputs, updates = phases[k % length] if k >= warmup else schedule.due(k)
@@ -240,8 +265,9 @@ class Master:
                 for update, u in updates:
                     update(t, u)
         except KeyboardInterrupt as exc:
-            raise Interrupted(f"interrupted by the user at t={self.time(max(k, 0)):.6g} s (tick {k})",
-                              k, self.time(max(k, 0))) from exc
+            raise Interrupted(
+                f"interrupted by the user at t={self.time(max(k, 0)):.6g} s (tick {k})", k, self.time(max(k, 0))
+            ) from exc
         except RunError as exc:
             if exc.tick is None:
                 exc.tick, exc.time = k, self.time(max(k, 0))
@@ -249,8 +275,9 @@ class Master:
         except CosimError:
             raise
         except Exception as exc:
-            raise RunError(f"{type(exc).__name__} at t={self.time(max(k, 0)):.6g} s (tick {k}): {exc}",
-                           k, self.time(max(k, 0))) from exc
+            raise RunError(
+                f"{type(exc).__name__} at t={self.time(max(k, 0)):.6g} s (tick {k}): {exc}", k, self.time(max(k, 0))
+            ) from exc
         finally:
             if profile is not None:
                 profile.total += time.perf_counter() - start
@@ -269,5 +296,6 @@ class Master:
         endpoint = self.built.locate(bad)
         value = self.built.memory[bad]
         block, port = endpoint.split(".", 1)
-        raise NonFiniteSignal(f"signal {endpoint} became {value} at t={t:.6g} s (tick {k}): "
-                              f"block '{block}', port '{port}'", k, t)
+        raise NonFiniteSignal(
+            f"signal {endpoint} became {value} at t={t:.6g} s (tick {k}): block '{block}', port '{port}'", k, t
+        )

@@ -77,7 +77,7 @@ def _fraction(spec: MetricSpec, x: np.ndarray, mask: np.ndarray) -> float | list
     out = []
     for column in flat.T:
         hits = np.flatnonzero(column)
-        out.append(float(np.mean(column[hits[0]:])) if hits.size else 0.0)
+        out.append(float(np.mean(column[hits[0] :])) if hits.size else 0.0)
     return out[0] if x.ndim == 1 else out
 
 
@@ -86,8 +86,9 @@ def _windows(spec: MetricSpec, t: np.ndarray, x: np.ndarray, mask: np.ndarray) -
     first, last = t[mask][0], t[mask][-1]
     count = int(np.floor((last - first) / spec.every + 1e-9))
     if count < 1:
-        raise StudyError(f"metrics.{spec.name}: the window from {first:g} s to {last:g} s is shorter than "
-                         f"every = {spec.every:g} s")
+        raise StudyError(
+            f"metrics.{spec.name}: the window from {first:g} s to {last:g} s is shorter than every = {spec.every:g} s"
+        )
     out = []
     for i in range(count):
         a, b = first + i * spec.every, first + (i + 1) * spec.every

@@ -37,8 +37,10 @@ class ProgressBar:
         elapsed = now - self._start
         eta = elapsed * (1 - fraction) / fraction if fraction > 0 else float("nan")
         filled = int(30 * fraction)
-        self.stream.write(f"\r{self.label:>12} [{'#' * filled}{'.' * (30 - filled)}] "
-                          f"{100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, {eta:6.1f} s left")
+        self.stream.write(
+            f"\r{self.label:>12} [{'#' * filled}{'.' * (30 - filled)}] "
+            f"{100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, {eta:6.1f} s left"
+        )
         self.stream.flush()
 
     def close(self) -> None:

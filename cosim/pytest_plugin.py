@@ -76,8 +76,7 @@ def cosim_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., StudyRe
         if key not in done:
             loaded = load_study(study, settings)
             out = tmp_path_factory.mktemp(f"cosim-{loaded.name}")
-            done[key] = StudyResult(run_study(loaded, out, [case] if case else None,
-                                              progress=False))
+            done[key] = StudyResult(run_study(loaded, out, [case] if case else None, progress=False))
         return done[key]
 
     return run

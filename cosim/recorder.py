@@ -65,6 +65,7 @@ def declared_bonds(built: BuiltDiagram) -> dict[str, dict[str, str]]:
     Keyed by the effort port (``"plant.tau_cmd"``); an input port stands for
     the output wired to it, so ``{"effort": "motors.tau_m", "flow": "plant.omega_m"}``.
     """
+
     def signal(endpoint: str) -> str:
         return built.wires.get(endpoint, endpoint)
 
@@ -96,9 +97,15 @@ class Recorder:
         JSON-serialisable facts stored with every part.
     """
 
-    def __init__(self, folder: Path | str, built: BuiltDiagram, signals: list[str] | None = None,
-                 decimation: int = 1, chunk_rows: int = 10_000,
-                 metadata: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        folder: Path | str,
+        built: BuiltDiagram,
+        signals: list[str] | None = None,
+        decimation: int = 1,
+        chunk_rows: int = 10_000,
+        metadata: dict[str, Any] | None = None,
+    ):
         import pyarrow as pa
 
         if decimation < 1 or chunk_rows < 1:
@@ -125,10 +132,10 @@ class Recorder:
         self._values = np.empty((chunk_rows, len(index)))
         self._ticks = np.empty(chunk_rows, dtype=np.int64)
         self._times = np.empty(chunk_rows)
-        self._rows = list(self._values)     # row views made once: a view per sample costs more than the copy
+        self._rows = list(self._values)  # row views made once: a view per sample costs more than the copy
         contiguous = len(index) > 0 and np.array_equal(self._index, np.arange(index[0], index[0] + len(index)))
         self._span = slice(index[0], index[0] + len(index)) if contiguous else None
-        self._spare: tuple | None = None    # the other chunk buffer, once its write has finished
+        self._spare: tuple | None = None  # the other chunk buffer, once its write has finished
         self._writing: Future | None = None
         self._failed = False
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
@@ -138,14 +145,13 @@ class Recorder:
         self.closed = False
         meta = {"signals": layout, "bonds": declared_bonds(built), **(metadata or {})}
         fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
-        fields += [pa.field(c.name, pa.float64(), metadata={"unit": c.unit, "signal": c.signal})
-                   for c in self.columns]
+        fields += [pa.field(c.name, pa.float64(), metadata={"unit": c.unit, "signal": c.signal}) for c in self.columns]
         self._schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, default=str)})
 
     def sample(self, k: int, t: float) -> None:
         """Copy the recorded signals at tick ``k`` into the current chunk."""
         row = self._row
-        if self._span is not None:          # one contiguous block of memory: a slice copy
+        if self._span is not None:  # one contiguous block of memory: a slice copy
             self._rows[row][:] = self._memory[self._span]
         else:
             self._memory.take(self._index, out=self._rows[row])
@@ -165,7 +171,7 @@ class Recorder:
         """
         if self._row == 0 or self._failed:  # after a failed write no later part: a log with a hole misleads
             return
-        self._wait()                        # at most one part in flight: its buffers come back
+        self._wait()  # at most one part in flight: its buffers come back
         # Handing the chunk over and swapping buffers is one step: a Ctrl-C between the two
         # would have the chunk written twice (or never) by the flush on close.
         with _ctrl_c_deferred():
@@ -205,7 +211,7 @@ class Recorder:
         try:
             written = writing.result()
         except BaseException:
-            if writing.done():              # the write itself failed: raised once, here; the parts before it stay
+            if writing.done():  # the write itself failed: raised once, here; the parts before it stay
                 self._writing, self._failed = None, True
             raise
         self._writing = None
@@ -264,11 +270,12 @@ class Log:
     def _column(self, name: str) -> np.ndarray:
         """One column as numpy, read from its buffer: Arrow's to_numpy imports pandas (0.2 s) first."""
         column = self._table.column(name).combine_chunks()
-        if column.null_count:           # never written by the recorder; Arrow knows what to do
+        if column.null_count:  # never written by the recorder; Arrow knows what to do
             return column.to_numpy(zero_copy_only=False)
         dtype = np.dtype(column.type.to_pandas_dtype())
-        values = np.frombuffer(column.buffers()[1], dtype=dtype, count=len(column),
-                               offset=column.offset * dtype.itemsize)
+        values = np.frombuffer(
+            column.buffers()[1], dtype=dtype, count=len(column), offset=column.offset * dtype.itemsize
+        )
         values.flags.writeable = False  # a view of the log itself, as to_numpy's would be
         return values
 

@@ -16,8 +16,11 @@ from .study import REPORT_UNITS, Study
 MAX_PLOTS = 12
 MAX_ELEMENTS = 8
 # Angles are radians inside and degrees in plots (DESIGN.md conventions).
-_DEGREES = {"rad": ("deg", 180.0 / 3.141592653589793), "rad/s": ("deg/s", 180.0 / 3.141592653589793),
-            "rad/s2": ("deg/s2", 180.0 / 3.141592653589793)}
+_DEGREES = {
+    "rad": ("deg", 180.0 / 3.141592653589793),
+    "rad/s": ("deg/s", 180.0 / 3.141592653589793),
+    "rad/s2": ("deg/s2", 180.0 / 3.141592653589793),
+}
 
 
 # A plot is at most about 720 pixels wide: more points than this per line only cost drawing time.
@@ -152,8 +155,10 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
     elif kind == "passivity":
         detail = verdict["detail"]
         e, f = (log[detail[k]].reshape(len(t), -1) for k in ("effort", "flow"))
-        ax.plot(*envelope(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1))),
-                label="energy supplied to the port")
+        ax.plot(
+            *envelope(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1))),
+            label="energy supplied to the port",
+        )
         ax.axhline(-verdict["detail"].get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
     elif kind == "interface":
         from .audits import interface_energy
@@ -168,8 +173,13 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
         plt.close(fig)
         return
     lo, hi = verdict["window"]
-    ax.axvspan(lo, max(hi, lo + 1e-3 * (t[-1] - t[0])), color="r" if not verdict["passed"] else "orange",
-               alpha=0.25, label="worst window")
+    ax.axvspan(
+        lo,
+        max(hi, lo + 1e-3 * (t[-1] - t[0])),
+        color="r" if not verdict["passed"] else "orange",
+        alpha=0.25,
+        label="worst window",
+    )
     ax.set_title(f"{case}: {name} ({'pass' if verdict['passed'] else 'FAIL'})")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("J")
@@ -183,15 +193,22 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
 def _audit_section(summary: dict[str, Any], logs: dict[str, Log], plots: Path, out: Path) -> list[str]:
     if not summary.get("audits"):
         return []
-    lines = ["", "## Audits", "", "| case | audit | kind | result | worst | tolerance | window (s) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "## Audits",
+        "",
+        "| case | audit | kind | result | worst | tolerance | window (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     images = []
     for case, verdicts in summary["audits"].items():
         specs = logs[case].metadata.get("audits", {}) if case in logs else {}
         for name, v in verdicts.items():
             lo, hi = v["window"]
-            lines.append(f"| {case} | {name} | {v['kind']} | {'pass' if v['passed'] else '**FAIL**'} | "
-                         f"{_fmt(v['worst'])} | {_fmt(v['tolerance'])} | {lo:.4g} to {hi:.4g} |")
+            lines.append(
+                f"| {case} | {name} | {v['kind']} | {'pass' if v['passed'] else '**FAIL**'} | "
+                f"{_fmt(v['worst'])} | {_fmt(v['tolerance'])} | {lo:.4g} to {hi:.4g} |"
+            )
             if case in logs and name in specs:
                 path = plots / f"audit_{case}_{name}.png"
                 _audit_plot(case, name, v, specs[name], logs[case], path)
@@ -211,14 +228,21 @@ def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, P
         _plot(signal, logs, path, dict(study.report_units))
         images.append((signal, path.relative_to(out).as_posix()))
     for pair in study.report_paths:
-        path = plots / ("path_" + "_".join(p.replace(".", "_").replace("[", "").replace("]", "") for p in pair)
-                        + ".png")
+        path = plots / (
+            "path_" + "_".join(p.replace(".", "_").replace("[", "").replace("]", "") for p in pair) + ".png"
+        )
         if _path_plot(pair, logs, dict(study.report_units), path):
             images.append((f"{pair[1]} against {pair[0]}", path.relative_to(out).as_posix()))
-    lines = [f"# {study.name}", "", study.description, "",
-             f"- status: **{summary['status']}**" + (f": {summary['error']}" if summary["error"] else ""),
-             f"- study file: `{study.path}`",
-             f"- simulated {summary['sim_time_s']:.6g} s in {summary['wall_time_s']:.3g} s of wall time", ""]
+    lines = [
+        f"# {study.name}",
+        "",
+        study.description,
+        "",
+        f"- status: **{summary['status']}**" + (f": {summary['error']}" if summary["error"] else ""),
+        f"- study file: `{study.path}`",
+        f"- simulated {summary['sim_time_s']:.6g} s in {summary['wall_time_s']:.3g} s of wall time",
+        "",
+    ]
     lines += ["## Cases", "", "| case | status | metric | value |", "|---|---|---|---|"]
     for name, entry in summary["cases"].items():
         metrics = entry.get("metrics") or {"": None}
@@ -237,8 +261,12 @@ def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, P
         path = out / "report.md"
         path.write_text(text)
         return path
-    body = "\n".join(f"<pre>{html.escape(line)}</pre>" if not line.startswith("![") else
-                     f'<img src="{html.escape(line.split("(", 1)[1][:-1])}">' for line in lines)
+    body = "\n".join(
+        f"<pre>{html.escape(line)}</pre>"
+        if not line.startswith("![")
+        else f'<img src="{html.escape(line.split("(", 1)[1][:-1])}">'
+        for line in lines
+    )
     path = out / "report.html"
     path.write_text(f"<!doctype html><meta charset=utf-8><title>{html.escape(study.name)}</title>\n{body}\n")
     return path

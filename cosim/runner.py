@@ -79,8 +79,7 @@ class FmuFiles:
 
     def _plant_folder(self, spec: BlockSpec, dotted: str) -> Path:
         try:
-            return find_plant(spec.fmu or "",
-                              [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
+            return find_plant(spec.fmu or "", [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
 
@@ -102,8 +101,12 @@ def fmu_content_ids(study: Study, cases: list[str] | None = None) -> dict[str, s
     """``"case.plant"`` -> :meth:`FmuFiles.content_id` for every FMU block of the cases run."""
     fmus = FmuFiles(study)
     selected = study.selected(cases)
-    return {f"{case.name}.{_dotted(spec)}": fmus.content_id(spec, _dotted(spec))
-            for case in selected for spec in case.blocks if spec.fmu}
+    return {
+        f"{case.name}.{_dotted(spec)}": fmus.content_id(spec, _dotted(spec))
+        for case in selected
+        for spec in case.blocks
+        if spec.fmu
+    }
 
 
 def _dotted(spec: BlockSpec) -> str:
@@ -120,9 +123,17 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
     try:
         if issubclass(cls, FmuBlock):
             file = fmus.get(fmus.path_for(spec, _dotted(spec)))
-            return cls(spec.name, file, parameters=dict(spec.parameters), start=dict(spec.start),
-                       period=spec.period, offset=spec.offset, logging=spec.logging,
-                       feedthrough=spec.feedthrough, ports=dict(spec.ports))
+            return cls(
+                spec.name,
+                file,
+                parameters=dict(spec.parameters),
+                start=dict(spec.start),
+                period=spec.period,
+                offset=spec.offset,
+                logging=spec.logging,
+                feedthrough=spec.feedthrough,
+                ports=dict(spec.ports),
+            )
         _check_parameters(cls, spec, where)
         return cls(spec.name, period=spec.period, offset=spec.offset, **spec.parameters)
     except StudyError:
@@ -141,8 +152,13 @@ def accepted_parameters(cls: type) -> list[str]:
         if "__init__" not in vars(klass):
             continue
         params = inspect.signature(vars(klass)["__init__"]).parameters
-        accepted += [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-                     and n not in ("self", "name", "period", "offset") and n not in accepted]
+        accepted += [
+            n
+            for n, p in params.items()
+            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+            and n not in ("self", "name", "period", "offset")
+            and n not in accepted
+        ]
         if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
             break
     return accepted
@@ -154,8 +170,9 @@ def _check_parameters(cls: type, spec: BlockSpec, where: str) -> None:
     accepted = accepted_parameters(cls)
     for name in spec.parameters:
         if name not in accepted:
-            raise StudyError(f"{where}.parameters.{name}: {spec.type} has no parameter '{name}'"
-                             + closest(name, accepted))
+            raise StudyError(
+                f"{where}.parameters.{name}: {spec.type} has no parameter '{name}'" + closest(name, accepted)
+            )
 
 
 def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
@@ -182,22 +199,27 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
         t_end = case.start_time + case.duration
         for metric in case.metrics:
             if metric.start is not None and metric.start > t_end:
-                raise StudyError(f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after "
-                                 f"the end of the run ({t_end} s)")
+                raise StudyError(
+                    f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after "
+                    f"the end of the run ({t_end} s)"
+                )
             named = [("signal", metric.signal)] + [("plus", s) for s in metric.plus]
             for label, name in named + [("minus", s) for s in metric.minus]:
                 if name not in recorded:
                     from .errors import closest
 
-                    raise StudyError(f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
-                                     "a recorded signal" + closest(name, recorded))
+                    raise StudyError(
+                        f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
+                        "a recorded signal" + closest(name, recorded)
+                    )
         for name, audit in case.audits.items():
             for signal in audit_signals(audit):
                 if signal not in recorded:
                     from .errors import closest
 
-                    raise StudyError(f"{study.path}: audits.{name}: '{signal}' is not a recorded signal"
-                                     + closest(signal, recorded))
+                    raise StudyError(
+                        f"{study.path}: audits.{name}: '{signal}' is not a recorded signal" + closest(signal, recorded)
+                    )
     except BaseException:
         for block in blocks:
             block.close()
@@ -220,8 +242,14 @@ class StudyRun:
         return 0 if self.error is None else self.error.exit_code
 
 
-def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
-              progress: bool = True, report: bool = True, profile: bool = False) -> StudyRun:
+def run_study(
+    study: Study,
+    out_dir: Path | str,
+    cases: list[str] | None = None,
+    progress: bool = True,
+    report: bool = True,
+    profile: bool = False,
+) -> StudyRun:
     """Run a study's cases one after the other and write the result folder.
 
     Never raises for a failed run: the error is in the returned
@@ -240,14 +268,24 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
     selected = study.selected(cases)
     for case in selected:
         if holds_log(out / case.name / "log"):
-            raise InputError(f"{out / case.name / 'log'} already holds a log; choose another output folder "
-                             "(nothing was run or overwritten)")
+            raise InputError(
+                f"{out / case.name / 'log'} already holds a log; choose another output folder "
+                "(nothing was run or overwritten)"
+            )
     out.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
-    summary: dict[str, Any] = {"status": "ok", "study": str(study.path), "error": None,
-                               "sim_time_s": 0.0, "wall_time_s": 0.0, "cases": {},
-                               "metrics": {}, "audits": {}, "settings": list(study.settings),
-                               "versions": package_versions()}
+    summary: dict[str, Any] = {
+        "status": "ok",
+        "study": str(study.path),
+        "error": None,
+        "sim_time_s": 0.0,
+        "wall_time_s": 0.0,
+        "cases": {},
+        "metrics": {},
+        "audits": {},
+        "settings": list(study.settings),
+        "versions": package_versions(),
+    }
     run = StudyRun(summary, out)
     fmus = FmuFiles(study)
     try:
@@ -279,21 +317,34 @@ def run_study(study: Study, out_dir: Path | str, cases: list[str] | None = None,
     return run
 
 
-def _run_case(study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progress: bool,
-              run: StudyRun, profile: bool = False) -> dict[str, Any]:
+def _run_case(
+    study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progress: bool, run: StudyRun, profile: bool = False
+) -> dict[str, Any]:
     blocks, built = build_case(study, case, fmus)
     folder = out / case.name / "log"
-    entry: dict[str, Any] = {"status": "ok", "description": case.description, "metrics": {},
-                             "log": str(folder.relative_to(out))}
+    entry: dict[str, Any] = {
+        "status": "ok",
+        "description": case.description,
+        "metrics": {},
+        "log": str(folder.relative_to(out)),
+    }
     try:
-        metadata = {"study": str(study.path), "study_sha256": study.sha256, "case": case.name,
-                    "seed": case.seed, "step": case.step, "start_time": case.start_time,
-                    "duration": case.duration, "settings": list(study.settings),
-                    "blocks": {b.name: b.metadata() for b in blocks},
-                    "audits": {k: dict(v) for k, v in case.audits.items()},
-                    "versions": package_versions()}
-        recorder = Recorder(folder, built, list(case.record.signals), case.record.decimation,
-                            case.record.chunk_rows, metadata)
+        metadata = {
+            "study": str(study.path),
+            "study_sha256": study.sha256,
+            "case": case.name,
+            "seed": case.seed,
+            "step": case.step,
+            "start_time": case.start_time,
+            "duration": case.duration,
+            "settings": list(study.settings),
+            "blocks": {b.name: b.metadata() for b in blocks},
+            "audits": {k: dict(v) for k, v in case.audits.items()},
+            "versions": package_versions(),
+        }
+        recorder = Recorder(
+            folder, built, list(case.record.signals), case.record.decimation, case.record.chunk_rows, metadata
+        )
         master = Master(built, case.step, case.start_time, case.seed)
         n = ticks_for(case.duration, case.step)
         bar = ProgressBar(case.name) if progress else None

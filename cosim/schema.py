@@ -97,8 +97,7 @@ def check_table(
             raise error(f"{where(path, full)}: unknown key{closest(name, spec)}")
         if not type_ok(value, spec[name].types):
             raise error(
-                f"{where(path, full)}: expected {describe(spec[name].types)}, "
-                f"got {type(value).__name__} {value!r}"
+                f"{where(path, full)}: expected {describe(spec[name].types)}, got {type(value).__name__} {value!r}"
             )
     for name, k in spec.items():
         if k.required and name not in table:

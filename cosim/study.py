@@ -28,38 +28,74 @@ METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max", "frac
 DEFAULT_CASE = "default"
 
 _STUDY = {
-    "name": key(str), "description": key(str), "duration": key(float, required=True),
-    "step": key(float, required=True), "start_time": key(float), "seed": key(int),
+    "name": key(str),
+    "description": key(str),
+    "duration": key(float, required=True),
+    "step": key(float, required=True),
+    "start_time": key(float),
+    "seed": key(int),
     "extends": key(str),
 }
 _BLOCK = {
-    "type": key(str), "period": key(int), "offset": key(int), "parameters": key(dict),
-    "fmu": key(str), "fmi_version": key(int), "start": key(dict), "feedthrough": key(bool),
-    "logging": key(bool), "description": key(str), "ports": key(dict),
+    "type": key(str),
+    "period": key(int),
+    "offset": key(int),
+    "parameters": key(dict),
+    "fmu": key(str),
+    "fmi_version": key(int),
+    "start": key(dict),
+    "feedthrough": key(bool),
+    "logging": key(bool),
+    "description": key(str),
+    "ports": key(dict),
 }
 _FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging", "ports")
 _RECORD = {"signals": key(list), "decimation": key(int), "chunk_rows": key(int)}
 _METRIC = {
-    "kind": key(str, required=True), "signal": key(str, required=True), "minus": key(str, list),
+    "kind": key(str, required=True),
+    "signal": key(str, required=True),
+    "minus": key(str, list),
     "plus": key(list),
-    "start": key(float), "stop": key(float), "scale": key(float), "description": key(str),
-    "norm": key(bool), "every": key(float), "above": key(float), "from_first": key(bool),
+    "start": key(float),
+    "stop": key(float),
+    "scale": key(float),
+    "description": key(str),
+    "norm": key(bool),
+    "every": key(float),
+    "above": key(float),
+    "from_first": key(bool),
 }
 _REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
 # Display units the report can convert to: (recorded unit, shown unit) -> factor.
-REPORT_UNITS = {("m", "cm"): 100.0, ("m", "mm"): 1000.0, ("m/s", "cm/s"): 100.0, ("m/s", "mm/s"): 1000.0,
-                ("rad", "rad"): 1.0, ("rad/s", "rad/s"): 1.0}
+REPORT_UNITS = {
+    ("m", "cm"): 100.0,
+    ("m", "mm"): 1000.0,
+    ("m/s", "cm/s"): 100.0,
+    ("m/s", "mm/s"): 1000.0,
+    ("rad", "rad"): 1.0,
+    ("rad/s", "rad/s"): 1.0,
+}
 _AUDIT_KEYS = {
-    "energy_balance": ({"stored", "supplied", "dissipated"},
-                       {"effort", "flow", "position", "tolerance", "recompute_tolerance"}),
+    "energy_balance": (
+        {"stored", "supplied", "dissipated"},
+        {"effort", "flow", "position", "tolerance", "recompute_tolerance"},
+    ),
     "passivity": (set(), {"bond", "effort", "flow", "stored", "stored_minimum", "tolerance", "sign"}),
     "interface": ({"effort", "flow", "position"}, {"tolerance"}),
     "storage": ({"type"}, None),  # the storage function checks its own keys
 }
 _TOP = {
-    "study": key(dict, required=True), "plant": key(dict), "blocks": key(dict), "audits": key(dict),
-    "wires": key(dict), "record": key(dict), "metrics": key(dict), "report": key(dict),
-    "cases": key(dict), "comparisons": key(dict), "sweep": key(dict),
+    "study": key(dict, required=True),
+    "plant": key(dict),
+    "blocks": key(dict),
+    "audits": key(dict),
+    "wires": key(dict),
+    "record": key(dict),
+    "metrics": key(dict),
+    "report": key(dict),
+    "cases": key(dict),
+    "comparisons": key(dict),
+    "sweep": key(dict),
 }
 _CASE = {k: Key(v.types) for k, v in _TOP.items() if k not in ("cases", "comparisons", "sweep")}
 _CASE["description"] = key(str)
@@ -80,7 +116,7 @@ class BlockSpec:
     start: Mapping[str, Any] = field(default_factory=dict)
     feedthrough: bool | None = None
     logging: bool = False
-    ports: Mapping[str, Any] = field(default_factory=dict)   # study port -> FMU variable (an FMU block)
+    ports: Mapping[str, Any] = field(default_factory=dict)  # study port -> FMU variable (an FMU block)
 
 
 @dataclass(frozen=True)
@@ -154,9 +190,9 @@ class Study:
     comparisons: tuple[Comparison, ...]
     report_format: str = "md"
     settings: tuple[str, ...] = ()
-    report_paths: tuple[tuple[str, str], ...] = ()    # (x, y) signal elements, e.g. ("arm.x[0]", "arm.x[2]")
+    report_paths: tuple[tuple[str, str], ...] = ()  # (x, y) signal elements, e.g. ("arm.x[0]", "arm.x[2]")
     report_units: Mapping[str, str] = field(default_factory=dict)  # recorded unit -> shown unit
-    extends: tuple[Path, ...] = ()    # the files this one extends, nearest first
+    extends: tuple[Path, ...] = ()  # the files this one extends, nearest first
 
     @property
     def folder(self) -> Path:
@@ -330,11 +366,19 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
         cases = [_case(data, path, DEFAULT_CASE, "", "")]
     study = data["study"]
     comparisons = tuple(_comparison(n, t, path, cases) for n, t in comparisons_raw.items())
-    return Study(path=path.resolve(), sha256=digest, extends=chain,
-                 name=study.get("name", path.stem), description=study.get("description", ""),
-                 cases=tuple(cases), comparisons=comparisons, report_format=fmt, settings=settings,
-                 report_paths=_report_paths(report.get("paths", []), path),
-                 report_units=MappingProxyType(_report_units(report.get("units", {}), path)))
+    return Study(
+        path=path.resolve(),
+        sha256=digest,
+        extends=chain,
+        name=study.get("name", path.stem),
+        description=study.get("description", ""),
+        cases=tuple(cases),
+        comparisons=comparisons,
+        report_format=fmt,
+        settings=settings,
+        report_paths=_report_paths(report.get("paths", []), path),
+        report_units=MappingProxyType(_report_units(report.get("units", {}), path)),
+    )
 
 
 def _report_paths(paths: list, path: Path) -> tuple[tuple[str, str], ...]:
@@ -342,8 +386,10 @@ def _report_paths(paths: list, path: Path) -> tuple[tuple[str, str], ...]:
     out = []
     for i, entry in enumerate(paths):
         if not (isinstance(entry, list) and len(entry) == 2 and all(isinstance(e, str) for e in entry)):
-            raise StudyError(f"{path}: report.paths[{i}]: expected a pair of signal elements, "
-                             f"e.g. [\"arm.x[0]\", \"arm.x[2]\"], got {entry!r}")
+            raise StudyError(
+                f"{path}: report.paths[{i}]: expected a pair of signal elements, "
+                f'e.g. ["arm.x[0]", "arm.x[2]"], got {entry!r}'
+            )
         out.append((entry[0], entry[1]))
     return tuple(out)
 
@@ -353,8 +399,9 @@ def _report_units(units: dict, path: Path) -> dict[str, str]:
     for recorded, shown in units.items():
         if (recorded, shown) not in REPORT_UNITS:
             known = sorted({f"{a} -> {b}" for a, b in REPORT_UNITS if a != b})
-            raise StudyError(f"{path}: report.units.{recorded}: cannot show '{recorded}' in {shown!r}; "
-                             f"known: {', '.join(known)}")
+            raise StudyError(
+                f"{path}: report.units.{recorded}: cannot show '{recorded}' in {shown!r}; known: {', '.join(known)}"
+            )
     return dict(units)
 
 
@@ -376,11 +423,17 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
     if not all(isinstance(s, str) for s in signals):
         raise StudyError(f"{path}: record.signals: expected an array of strings{where}")
     return CaseConfig(
-        name=name, description=description, duration=float(study["duration"]),
-        step=float(study["step"]), start_time=float(study.get("start_time", 0.0)),
-        seed=int(study.get("seed", 0)), blocks=blocks, wires=MappingProxyType(wires),
+        name=name,
+        description=description,
+        duration=float(study["duration"]),
+        step=float(study["step"]),
+        start_time=float(study.get("start_time", 0.0)),
+        seed=int(study.get("seed", 0)),
+        blocks=blocks,
+        wires=MappingProxyType(wires),
         record=RecordSpec(tuple(signals), record.get("decimation", 1), record.get("chunk_rows", 10_000)),
-        metrics=metrics, report_signals=tuple(report.get("signals", [])),
+        metrics=metrics,
+        report_signals=tuple(report.get("signals", [])),
         audits=MappingProxyType(audits),
     )
 
@@ -400,22 +453,30 @@ def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:
         if kind is None:
             raise StudyError(f"{path}: {dotted}.type: required key is missing")
         if kind == "FMU" and "fmu" not in table:
-            raise StudyError(f"{path}: {dotted}.fmu: required for an FMU block (a plant name "
-                             "under fmus/ or a path to an .fmu file)")
+            raise StudyError(
+                f"{path}: {dotted}.fmu: required for an FMU block (a plant name under fmus/ or a path to an .fmu file)"
+            )
         if kind != "FMU":
             extra = [k for k in _FMU_ONLY if k in table]
             if extra:
                 raise StudyError(f"{path}: {dotted}.{extra[0]}: only FMU blocks take this key")
         if table.get("fmi_version", 3) not in (2, 3):
             raise StudyError(f"{path}: {dotted}.fmi_version: expected 2 or 3")
-        specs.append(BlockSpec(
-            name=name, type=kind, period=table.get("period", 1), offset=table.get("offset", 0),
-            parameters=MappingProxyType(dict(table.get("parameters", {}))), fmu=table.get("fmu"),
-            fmi_version=table.get("fmi_version", 3),
-            start=MappingProxyType(dict(table.get("start", {}))),
-            feedthrough=table.get("feedthrough"), logging=table.get("logging", False),
-            ports=MappingProxyType(dict(table.get("ports", {}))),
-        ))
+        specs.append(
+            BlockSpec(
+                name=name,
+                type=kind,
+                period=table.get("period", 1),
+                offset=table.get("offset", 0),
+                parameters=MappingProxyType(dict(table.get("parameters", {}))),
+                fmu=table.get("fmu"),
+                fmi_version=table.get("fmi_version", 3),
+                start=MappingProxyType(dict(table.get("start", {}))),
+                feedthrough=table.get("feedthrough"),
+                logging=table.get("logging", False),
+                ports=MappingProxyType(dict(table.get("ports", {}))),
+            )
+        )
     if not specs:
         raise StudyError(f"{path}: the study has neither [plant] nor [blocks]")
     return tuple(specs)
@@ -431,8 +492,7 @@ def _wires(table: dict, path: Path) -> dict[str, str]:
 def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     check_table(table, _METRIC, path, f"metrics.{name}")
     if table["kind"] not in METRIC_KINDS:
-        raise StudyError(f"{path}: metrics.{name}.kind: '{table['kind']}'"
-                         + closest(table["kind"], METRIC_KINDS))
+        raise StudyError(f"{path}: metrics.{name}.kind: '{table['kind']}'" + closest(table["kind"], METRIC_KINDS))
     minus = table.get("minus", [])
     minus = [minus] if isinstance(minus, str) else minus
     plus = table.get("plus", [])
@@ -441,10 +501,20 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     every = table.get("every")
     if every is not None and every <= 0:
         raise StudyError(f"{path}: metrics.{name}.every: must be > 0 (a window length in s), got {every}")
-    return MetricSpec(name, table["kind"], table["signal"], tuple(minus), tuple(plus),
-                      table.get("start"), table.get("stop"), float(table.get("scale", 1.0)),
-                      bool(table.get("norm", False)), None if every is None else float(every),
-                      float(table.get("above", 0.0)), bool(table.get("from_first", False)))
+    return MetricSpec(
+        name,
+        table["kind"],
+        table["signal"],
+        tuple(minus),
+        tuple(plus),
+        table.get("start"),
+        table.get("stop"),
+        float(table.get("scale", 1.0)),
+        bool(table.get("norm", False)),
+        None if every is None else float(every),
+        float(table.get("above", 0.0)),
+        bool(table.get("from_first", False)),
+    )
 
 
 def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
@@ -466,8 +536,9 @@ def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
         if k not in table:
             raise StudyError(f"{where}.{k}: required for a {kind} audit")
     if kind == "passivity" and ("bond" in table) == ("effort" in table or "flow" in table):
-        raise StudyError(f"{where}: give either bond = \"block.effort_port\" (a declared power port) "
-                         "or both effort and flow")
+        raise StudyError(
+            f'{where}: give either bond = "block.effort_port" (a declared power port) or both effort and flow'
+        )
     if optional is not None:
         for k in table:
             if k not in required | optional | {"kind"}:
@@ -477,8 +548,11 @@ def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
 
 def audit_signals(audit: Mapping[str, Any]) -> list[str]:
     """The signals an audit reads (the keys naming signals)."""
-    return [audit[k] for k in ("stored", "supplied", "dissipated", "effort", "flow", "position")
-            if isinstance(audit.get(k), str)]
+    return [
+        audit[k]
+        for k in ("stored", "supplied", "dissipated", "effort", "flow", "position")
+        if isinstance(audit.get(k), str)
+    ]
 
 
 def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Comparison:
@@ -493,6 +567,5 @@ def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Co
             raise StudyError(f"{where}: no case named '{case_name}'" + closest(case_name, by_name))
         metrics = [m.name for m in by_name[case_name].metrics]
         if metric not in metrics:
-            raise StudyError(f"{where}: case '{case_name}' has no metric '{metric}'"
-                             + closest(metric, metrics))
+            raise StudyError(f"{where}: case '{case_name}' has no metric '{metric}'" + closest(metric, metrics))
     return Comparison(name, left, op, right)

@@ -56,7 +56,7 @@ class SweepRun:
     """One run of a sweep: its position, its settings and its identity."""
 
     index: int
-    settings: tuple[tuple[str, Any], ...]    # (dotted key, value), in the sweep's key order
+    settings: tuple[tuple[str, Any], ...]  # (dotted key, value), in the sweep's key order
     run_id: str
 
     def setting_texts(self) -> list[str]:
@@ -72,7 +72,7 @@ class Sweep:
     keys: tuple[str, ...]
     runs: list[SweepRun] = field(default_factory=list)
     plot_metrics: tuple[str, ...] = ()
-    cases: tuple[str, ...] = ()          # the cases each run runs (all when empty)
+    cases: tuple[str, ...] = ()  # the cases each run runs (all when empty)
 
 
 def toml_value(value: Any) -> str:
@@ -127,8 +127,10 @@ def _draw(kind: str, key: str, spec: Any, rng: np.random.Generator, where: str) 
 def _random(table: dict, where: str) -> list[dict[str, Any]]:
     unknown = set(table) - {"samples", "seed", *DISTRIBUTIONS}
     if unknown:
-        raise StudyError(f"{where}.random: unknown keys {sorted(unknown)} (expected samples, seed and "
-                         f"distributions {', '.join(DISTRIBUTIONS)})")
+        raise StudyError(
+            f"{where}.random: unknown keys {sorted(unknown)} (expected samples, seed and "
+            f"distributions {', '.join(DISTRIBUTIONS)})"
+        )
     samples, seed = table.get("samples"), table.get("seed", 0)
     if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
         raise StudyError(f"{where}.random.samples: expected a whole number >= 1, got {samples!r}")
@@ -139,9 +141,8 @@ def _random(table: dict, where: str) -> list[dict[str, Any]]:
         raise StudyError(f"{where}.random: no distribution given (uniform, loguniform, normal or choice)")
     for _, key, _ in draws:
         _check_key(key, f"{where}.random")
-    rng = np.random.default_rng(seed)   # one stream, drawn sample by sample: more samples keep the first ones
-    return [{key: _draw(kind, key, spec, rng, f"{where}.random") for kind, key, spec in draws}
-            for _ in range(samples)]
+    rng = np.random.default_rng(seed)  # one stream, drawn sample by sample: more samples keep the first ones
+    return [{key: _draw(kind, key, spec, rng, f"{where}.random") for kind, key, spec in draws} for _ in range(samples)]
 
 
 def run_identity(path: Path, settings: Iterable[str], cases: Iterable[str] = (), study=None) -> str:
@@ -182,7 +183,7 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
     from .study import load_study, read_chain
 
     path = Path(path)
-    base = load_study(path, base_settings)           # the study itself is valid
+    base = load_study(path, base_settings)  # the study itself is valid
     data = read_chain(path)[0]
     where = f"{path}: sweep"
     table = data.get("sweep")
@@ -193,15 +194,14 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
         raise StudyError(f"{where}: unknown keys {sorted(unknown)} (expected grid, random, metrics, cases)")
     cases = tuple(table.get("cases", ()))
     for name in cases:
-        base.case(name)                              # raises naming the missing case
+        base.case(name)  # raises naming the missing case
     points = _grid(table["grid"], where) if "grid" in table else [{}]
     samples = _random(table["random"], where) if "random" in table else [{}]
     keys = tuple(dict.fromkeys([*points[0], *samples[0]]))
     clash = set(points[0]) & set(samples[0])
     if clash:
         raise StudyError(f"{where}: {sorted(clash)} both in the grid and drawn at random")
-    sweep = Sweep(study_path=path.resolve(), keys=keys, plot_metrics=tuple(table.get("metrics", ())),
-                  cases=cases)
+    sweep = Sweep(study_path=path.resolve(), keys=keys, plot_metrics=tuple(table.get("metrics", ())), cases=cases)
     for index, (point, sample) in enumerate(itertools.product(points, samples)):
         values = {**point, **sample}
         settings = tuple((k, values[k]) for k in keys)
@@ -218,8 +218,9 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
 # --- running ---------------------------------------------------------------
 
 
-def run_one(study_path: str, settings: list[str], folder: str, run_id: str,
-            cases: list[str] | None = None) -> dict[str, Any]:
+def run_one(
+    study_path: str, settings: list[str], folder: str, run_id: str, cases: list[str] | None = None
+) -> dict[str, Any]:
     """Run one sweep point into ``folder`` and return its row (never raises for a failed run).
 
     Module-level and argument-only, so that a process pool or a Dask worker
@@ -232,7 +233,7 @@ def run_one(study_path: str, settings: list[str], folder: str, run_id: str,
 
     start = time.perf_counter()
     out = Path(folder)
-    if out.exists():        # an interrupted or failed attempt: stale by definition
+    if out.exists():  # an interrupted or failed attempt: stale by definition
         shutil.rmtree(out)
     row: dict[str, Any] = {"run_id": run_id, "status": "failed", "error": None}
     try:
@@ -272,9 +273,15 @@ def finished_row(folder: Path, run_id: str) -> dict[str, Any] | None:
 Progress = Callable[[int, int, int], None]
 
 
-def run_sweep(sweep: Sweep, out_dir: Path | str, workers: int = 1, scheduler: str | None = None,
-              base_settings: Iterable[str] = (), retry_failed: bool = False,
-              progress: Progress | None = None) -> SweepResult:
+def run_sweep(
+    sweep: Sweep,
+    out_dir: Path | str,
+    workers: int = 1,
+    scheduler: str | None = None,
+    base_settings: Iterable[str] = (),
+    retry_failed: bool = False,
+    progress: Progress | None = None,
+) -> SweepResult:
     """Run every missing run of ``sweep`` and write the table and the report.
 
     Parameters
@@ -311,8 +318,13 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, workers: int = 1, scheduler: st
             progress(len(rows), total, sum(r["status"] != "ok" for r in rows.values()))
 
     def args(run: SweepRun) -> tuple:
-        return (str(sweep.study_path), [*base_settings, *run.setting_texts()], str(out / "runs" / run.run_id),
-                run.run_id, list(sweep.cases))
+        return (
+            str(sweep.study_path),
+            [*base_settings, *run.setting_texts()],
+            str(out / "runs" / run.run_id),
+            run.run_id,
+            list(sweep.cases),
+        )
 
     start = time.perf_counter()
     if progress is not None:
@@ -343,8 +355,9 @@ def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
     if context.get_start_method() == "forkserver":
         from .registry import block_modules
 
-        context.set_forkserver_preload(["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep",
-                                        *block_modules()])
+        context.set_forkserver_preload(
+            ["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", *block_modules()]
+        )
     with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = {pool.submit(run_one, *args(run)): run for run in pending}
         try:
@@ -391,8 +404,10 @@ def _run_on_dask(pending: list[SweepRun], args, finish, scheduler: str) -> None:
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc})") from None
     with client:
-        futures = {client.submit(run_one, *args(run), pure=False, key=f"cosim-run-{run.run_id}-{time.time_ns()}"):
-                   run for run in pending}
+        futures = {
+            client.submit(run_one, *args(run), pure=False, key=f"cosim-run-{run.run_id}-{time.time_ns()}"): run
+            for run in pending
+        }
         try:
             for future in as_completed(futures, loop=client.loop):
                 finish(futures[future], future.result())
@@ -434,8 +449,12 @@ def table_rows(sweep: Sweep, rows: dict[int, dict[str, Any]]) -> list[dict[str, 
         row = rows.get(run.index)
         if row is None:
             continue
-        flat: dict[str, Any] = {"index": run.index, "run_id": run.run_id, "status": row["status"],
-                                "error": row.get("error") or ""}
+        flat: dict[str, Any] = {
+            "index": run.index,
+            "run_id": run.run_id,
+            "status": row["status"],
+            "error": row.get("error") or "",
+        }
         flat.update({key: (json.dumps(v) if isinstance(v, list) else v) for key, v in run.settings})
         for case, metrics in (row.get("metrics") or {}).items():
             for name, value in metrics.items():
@@ -490,20 +509,23 @@ def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Pa
     import matplotlib.pyplot as plt
 
     ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index]["status"] == "ok"]
-    failed = [(run, rows[run.index]) for run in sweep.runs
-              if run.index in rows and rows[run.index]["status"] != "ok"]
+    failed = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index]["status"] != "ok"]
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
-    lines = [f"# Sweep of {sweep.study_path.name}", "",
-             f"{len(sweep.runs)} runs over {', '.join(f'`{k}`' for k in sweep.keys)}: "
-             f"{len(ok)} ok, {len(failed)} failed, {len(sweep.runs) - len(ok) - len(failed)} not run.",
-             "", f"Table: `{TABLE_NAME}.csv`, `{TABLE_NAME}.parquet`.", ""]
+    lines = [
+        f"# Sweep of {sweep.study_path.name}",
+        "",
+        f"{len(sweep.runs)} runs over {', '.join(f'`{k}`' for k in sweep.keys)}: "
+        f"{len(ok)} ok, {len(failed)} failed, {len(sweep.runs) - len(ok) - len(failed)} not run.",
+        "",
+        f"Table: `{TABLE_NAME}.csv`, `{TABLE_NAME}.parquet`.",
+        "",
+    ]
     if failed:
         lines += ["## Failed runs", ""]
         lines += [f"- run {run.index} ({', '.join(run.setting_texts())}): {row.get('error')}" for run, row in failed]
         lines.append("")
-    numeric = [k for k in sweep.keys
-               if all(isinstance(dict(run.settings)[k], int | float) for run, _ in ok) and ok]
+    numeric = [k for k in sweep.keys if all(isinstance(dict(run.settings)[k], int | float) for run, _ in ok) and ok]
     cases = list(dict.fromkeys(c for _, row in ok for c in (row.get("metrics") or {})))
     metric_names = list(dict.fromkeys(m for _, row in ok for ms in (row.get("metrics") or {}).values() for m in ms))
     if sweep.plot_metrics:
@@ -513,8 +535,11 @@ def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Pa
         for name in metric_names:
             series = {}
             for case in cases:
-                points = sorted((dict(run.settings)[key], row["metrics"].get(case, {}).get(name))
-                                for run, row in ok if name in row["metrics"].get(case, {}))
+                points = sorted(
+                    (dict(run.settings)[key], row["metrics"].get(case, {}).get(name))
+                    for run, row in ok
+                    if name in row["metrics"].get(case, {})
+                )
                 if points:
                     series[case] = points
             if not series:
@@ -528,7 +553,7 @@ def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Pa
                     ax.plot(xs, ys, "o-", label=case)
                 shown = [y for line in ax.get_lines() for y in line.get_ydata() if np.isfinite(y)]
                 if shown and min(shown) > 0 and max(shown) > 100 * min(shown):
-                    ax.set_yscale("log")        # errors that span decades: a linear axis hides the small ones
+                    ax.set_yscale("log")  # errors that span decades: a linear axis hides the small ones
                 ax.set_xlabel(key.split(".")[-1])
                 ax.set_title(name + (f"[{j}]" if width > 1 else ""), fontsize=9)
                 ax.grid(True, alpha=0.3)

@@ -88,11 +88,15 @@ def initial_outputs(fmu, parameters, tau_m):
     return out
 
 
-
-IDEAL = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0)   # an arm plant without its extras
+IDEAL = dict(rigid=1.0, ripple=0.0, current_loop_bandwidth=0.0, quantize=0.0)  # an arm plant without its extras
 
 
 def lossless(n):
     """Arm plant parameters with every friction and damping zero."""
-    return dict(joint_viscous=[0.0] * n, coulomb_positive=[0.0] * n, coulomb_negative=[0.0] * n,
-                motor_viscous=[0.0] * n, cable_damping=[0.0] * n)
+    return dict(
+        joint_viscous=[0.0] * n,
+        coulomb_positive=[0.0] * n,
+        coulomb_negative=[0.0] * n,
+        motor_viscous=[0.0] * n,
+        cable_damping=[0.0] * n,
+    )

@@ -22,12 +22,15 @@ from .conftest import STUDIES
 TEST_STUDIES = Path(__file__).parent / "studies"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("parametrization", ["base", "full"])
 def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run, parametrization: str):
     """V = 1/2 (s^T H s + a~^T P^-1 a~) of eq. 5 from the log, true parameters from the robot file
     (their base combinations when the base set is adapted)."""
-    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml",
-                       settings=[f"blocks.adaptive.parameters.parametrization={parametrization!r}"])
+    result = cosim_run(
+        TEST_STUDIES / "lyapunov_rigid.toml",
+        settings=[f"blocks.adaptive.parameters.parametrization={parametrization!r}"],
+    )
     result.assert_ok()
     log = result.log()
     meta = log.metadata["blocks"]["adaptive"]
@@ -41,7 +44,7 @@ def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run,
         a_true = base.place(base.reduce(a_true))
     a_hat, q, s = log["adaptive.a_hat"], log["plant.q"], log["reference.s"]
     adapted = P > 0
-    if "P_matrix" in meta:           # the full set's gains projected on the base parameters: M P M^T
+    if "P_matrix" in meta:  # the full set's gains projected on the base parameters: M P M^T
         idx, P_inv = base.independent, np.linalg.inv(np.array(meta["P_matrix"]))
         assert np.array_equal(idx, meta["base_indices"])
         parameter_term = [0.5 * (a_hat[k] - a_true)[idx] @ P_inv @ (a_hat[k] - a_true)[idx] for k in range(len(log))]
@@ -57,6 +60,7 @@ def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run,
     assert late < 0.25 * early  # s tends to zero
 
 
+@pytest.mark.slow
 def test_fig5_end_to_end_short(cosim_run):
     result = cosim_run(STUDIES / "fig5_joint_sine.toml", settings=["study.duration=3.0"])
     result.assert_ok()
@@ -68,19 +72,21 @@ def test_fig5_end_to_end_short(cosim_run):
     pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
     assert len(pd["rms_error_after_1s_deg"]) == 4 and len(adaptive["rms_torque"]) == 4
     work = float(result.log("adaptive")["plant.W_in"][-1])
-    assert abs(adaptive["energy_residual"]) < 2e-7 * work       # measured 1.1e-7 of 187 J
+    assert abs(adaptive["energy_residual"]) < 2e-7 * work  # measured 1.1e-7 of 187 J
     meta = result.log("adaptive").metadata["blocks"]["adaptive"]
-    assert meta["parametrization"] == "base" and meta["adapted"] == 37    # 25 inertial + 12 friction
+    assert meta["parametrization"] == "base" and meta["adapted"] == 37  # 25 inertial + 12 friction
 
 
+@pytest.mark.slow
 def test_fig5_energy_residual_is_the_plants_fourth_order_truncation(cosim_run):
     """E - E0 - W + D of the plant on Figure 5 is its RK4 error: halving the internal step divides it by about
     16 (measured 17). The paper's 4096-count resolvers make the torques noisier than 16-bit ones did, and the
     residual grew with them (2e-5 J in 3 s); a modelling error in the energy bookkeeping would not converge."""
     settings = ["study.duration=3.0"]
     coarse = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=settings)
-    fine = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                     settings=[*settings, "plant.parameters.internal_step=2.5e-5"])
+    fine = cosim_run(
+        STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=[*settings, "plant.parameters.internal_step=2.5e-5"]
+    )
     residuals = [abs(r.metrics("adaptive")["energy_residual"]) for r in (coarse, fine)]
     assert residuals[1] < residuals[0] / 8, residuals
 
@@ -90,14 +96,21 @@ def test_reference_velocity_and_sliding_variable():
 
     block = JointReference("r", n=2, lambda_=[10.0, 20.0])
 
-    u = Signals({"q": np.array([1.0, 2.0]), "qd": np.array([0.5, -0.5]), "q_d": np.array([1.1, 1.8]),
-                 "qd_d": np.array([0.4, -0.2]), "qdd_d": np.array([3.0, -1.0])})
+    u = Signals(
+        {
+            "q": np.array([1.0, 2.0]),
+            "qd": np.array([0.5, -0.5]),
+            "q_d": np.array([1.1, 1.8]),
+            "qd_d": np.array([0.4, -0.2]),
+            "qdd_d": np.array([3.0, -1.0]),
+        }
+    )
     y = Signals({name: np.zeros(2) for name in ("qd_r", "qdd_r", "s", "e")})
     block.output(0.0, u, y)
     assert np.allclose(y.e, [0.1, -0.2])
-    assert np.allclose(y.qd_r, [0.4 + 10 * 0.1, -0.2 + 20 * -0.2])      # eq. 2
-    assert np.allclose(y.qdd_r, [3.0 - 10 * 0.1, -1.0 - 20 * -0.3])    # its derivative
-    assert np.allclose(y.s, u.qd - y.qd_r)                              # eq. 3
+    assert np.allclose(y.qd_r, [0.4 + 10 * 0.1, -0.2 + 20 * -0.2])  # eq. 2
+    assert np.allclose(y.qdd_r, [3.0 - 10 * 0.1, -1.0 - 20 * -0.3])  # its derivative
+    assert np.allclose(y.s, u.qd - y.qd_r)  # eq. 3
 
 
 def test_anti_aliased_outputs_pass_the_desired_motion_and_null_the_sampler_rate():
@@ -120,8 +133,8 @@ def test_anti_aliased_outputs_pass_the_desired_motion_and_null_the_sampler_rate(
         block.update(t, u)
     assert np.allclose(y.qd_f, qd_d + offset, atol=1e-12)
     assert np.allclose(y.qdd_r_f, qdd_d - lam * offset, atol=1e-12)
-    assert np.allclose(y.s_f, offset - lam * 0.01, atol=1e-12)      # q - q_d = -0.01: s_f = LP(qd~) + lam q~
-    assert np.allclose(y.s, u.qd - y.qd_r) and not np.allclose(y.s, y.s_f)     # the P.D. still sees it all
+    assert np.allclose(y.s_f, offset - lam * 0.01, atol=1e-12)  # q - q_d = -0.01: s_f = LP(qd~) + lam q~
+    assert np.allclose(y.s, u.qd - y.qd_r) and not np.allclose(y.s, y.s_f)  # the P.D. still sees it all
 
 
 def test_projection_keeps_friction_and_rotor_estimates_nonnegative():
@@ -132,9 +145,9 @@ def test_projection_keeps_friction_and_rotor_estimates_nonnegative():
     trajectory = {"centre": [0.0, 0.6, 0.0, 1.6]}
     free = AdaptiveFeedforward("f", gain_trajectory=trajectory, gamma=50.0)
     held = AdaptiveFeedforward("h", gain_trajectory=trajectory, gamma=50.0, projection="nonnegative")
-    assert len(held.nonnegative) == 15       # rotors 2-3-4 (rotor 1 is grouped into link1.Jyy) and 12 friction
+    assert len(held.nonnegative) == 15  # rotors 2-3-4 (rotor 1 is grouped into link1.Jyy) and 12 friction
     q, qd_r, qdd_r = np.array([0.1, 0.6, -0.2, 1.5]), 0.8 * np.ones(4), np.zeros(4)
-    s = 0.3 * np.ones(4)                     # qd above qd_r > 0: the rate of Ds+ and Dv is -P s (...) < 0
+    s = 0.3 * np.ones(4)  # qd above qd_r > 0: the rate of Ds+ and Dv is -P s (...) < 0
     estimates = []
     for block in (free, held):
         block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
@@ -155,7 +168,7 @@ def test_sliding_pd_is_the_pd_with_kp_equal_kd_lambda():
     from cosim.block import Signals
 
     kd, lam = np.array([10.0, 3.0]), np.array([90.0, 200.0])
-    e, ed = np.array([0.01, -0.02]), np.array([0.1, 0.3])   # q_d - q and qd_d - qd
+    e, ed = np.array([0.01, -0.02]), np.array([0.1, 0.3])  # q_d - q and qd_d - qd
     s = -(ed + lam * e)
     y = Signals({"tau": np.zeros(2)})
     SlidingPD("pd", kd=kd).output(0.0, Signals({"s": s, "tau_ff": np.zeros(2)}), y)
@@ -177,10 +190,28 @@ def test_eq40_gains_normalise_each_column_and_skip_unexcited_ones():
     tree = from_robot(robot("wam4"))
     c, A, w = np.array([0.0, 0.6, 0.0, 1.6]), np.pi / 4, 2 * np.pi
     times = np.linspace(0, 1, 100, endpoint=False)
-    P = eq40_gains(tree, lambda t: c + A * np.sin(w * t), lambda t: A * w * np.cos(w * t) * np.ones(4),
-                   lambda t: -A * w * w * np.sin(w * t) * np.ones(4), times, gamma=2.0)
-    total = sum(np.sum(regressor(tree, c + A * np.sin(w * t), *(A * w * np.cos(w * t) * np.ones((2, 4))),
-                                 -A * w * w * np.sin(w * t) * np.ones(4)) ** 2, axis=0) * 0.01 for t in times)
+    P = eq40_gains(
+        tree,
+        lambda t: c + A * np.sin(w * t),
+        lambda t: A * w * np.cos(w * t) * np.ones(4),
+        lambda t: -A * w * w * np.sin(w * t) * np.ones(4),
+        times,
+        gamma=2.0,
+    )
+    total = sum(
+        np.sum(
+            regressor(
+                tree,
+                c + A * np.sin(w * t),
+                *(A * w * np.cos(w * t) * np.ones((2, 4))),
+                -A * w * w * np.sin(w * t) * np.ones(4),
+            )
+            ** 2,
+            axis=0,
+        )
+        * 0.01
+        for t in times
+    )
     excited = total > 1e-14 * total.max()
     assert np.allclose(P[excited] * total[excited], 2.0)
     assert np.all(P[~excited] == 0) and (~excited).sum() > 0  # e.g. link 1's mass: its axis is vertical
@@ -243,22 +274,30 @@ def _bounded(log) -> tuple[bool, str]:
 @pytest.mark.slow
 def test_fig5_adaptive_stays_bounded_for_120_seconds(cosim_run):
     """The long-run drift of ../shared/control-notes.md: 10 s would hide it (studies/fig5_long.toml runs 600 s)."""
-    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                       settings=["study.duration=120.0", "record.decimation=40"])
+    result = cosim_run(
+        STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=["study.duration=120.0", "record.decimation=40"]
+    )
     result.assert_ok()
     bounded, reason = _bounded(result.log("adaptive"))
     assert bounded, reason
 
 
+@pytest.mark.slow
 def test_the_boundedness_check_trips_on_a_law_that_drifts(cosim_run):
     """The same check on a law that bursts early (eq. 40 on the base regressor at gamma 3000, without dead
     zone or projection: its estimates run away within seconds)."""
-    result = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                       settings=["study.duration=30.0", "record.decimation=40",
-                                 "blocks.adaptive.parameters.base_gains='eq40'",
-                                 "blocks.adaptive.parameters.gamma=3000.0",
-                                 "blocks.adaptive.parameters.dead_zone=0.0",
-                                 "blocks.adaptive.parameters.projection='none'"])
+    result = cosim_run(
+        STUDIES / "fig5_joint_sine.toml",
+        case="adaptive",
+        settings=[
+            "study.duration=30.0",
+            "record.decimation=40",
+            "blocks.adaptive.parameters.base_gains='eq40'",
+            "blocks.adaptive.parameters.gamma=3000.0",
+            "blocks.adaptive.parameters.dead_zone=0.0",
+            "blocks.adaptive.parameters.projection='none'",
+        ],
+    )
     bounded, reason = _bounded(result.log("adaptive"))
     assert not bounded, reason
 
@@ -285,7 +324,7 @@ def test_base_set_with_projected_gains_is_the_full_set_law():
     trajectory = {"centre": [0.0, 0.6, 0.0, 1.6]}
     full = AdaptiveFeedforward("f", gain_trajectory=trajectory, gamma=50.0, parametrization="full")
     base = AdaptiveFeedforward("b", gain_trajectory=trajectory, gamma=50.0)
-    assert base.adapted_count == 37 and full.adapted_count == 45     # 25 inertial + 12 friction
+    assert base.adapted_count == 37 and full.adapted_count == 45  # 25 inertial + 12 friction
     tau_full, a_full = _drive(full, 200, 1)
     tau_base, a_base = _drive(base, 200, 1)
     assert np.max(np.abs(tau_full - tau_base)) < 1e-9 * np.max(np.abs(tau_full))
@@ -339,8 +378,14 @@ def test_dead_zone_stops_every_adaptation_rate_inside_it(implementation, paramet
     """Inside the dead zone no parameter moves: the link rates come from the s given, not from qd - qd_r."""
     from cosim.block import Signals
 
-    block = AdaptiveFeedforward("a", gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]}, gamma=50.0, dead_zone=0.05,
-                                implementation=implementation, parametrization=parametrization)
+    block = AdaptiveFeedforward(
+        "a",
+        gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]},
+        gamma=50.0,
+        dead_zone=0.05,
+        implementation=implementation,
+        parametrization=parametrization,
+    )
     block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
     rng = np.random.default_rng(11)
     y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
@@ -365,8 +410,14 @@ def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
     assert np.array_equal(y.tau, [-5.0, -10.0]) and np.array_equal(y.saturated, [1.0, 0.0])
     with pytest.raises(InputError, match="kd has 2 values and torque_limit 4"):
         SlidingPD("pd", kd=[10.0, 10.0], torque_limit=[5.0, 50.0, 5.0, 5.0])
-    u = Signals({"qd": np.array([1.0, 2.0]), "qd_r": np.array([0.5, 0.5]), "qdd_r": np.array([10.0, -10.0]),
-                 "t_r": np.array([0.1])})
+    u = Signals(
+        {
+            "qd": np.array([1.0, 2.0]),
+            "qd_r": np.array([0.5, 0.5]),
+            "qdd_r": np.array([10.0, -10.0]),
+            "t_r": np.array([0.1]),
+        }
+    )
     for extrapolate, expected in ((False, [0.5, 1.5]), (True, [0.5 - 10.0 * 0.002, 1.5 + 10.0 * 0.002])):
         ys = Signals({"s": np.zeros(2)})
         SlidingVariable("s", n=2, extrapolate=extrapolate).output(0.102, u, ys)
@@ -375,8 +426,9 @@ def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
 
 def test_initial_friction_can_be_zero():
     with_friction = AdaptiveFeedforward("a", initial="robot_file", adapt=False, parametrization="full")
-    without = AdaptiveFeedforward("b", initial="robot_file", adapt=False, parametrization="full",
-                                  initial_friction="zero")
+    without = AdaptiveFeedforward(
+        "b", initial="robot_file", adapt=False, parametrization="full", initial_friction="zero"
+    )
     friction = slice(-12, None)
     assert np.any(with_friction.initial[friction] != 0) and np.all(without.initial[friction] == 0)
     assert np.array_equal(with_friction.initial[:-12], without.initial[:-12])
@@ -387,17 +439,33 @@ def test_desired_compensation_uses_the_desired_trajectory_only():
     from cosim.block import Signals
     from cosim.errors import InputError
 
-    block = AdaptiveFeedforward("a", initial="robot_file", parametrization="full", regressor_on="desired",
-                                gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]}, gamma=10.0)
+    block = AdaptiveFeedforward(
+        "a",
+        initial="robot_file",
+        parametrization="full",
+        regressor_on="desired",
+        gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]},
+        gamma=10.0,
+    )
     assert [p.name for p in block.inputs][-3:] == ["q_d", "qd_d", "qdd_d"]
     block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
     rng = np.random.default_rng(4)
     q_d, qd_d, qdd_d, s = rng.normal(size=(4, 4))
     y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(block.a_hat.size)})
     outputs = []
-    for q, qd in (rng.normal(size=(2, 4)), rng.normal(size=(2, 4))):   # measured state changes, nothing else
-        u = Signals({"q": q, "qd": qd, "qd_r": rng.normal(size=4), "qdd_r": rng.normal(size=4), "s": s,
-                     "q_d": q_d, "qd_d": qd_d, "qdd_d": qdd_d})
+    for q, qd in (rng.normal(size=(2, 4)), rng.normal(size=(2, 4))):  # measured state changes, nothing else
+        u = Signals(
+            {
+                "q": q,
+                "qd": qd,
+                "qd_r": rng.normal(size=4),
+                "qdd_r": rng.normal(size=4),
+                "s": s,
+                "q_d": q_d,
+                "qd_d": qd_d,
+                "qdd_d": qdd_d,
+            }
+        )
         block.output(0.0, u, y)
         outputs.append((y.tau_ff.copy(), block.rate.copy()))
     assert np.array_equal(outputs[0][0], outputs[1][0]) and np.array_equal(outputs[0][1], outputs[1][1])
@@ -417,17 +485,29 @@ def _consistency(result):
     return smallest_eigenvalues(links), a_hat[:, 40:], log
 
 
+@pytest.mark.slow
 def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run):
     """Figure 5 with the mirror-descent law (controllers.dynamics.physical), from
     psi's minimiser (a small feasible body:
     a_hat = 0 is a massless body, on the boundary): every pseudo-inertia positive definite, rotors and
     friction positive, at every logged sample. The paper's law on the same run, from a_hat = 0, leaves the
     set, so the check can fail; and both track."""
-    common = ["study.duration=5.0", "record.decimation=20", "blocks.adaptive.parameters.parametrization='full'",
-              "blocks.adaptive.parameters.projection='none'", "blocks.adaptive.parameters.dead_zone=0.0"]
-    consistent = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive",
-                           settings=[*common, "blocks.adaptive.parameters.physically_consistent=true",
-                                     "cases.adaptive.audits.lyapunov.enabled=false"])     # eq. 5's V: refused
+    common = [
+        "study.duration=5.0",
+        "record.decimation=20",
+        "blocks.adaptive.parameters.parametrization='full'",
+        "blocks.adaptive.parameters.projection='none'",
+        "blocks.adaptive.parameters.dead_zone=0.0",
+    ]
+    consistent = cosim_run(
+        STUDIES / "fig5_joint_sine.toml",
+        case="adaptive",
+        settings=[
+            *common,
+            "blocks.adaptive.parameters.physically_consistent=true",
+            "cases.adaptive.audits.lyapunov.enabled=false",
+        ],
+    )  # eq. 5's V: refused
     plain = cosim_run(STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=common)
     consistent.assert_ok()
     plain.assert_ok()
@@ -436,11 +516,11 @@ def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run)
     assert np.min(eigenvalues) > 0 and np.min(others) > 0
     assert np.min(_consistency(plain)[0]) < 0
     for result in (consistent, plain):
-        assert max(result.metrics("adaptive")["rms_error_after_1s_deg"]) < 0.02     # P.D.: 0.06-0.14 deg
+        assert max(result.metrics("adaptive")["rms_error_after_1s_deg"]) < 0.02  # P.D.: 0.06-0.14 deg
     from controllers.audits import slotine_li_storage
     from cosim.errors import StudyError
 
-    with pytest.raises(StudyError, match="Bregman"):     # eq. 5's V is not this law's storage: refused, not wrong
+    with pytest.raises(StudyError, match="Bregman"):  # eq. 5's V is not this law's storage: refused, not wrong
         slotine_li_storage(log, "lyapunov", {"kind": "storage", "type": "SlotineLiStorage", "kd": [1.0] * 4})
 
 

@@ -19,6 +19,8 @@ from .helpers import IDEAL, initial_outputs, lossless
 VERSIONS = [2, 3]
 WAM = ROOT / "fmus" / "wam4"
 PLANAR = ROOT / "fmus" / "planar2"
+
+
 @pytest.fixture(scope="module")
 def wam_fmu(_private_fmu_cache):
     return {v: build_fmu(WAM, v) for v in VERSIONS}
@@ -56,8 +58,9 @@ def test_rigid_accelerations_match_python_and_pinocchio(wam_fmu, wam, version):
 def test_payload_changes_the_dynamics_as_the_python_model_says(wam_fmu, wam):
     rng = np.random.default_rng(7)
     q, qd, tau_m = random_state(rng, 4)
-    payload = dict(payload_mass=2.5, payload_com=[0.01, -0.02, 0.05],
-                   payload_inertia=[4e-3, 5e-3, 3e-3, 1e-4, -2e-4, 3e-4])
+    payload = dict(
+        payload_mass=2.5, payload_com=[0.01, -0.02, 0.05], payload_inertia=[4e-3, 5e-3, 3e-3, 1e-4, -2e-4, 3e-4]
+    )
     out = initial_outputs(wam_fmu[3], {**IDEAL, **lossless(4), **payload, "q0": list(q), "qd0": list(qd)}, tau_m)
     loaded = wam.with_payload(2.5, payload["payload_com"], payload["payload_inertia"])
     expected = forward_dynamics(loaded, q, qd, wam.j2mp.T @ tau_m)
@@ -77,13 +80,20 @@ def test_planar_arm_matches_the_closed_form():
     for _ in range(5):
         q, qd, tau_m = random_state(rng, 2)
         c2, s2 = np.cos(q[1]), np.sin(q[1])
-        H = np.array([[m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + I1 + I2,
-                       m2 * (lc2**2 + l1 * lc2 * c2) + I2],
-                      [m2 * (lc2**2 + l1 * lc2 * c2) + I2, m2 * lc2**2 + I2]])
+        H = np.array(
+            [
+                [m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + I1 + I2, m2 * (lc2**2 + l1 * lc2 * c2) + I2],
+                [m2 * (lc2**2 + l1 * lc2 * c2) + I2, m2 * lc2**2 + I2],
+            ]
+        )
         h = m2 * l1 * lc2 * s2
         Cqd = np.array([-h * (2 * qd[0] * qd[1] + qd[1] ** 2), h * qd[0] ** 2])
-        G = np.array([(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
-                      m2 * lc2 * g * np.cos(q[0] + q[1])])
+        G = np.array(
+            [
+                (m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
+                m2 * lc2 * g * np.cos(q[0] + q[1]),
+            ]
+        )
         tau = robot.j2mp.T @ tau_m
         expected = np.linalg.solve(H + robot.reflected_rotor_inertia(), tau - Cqd - G)
         out = initial_outputs(fmu, {**IDEAL, **lossless(2), "q0": list(q), "qd0": list(qd)}, tau_m)
@@ -126,7 +136,7 @@ def test_energy_balance_with_inputs_friction_ripple_and_cables(wam_fmu, tmp_path
 def test_transmission_and_resolver_outputs(wam_fmu, wam, tmp_path):
     source = Sine("u", amplitude=[0.3, 0.3, 0.3, 0.2], frequency=1.0, unit="N.m")
     log = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6]}, source, 1.0, tmp_path, decimation=8)
-    step = 2 * np.pi / wam.data["sensor"]["resolver_counts"]   # 4096: the paper's 12-bit resolvers
+    step = 2 * np.pi / wam.data["sensor"]["resolver_counts"]  # 4096: the paper's 12-bit resolvers
     meas = log["plant.theta_m_meas"]
     counts = meas / step
     assert np.max(np.abs(counts - np.round(counts))) < 1e-6  # on the resolver grid
@@ -153,16 +163,17 @@ def test_plant_starts_in_static_equilibrium_with_the_resolvers_at_q0(wam_fmu, wa
     for equilibrium in (1.0, 0.0):
         params = {"q0": list(q0), "start_in_equilibrium": equilibrium, **extra}
         out = initial_outputs(wam_fmu[3], params, [0.0] * 4)
-        if held is None:         # the command that holds it: the current loop's torque before the ripple
+        if held is None:  # the command that holds it: the current loop's torque before the ripple
             held = out["tau_m"] / (1.0 + ripple * np.sin(periods * out["theta_m"]))
             assert np.max(np.abs(out["qdd"])) < 1e-9
             sag = out["q"] - q0
             assert (np.max(np.abs(sag)) == 0.0) == ("rigid" in extra)
         reads_q0 = np.max(np.abs(wam.j2mp @ (out["q_meas"] - q0))) <= count / 2 + 1e-12
-        log = run_logged(wam_fmu[3], params, Constant("u", value=list(held), unit="N.m"), 0.5,
-                         tmp_path / str(equilibrium))
+        log = run_logged(
+            wam_fmu[3], params, Constant("u", value=list(held), unit="N.m"), 0.5, tmp_path / str(equilibrium)
+        )
         stays = np.max(np.abs(log["plant.qd"])) < 1e-9 and np.max(np.abs(log["plant.q"] - out["q"])) < 1e-12
-        if "rigid" in extra:     # no stretch to read, but the old start's current loop holds nothing
+        if "rigid" in extra:  # no stretch to read, but the old start's current loop holds nothing
             assert reads_q0 and stays == (equilibrium == 1.0)
         else:
             assert reads_q0 == stays == (equilibrium == 1.0), (equilibrium, reads_q0, stays)
@@ -171,8 +182,13 @@ def test_plant_starts_in_static_equilibrium_with_the_resolvers_at_q0(wam_fmu, wa
 @pytest.mark.parametrize("version", VERSIONS)
 def test_wam_fmu_validates_and_runs_under_simulate_fmu(wam_fmu, version):
     assert validate_fmu(str(wam_fmu[version])) == []
-    result = simulate_fmu(str(wam_fmu[version]), stop_time=0.05, step_size=2.5e-4,
-                          start_values={"q0[2]": 0.6, "q0[4]": 1.6}, output=["q[2]", "E_stored"])
+    result = simulate_fmu(
+        str(wam_fmu[version]),
+        stop_time=0.05,
+        step_size=2.5e-4,
+        start_values={"q0[2]": 0.6, "q0[4]": 1.6},
+        output=["q[2]", "E_stored"],
+    )
     assert len(result) == 201 and np.all(np.isfinite(result["E_stored"]))
 
 
@@ -192,8 +208,9 @@ def test_internal_step_is_a_parameter_and_the_default_has_converged(wam_fmu, tmp
     source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
     finals = {}
     for step in (2.5e-4, 5e-5, 2.5e-5):
-        log = run_logged(wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}, source, 1.0,
-                         tmp_path / f"s{step}")
+        log = run_logged(
+            wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}, source, 1.0, tmp_path / f"s{step}"
+        )
         finals[step] = log["plant.q"][-1]
     coarse = np.max(np.abs(finals[2.5e-4] - finals[2.5e-5]))
     default = np.max(np.abs(finals[5e-5] - finals[2.5e-5]))

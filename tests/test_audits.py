@@ -93,12 +93,13 @@ def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_
     assert element["worst"] < -1e-3
 
 
+@pytest.mark.slow
 def test_lyapunov_and_eq35_balance_pass_on_the_rigid_ideal_plant(cosim_run):
     verdicts = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml").summary["audits"]["default"]
     v = verdicts["lyapunov"]
     assert v["passed"], v["detail"]
-    assert v["detail"]["eq35_residual_relative"] < 1e-2   # the adaptation law and its integrator
-    assert v["detail"]["eq34_residual_relative"] < 1e-2   # V - V(0) = -int s^T K_D s
+    assert v["detail"]["eq35_residual_relative"] < 1e-2  # the adaptation law and its integrator
+    assert v["detail"]["eq34_residual_relative"] < 1e-2  # V - V(0) = -int s^T K_D s
     assert v["detail"]["V_end"] < v["detail"]["V0"]
     assert verdicts["plant_energy"]["passed"]
 
@@ -108,8 +109,9 @@ def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
     injected = []
     for p in periods:
         settings = [f"blocks.controller.period={p}", f"record.decimation={p}", "study.duration=5.0"]
-        run = run_study(load_study(STUDIES / "msd_pd.toml", settings), tmp_path / f"p{p}", ["pd"],
-                        progress=False, report=False)
+        run = run_study(
+            load_study(STUDIES / "msd_pd.toml", settings), tmp_path / f"p{p}", ["pd"], progress=False, report=False
+        )
         assert run.error is None, run.error
         injected.append(abs(run.summary["audits"]["pd"]["force_interface"]["worst"]))
     order = np.polyfit(np.log(periods), np.log(injected), 1)[0]
@@ -124,12 +126,12 @@ def test_cosim_audit_recomputes_the_same_verdicts_from_the_logs(tmp_path):
         log = load_log(out / case / "log")
         again = {k: v.as_dict() for k, v in run_audits(log, log.metadata["audits"]).items()}
         assert json.loads(json.dumps(again)) == recorded[case]
-    done = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True,
-                          cwd=ROOT)
+    done = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == (0 if all(v["passed"] for c in recorded.values() for v in c.values()) else 1)
     assert "plant_passivity" in done.stdout and "force_interface" in done.stdout
-    empty = subprocess.run([sys.executable, "-m", "cosim", "audit", str(tmp_path)], capture_output=True,
-                           text=True, cwd=ROOT)
+    empty = subprocess.run(
+        [sys.executable, "-m", "cosim", "audit", str(tmp_path)], capture_output=True, text=True, cwd=ROOT
+    )
     assert empty.returncode == 2 and "holds no case logs" in empty.stderr
 
 
@@ -140,7 +142,7 @@ def test_bad_audit_tables_are_rejected(tmp_path):
     path.write_text(ACTIVE.replace('kind = "energy_balance"', 'kind = "energy_balanse"'))
     with pytest.raises(StudyError, match="audits.plant_energy.kind: 'energy_balanse'; did you mean 'energy_balance'"):
         load_study(path)
-    path.write_text(ACTIVE.replace('sign = -1.0', 'sgn = -1.0'))
+    path.write_text(ACTIVE.replace("sign = -1.0", "sgn = -1.0"))
     with pytest.raises(StudyError, match="audits.element_passivity.sgn: unknown key; did you mean 'sign'"):
         load_study(path)
 
@@ -179,7 +181,7 @@ def test_the_storage_audits_inertia_product_is_the_mass_matrix_with_rotors(seed)
 
     rng = np.random.default_rng(seed)
     for tree in (from_robot(robot("wam4")), random_tree(7, rng, rotors=3)):
-        a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))   # friction must drop out
+        a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))  # friction must drop out
         product = inertia_product(tree)
         for _ in range(5):
             q, v = rng.uniform(-np.pi, np.pi, tree.n), rng.normal(size=tree.n)

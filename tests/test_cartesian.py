@@ -107,8 +107,12 @@ def test_qr_solution_equals_lstsq_and_pinv():
         assert np.allclose(pinv_apply(R, Q, x), np.linalg.lstsq(J, x, rcond=None)[0])
         assert np.allclose(pinv_apply(R, Q, x), np.linalg.pinv(J) @ x)
         # eq. 32 against eq. 29 written out with an explicit pseudo-inverse
-        Jdot, qd_r, xd_r, xdd_r, psi, psi_dot = rng.normal(size=(m, n)), v, *rng.normal(size=(2, m)), \
-            *rng.normal(size=(2, n))
+        Jdot, qd_r, xd_r, xdd_r, psi, psi_dot = (
+            rng.normal(size=(m, n)),
+            v,
+            *rng.normal(size=(2, m)),
+            *rng.normal(size=(2, n)),
+        )
         Jp = np.linalg.pinv(J)
         expected = Jp @ (xdd_r + 7.0 * xd_r - Jdot @ qd_r) + (np.eye(n) - Jp @ J) @ (psi_dot + 7.0 * psi)
         assert np.allclose(filter_input(R, Q, Jdot, qd_r, xd_r, xdd_r, psi, psi_dot, 7.0), expected)
@@ -128,10 +132,11 @@ def test_exact_transformation_is_consistent():
     q, qd = np.array([0.2, 0.7, -0.3, 1.5]), rng.normal(0, 1, 4)
     xd_r, xdd_r = rng.normal(size=(2, 3))
 
-    def at(s):   # along q(s) = q + s qd, xd_r(s) = xd_r + s xdd_r
+    def at(s):  # along q(s) = q + s qd, xd_r(s) = xd_r + s xdd_r
         tip = tip_state(chain, q + s * qd, qd)
-        return exact_reference(tip.jacobian[:3], tip.jacobian_rate[:3], xd_r + s * xdd_r, xdd_r,
-                               -5.0 * (q + s * qd), -5.0 * qd)
+        return exact_reference(
+            tip.jacobian[:3], tip.jacobian_rate[:3], xd_r + s * xdd_r, xdd_r, -5.0 * (q + s * qd), -5.0 * qd
+        )
 
     (qd_r, qdd_r), tip = at(0.0), tip_state(chain, q, qd)
     J, Jdot = tip.jacobian[:3], tip.jacobian_rate[:3]
@@ -140,7 +145,7 @@ def test_exact_transformation_is_consistent():
 
 
 def test_damped_inverse_at_an_exact_singularity_is_finite():
-    J = np.array([[1.0, 2.0, 0.0, 1.0], [2.0, 4.0, 0.0, 2.0], [0.0, 1.0, 1.0, 0.0]])   # rank 2
+    J = np.array([[1.0, 2.0, 0.0, 1.0], [2.0, 4.0, 0.0, 2.0], [0.0, 1.0, 1.0, 0.0]])  # rank 2
     R, Q = row_qr(J)
     sigma, mu2 = damping(R, threshold=0.02, mu_max=0.05)
     assert sigma < 1e-12 and mu2 == pytest.approx(0.05**2)
@@ -159,8 +164,7 @@ def test_damped_inverse_at_an_exact_singularity_is_finite():
     assert all(np.all(np.isfinite(y[p.name])) for p in block.outputs)
 
 
-def _kinematic_run(block: CartesianReference, source, q0, duration: float, dt: float = 5e-3,
-                   observe=None):
+def _kinematic_run(block: CartesianReference, source, q0, duration: float, dt: float = 5e-3, observe=None):
     """Perfect tracking: the arm moves with qd = qd_r (the reference the controller tracks)."""
     block.reset(RunContext(0.0, dt, dt, np.random.default_rng(0)))
     y = Signals({p.name: np.zeros(p.size) for p in block.outputs})
@@ -184,9 +188,11 @@ def _square_source(laps: int):
     def source(t):
         square.output(t, None, y)
         return y.x_d.copy(), y.xd_d.copy(), y.xdd_d.copy()
+
     return square, source
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gain", [5.0, 0.0])
 def test_cyclic_cartesian_motion_gives_cyclic_joint_motion(gain):
     """20 laps of the Figure 6 square: with the null-space term the joints repeat every lap (drift
@@ -199,20 +205,21 @@ def test_cyclic_cartesian_motion_gives_cyclic_joint_motion(gain):
         if t >= square.approach - 1e-9 and abs(phase - round(phase)) < 1e-9:
             at_corner.append(q.copy())
 
-    block = CartesianReference("c", lambda_=48.0, filter_lambda=100.0, null_space_gain=gain,
-                               stop_at_joint_limits=False)
+    block = CartesianReference("c", lambda_=48.0, filter_lambda=100.0, null_space_gain=gain, stop_at_joint_limits=False)
     _kinematic_run(block, source, [0.0, 0.6, 0.0, 1.6], square.approach + 20 * square.lap_time, observe=observe)
     laps = np.array(at_corner)
     assert len(laps) == 21
-    drift = np.max(np.abs(laps[-1] - laps[1]))      # lap 1's end to lap 20's end
+    drift = np.max(np.abs(laps[-1] - laps[1]))  # lap 1's end to lap 20's end
     if gain > 0:
         assert drift < 1e-3
     else:
         assert drift > 0.1
 
 
-@pytest.mark.parametrize("hold, dt, tolerance", [("zero", 5e-3, 0.15), ("zero", 1e-3, 0.025),
-                                                  ("first", 5e-3, 0.02), ("first", 1e-3, 1e-3)])
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "hold, dt, tolerance", [("zero", 5e-3, 0.15), ("zero", 1e-3, 0.025), ("first", 5e-3, 0.02), ("first", 1e-3, 1e-3)]
+)
 def test_filter_matches_the_exact_transformation_in_the_range_space(hold, dt, tolerance):
     """Eq. 29 makes ``e = J qd_r - xd_r`` decay at lambda and ``J qdd_r + Jdot qd_r - xdd_r = -lambda e``
     exactly; after its transient, sampled at 200 Hz (the study's rate) or 1 kHz, e stays within
@@ -230,15 +237,15 @@ def test_filter_matches_the_exact_transformation_in_the_range_space(hold, dt, to
         xdd_r = xdd_d - 48.0 * (J @ qd - xd_d)
         e = J @ y.qd_r - xd_r
         worst["identity"] = max(worst["identity"], np.max(np.abs(J @ y.qdd_r + Jdot @ y.qd_r - xdd_r + 100.0 * e)))
-        if t > 0.2:                                  # the filter's transient (1/lambda = 10 ms) and the start
+        if t > 0.2:  # the filter's transient (1/lambda = 10 ms) and the start
             worst["velocity"] = max(worst["velocity"], np.max(np.abs(e)) / max(1.0, np.abs(xd_r).max()))
 
-    _kinematic_run(filt, source, [0.0, 0.6, 0.0, 1.6], square.approach + 2 * square.lap_time, dt=dt,
-                   observe=observe)
+    _kinematic_run(filt, source, [0.0, 0.6, 0.0, 1.6], square.approach + 2 * square.lap_time, dt=dt, observe=observe)
     assert worst["identity"] < 1e-9
     assert worst["velocity"] < tolerance
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hold, bound", [("zero", 0.03), ("first", 6e-3)])
 def test_implied_desired_joint_trajectory_follows_the_motion(hold, bound):
     """Eq. 22: with qd = qd_r, q_d = q exactly in continuous time; sampled, the gap is a
@@ -248,13 +255,20 @@ def test_implied_desired_joint_trajectory_follows_the_motion(hold, bound):
         square, source = _square_source(1)
         gaps = []
         block = CartesianReference("c", lambda_=48.0, filter_lambda=100.0, filter_hold=hold)
-        _kinematic_run(block, source, [0.0, 0.6, 0.0, 1.6], square.approach + square.lap_time, dt=dt,
-                       observe=lambda t, q, qd, y, gaps=gaps: gaps.append(np.max(np.abs(q - y.q_d))))
+        _kinematic_run(
+            block,
+            source,
+            [0.0, 0.6, 0.0, 1.6],
+            square.approach + square.lap_time,
+            dt=dt,
+            observe=lambda t, q, qd, y, gaps=gaps: gaps.append(np.max(np.abs(q - y.q_d))),
+        )
         assert gaps[0] == 0.0
         worst.append(max(gaps))
     assert worst[0] < bound and worst[1] < worst[0] / 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["triplet", "quaternion"])
 def test_orientation_converges_on_a_seven_joint_chain(kind):
     """A pose task (eq. 28, or Euler parameters) from a 40-degree orientation error to a fixed pose."""
@@ -266,15 +280,22 @@ def test_orientation_converges_on_a_seven_joint_chain(kind):
     R_d = Rotation.from_rotvec(np.deg2rad(40) * np.array([1.0, 2.0, -1.0]) / np.sqrt(6)).as_matrix() @ tip0.rotation
     goal = np.concatenate([tip0.position + [0.02, -0.01, 0.03], R_d.ravel()])
     errors = []
-    block = CartesianReference("c", chain=chain, task="pose", lambda_=10.0, filter_lambda=100.0,
-                               orientation=kind, null_space_gain=1.0)
-    _kinematic_run(block, lambda t: (goal, np.zeros(6), np.zeros(6)), q0, 2.0, dt=1e-3,
-                   observe=lambda t, q, qd, y: errors.append(np.linalg.norm(y.orientation_err)))
+    block = CartesianReference(
+        "c", chain=chain, task="pose", lambda_=10.0, filter_lambda=100.0, orientation=kind, null_space_gain=1.0
+    )
+    _kinematic_run(
+        block,
+        lambda t: (goal, np.zeros(6), np.zeros(6)),
+        q0,
+        2.0,
+        dt=1e-3,
+        observe=lambda t, q, qd, y: errors.append(np.linalg.norm(y.orientation_err)),
+    )
     assert errors[0] > 0.2
     assert errors[-1] < 1e-4 * errors[0]
-    assert np.all(np.diff(errors[50:]) <= 1e-12)         # monotone after the start
+    assert np.all(np.diff(errors[50:]) <= 1e-12)  # monotone after the start
     R = tip_state(chain, block._q).rotation
-    assert np.linalg.norm(triplet_error(R, R_d)) < 1e-4    # from 0.33 (40 degrees)
+    assert np.linalg.norm(triplet_error(R, R_d)) < 1e-4  # from 0.33 (40 degrees)
 
 
 def test_orientation_references_vanish_on_target_and_quaternion_sign():
@@ -287,7 +308,7 @@ def test_orientation_references_vanish_on_target_and_quaternion_sign():
     from scipy.spatial.transform import Rotation
 
     big = Rotation.from_rotvec(np.deg2rad(200) * np.array([0.0, 0.6, 0.8])).as_matrix()
-    quat = quaternion_of(big)          # the same rotation, written with eta >= 0
+    quat = quaternion_of(big)  # the same rotation, written with eta >= 0
     assert quat[0] >= 0 and np.allclose(Rotation.from_quat([*quat[1:], quat[0]]).as_matrix(), big)
 
 
@@ -295,8 +316,15 @@ def test_joint_limits_stop_the_run_with_the_joint_named():
     block = CartesianReference("c")
     block.reset(RunContext(0.0, 5e-3, 5e-3, np.random.default_rng(0)))
     y = Signals({p.name: np.zeros(p.size) for p in block.outputs})
-    u = Signals({"q": np.array([0.0, 2.1, 0.0, 1.0]), "qd": np.zeros(4), "x_d": np.zeros(3),
-                 "xd_d": np.zeros(3), "xdd_d": np.zeros(3)})
+    u = Signals(
+        {
+            "q": np.array([0.0, 2.1, 0.0, 1.0]),
+            "qd": np.zeros(4),
+            "x_d": np.zeros(3),
+            "xd_d": np.zeros(3),
+            "xdd_d": np.zeros(3),
+        }
+    )
     with pytest.raises(RunError, match=r"joint 2 at 2\.1000 rad left its limits \[-2, 2\]"):
         block.output(0.25, u, y)
 
@@ -310,8 +338,15 @@ def test_user_gradient_equals_the_built_in_one_and_cartesian_pd_torque():
     given = CartesianReference("b", gradient="tests.test_cartesian:centre_gradient", cartesian_kd=[50.0, 60.0, 70.0])
     rng = np.random.default_rng(9)
     q, qd = np.array([0.2, 0.7, -0.3, 1.5]), rng.normal(0, 1, 4)
-    u = Signals({"q": q, "qd": qd, "x_d": tip_state(built_in.chain, q).position + 0.01,
-                 "xd_d": rng.normal(size=3), "xdd_d": rng.normal(size=3)})
+    u = Signals(
+        {
+            "q": q,
+            "qd": qd,
+            "x_d": tip_state(built_in.chain, q).position + 0.01,
+            "xd_d": rng.normal(size=3),
+            "xdd_d": rng.normal(size=3),
+        }
+    )
     outs = []
     for block in (built_in, given):
         block.reset(RunContext(0.0, 5e-3, 5e-3, np.random.default_rng(0)))
@@ -325,12 +360,19 @@ def test_user_gradient_equals_the_built_in_one_and_cartesian_pd_torque():
     assert np.allclose(outs[0].tau_cart, -J.T @ (np.array([50.0, 60.0, 70.0]) * (J @ qd - xd_r)))
 
 
-@pytest.mark.parametrize("setting, message", [
-    ({"task": "force"}, "task"), ({"mode": "approximate"}, "mode"), ({"orientation": "euler"}, "orientation"),
-    ({"lambda_": -1.0}, "lambda_"), ({"lambda_": [1.0, 2.0]}, "lambda_"),
-    ({"gradient": "no_such_module:f"}, "gradient"), ({"singular_threshold": 0.0}, "singular_threshold"),
-    ({"filter_hold": "cubic"}, "filter_hold"),
-])
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ({"task": "force"}, "task"),
+        ({"mode": "approximate"}, "mode"),
+        ({"orientation": "euler"}, "orientation"),
+        ({"lambda_": -1.0}, "lambda_"),
+        ({"lambda_": [1.0, 2.0]}, "lambda_"),
+        ({"gradient": "no_such_module:f"}, "gradient"),
+        ({"singular_threshold": 0.0}, "singular_threshold"),
+        ({"filter_hold": "cubic"}, "filter_hold"),
+    ],
+)
 def test_bad_cartesian_settings_are_named(setting, message):
     with pytest.raises(InputError, match=message):
         CartesianReference("c", **setting)
@@ -347,36 +389,43 @@ def test_square_trajectory_is_smooth_and_closed():
     rows = np.array(rows)
     # velocity is the derivative of position, acceleration of velocity (to the step's accuracy)
     assert np.max(np.abs(np.gradient(rows[:, 0:3], dt, axis=0)[1:-1] - rows[1:-1, 3:6])) < 1e-2
-    assert np.max(np.abs(np.diff(rows[:, 3:6], axis=0))) < 1e-2                        # continuous velocity
+    assert np.max(np.abs(np.diff(rows[:, 3:6], axis=0))) < 1e-2  # continuous velocity
     side = np.linalg.norm(square.corners[1] - square.corners[0])
     assert side == pytest.approx(1.0) and np.allclose(rows[-1, :3], square.corners[0])
-    assert np.max(np.linalg.norm(rows[:, 3:6], axis=1)) == pytest.approx(1.875 / 0.4, rel=1e-3)   # 4.7 m/s
+    assert np.max(np.linalg.norm(rows[:, 3:6], axis=1)) == pytest.approx(1.875 / 0.4, rel=1e-3)  # 4.7 m/s
     with pytest.raises(InputError, match="perpendicular"):
         CartesianSquare("bad", horizontal=[1.0, 0.0, 0.0], vertical=[1.0, 1.0, 0.0])
 
 
+@pytest.mark.slow
 def test_true_parameters_cartesian_error_decays_at_lambda(cosim_run):
     result = cosim_run(TEST_STUDIES / "cartesian_true_parameters.toml")
     result.assert_ok()
     log = result.log()
     error = np.linalg.norm(log["tip.x_err"], axis=1)
-    late = (log.t > 0.2) & (log.t < 0.95)           # after s has decayed (K_D / H)
+    late = (log.t > 0.2) & (log.t < 0.95)  # after s has decayed (K_D / H)
     rate = -np.polyfit(log.t[late], np.log(error[late]), 1)[0]
-    assert rate == pytest.approx(10.0, rel=0.02)    # Lambda = 10 1/s
+    assert rate == pytest.approx(10.0, rel=0.02)  # Lambda = 10 1/s
     assert error[0] > 0.015 and error[-1] < 1e-3 * error[0]
 
 
+@pytest.mark.slow
 def test_fig6_end_to_end_short(cosim_run):
-    result = cosim_run(STUDIES / "fig6_cartesian_square.toml",
-                       settings=["study.duration=4.3", "metrics.cartesian_rms_error_cm.stop=4.2",
-                                 "metrics.rms_error_after_first_lap_cm.stop=4.2",
-                                 "metrics.true_rms_error_after_first_lap_cm.stop=4.2",
-                                 "metrics.joint_drift_rad.stop=4.2"])
+    result = cosim_run(
+        STUDIES / "fig6_cartesian_square.toml",
+        settings=[
+            "study.duration=4.3",
+            "metrics.cartesian_rms_error_cm.stop=4.2",
+            "metrics.rms_error_after_first_lap_cm.stop=4.2",
+            "metrics.true_rms_error_after_first_lap_cm.stop=4.2",
+            "metrics.joint_drift_rad.stop=4.2",
+        ],
+    )
     result.assert_ok()
     pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
     assert len(pd["cartesian_rms_error_cm"]) == 2 and len(adaptive["cartesian_rms_error_cm"]) == 2
-    assert result.summary["metrics"]["improvement_after_first_lap"] > 5.0          # lap 2: about 9
-    assert result.summary["metrics"]["improvement_over_highest_pd"] > 1.5          # lap 2: about 2.5
+    assert result.summary["metrics"]["improvement_after_first_lap"] > 5.0  # lap 2: about 9
+    assert result.summary["metrics"]["improvement_over_highest_pd"] > 1.5  # lap 2: about 2.5
     # the per-lap metric recomputed from the log: RMS of |x - x_d| over lap 2, in cm
     log = result.log("adaptive")
     lap2 = (log.t >= 2.6 - 1e-12) & (log.t < 4.2 - 1e-12)
@@ -389,8 +438,13 @@ def test_fig6_end_to_end_short(cosim_run):
 def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
     from controllers.blocks.cartesian import CartesianWaypoints
 
-    path = CartesianWaypoints("w", q0=[-0.6144, 1.369, 0.4301, 1.2998], points=[[0.7, -0.3, -0.2], [0.7, 0.3, -0.2]],
-                              durations=[0.8, 1.2], blend=0.4)
+    path = CartesianWaypoints(
+        "w",
+        q0=[-0.6144, 1.369, 0.4301, 1.2998],
+        points=[[0.7, -0.3, -0.2], [0.7, 0.3, -0.2]],
+        durations=[0.8, 1.2],
+        blend=0.4,
+    )
     y = Signals({p.name: np.zeros(p.size) for p in path.outputs})
     speeds, accels = [], []
     for t in np.arange(0.8, 2.0, 1e-3):

@@ -17,10 +17,12 @@ from .conftest import ROOT, STUDIES
 
 
 def cosim(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], capture_output=True,
-                          text=True, cwd=ROOT, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", *map(str, args)], capture_output=True, text=True, cwd=ROOT, **kw
+    )
 
 
+@pytest.mark.slow
 def test_run_writes_summary_logs_and_report(tmp_path):
     done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--set", "study.duration=3.0")
     assert done.returncode == 0, done.stderr
@@ -42,29 +44,41 @@ def test_run_writes_summary_logs_and_report(tmp_path):
 
 
 def test_profile_prints_where_a_tick_goes_and_keeps_it_in_the_summary(tmp_path):
-    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--profile", "--quiet",
-                 "--set", "study.duration=3.0")
+    done = cosim(
+        "run",
+        STUDIES / "msd_pd.toml",
+        "--out",
+        tmp_path,
+        "--case",
+        "pd",
+        "--profile",
+        "--quiet",
+        "--set",
+        "study.duration=3.0",
+    )
     assert done.returncode == 0, done.stderr
     assert "real-time factor" in done.stdout and "plant.update" in done.stdout and "master loop" in done.stdout
     profile = json.loads((tmp_path / "summary.json").read_text())["cases"]["pd"]["profile"]
     assert profile["ticks"] == 3001
-    assert profile["parts"]["plant.update"]["calls"] == 3000    # the last tick computes outputs only
-    assert profile["parts"]["controller.output"]["calls"] == 1501   # period 2
+    assert profile["parts"]["plant.update"]["calls"] == 3000  # the last tick computes outputs only
+    assert profile["parts"]["controller.output"]["calls"] == 1501  # period 2
 
 
 def test_one_case_only_and_unknown_case(tmp_path):
-    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet",
-                 "--set", "study.duration=2.5")
+    done = cosim(
+        "run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet", "--set", "study.duration=2.5"
+    )
     assert done.returncode == 0, done.stderr
     assert list(json.loads((tmp_path / "summary.json").read_text())["cases"]) == ["pd"]
     done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path / "x", "--case", "pdd")
     assert done.returncode == 2 and "no case named 'pdd'; did you mean 'pd'" in done.stderr
-    assert done.stdout == "" and not (tmp_path / "x").exists()             # nothing run, nothing written
+    assert done.stdout == "" and not (tmp_path / "x").exists()  # nothing run, nothing written
 
 
 def test_a_used_output_folder_is_refused_and_its_results_kept(tmp_path):
-    first = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet",
-                  "--set", "study.duration=2.5")
+    first = cosim(
+        "run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet", "--set", "study.duration=2.5"
+    )
     assert first.returncode == 0, first.stderr
     summary = (tmp_path / "summary.json").read_text()
     again = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--set", "study.duration=2.5")
@@ -108,10 +122,13 @@ chunk_rows = {chunk_rows}
     return path
 
 
-@pytest.mark.parametrize("fault, message", [
-    ("nan_time", r"signal plant.y became nan at t=0.25 s \(tick 250\)"),
-    ("error_time", r"FMU plant returned Error from doStep at t=0.249 s"),
-])
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("nan_time", r"signal plant.y became nan at t=0.25 s \(tick 250\)"),
+        ("error_time", r"FMU plant returned Error from doStep at t=0.249 s"),
+    ],
+)
 def test_fault_mid_run_is_exit_1_with_the_log_kept(tmp_path, faulty_fmu, fault, message):
     import re
 
@@ -138,9 +155,13 @@ def _wait_for_parts(folder, timeout=60):
 def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path, faulty_fmu):
     study = _faulty_study(tmp_path, faulty_fmu[3], duration=3600.0, chunk_rows=500)
     # A shell's background job inherits SIGINT ignored; the child must see Ctrl-C as a terminal user would.
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"),
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     _wait_for_parts(tmp_path / "out" / "default" / "log")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -154,8 +175,11 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path, faulty_fmu):
 
 def test_a_killed_run_keeps_its_finished_chunks(tmp_path, faulty_fmu):
     study = _faulty_study(tmp_path, faulty_fmu[2], duration=3600.0, chunk_rows=500)
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"),
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", str(study), "--out", str(tmp_path / "out"), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     _wait_for_parts(tmp_path / "out" / "default" / "log")
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)

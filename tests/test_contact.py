@@ -20,14 +20,15 @@ from .conftest import STUDIES
 TEST_STUDIES = Path(__file__).parent / "studies"
 
 
+@pytest.mark.slow
 def test_drop_onto_a_sphere_penetration_force_and_energy(cosim_run):
     result = cosim_run(TEST_STUDIES / "contact_drop.toml")
     result.assert_ok()
     log = result.log()
     depth, force = log["plant.contact_depth"], log["plant.contact_normal_force"]
     touching = depth > 0
-    assert touching.any() and 0.0 < depth.max() < 5e-3        # the ball dents the sphere by millimetres
-    assert np.all(force >= 0.0) and np.all(force[~touching] == 0.0)   # it pushes, never pulls
+    assert touching.any() and 0.0 < depth.max() < 5e-3  # the ball dents the sphere by millimetres
+    assert np.all(force >= 0.0) and np.all(force[~touching] == 0.0)  # it pushes, never pulls
     # the spring's energy is 1/2 k d^2 (k = 2e4 N/m), part of what the plant stores
     assert np.allclose(log["plant.E_contact"], 0.5 * 2e4 * depth**2, rtol=1e-12, atol=1e-15)
     # Coulomb friction stays inside the cone: |F_t| <= mu F_n (mu = 0.1)
@@ -43,12 +44,15 @@ def test_drop_onto_a_sphere_penetration_force_and_energy(cosim_run):
     assert audits["energy"]["passed"] and audits["surface_passivity"]["passed"]
 
 
-@pytest.mark.parametrize("parameters, message", [
-    ({"surface": 3.0}, r"surface must be 0 \(none\), 1 \(sphere\) or 2 \(cylinder\), got 3"),
-    ({"surface": 2.0, "surface_axis": [0.0, 0.0, 0.0]}, "surface_axis must not be zero"),
-    ({"surface": 1.0, "surface_radius": 0.0}, "surface_radius must be > 0"),
-    ({"surface": 1.0, "contact_friction": -0.1}, "contact_friction must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "parameters, message",
+    [
+        ({"surface": 3.0}, r"surface must be 0 \(none\), 1 \(sphere\) or 2 \(cylinder\), got 3"),
+        ({"surface": 2.0, "surface_axis": [0.0, 0.0, 0.0]}, "surface_axis must not be zero"),
+        ({"surface": 1.0, "surface_radius": 0.0}, "surface_radius must be > 0"),
+        ({"surface": 1.0, "contact_friction": -0.1}, "contact_friction must be >= 0"),
+    ],
+)
 def test_bad_contact_parameters_are_rejected_at_initialization(parameters, message):
     from cosim import Diagram, Master
     from cosim.errors import FmuInitError
@@ -78,7 +82,7 @@ def _drive(block, q, qd, x_d, xd_d=None, xdd_d=None):
 def test_impedance_in_free_space_is_the_plain_cartesian_reference(normal):
     q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.array([0.3, -0.2, 0.1, 0.4])
     plain = CartesianReference("c", lambda_=48.0, filter_lambda=100.0)
-    x_d = tip_state(plain.chain, q).position + 0.002          # within the contact threshold: free
+    x_d = tip_state(plain.chain, q).position + 0.002  # within the contact threshold: free
     free = _drive(plain, q, qd, x_d)
     imp = _drive(ImpedanceReference("i", lambda_=48.0, filter_lambda=100.0, normal=normal), q, qd, x_d)
     assert np.array_equal(free.qd_r, imp.qd_r) and np.array_equal(free.qdd_r, imp.qdd_r)
@@ -88,35 +92,49 @@ def test_impedance_in_free_space_is_the_plain_cartesian_reference(normal):
 def test_impedance_in_contact_drops_the_normal_reference_and_adds_the_spring():
     """Eq. 38: no reference along n; eq. 39: tau = J^T (-K ((x - x_0) . n) n)."""
     q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.zeros(4)
-    block = ImpedanceReference("i", lambda_=48.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0], stiffness=400.0,
-                               mode="exact")
+    block = ImpedanceReference(
+        "i", lambda_=48.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0], stiffness=400.0, mode="exact"
+    )
     tip = tip_state(block.chain, q)
-    x_d = tip.position + np.array([0.01, -0.02, -0.03])       # 3 cm below the tool: the surface holds it up
+    x_d = tip.position + np.array([0.01, -0.02, -0.03])  # 3 cm below the tool: the surface holds it up
     y = _drive(block, q, qd, x_d, xd_d=np.array([0.2, 0.1, -0.3]))
     J = tip.jacobian[:3]
     assert y.in_contact[0] == 1.0
-    assert abs((J @ y.qd_r)[2]) < 1e-12                        # eq. 38 along n = z
+    assert abs((J @ y.qd_r)[2]) < 1e-12  # eq. 38 along n = z
     assert np.allclose((J @ y.qd_r)[:2], np.array([0.2, 0.1]) - 48.0 * np.array([-0.01, 0.02]))
     assert np.allclose(y.tau_imp, J.T @ np.array([0.0, 0.0, -400.0 * 0.03]))
     assert y.spring_force[0] == pytest.approx(400.0 * 0.03)
     assert np.allclose(y.tangential_err, [-0.01, 0.02, 0.0])
 
 
-@pytest.mark.parametrize("setting, message", [({"normal": "guess"}, "normal"), ({"normal": [0.0, 0.0]}, "normal"),
-                                              ({"stiffness": -1.0}, "stiffness"), ({"task": "pose"}, "pose task")])
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ({"normal": "guess"}, "normal"),
+        ({"normal": [0.0, 0.0]}, "normal"),
+        ({"stiffness": -1.0}, "stiffness"),
+        ({"task": "pose"}, "pose task"),
+    ],
+)
 def test_bad_impedance_settings_are_named(setting, message):
     with pytest.raises(InputError, match=message):
         ImpedanceReference("i", **setting)
 
 
+@pytest.mark.slow
 def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run):
     """A short run through the real FMU: contact made and kept, audits passing (the full run's figures are in
     the study's header)."""
-    result = cosim_run(STUDIES / "curved_surface.toml",
-                       settings=["study.duration=3.0", "metrics.tangential_rms_error_cm.stop=3.0",
-                                 "metrics.tangential_rms_error_per_pass_cm.stop=3.0",
-                                 "metrics.normal_force_vs_spring_rms_N.stop=3.0",
-                                 "metrics.mean_normal_force_N.stop=3.0"])
+    result = cosim_run(
+        STUDIES / "curved_surface.toml",
+        settings=[
+            "study.duration=3.0",
+            "metrics.tangential_rms_error_cm.stop=3.0",
+            "metrics.tangential_rms_error_per_pass_cm.stop=3.0",
+            "metrics.normal_force_vs_spring_rms_N.stop=3.0",
+            "metrics.mean_normal_force_N.stop=3.0",
+        ],
+    )
     result.assert_ok()
     for case in ("impedance", "adaptive"):
         metrics = result.metrics(case)
@@ -129,16 +147,31 @@ def test_contact_friction_adaptation_raises_mu_hat_when_the_tool_lags():
     """mu_hat' = -P y^T s: sliding along +x with the tool lagging (s against the motion) raises mu_hat,
     and its torque pushes along the motion."""
     q = np.array([0.1, 0.7, -0.2, 1.5])
-    block = ImpedanceReference("i", lambda_=30.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0], stiffness=400.0,
-                               adapt_contact_friction=True, friction_gain=2.0)
+    block = ImpedanceReference(
+        "i",
+        lambda_=30.0,
+        filter_lambda=100.0,
+        normal=[0.0, 0.0, 1.0],
+        stiffness=400.0,
+        adapt_contact_friction=True,
+        friction_gain=2.0,
+    )
     tip = tip_state(block.chain, q)
     J = tip.jacobian[:3]
     block.reset(RunContext(0.0, 5e-3, 5e-3, np.random.default_rng(0)))
     y = Signals({p.name: np.zeros(p.size) for p in block.outputs})
-    lag = np.linalg.pinv(J) @ np.array([-0.05, 0.0, 0.0])      # the tool 5 cm/s behind along x
+    lag = np.linalg.pinv(J) @ np.array([-0.05, 0.0, 0.0])  # the tool 5 cm/s behind along x
     for _ in range(3):
-        u = Signals({"q": q, "qd": np.zeros(4), "x_d": tip.position + np.array([0.0, 0.0, -0.03]),
-                     "xd_d": np.array([0.3, 0.0, 0.0]), "xdd_d": np.zeros(3), "s": lag})
+        u = Signals(
+            {
+                "q": q,
+                "qd": np.zeros(4),
+                "x_d": tip.position + np.array([0.0, 0.0, -0.03]),
+                "xd_d": np.array([0.3, 0.0, 0.0]),
+                "xdd_d": np.zeros(3),
+                "s": lag,
+            }
+        )
         block.output(0.0, u, y)
         block.update(0.0, u)
     assert block.mu_hat > 0.0
@@ -147,6 +180,7 @@ def test_contact_friction_adaptation_raises_mu_hat_when_the_tool_lags():
     assert push[0] > 0.0 and abs(push[1]) < 1e-9 * abs(push[0])
 
 
+@pytest.mark.slow
 def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(cosim_run):
     """s = v^2 / (2 mu g), t = v / (mu g), all its kinetic energy dissipated; then the falling arm's
     capsules hit the box top and push it, with the energy balance closed."""
@@ -159,10 +193,10 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
     stopped = slide.t[np.argmax(np.abs(slide["plant.box_velocity"][:, 0]) < 1e-3)]
     assert stopped == pytest.approx(v0 / (mu * g), abs=2e-3)
     assert slide["plant.D_box"][-1] == pytest.approx(0.5 * mass * v0**2, rel=1e-9)
-    assert np.all(slide["plant.box_contact_points"] == 0)             # the arm never reached it
+    assert np.all(slide["plant.box_contact_points"] == 0)  # the arm never reached it
     fall = result.log("fall")
     assert fall["plant.box_contact_points"].max() >= 1
-    assert fall["plant.box_pose"][-1, 0] > 0.55 + 1e-3                 # pushed away from the arm
+    assert fall["plant.box_pose"][-1, 0] > 0.55 + 1e-3  # pushed away from the arm
     assert fall["plant.D_box"][-1] > 0.0
     # The box's side of the bond: the arm's work on it through the contacts (box_contact_torque . qd)
     # is its kinetic energy, the contact springs' energy and what the contacts and the floor dissipated.
@@ -178,27 +212,40 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
         assert result.summary["audits"][case]["box_port_passivity"]["passed"]
 
 
+@pytest.mark.slow
 def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
     """The box push through the real FMU (its line-contact target is not met: see the header):
     the forearm touches the box along its length and moves it, energy audits passing."""
-    result = cosim_run(STUDIES / "box_push.toml", settings=["study.duration=1.6", "metrics.box_travel_m.stop=1.6",
-                                                            "metrics.line_contact_fraction.stop=1.6",
-                                                            "metrics.box_path_rms.stop=1.6",
-                                                            "metrics.tip_rms_error_cm.stop=1.6"])
+    result = cosim_run(
+        STUDIES / "box_push.toml",
+        settings=[
+            "study.duration=1.6",
+            "metrics.box_travel_m.stop=1.6",
+            "metrics.line_contact_fraction.stop=1.6",
+            "metrics.box_path_rms.stop=1.6",
+            "metrics.tip_rms_error_cm.stop=1.6",
+        ],
+    )
     result.assert_ok()
     log = result.log("adaptive")
-    assert log["plant.box_contact_points_last"].max() >= 2           # line contact at times
-    assert result.metrics("adaptive")["box_travel_m"][1] > 0.2      # pushed along y
+    assert log["plant.box_contact_points_last"].max() >= 2  # line contact at times
+    assert result.metrics("adaptive")["box_travel_m"][1] > 0.2  # pushed along y
     assert abs(result.metrics("adaptive")["box_travel_m"][2]) < 0.1  # hardly turned
     assert all(a["passed"] for case in result.summary["audits"].values() for a in case.values())
 
 
 def test_in_contact_the_joint_references_have_no_normal_component_with_the_filter_too():
     q, qd = np.array([0.1, 0.7, -0.2, 1.5]), np.array([0.2, -0.1, 0.3, 0.1])
-    block = ImpedanceReference("i", lambda_=30.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0])   # eq. 29
+    block = ImpedanceReference("i", lambda_=30.0, filter_lambda=100.0, normal=[0.0, 0.0, 1.0])  # eq. 29
     tip = tip_state(block.chain, q, qd)
-    y = _drive(block, q, qd, tip.position + np.array([0.0, 0.0, -0.03]), xd_d=np.array([0.3, 0.1, -0.2]),
-               xdd_d=np.array([1.0, 0.0, 2.0]))
+    y = _drive(
+        block,
+        q,
+        qd,
+        tip.position + np.array([0.0, 0.0, -0.03]),
+        xd_d=np.array([0.3, 0.1, -0.2]),
+        xdd_d=np.array([1.0, 0.0, 2.0]),
+    )
     J, Jdot = tip.jacobian[:3], tip.jacobian_rate[:3]
     assert y.in_contact[0] == 1.0
     assert abs((J @ y.qd_r)[2]) < 1e-12 and abs((J @ y.qdd_r + Jdot @ y.qd_r)[2]) < 1e-12

@@ -70,8 +70,7 @@ def test_sampled_input_matches_exact_zero_order_hold(msd_fmu, version):
     dt = period * h
     M = expm(np.block([[A, B[:, None]], [np.zeros((1, 3))]]) * dt)
     Ad, Bd = M[:2, :2], M[:2, 2]
-    trace = run_plant(msd_fmu[version], Sine("f", amplitude=2.0, frequency=1.3, unit="N"), 2.0,
-                      h=h, period=period)
+    trace = run_plant(msd_fmu[version], Sine("f", amplitude=2.0, frequency=1.3, unit="N"), 2.0, h=h, period=period)
     state = np.zeros(2)
     for row in trace[::period]:
         assert np.allclose(row[1:3], state, atol=1e-10)
@@ -80,8 +79,7 @@ def test_sampled_input_matches_exact_zero_order_hold(msd_fmu, version):
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_energy_balance_of_the_plant(msd_fmu, version):
-    trace = run_plant(msd_fmu[version], Sine("f", amplitude=3.0, frequency=0.7, unit="N"), 4.0,
-                      parameters={"x0": 0.2})
+    trace = run_plant(msd_fmu[version], Sine("f", amplitude=3.0, frequency=0.7, unit="N"), 4.0, parameters={"x0": 0.2})
     E, W, D = trace[:, 3], trace[:, 4], trace[:, 5]
     assert D[-1] > 0.01 and abs(W[-1]) > 0.01  # the balance is not trivially zero
     assert np.max(np.abs(E - E[0] - (W - D))) < 1e-10
@@ -234,6 +232,7 @@ def _pushed(msd_fmu, version, ports, force, input_name, output_name):
     class Sink:
         def sample(self, k, t):
             rows.append(built.memory[built.slices[f"plant.{output_name}"]].copy())
+
         decimation = 1
 
         def flush(self):
@@ -258,17 +257,20 @@ def test_mapped_ports_take_the_studys_names_units_and_signs(msd_fmu, version):
     units = {p.name: p.unit for p in block.outputs}
     assert units["position"] == "mm" and units["v"] == "m/s" and "x" not in units
     push = block.inputs[0]
-    assert push.role == "effort" and push.pair == "v"            # the power bond follows the rename
+    assert push.role == "effort" and push.pair == "v"  # the power bond follows the rename
 
 
-@pytest.mark.parametrize("ports,message", [
-    ({"push": "Force"}, "has no input or output 'Force'; valid names: D, E, F"),
-    ({"position": {"variable": "x", "unit": "kg"}}, "'x' is in 'm', which does not convert to 'kg'"),
-    ({"a": "x", "b": "x"}, "'x' is already mapped"),
-    ({"v": "x"}, r"\['v'\] already name other ports"),
-    ({"push": {"variable": "F", "gain": 0.0}}, "finite non-zero number"),
-    ({"push": {"variable": "F", "scale": 2.0}}, r"unknown keys \['scale'\]"),
-])
+@pytest.mark.parametrize(
+    "ports,message",
+    [
+        ({"push": "Force"}, "has no input or output 'Force'; valid names: D, E, F"),
+        ({"position": {"variable": "x", "unit": "kg"}}, "'x' is in 'm', which does not convert to 'kg'"),
+        ({"a": "x", "b": "x"}, "'x' is already mapped"),
+        ({"v": "x"}, r"\['v'\] already name other ports"),
+        ({"push": {"variable": "F", "gain": 0.0}}, "finite non-zero number"),
+        ({"push": {"variable": "F", "scale": 2.0}}, r"unknown keys \['scale'\]"),
+    ],
+)
 def test_bad_port_maps_are_named(msd_fmu, ports, message):
     with pytest.raises(InputError, match=message):
         FmuBlock("plant", msd_fmu[3], ports=ports)

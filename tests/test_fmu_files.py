@@ -44,23 +44,27 @@ def _other_platform(src, dst):
 
 CASES = {
     "missing": (lambda src, tmp: tmp / "absent.fmu", "FMU not found"),
-    "not a zip": (lambda src, tmp: _write(tmp / "text.fmu", b"hello"),
-                  "is not an FMU: it is not a zip archive"),
+    "not a zip": (lambda src, tmp: _write(tmp / "text.fmu", b"hello"), "is not an FMU: it is not a zip archive"),
     "no model description": (
         lambda src, tmp: _rewrite(src, tmp / "nomd.fmu", drop=lambda n: n == "modelDescription.xml"),
-        "has no modelDescription.xml"),
+        "has no modelDescription.xml",
+    ),
     "invalid model description": (
         lambda src, tmp: _rewrite(src, tmp / "badmd.fmu", replace={"modelDescription.xml": _break_xml}),
-        "invalid modelDescription.xml"),
+        "invalid modelDescription.xml",
+    ),
     "binary for another platform": (
         lambda src, tmp: _other_platform(src, tmp / "win.fmu"),
-        r"no binary for this platform \(x86_64-linux/msd.so\); the FMU has binaries for: win64"),
+        r"no binary for this platform \(x86_64-linux/msd.so\); the FMU has binaries for: win64",
+    ),
     "zip slip": (
         lambda src, tmp: _rewrite(src, tmp / "slip.fmu", extra=[("../../evil.txt", b"x")]),
-        "zip entry '../../evil.txt' would be extracted outside the extraction folder"),
+        "zip entry '../../evil.txt' would be extracted outside the extraction folder",
+    ),
     "absolute entry": (
         lambda src, tmp: _rewrite(src, tmp / "abs.fmu", extra=[("/etc/evil.txt", b"x")]),
-        "zip entry '/etc/evil.txt' would be extracted outside"),
+        "zip entry '/etc/evil.txt' would be extracted outside",
+    ),
 }
 
 
@@ -83,9 +87,11 @@ def test_bad_fmu_gives_exit_code_2_from_run_and_validate(case, msd_fmu, tmp_path
     make, message = CASES[case]
     path = make(msd_fmu[3], tmp_path)
     study = tmp_path / "study.toml"
-    study.write_text(f'[study]\nduration = 0.1\nstep = 0.001\n[plant]\nfmu = "{path}"\n'
-                     '[blocks.u]\ntype = "Constant"\nparameters = { value = 0.0 }\n'
-                     '[wires]\n"plant.F" = "u.y"\n')
+    study.write_text(
+        f'[study]\nduration = 0.1\nstep = 0.001\n[plant]\nfmu = "{path}"\n'
+        '[blocks.u]\ntype = "Constant"\nparameters = { value = 0.0 }\n'
+        '[wires]\n"plant.F" = "u.y"\n'
+    )
     run = ["run", str(study), "--out", str(tmp_path / "out"), "--quiet"]
     for args in (run, ["fmu", "validate", str(path)]):
         done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True)
@@ -103,7 +109,7 @@ def test_fmi3_array_variables_are_refused_clearly(msd_fmu, tmp_path):
         text = data.decode()
         start = text.index('<Float64 name="x"')
         end = text.index("/>", start)
-        return (text[:end] + '>\n      <Dimension start="1"/>\n    </Float64>' + text[end + 2:]).encode()
+        return (text[:end] + '>\n      <Dimension start="1"/>\n    </Float64>' + text[end + 2 :]).encode()
 
     path = _rewrite(msd_fmu[3], tmp_path / "arr.fmu", replace={"modelDescription.xml": arrayed})
     with pytest.raises(FmuLoadError, match="output 'x' is an FMI 3 array variable"):

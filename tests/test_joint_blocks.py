@@ -145,14 +145,17 @@ def test_pd_and_torque_map():
     assert np.allclose(wam.j2mp.T @ tau_m, tau)  # power balance: tau = j2mp^T tau_m
 
 
+@pytest.mark.slow
 def test_wam_pd_study_end_to_end(cosim_run):
     result = cosim_run(STUDIES / "wam_pd_sine.toml", settings=["study.duration=3.0"])
     result.assert_ok()
     m = result.metrics()
     assert len(m["rms_error_after_1s_deg"]) == 4
     assert max(m["rms_error_after_1s_deg"]) < 0.5  # the tuned P.D. tracks to a fraction of a degree
-    assert all(true > measured for true, measured in
-               zip(m["true_rms_error_after_1s_deg"], m["rms_error_after_1s_deg"], strict=True))
+    assert all(
+        true > measured
+        for true, measured in zip(m["true_rms_error_after_1s_deg"], m["rms_error_after_1s_deg"], strict=True)
+    )
     assert abs(m["energy_residual"]) < 1e-6 * m["input_work"]
 
 
@@ -177,12 +180,15 @@ def test_nonlinear_stability_boundary_brackets_the_analytic_bound():
     study = STUDIES / "wam_pd_sine.toml"
     bounds = analytic_bounds(loop_setup(study), [0.0])
     for joint in range(4):
+
         def at(factor, joint=joint):
             return [factor * bounds[joint] if i == joint else 1.0 for i in range(4)]
 
-        near, beyond = trial(study, at(0.85), 2.5, "pd", None, 10.0, 10.0), trial(study, at(1.15), 2.5, "pd", None,
-                                                                                 10.0, 10.0)
+        near, beyond = (
+            trial(study, at(0.85), 2.5, "pd", None, 10.0, 10.0),
+            trial(study, at(1.15), 2.5, "pd", None, 10.0, 10.0),
+        )
         assert near.stable, (joint, near.reason)
         assert not beyond.stable and f"joint {joint + 1}" in beyond.reason, (joint, beyond.reason)
-    share = int(near.reason.split("at most ")[1].split(" %")[0])    # joint 4, the last: the noisiest
+    share = int(near.reason.split("at most ")[1].split(" %")[0])  # joint 4, the last: the noisiest
     assert share > 50, near.reason

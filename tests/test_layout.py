@@ -99,25 +99,35 @@ def test_the_circle_check_finds_a_circle(tmp_path):
 def test_the_engine_never_imports_the_controllers():
     modules = module_files(ROOT, PACKAGES)
     engine = {name: imports_of(name, path, modules) for name, path in modules.items() if name.startswith("cosim")}
-    assert {name: sorted(t for t in targets if t.startswith("controllers"))
-            for name, targets in engine.items() if any(t.startswith("controllers") for t in targets)} == {}
+    assert {
+        name: sorted(t for t in targets if t.startswith("controllers"))
+        for name, targets in engine.items()
+        if any(t.startswith("controllers") for t in targets)
+    } == {}
 
 
 def documented_commands() -> list[str]:
     """The ``python -m MODULE`` commands the README shows (pytest aside)."""
     text = (ROOT / "README.md").read_text()
-    return sorted(set(re.findall(r"python -m ((?:cosim|controllers)[\w.]*)", text)))
+    return sorted(set(re.findall(r"python -m ((?:cosim|controllers)(?:\.[a-z_]+)*)", text)))
 
 
 def test_the_readme_documents_the_tools():
-    assert {"controllers.tools.tune_pd", "controllers.tools.parameters", "controllers.tools.urdf",
-            "controllers.tools.robot", "controllers.tools.bench", "cosim.bench"} <= set(documented_commands())
+    assert {
+        "controllers.tools.tune_pd",
+        "controllers.tools.parameters",
+        "controllers.tools.urdf",
+        "controllers.tools.robot",
+        "controllers.tools.bench",
+        "cosim.bench",
+    } <= set(documented_commands())
 
 
 @pytest.mark.parametrize("module", documented_commands())
 def test_each_documented_command_answers_help(module):
-    done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, cwd=ROOT,
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", module, "--help"], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
     assert done.returncode == 0, done.stderr
     assert "usage:" in done.stdout
 
@@ -128,13 +138,16 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     before = {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")}
     env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
     env["XDG_CACHE_HOME"] = str(tmp_path)
-    code = ("import numba, numpy as np\n"
-            "from controllers.blocks.trajectories import _sinusoid\n"
-            "v = [np.ones(2) for _ in range(6)]\n"
-            "_sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
-            "print(numba.config.CACHE_DIR)\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
-                          timeout=300)
+    code = (
+        "import numba, numpy as np\n"
+        "from controllers.blocks.trajectories import _sinusoid\n"
+        "v = [np.ones(2) for _ in range(6)]\n"
+        "_sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
+        "print(numba.config.CACHE_DIR)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == str(tmp_path / "adaptive-cosim" / "numba")
     assert list((tmp_path / "adaptive-cosim" / "numba").rglob("trajectories._sinusoid-*.nbi"))

@@ -101,7 +101,7 @@ def test_an_input_read_only_in_update_closes_no_algebraic_loop():
     d.connect("a.y", "g.u")
     d.connect("g.y", "a.late")
     Master(d, 0.1).run(0.2)
-    assert a.late_seen == [4.0, 4.0]     # 2 * (1 + 1), from the same tick (ticks 0 and 1 update)
+    assert a.late_seen == [4.0, 4.0]  # 2 * (1 + 1), from the same tick (ticks 0 and 1 update)
 
 
 class Integrator(Block):
@@ -248,7 +248,7 @@ def test_the_tick_profile_counts_every_firing_and_the_whole_run():
     assert figures["ticks"] == 101
     assert figures["parts"]["fast.output"]["calls"] == 101
     assert figures["parts"]["slow.output"]["calls"] == len(range(2, 101, 4))
-    assert "fast.update" not in figures["parts"]            # the base class's no-op is never called
+    assert "fast.update" not in figures["parts"]  # the base class's no-op is never called
     assert 0 < sum(p["us_per_tick"] for p in figures["parts"].values()) < figures["total_us_per_tick"]
     assert "slow.output" in profile_table(figures)
 
@@ -266,5 +266,5 @@ def test_a_constant_source_is_computed_once_and_holds_its_value(tmp_path):
     Master(built, 0.01).run(0.2, recorder=Recorder(tmp_path / "log", built), profile=profile)
     assert profile.calls["c.output"] == 1
     log = load_log(tmp_path / "log")
-    assert np.all(log["c.y"][:3] == 0.0) and np.all(log["c.y"][3:] == [2.5, -1.0])   # from its offset on
+    assert np.all(log["c.y"][:3] == 0.0) and np.all(log["c.y"][3:] == [2.5, -1.0])  # from its offset on
     assert np.all(log["g.y"][3:] == [5.0, -2.0])

@@ -41,9 +41,16 @@ def panda_like(rng: np.random.Generator) -> TreeModel:
         before.append(homogeneous_to_motion(R, np.array([a[i], 0, 0]) + R @ np.array([0, 0, d[i]])))
         A = rng.normal(size=(3, 3))
         params.append(parameters_of(rng.uniform(0.5, 4), rng.normal(0, 0.1, 3), 0.02 * (A @ A.T + np.eye(3))))
-    return TreeModel(parent=np.arange(-1, 6), joint_type=np.zeros(7, dtype=np.int64), X_before=np.array(before),
-                     X_after=np.repeat(np.eye(6)[None], 7, axis=0), parameters=np.array(params),
-                     gravity=np.array([0.0, 0.0, -9.81]), rotor_map=np.zeros((0, 7)), rotor_inertia=np.zeros(0))
+    return TreeModel(
+        parent=np.arange(-1, 6),
+        joint_type=np.zeros(7, dtype=np.int64),
+        X_before=np.array(before),
+        X_after=np.repeat(np.eye(6)[None], 7, axis=0),
+        parameters=np.array(params),
+        gravity=np.array([0.0, 0.0, -9.81]),
+        rotor_map=np.zeros((0, 7)),
+        rotor_inertia=np.zeros(0),
+    )
 
 
 def assert_rules_match_the_rank(tree: TreeModel, seed: int) -> None:
@@ -61,9 +68,11 @@ def test_wam_counts():
     wam = from_robot(robot("wam4"))
     friction = 3 * wam.n
     one_per_joint = replace(wam, rotor_map=np.diag(np.abs(np.diag(wam.rotor_map))))
-    for tree, inertial in ((no_rotors(wam), 22),     # wam4.md
-                           (one_per_joint, 24),      # the paper's 24
-                           (wam, 25)):               # the 2-3 differential: Jm2 and Jm3 each couple joints 2, 3
+    for tree, inertial in (
+        (no_rotors(wam), 22),  # wam4.md
+        (one_per_joint, 24),  # the paper's 24
+        (wam, 25),
+    ):  # the 2-3 differential: Jm2 and Jm3 each couple joints 2, 3
         assert rule_base(tree).count - friction == inertial
         assert numerical_base(tree).count - friction == inertial
         assert_rules_match_the_rank(tree, 0)
@@ -85,36 +94,44 @@ def test_wam_groupings_are_the_physical_ones():
 
 def test_panda_like_arm_has_43_base_inertial_parameters():
     tree = panda_like(np.random.default_rng(1))
-    assert rule_base(tree).count - 3 * tree.n == 43   # 7N - 4B - 2 (Mayeda et al.), first axis vertical
+    assert rule_base(tree).count - 3 * tree.n == 43  # 7N - 4B - 2 (Mayeda et al.), first axis vertical
     assert_rules_match_the_rank(tree, 1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", range(5))
 def test_random_chains_rules_equal_the_numerical_rank(block):
     """250 DH chains: revolute and prismatic, parallel, perpendicular and generic axes, offsets or
     not, gravity along the first axis or not, with and without coupled rotors."""
     for seed in range(50 * block, 50 * block + 50):
         rng = np.random.default_rng(seed)
-        tree = random_chain(int(rng.integers(1, 8)), rng, prismatic=float(rng.choice([0.0, 0.3, 0.6])),
-                            gravity_along_first_axis=bool(seed % 2), rotors=int(rng.integers(0, 3)))
+        tree = random_chain(
+            int(rng.integers(1, 8)),
+            rng,
+            prismatic=float(rng.choice([0.0, 0.3, 0.6])),
+            gravity_along_first_axis=bool(seed % 2),
+            rotors=int(rng.integers(0, 3)),
+        )
         assert_rules_match_the_rank(tree, seed)
 
 
 def _planar(n: int, rng: np.random.Generator) -> TreeModel:
     tree = random_chain(n, rng, prismatic=0.3)
-    after = [homogeneous_to_motion(*dh_transform(0.0, rng.uniform(-0.5, 0.5), rng.choice([0.0, 0.3]),
-                                                 rng.uniform(-3, 3))) for _ in range(n)]
+    after = [
+        homogeneous_to_motion(*dh_transform(0.0, rng.uniform(-0.5, 0.5), rng.choice([0.0, 0.3]), rng.uniform(-3, 3)))
+        for _ in range(n)
+    ]
     return replace(tree, X_after=np.array(after))
 
 
 def _family(family: str, seed: int) -> TreeModel:
     rng = np.random.default_rng(5000 + seed)
     n = int(rng.integers(1, 8))
-    if family == "tree":             # branching, random frames before each joint
+    if family == "tree":  # branching, random frames before each joint
         return random_tree(n, rng, prismatic=0.4, rotors=int(rng.integers(0, 3)))
     if family == "all_prismatic":
         return random_chain(n, rng, prismatic=1.0, gravity_along_first_axis=bool(seed % 2))
-    if family == "planar":           # every axis parallel
+    if family == "planar":  # every axis parallel
         return _planar(n, rng)
     return replace(random_chain(n, rng, rotors=2), gravity=np.zeros(3))
 
@@ -131,11 +148,21 @@ def test_appendix_b_rotational_transfer():
     for _ in range(20):
         alpha, a, d = rng.uniform(-np.pi, np.pi), rng.uniform(-1, 1), rng.uniform(-1, 1)
         J, pz, m = rng.normal(size=3)
-        X = homogeneous_to_motion(*dh_transform(alpha, a, d, 0.0))   # frame k-1 (at q = 0) to frame k
+        X = homogeneous_to_motion(*dh_transform(alpha, a, d, 0.0))  # frame k-1 (at q = 0) to frame k
         got = transfer_matrix(np.linalg.inv(X)) @ np.array([J, J, 0, 0, 0, 0, 0, 0, pz, m])
         c, s, K = np.cos(alpha), np.sin(alpha), J + m * d**2 - 2 * d * pz
-        expected = [K, K * c**2 + m * a**2, K * s**2 + m * a**2, (a * pz - m * a * d) * s,
-                    (a * pz - m * a * d) * c, -K * s * c, -m * a, (pz - m * d) * s, (pz - m * d) * c, m]
+        expected = [
+            K,
+            K * c**2 + m * a**2,
+            K * s**2 + m * a**2,
+            (a * pz - m * a * d) * s,
+            (a * pz - m * a * d) * c,
+            -K * s * c,
+            -m * a,
+            (pz - m * d) * s,
+            (pz - m * d) * c,
+            m,
+        ]
         assert np.allclose(got, expected, atol=1e-12)
 
 
@@ -148,8 +175,8 @@ def test_generic_joint_leaves_the_papers_combinations(joint):
     tree = replace(tree, joint_type=np.array([0, 0, 0, 0, int(joint == "prismatic")]))
     rows, _ = unobservable_conditions(tree, 4, reachable_sets(tree))
     _, sv, Vt = np.linalg.svd(rows)
-    free = Vt[np.sum(sv > 1e-9 * sv[0]):]                    # body 5's unobservable variations
-    to_joint_frame = transfer_matrix(tree.X_after[4])         # frame 5 -> the joint's frame
+    free = Vt[np.sum(sv > 1e-9 * sv[0]) :]  # body 5's unobservable variations
+    to_joint_frame = transfer_matrix(tree.X_after[4])  # frame 5 -> the joint's frame
     in_joint_frame = free @ to_joint_frame.T
     if joint == "revolute":
         expected = np.array([[1, 1, 0, 0, 0, 0, 0, 0, 0, 0], np.eye(10)[8], np.eye(10)[9]])

@@ -20,11 +20,17 @@ from .conftest import ROOT
 from .helpers import Probe
 
 Q0 = np.array([0.0, 0.6, 0.0, 1.6])
-KD = np.array([332.2, 300.5, 106.5, 61.04])     # Figure 5's P.D.: 0.8 of the bound at Lambda = 39.2
+KD = np.array([332.2, 300.5, 106.5, 61.04])  # Figure 5's P.D.: 0.8 of the bound at Lambda = 39.2
 LAMBDA = 39.2
 # What the linear model leaves out by construction (module docstring): Coulomb friction, ripple, quantization.
-LINEAR_PLANT = dict(q0=list(Q0), start_in_equilibrium=1.0, quantize=0.0, ripple=0.0,
-                    coulomb_positive=[0.0] * 4, coulomb_negative=[0.0] * 4)
+LINEAR_PLANT = dict(
+    q0=list(Q0),
+    start_in_equilibrium=1.0,
+    quantize=0.0,
+    ripple=0.0,
+    coulomb_positive=[0.0] * 4,
+    coulomb_negative=[0.0] * 4,
+)
 
 
 def controller(**changes) -> ControllerSettings:
@@ -48,9 +54,16 @@ def nonlinear_step(fmu, joint: int, amplitude: float, t_step: float, duration: f
     d.add(JointPD("pd", kp=list(KD * LAMBDA), kd=list(KD), period=2))
     d.add(JointToMotor("motors", period=2))
     probe = d.add(Probe("probe", size=4, unit="rad", period=2))
-    for source, sink in (("plant.theta_m_meas", "sensing.theta_m"), ("sensing.q", "pd.q"), ("sensing.qd", "pd.qd"),
-                         ("reference.y", "pd.q_d"), ("rest.y", "pd.qd_d"), ("pd.tau", "motors.tau"),
-                         ("motors.tau_m", "plant.tau_cmd"), ("sensing.q", "probe.u")):
+    for source, sink in (
+        ("plant.theta_m_meas", "sensing.theta_m"),
+        ("sensing.q", "pd.q"),
+        ("sensing.qd", "pd.qd"),
+        ("reference.y", "pd.q_d"),
+        ("rest.y", "pd.qd_d"),
+        ("pd.tau", "motors.tau"),
+        ("motors.tau_m", "plant.tau_cmd"),
+        ("sensing.q", "probe.u"),
+    ):
         d.connect(source, sink)
     Master(d, 2.5e-4).run(duration)
     plant.close()
@@ -66,7 +79,7 @@ def step_responses(wam_fmu):
     for joint in (1, 3):
         rest = nonlinear_step(wam_fmu, joint, 0.0, t_step, duration)
         stepped = nonlinear_step(wam_fmu, joint, amplitude, t_step, duration)
-        out[joint] = (stepped - rest)[int(round(t_step / 5e-4)):]
+        out[joint] = (stepped - rest)[int(round(t_step / 5e-4)) :]
     return amplitude, out
 
 
@@ -82,11 +95,12 @@ def test_linear_model_step_response_matches_the_plant_fmu(step_responses, joint)
     """Closed-loop step of 1 mrad at the sinusoid's centre: the lifted linear loop and the FMU agree to 1 %
     of the step over 0.3 s (measured: 0.03 %), overshoot and ringing included."""
     assert step_mismatch(step_responses, joint, controller(), PlantSettings()) < 0.01
-    assert np.max(step_responses[1][joint][:, joint]) > 1.0 * step_responses[0]    # it overshoots: not trivial
+    assert np.max(step_responses[1][joint][:, joint]) > 1.0 * step_responses[0]  # it overshoots: not trivial
 
 
-@pytest.mark.parametrize("defect", ["cables twice as stiff", "velocity filter at 2000 rad/s", "0.3 kg payload",
-                                    "ideal current loop"])
+@pytest.mark.parametrize(
+    "defect", ["cables twice as stiff", "velocity filter at 2000 rad/s", "0.3 kg payload", "ideal current loop"]
+)
 def test_a_wrong_linear_model_misses_the_step_response(step_responses, defect):
     """Each modelling error the comparison above must catch moves the response by more than its 1 %."""
     stiffness = np.asarray(robot("wam4").data["transmission"]["cable_stiffness"], float)
@@ -119,8 +133,10 @@ def test_the_bound_falls_with_the_filter_lag_and_the_delay():
     """More phase lag in the loop, less gain: a slower velocity filter, a tick of I/O delay."""
     arm = robot("wam4")
     base = controller(kd=np.array([10.0, 20.0, 10.0, 2.5]), scale=np.ones(4))
-    bounds = [stability_bound(arm, [Q0], c, 3, tolerance=1e-3)
-              for c in (base, replace(base, bandwidth=500.0), replace(base, delay=1))]
+    bounds = [
+        stability_bound(arm, [Q0], c, 3, tolerance=1e-3)
+        for c in (base, replace(base, bandwidth=500.0), replace(base, delay=1))
+    ]
     assert bounds[0] > bounds[1] > 0 and bounds[0] > bounds[2] > 0
     with pytest.raises(ValueError, match="delay"):
         lifted_loop(arm, Q0, replace(base, delay=3))

@@ -26,8 +26,14 @@ def _diagram(msd_fmu):
 
 def test_round_trip_with_units_metadata_and_decimation(msd_fmu, tmp_path):
     built = _diagram(msd_fmu).build()
-    recorder = Recorder(tmp_path / "log", built, ["plant.*", "f.y"], decimation=3, chunk_rows=7,
-                        metadata={"seed": 7, "study_sha256": "abc"})
+    recorder = Recorder(
+        tmp_path / "log",
+        built,
+        ["plant.*", "f.y"],
+        decimation=3,
+        chunk_rows=7,
+        metadata={"seed": 7, "study_sha256": "abc"},
+    )
     master = Master(built, 1e-3)
     expected = []
     original = recorder.sample
@@ -61,8 +67,11 @@ def test_vector_signals_come_back_as_columns(tmp_path):
     log = load_log(tmp_path / "log")
     assert log["c.y"].shape == (3, 3)
     assert np.array_equal(log["c.y"][0], [1.0, 2.0, 3.0])
-    schema_meta = json.loads(__import__("pyarrow.parquet").parquet.read_schema(
-        next((tmp_path / "log").glob("part-*.parquet"))).metadata[b"cosim"])
+    schema_meta = json.loads(
+        __import__("pyarrow.parquet")
+        .parquet.read_schema(next((tmp_path / "log").glob("part-*.parquet")))
+        .metadata[b"cosim"]
+    )
     assert schema_meta["signals"]["c.y"]["columns"] == ["c.y[0]", "c.y[1]", "c.y[2]"]
 
 
@@ -131,8 +140,10 @@ def test_a_failing_part_write_is_reported_at_close_and_earlier_parts_stay(tmp_pa
     monkeypatch.setattr(recorder, "_write", write)
     with pytest.raises(RunError, match="disk full"):
         Master(built, 1e-3).run(0.05, recorder=recorder)
-    assert sorted(p.name for p in (tmp_path / "log").glob("part-*.parquet")) == ["part-00000.parquet",
-                                                                               "part-00001.parquet"]
+    assert sorted(p.name for p in (tmp_path / "log").glob("part-*.parquet")) == [
+        "part-00000.parquet",
+        "part-00001.parquet",
+    ]
 
 
 def test_the_plot_envelope_keeps_every_extreme_in_time_order():
@@ -141,7 +152,7 @@ def test_the_plot_envelope_keeps_every_extreme_in_time_order():
     rng = np.random.default_rng(0)
     t = np.linspace(0.0, 10.0, 20001)
     y = np.sin(t) + 0.01 * rng.normal(size=t.size)
-    y[12345] = 5.0                                   # a one-sample spike
+    y[12345] = 5.0  # a one-sample spike
     t_out, y_out = envelope(t, y, points=500)
     assert len(t_out) <= 2 * 500 + 40 and np.all(np.diff(t_out) >= 0)
     assert y_out.max() == 5.0 and y_out.min() == y.min()
@@ -159,7 +170,7 @@ def test_ctrl_c_at_any_moment_leaves_every_tick_once(tmp_path):
     from cosim.library import Constant
 
     rng = np.random.default_rng(1)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # also where a shell ignores SIGINT
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # also where a shell ignores SIGINT
     try:
         for attempt in range(40):
             d = Diagram()

@@ -33,7 +33,7 @@ def states(tree, count=4, seed=0):
 def links_only(tree):
     """The true parameters with rotors and friction zeroed (Pinocchio has neither)."""
     a = true_parameters(tree)
-    a[10 * tree.n:] = 0.0
+    a[10 * tree.n :] = 0.0
     return a
 
 
@@ -47,8 +47,11 @@ def test_recursion_equals_closed_forms_and_pinocchio(tree):
     for q, qd, qd_r, qdd_r in states(tree):
         tau, _ = controller.tick(q, qd, qd_r, qdd_r, np.zeros(tree.n), a, np.zeros(a.size))
         closed = mass_matrix(tree, q) @ qdd_r + coriolis_matrix(tree, q, qd) @ qd_r + gravity_vector(tree, q)
-        oracle = (pin.crba(pm, pd, q) @ qdd_r + pin.computeCoriolisMatrix(pm, pd, q, qd) @ qd_r
-                  + pin.computeGeneralizedGravity(pm, pd, q))
+        oracle = (
+            pin.crba(pm, pd, q) @ qdd_r
+            + pin.computeCoriolisMatrix(pm, pd, q, qd) @ qd_r
+            + pin.computeGeneralizedGravity(pm, pd, q)
+        )
         scale = np.max(np.abs(oracle))
         assert np.max(np.abs(tau - oracle)) < 1e-9 * scale
         assert np.max(np.abs(closed - oracle)) < 1e-9 * scale
@@ -122,8 +125,12 @@ def test_spatial_algebra_identities():
 def compiled_cases():
     rng = np.random.default_rng(2027)
     yield from_robot(robot("wam4")), 0.05
-    for n, branching, prismatic, rotors, eps in ((1, False, 0.0, 0, 0.0), (5, True, 0.5, 2, 0.01),
-                                                 (12, True, 0.3, 3, 0.0), (8, False, 1.0, 0, 0.2)):
+    for n, branching, prismatic, rotors, eps in (
+        (1, False, 0.0, 0, 0.0),
+        (5, True, 0.5, 2, 0.01),
+        (12, True, 0.3, 3, 0.0),
+        (8, False, 1.0, 0, 0.2),
+    ):
         yield random_tree(n, rng, prismatic=prismatic, branching=branching, rotors=rotors), eps
 
 
@@ -136,10 +143,10 @@ def test_compiled_tick_equals_the_numpy_reference(tree, eps):
     kd = rng.uniform(0.0, 5.0, tree.n)
     reference, compiled = SlotineLi(tree, kd=kd, friction_eps=eps), CompiledSlotineLi(tree, kd=kd, friction_eps=eps)
     a = true_parameters(tree, rng.normal(size=(tree.n, 3)))
-    a += rng.normal(0.0, 0.1, a.size)   # estimates away from the truth, as in a run
+    a += rng.normal(0.0, 0.1, a.size)  # estimates away from the truth, as in a run
     P = rng.uniform(0.1, 3.0, a.size)
     for q, qd, qd_r, qdd_r in states(tree, 3, seed=5):
-        s = qd - qd_r + rng.normal(0.0, 0.5, tree.n)    # the s given, not qd - qd_r
+        s = qd - qd_r + rng.normal(0.0, 0.5, tree.n)  # the s given, not qd - qd_r
         tau, rate = (x.copy() for x in reference.tick(q, qd, qd_r, qdd_r, s, a, P))
         tau_c, rate_c = compiled.tick(q, qd, qd_r, qdd_r, s, a, P)
         assert np.max(np.abs(tau_c - tau)) < 1e-12 * max(1.0, np.max(np.abs(tau)))
@@ -170,12 +177,15 @@ def test_tick_equals_pinocchio_rnea_and_regressor_routes(which):
     """The benchmark's peers compute the same things: 1/4 [Y(v+v_r) - Y(v-v_r)] + Y(0, a_r), Y a and Y^T s."""
     from controllers.tools.bench import Case
 
-    tree = from_robot(robot("wam4")) if which == "wam4" else \
-        random_tree(int(which[5:]), np.random.default_rng(3), prismatic=0.0, branching=False)
+    tree = (
+        from_robot(robot("wam4"))
+        if which == "wam4"
+        else random_tree(int(which[5:]), np.random.default_rng(3), prismatic=0.0, branching=False)
+    )
     case = Case(tree, seed=4)
     assert case.check() < 1e-9
     tau, rate = case.links_only()
     tau_y, rate_y = case.regressor()
     assert np.max(np.abs(tau_y - tau)) < 1e-9 * np.max(np.abs(tau))
-    if which != "wam4":             # same body frames: the rates compare entry by entry
+    if which != "wam4":  # same body frames: the rates compare entry by entry
         assert np.max(np.abs(rate_y - rate)) < 1e-9 * np.max(np.abs(rate))

@@ -63,13 +63,15 @@ def test_the_base_study_runs(tmp_path):
 
 
 def test_unknown_key_names_the_closest(tmp_path):
-    _rejects(tmp_path, BASE.replace("duration =", "durration ="),
-             r"study.durration: unknown key; did you mean 'duration'")
+    _rejects(
+        tmp_path, BASE.replace("duration =", "durration ="), r"study.durration: unknown key; did you mean 'duration'"
+    )
 
 
 def test_wrong_type_says_what_was_expected(tmp_path):
-    _rejects(tmp_path, BASE.replace("duration = 0.2", 'duration = "0.2"'),
-             r"study.duration: expected a number, got str")
+    _rejects(
+        tmp_path, BASE.replace("duration = 0.2", 'duration = "0.2"'), r"study.duration: expected a number, got str"
+    )
 
 
 def test_missing_required_key(tmp_path):
@@ -77,44 +79,77 @@ def test_missing_required_key(tmp_path):
 
 
 def test_wire_to_a_missing_block(tmp_path):
-    _rejects(tmp_path, BASE.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "reff.y"'),
-             r"wires: wire endpoint reff.y: no block named 'reff'; did you mean 'ref'", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "reff.y"'),
+        r"wires: wire endpoint reff.y: no block named 'reff'; did you mean 'ref'",
+        build=True,
+    )
 
 
 def test_wire_to_a_port_that_does_not_exist(tmp_path):
-    _rejects(tmp_path, BASE.replace('"plant.F" = "ctrl.u"', '"plant.f" = "ctrl.u"'),
-             r"block 'plant' has no input 'f'; did you mean 'F'", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace('"plant.F" = "ctrl.u"', '"plant.f" = "ctrl.u"'),
+        r"block 'plant' has no input 'f'; did you mean 'F'",
+        build=True,
+    )
 
 
 def test_fmu_variable_that_does_not_exist(tmp_path):
-    _rejects(tmp_path, BASE.replace("m = 1.0", "mass = 1.0"),
-             r"plant: FMU msd\S*.fmu has no variable 'mass'; valid names: ", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace("m = 1.0", "mass = 1.0"),
+        r"plant: FMU msd\S*.fmu has no variable 'mass'; valid names: ",
+        build=True,
+    )
 
 
 def test_unknown_block_type_and_parameter(tmp_path):
-    _rejects(tmp_path, BASE.replace('type = "PID"', 'type = "PIDD"'),
-             r"blocks.ctrl.type: unknown block type 'PIDD'; did you mean 'PID'", build=True)
-    _rejects(tmp_path, BASE.replace("kp = 50.0", "kpp = 50.0"),
-             r"blocks.ctrl.parameters.kpp: PID has no parameter 'kpp'; did you mean 'kp'", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace('type = "PID"', 'type = "PIDD"'),
+        r"blocks.ctrl.type: unknown block type 'PIDD'; did you mean 'PID'",
+        build=True,
+    )
+    _rejects(
+        tmp_path,
+        BASE.replace("kp = 50.0", "kpp = 50.0"),
+        r"blocks.ctrl.parameters.kpp: PID has no parameter 'kpp'; did you mean 'kp'",
+        build=True,
+    )
 
 
 def test_unknown_plant_name(tmp_path):
-    _rejects(tmp_path, BASE.replace('fmu = "msd"', 'fmu = "mds"'),
-             r"plant.fmu: no plant named 'mds'; did you mean 'msd'", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace('fmu = "msd"', 'fmu = "mds"'),
+        r"plant.fmu: no plant named 'mds'; did you mean 'msd'",
+        build=True,
+    )
 
 
 def test_metric_on_a_signal_that_is_not_recorded(tmp_path):
-    _rejects(tmp_path, BASE.replace('signal = "ctrl.e"', 'signal = "ctrl.ee"'),
-             r"metrics.err.signal: 'ctrl.ee' is not a recorded signal; did you mean 'ctrl.e'", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace('signal = "ctrl.e"', 'signal = "ctrl.ee"'),
+        r"metrics.err.signal: 'ctrl.ee' is not a recorded signal; did you mean 'ctrl.e'",
+        build=True,
+    )
 
 
 def test_fmu_only_keys_are_rejected_on_python_blocks(tmp_path):
-    _rejects(tmp_path, BASE.replace('type = "Sine"', 'type = "Sine"\nfmi_version = 2'),
-             r"blocks.ref.fmi_version: only FMU blocks take this key")
+    _rejects(
+        tmp_path,
+        BASE.replace('type = "Sine"', 'type = "Sine"\nfmi_version = 2'),
+        r"blocks.ref.fmi_version: only FMU blocks take this key",
+    )
 
 
 def test_cases_override_settings_and_comparisons_are_checked(tmp_path):
-    text = BASE + """
+    text = (
+        BASE
+        + """
 [cases.soft.blocks.ctrl.parameters]
 kp = 5.0
 [cases.stiff]
@@ -122,6 +157,7 @@ description = "as given"
 [comparisons]
 ratio = "soft.err / stiff.err"
 """
+    )
     study = load_study(_study(tmp_path, text))
     assert [c.name for c in study.cases] == ["soft", "stiff"]
     soft = next(b for b in study.case("soft").blocks if b.name == "ctrl")
@@ -130,10 +166,16 @@ ratio = "soft.err / stiff.err"
     m = run.summary["cases"]
     assert run.summary["metrics"]["ratio"] == pytest.approx(m["soft"]["metrics"]["err"] / m["stiff"]["metrics"]["err"])
     assert run.summary["metrics"]["ratio"] > 1.0
-    _rejects(tmp_path, text.replace("soft.err / stiff.err", "soft.err / stif.err"),
-             r"comparisons.ratio: no case named 'stif'; did you mean 'stiff'")
-    _rejects(tmp_path, text.replace("[cases.soft.blocks.ctrl.parameters]", "[cases.soft.blocs.ctrl.parameters]"),
-             r"cases.soft.blocs: unknown key; did you mean 'blocks'")
+    _rejects(
+        tmp_path,
+        text.replace("soft.err / stiff.err", "soft.err / stif.err"),
+        r"comparisons.ratio: no case named 'stif'; did you mean 'stiff'",
+    )
+    _rejects(
+        tmp_path,
+        text.replace("[cases.soft.blocks.ctrl.parameters]", "[cases.soft.blocs.ctrl.parameters]"),
+        r"cases.soft.blocs: unknown key; did you mean 'blocks'",
+    )
 
 
 def test_settings_from_the_command_line(tmp_path):
@@ -155,12 +197,16 @@ def test_the_shipped_studies_load():
 
 def test_block_type_by_import_path_and_fmu_start_values(tmp_path):
     text = BASE.replace('type = "Sine"', 'type = "tests.helpers:Clock"').replace(
-        'parameters = { amplitude = 0.1, unit = "m" }', "")
-    text = text.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "zero.y"') + """
+        'parameters = { amplitude = 0.1, unit = "m" }', ""
+    )
+    text = (
+        text.replace('"ctrl.r" = "ref.y"', '"ctrl.r" = "zero.y"')
+        + """
 [blocks.zero]
 type = "Constant"
 parameters = { value = 0.0, unit = "m" }
 """
+    )
     text = text.replace("parameters = { m = 1.0 }", "parameters = { m = 1.0, x0 = 0.05 }\nstart = { F = 0.0 }")
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     assert run.error is None, run.error
@@ -169,8 +215,12 @@ parameters = { value = 0.0, unit = "m" }
 
 
 def test_start_values_are_not_parameters(tmp_path):
-    _rejects(tmp_path, BASE.replace("parameters = { m = 1.0 }", "parameters = { F = 1.0 }"),
-             r"'F' of FMU \S+ is a variable of causality input; it cannot be set as a parameter", build=True)
+    _rejects(
+        tmp_path,
+        BASE.replace("parameters = { m = 1.0 }", "parameters = { F = 1.0 }"),
+        r"'F' of FMU \S+ is a variable of causality input; it cannot be set as a parameter",
+        build=True,
+    )
 
 
 def test_html_report(tmp_path):
@@ -183,45 +233,52 @@ def test_html_report(tmp_path):
 def test_metric_windows_and_report_options_are_checked(tmp_path):
     windowed = BASE + "every = 0.0\n"
     _rejects(tmp_path, windowed, r"metrics\.err\.every: must be > 0")
-    _rejects(tmp_path, BASE + '\n[report]\nunits = { m = "furlong" }\n',
-             r"report\.units\.m: cannot show 'm' in 'furlong'")
+    _rejects(
+        tmp_path, BASE + '\n[report]\nunits = { m = "furlong" }\n', r"report\.units\.m: cannot show 'm' in 'furlong'"
+    )
     _rejects(tmp_path, BASE + '\n[report]\npaths = [["a.x[0]"]]\n', r"report\.paths\[0\]: expected a pair")
 
 
 def test_metric_norm_and_windows(tmp_path):
-    text = BASE + """
+    text = (
+        BASE
+        + """
 [metrics.err_windows]
 kind = "max_abs"
 signal = "ctrl.e"
 norm = true
 every = 0.05
 """
+    )
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     assert run.error is None
     values = run.summary["cases"]["default"]["metrics"]["err_windows"]
-    assert len(values) == 4          # rows 0 to 0.2 s in windows [0, 0.05), ..., [0.15, 0.2)
+    assert len(values) == 4  # rows 0 to 0.2 s in windows [0, 0.05), ..., [0.15, 0.2)
     from cosim.recorder import load_log
 
     log = load_log(run.logs["default"])
-    first = (log.t < 0.05 - 1e-12)
+    first = log.t < 0.05 - 1e-12
     assert values[0] == pytest.approx(float(np.max(np.abs(log["ctrl.e"][first]))))
 
 
 def test_metric_fraction_from_the_first_row_above(tmp_path):
-    text = BASE + """
+    text = (
+        BASE
+        + """
 [metrics.positive_share]
 kind = "fraction"
 signal = "ctrl.e"
 above = 0.0
 from_first = true
 """
+    )
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     assert run.error is None
     from cosim.recorder import load_log
 
     log = load_log(run.logs["default"])
     above = log["ctrl.e"] > 0.0
-    expected = float(np.mean(above[np.flatnonzero(above)[0]:]))
+    expected = float(np.mean(above[np.flatnonzero(above)[0] :]))
     assert run.summary["cases"]["default"]["metrics"]["positive_share"] == pytest.approx(expected)
 
 
@@ -231,18 +288,19 @@ def test_a_study_extends_another_and_its_identity_covers_both(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text((STUDIES / "msd_pd.toml").read_text())
     child = tmp_path / "child.toml"
-    child.write_text('[study]\nextends = "base.toml"\nname = "child"\nduration = 4.0\n'
-                     '[plant]\nparameters = { m = 3.0 }\n')
+    child.write_text(
+        '[study]\nextends = "base.toml"\nname = "child"\nduration = 4.0\n[plant]\nparameters = { m = 3.0 }\n'
+    )
     study = load_study(child)
     assert study.name == "child" and study.extends == (base.resolve(),)
     case = study.case("pd")
-    assert case.duration == 4.0 and case.step == 0.001                      # own value, inherited value
+    assert case.duration == 4.0 and case.step == 0.001  # own value, inherited value
     plant = next(b for b in case.blocks if b.name == "plant")
-    assert plant.parameters["m"] == 3.0 and plant.parameters["k"] == 4.0    # tables merge key by key
+    assert plant.parameters["m"] == 3.0 and plant.parameters["k"] == 4.0  # tables merge key by key
     assert study.folders == (tmp_path, tmp_path)
     first = study.sha256
     base.write_text(base.read_text().replace("k = 4.0", "k = 5.0"))
-    assert load_study(child).sha256 != first                                # editing the base changes it
+    assert load_study(child).sha256 != first  # editing the base changes it
     loop = tmp_path / "loop.toml"
     loop.write_text('[study]\nextends = "loop.toml"\nduration = 1.0\nstep = 0.1\n')
     with pytest.raises(StudyError, match="extends itself"):
@@ -261,7 +319,7 @@ def test_a_base_studys_relative_fmu_path_means_the_file_next_to_the_base(tmp_pat
     base_folder, child_folder = tmp_path / "lab" / "studies", tmp_path / "elsewhere"
     base_folder.mkdir(parents=True)
     child_folder.mkdir()
-    build_fmu(ROOT / "fmus" / "msd", out_dir=tmp_path / "lab" / "plants")      # lab/plants/msd.fmu
+    build_fmu(ROOT / "fmus" / "msd", out_dir=tmp_path / "lab" / "plants")  # lab/plants/msd.fmu
     text = (STUDIES / "msd_pd.toml").read_text().replace('fmu = "msd"', 'fmu = "../plants/msd.fmu"')
     assert '"../plants/msd.fmu"' in text
     (base_folder / "base.toml").write_text(text)
@@ -276,7 +334,9 @@ def test_a_base_studys_relative_fmu_path_means_the_file_next_to_the_base(tmp_pat
 def test_an_extending_study_drops_a_base_audit_and_compares_windows_per_element(tmp_path):
     """``enabled = false`` removes a base audit (and must be a boolean); a comparison of two per-window
     metrics is per window, per element."""
-    base = BASE + """
+    base = (
+        BASE
+        + """
 [audits.plant_energy]
 kind = "energy_balance"
 stored = "plant.E"
@@ -296,6 +356,7 @@ kp = 100.0
 [comparisons]
 ratio = "a.err_windows / b.err_windows"
 """
+    )
     _study(tmp_path, base, "base.toml")
     ran = run_study(load_study(tmp_path / "base.toml"), tmp_path / "base_out", progress=False)
     assert ran.error is None and "plant_energy" in ran.summary["audits"]["a"]
@@ -306,5 +367,9 @@ ratio = "a.err_windows / b.err_windows"
     assert run.error is None
     a, b = (run.summary["cases"][c]["metrics"]["err_windows"] for c in ("a", "b"))
     assert run.summary["metrics"]["ratio"] == pytest.approx([x / y for x, y in zip(a, b, strict=True)])
-    _rejects(tmp_path, base + '[audits.other]\nkind = "energy_balance"\nstored = "plant.E"\nsupplied = "plant.W"\n'
-             'dissipated = "plant.D"\nenabled = "no"\n', "audits.other.enabled: expected true or false")
+    _rejects(
+        tmp_path,
+        base + '[audits.other]\nkind = "energy_balance"\nstored = "plant.E"\nsupplied = "plant.W"\n'
+        'dissipated = "plant.D"\nenabled = "no"\n',
+        "audits.other.enabled: expected true or false",
+    )

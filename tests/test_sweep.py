@@ -22,24 +22,27 @@ def _study(tmp_path, sweep: str, name: str = "sweep.toml", extra: str = "") -> s
     return str(path)
 
 
-GRID = '''
+GRID = """
 [sweep.grid]
 "plant.parameters.m" = [0.5, 1.0, 2.0]
 "blocks.controller.parameters.kp" = [200.0, 400.0]
-'''
+"""
 
 
 def test_grid_is_every_combination_in_order(tmp_path):
     sweep = load_sweep(_study(tmp_path, GRID))
     assert sweep.keys == ("plant.parameters.m", "blocks.controller.parameters.kp")
-    assert [dict(r.settings) for r in sweep.runs] == [{"plant.parameters.m": m, "blocks.controller.parameters.kp": kp}
-                                                      for m in (0.5, 1.0, 2.0) for kp in (200.0, 400.0)]
+    assert [dict(r.settings) for r in sweep.runs] == [
+        {"plant.parameters.m": m, "blocks.controller.parameters.kp": kp}
+        for m in (0.5, 1.0, 2.0)
+        for kp in (200.0, 400.0)
+    ]
     assert len({r.run_id for r in sweep.runs}) == 6
-    assert load_sweep(_study(tmp_path, GRID)).runs == sweep.runs        # the same ids each time
+    assert load_sweep(_study(tmp_path, GRID)).runs == sweep.runs  # the same ids each time
 
 
 def test_random_samples_are_seeded_drawn_from_their_ranges_and_crossed_with_the_grid(tmp_path):
-    text = '''
+    text = """
 [sweep.grid]
 "plant.parameters.m" = [1.0, 2.0]
 [sweep.random]
@@ -48,34 +51,40 @@ seed = {seed}
 uniform = {{ "plant.parameters.k" = [2.0, 6.0] }}
 loguniform = {{ "plant.parameters.c" = [0.01, 1.0] }}
 choice = {{ "blocks.controller.parameters.kd" = [10.0, 20.0, 40.0] }}
-'''
+"""
     sweep = load_sweep(_study(tmp_path, text.format(samples=5, seed=3)))
     assert len(sweep.runs) == 10
     values = [dict(r.settings) for r in sweep.runs]
     assert all(2.0 <= v["plant.parameters.k"] <= 6.0 and 0.01 <= v["plant.parameters.c"] <= 1.0 for v in values)
     assert {v["blocks.controller.parameters.kd"] for v in values} <= {10.0, 20.0, 40.0}
     draws = [(v["plant.parameters.k"], v["plant.parameters.c"]) for v in values]
-    assert draws[:5] == draws[5:]                       # the same samples at every grid point
+    assert draws[:5] == draws[5:]  # the same samples at every grid point
     again = load_sweep(_study(tmp_path, text.format(samples=5, seed=3), "again.toml"))
-    assert [dict(r.settings) for r in again.runs] == values            # seeded: reproducible
+    assert [dict(r.settings) for r in again.runs] == values  # seeded: reproducible
     other = load_sweep(_study(tmp_path, text.format(samples=5, seed=4), "other.toml"))
     assert [dict(r.settings) for r in other.runs] != values
     more = load_sweep(_study(tmp_path, text.format(samples=8, seed=3), "more.toml"))
-    assert [dict(r.settings) for r in more.runs][:5] == values[:5]     # more samples keep the first ones
+    assert [dict(r.settings) for r in more.runs][:5] == values[:5]  # more samples keep the first ones
 
 
-@pytest.mark.parametrize("text,message", [
-    ('[sweep.grid]\n"m" = [1.0]', "is not a dotted setting"),
-    ('[sweep.grid]\n"plant.parameters.m" = []', "non-empty list"),
-    ('[sweep.random]\nsamples = 0\nuniform = { "plant.parameters.m" = [1.0, 2.0] }', "samples"),
-    ('[sweep.random]\nsamples = 2\nuniform = { "plant.parameters.m" = [2.0, 1.0] }', "low must be below high"),
-    ('[sweep.random]\nsamples = 2\nbeta = { "plant.parameters.m" = [2.0, 1.0] }', "unknown keys ['beta']"),
-    ('[sweep.grid]\n"plant.parameters.m" = [1.0]\n[sweep.random]\nsamples = 1\n'
-     'uniform = { "plant.parameters.m" = [1.0, 2.0] }', "both in the grid and drawn at random"),
-    ('[sweep]\ncases = ["nope"]\n[sweep.grid]\n"plant.parameters.m" = [1.0]', "no case named 'nope'"),
-    ('[sweep.grid]\n"study.step" = [0.001, "fast"]', "run 1"),
-    ("", "no [sweep.grid] or [sweep.random]"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ('[sweep.grid]\n"m" = [1.0]', "is not a dotted setting"),
+        ('[sweep.grid]\n"plant.parameters.m" = []', "non-empty list"),
+        ('[sweep.random]\nsamples = 0\nuniform = { "plant.parameters.m" = [1.0, 2.0] }', "samples"),
+        ('[sweep.random]\nsamples = 2\nuniform = { "plant.parameters.m" = [2.0, 1.0] }', "low must be below high"),
+        ('[sweep.random]\nsamples = 2\nbeta = { "plant.parameters.m" = [2.0, 1.0] }', "unknown keys ['beta']"),
+        (
+            '[sweep.grid]\n"plant.parameters.m" = [1.0]\n[sweep.random]\nsamples = 1\n'
+            'uniform = { "plant.parameters.m" = [1.0, 2.0] }',
+            "both in the grid and drawn at random",
+        ),
+        ('[sweep]\ncases = ["nope"]\n[sweep.grid]\n"plant.parameters.m" = [1.0]', "no case named 'nope'"),
+        ('[sweep.grid]\n"study.step" = [0.001, "fast"]', "run 1"),
+        ("", "no [sweep.grid] or [sweep.random]"),
+    ],
+)
 def test_bad_sweeps_are_named_before_anything_runs(tmp_path, text, message):
     with pytest.raises(StudyError, match=message.replace("[", r"\[").replace("]", r"\]")):
         load_sweep(_study(tmp_path, text))
@@ -94,21 +103,22 @@ def test_each_run_has_its_folder_a_failure_is_recorded_and_a_rerun_resumes(tmp_p
     assert (result.ran, result.skipped, result.failed) == (3, 0, 1)
     table = _metrics(tmp_path / "out")
     assert list(table["status"]) == ["ok", "failed", "ok"]
-    assert "parameter m must be > 0, got -1" in table["error"][1]           # the FMU's own reason
+    assert "parameter m must be > 0, got -1" in table["error"][1]  # the FMU's own reason
     assert table["pd.tracking_rms"][0] > 0 and np.isnan(table["pd.tracking_rms"][1])
-    for run in sweep.runs:                                                  # a folder per run, with its logs
+    for run in sweep.runs:  # a folder per run, with its logs
         assert (tmp_path / "out" / "runs" / run.run_id / "sweep_run.json").is_file()
     assert (tmp_path / "out" / "runs" / sweep.runs[0].run_id / "pd" / "log").is_dir()
     csv = pd.read_csv(tmp_path / "out" / "sweep.csv")
     assert list(csv["plant.parameters.m"]) == [0.5, -1.0, 2.0]
-    assert (tmp_path / "out" / "sweep.md").read_text().count("![") >= 3    # metric against m, per case
+    assert (tmp_path / "out" / "sweep.md").read_text().count("![") >= 3  # metric against m, per case
     again = run_sweep(load_sweep(path), tmp_path / "out")
-    assert (again.ran, again.skipped) == (0, 3)                             # nothing changed: nothing re-run
+    assert (again.ran, again.skipped) == (0, 3)  # nothing changed: nothing re-run
     pd.testing.assert_frame_equal(_metrics(tmp_path / "out"), table)
     retried = run_sweep(load_sweep(path), tmp_path / "out", retry_failed=True)
     assert (retried.ran, retried.skipped) == (1, 2)
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_completes_only_the_missing_runs(tmp_path):
     path = _study(tmp_path, GRID)
     sweep = load_sweep(path)
@@ -119,7 +129,7 @@ def test_an_interrupted_sweep_completes_only_the_missing_runs(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(sweep, tmp_path / "out", progress=stop_after_two)
-    assert len(pd.read_parquet(tmp_path / "out" / "sweep.parquet")) == 2     # the table kept what finished
+    assert len(pd.read_parquet(tmp_path / "out" / "sweep.parquet")) == 2  # the table kept what finished
     result = run_sweep(load_sweep(path), tmp_path / "out")
     assert (result.ran, result.skipped) == (4, 2)
     assert list(_metrics(tmp_path / "out")["index"]) == list(range(6))
@@ -128,6 +138,7 @@ def test_an_interrupted_sweep_completes_only_the_missing_runs(tmp_path):
     assert (changed.ran, changed.skipped) == (2, 4)
 
 
+@pytest.mark.slow
 def test_one_worker_a_process_pool_and_a_dask_cluster_give_identical_tables(tmp_path):
     from distributed import LocalCluster
 
@@ -138,20 +149,25 @@ def test_one_worker_a_process_pool_and_a_dask_cluster_give_identical_tables(tmp_
         result = run_sweep(load_sweep(path), tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert result.ran == 6 and result.failed == 0
     one = _metrics(tmp_path / "one")
-    pd.testing.assert_frame_equal(_metrics(tmp_path / "pool"), one)         # bit for bit: exact comparison
+    pd.testing.assert_frame_equal(_metrics(tmp_path / "pool"), one)  # bit for bit: exact comparison
     pd.testing.assert_frame_equal(_metrics(tmp_path / "dask"), one, check_exact=True)
     assert (one["status"] == "ok").all() and one["improvement"].min() > 1.0
 
 
 def test_cosim_sweep_cli_writes_the_table_and_names_bad_input(tmp_path):
     path = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0]')
-    done = subprocess.run([sys.executable, "-m", "cosim", "sweep", path, "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, cwd=ROOT)
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "sweep", path, "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert done.returncode == 0, done.stderr
     assert "2 runs done" in done.stdout and "2/2 runs finished" in done.stderr
     assert len(pd.read_csv(tmp_path / "out" / "sweep.csv")) == 2
-    bad = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(STUDIES / "msd_pd.toml")],
-                         capture_output=True, text=True, cwd=ROOT)
+    bad = subprocess.run(
+        [sys.executable, "-m", "cosim", "sweep", str(STUDIES / "msd_pd.toml")], capture_output=True, text=True, cwd=ROOT
+    )
     assert bad.returncode == 2 and "no [sweep.grid] or [sweep.random]" in bad.stderr
     record = json.loads(next((tmp_path / "out" / "runs").glob("*/sweep_run.json")).read_text())
     assert record["status"] == "ok" and any(s.startswith("plant.parameters.m=") for s in record["settings"])
@@ -169,12 +185,12 @@ def test_a_run_id_changes_with_its_plant_sources_or_fmu_file_and_only_then(tmp_p
     source = tmp_path / "fmus" / "msd_copy" / "sources" / "msd.c"
     source.write_text(source.read_text() + "\n/* edited */\n")
     edited = [r.run_id for r in load_sweep(path).runs]
-    assert not set(edited) & set(ids)                   # every run of the edited plant is new
+    assert not set(edited) & set(ids)  # every run of the edited plant is new
 
     fmu = build_fmu(tmp_path / "fmus" / "msd_copy", out_dir=tmp_path / "built")
     by_file = _study(tmp_path, GRID, "by_file.toml", extra=f'[plant]\nfmu = "{fmu}"')
     file_ids = [r.run_id for r in load_sweep(by_file).runs]
-    fmu.write_bytes(fmu.read_bytes() + b"\0")           # another FMU file under the same name
+    fmu.write_bytes(fmu.read_bytes() + b"\0")  # another FMU file under the same name
     assert not set(r.run_id for r in load_sweep(by_file).runs) & set(file_ids)
 
 

@@ -47,7 +47,7 @@ def _agrees_with_pinocchio(urdf, tip, tables, tmp_path, seed):
         assert np.max(np.abs(rnea(tree, q, v, a) - tau)) < 1e-12 * np.max(np.abs(tau))
         pin.framesForwardKinematics(model, data, q)
         tip_pin = data.oMf[model.getFrameId(tip)].translation
-        assert np.max(np.abs(R0 @ robot.tip_position(q) + o0 - tip_pin)) < 1e-12   # DH frames fit the URDF's
+        assert np.max(np.abs(R0 @ robot.tip_position(q) + o0 - tip_pin)) < 1e-12  # DH frames fit the URDF's
     return robot
 
 
@@ -68,37 +68,48 @@ def test_the_committed_plant_folder_is_what_the_converter_writes(arm, tmp_path):
 
 def _random_urdf(path, rng, n):
     """A serial chain with random joint origins, axes and inertias, a fixed link in the middle and a side body."""
+
     def origin():
-        return (f'<origin xyz="{" ".join(f"{x:.6f}" for x in rng.normal(0, 0.3, 3))}" '
-                f'rpy="{" ".join(f"{x:.6f}" for x in rng.uniform(-np.pi, np.pi, 3))}"/>')
+        return (
+            f'<origin xyz="{" ".join(f"{x:.6f}" for x in rng.normal(0, 0.3, 3))}" '
+            f'rpy="{" ".join(f"{x:.6f}" for x in rng.uniform(-np.pi, np.pi, 3))}"/>'
+        )
 
     def inertial():
         A = rng.normal(size=(3, 3))
         I_ = 0.05 * (A @ A.T + 0.5 * np.eye(3))
-        return (f'<inertial>{origin()}<mass value="{rng.uniform(0.5, 3):.6f}"/><inertia ixx="{I_[0, 0]:.8f}" '
-                f'iyy="{I_[1, 1]:.8f}" izz="{I_[2, 2]:.8f}" ixy="{I_[0, 1]:.8f}" ixz="{I_[0, 2]:.8f}" '
-                f'iyz="{I_[1, 2]:.8f}"/></inertial>')
+        return (
+            f'<inertial>{origin()}<mass value="{rng.uniform(0.5, 3):.6f}"/><inertia ixx="{I_[0, 0]:.8f}" '
+            f'iyy="{I_[1, 1]:.8f}" izz="{I_[2, 2]:.8f}" ixy="{I_[0, 1]:.8f}" ixz="{I_[0, 2]:.8f}" '
+            f'iyz="{I_[1, 2]:.8f}"/></inertial>'
+        )
 
     parts = ['<robot name="random">', '<link name="base"/>']
     parent = "base"
     for k in range(n):
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
-        if k == n // 2:    # a fixed link in the chain
-            parts += [f'<link name="spacer">{inertial()}</link>',
-                      f'<joint name="fix" type="fixed"><parent link="{parent}"/><child link="spacer"/>'
-                      f'{origin()}</joint>']
+        if k == n // 2:  # a fixed link in the chain
+            parts += [
+                f'<link name="spacer">{inertial()}</link>',
+                f'<joint name="fix" type="fixed"><parent link="{parent}"/><child link="spacer"/>{origin()}</joint>',
+            ]
             parent = "spacer"
-        parts += [f'<link name="l{k}">{inertial()}</link>',
-                  f'<joint name="j{k}" type="revolute"><parent link="{parent}"/><child link="l{k}"/>{origin()}'
-                  f'<axis xyz="{" ".join(f"{x:.6f}" for x in axis)}"/>'
-                  '<limit lower="-2" upper="2" effort="50" velocity="2"/></joint>']
+        parts += [
+            f'<link name="l{k}">{inertial()}</link>',
+            f'<joint name="j{k}" type="revolute"><parent link="{parent}"/><child link="l{k}"/>{origin()}'
+            f'<axis xyz="{" ".join(f"{x:.6f}" for x in axis)}"/>'
+            '<limit lower="-2" upper="2" effort="50" velocity="2"/></joint>',
+        ]
         parent = f"l{k}"
-    parts += [f'<link name="side">{inertial()}</link>',   # a body off the chain, on a joint held at zero
-              f'<joint name="side_joint" type="revolute"><parent link="l1"/><child link="side"/>{origin()}'
-              '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>',
-              f'<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="{parent}"/>'
-              f'<child link="tip"/>{origin()}</joint>', "</robot>"]
+    parts += [
+        f'<link name="side">{inertial()}</link>',  # a body off the chain, on a joint held at zero
+        f'<joint name="side_joint" type="revolute"><parent link="l1"/><child link="side"/>{origin()}'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>',
+        f'<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="{parent}"/>'
+        f'<child link="tip"/>{origin()}</joint>',
+        "</robot>",
+    ]
     path.write_text("\n".join(parts))
 
 
@@ -120,11 +131,11 @@ def test_the_urdf_plant_fmu_accelerates_as_pinocchio_says(arm, _private_fmu_cach
     urdf, _ = example_robot_urdf(arm)
     model, data = _pinocchio(urdf, [link.name for link in robot.links])
     n = robot.dof
-    model.armature = np.diag(robot.reflected_rotor_inertia()).copy()   # j2mp is diagonal here
+    model.armature = np.diag(robot.reflected_rotor_inertia()).copy()  # j2mp is diagonal here
     rng = np.random.default_rng(5)
     for _ in range(3):
         q, qd = rng.uniform(-1.0, 1.0, n), rng.normal(0.0, 1.0, n)
-        tau_m = rng.uniform(-0.5, 0.5, n) * np.array(robot.data["motor"]["torque_limit"])   # not clipped
+        tau_m = rng.uniform(-0.5, 0.5, n) * np.array(robot.data["motor"]["torque_limit"])  # not clipped
         out = initial_outputs(fmu, {**IDEAL, **lossless(n), "q0": list(q), "qd0": list(qd)}, tau_m)
         qdd = out["qdd"]
         oracle = pin.aba(model, data, q, qd, robot.j2mp.T @ tau_m)
@@ -133,21 +144,25 @@ def test_the_urdf_plant_fmu_accelerates_as_pinocchio_says(arm, _private_fmu_cach
 
 def test_unsupported_chains_and_unknown_links_are_named(tmp_path):
     urdf = tmp_path / "slider.urdf"
-    urdf.write_text('<robot name="s"><link name="a"/><link name="b"/><link name="c"/>'
-                    '<joint name="slide" type="prismatic"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>'
-                    '<limit lower="0" upper="1" effort="1" velocity="1"/></joint>'
-                    '<joint name="turn" type="revolute"><parent link="b"/><child link="c"/>'
-                    '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+    urdf.write_text(
+        '<robot name="s"><link name="a"/><link name="b"/><link name="c"/>'
+        '<joint name="slide" type="prismatic"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>'
+        '<limit lower="0" upper="1" effort="1" velocity="1"/></joint>'
+        '<joint name="turn" type="revolute"><parent link="b"/><child link="c"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
     with pytest.raises(ValueError, match="joint 'slide' on the chain is prismatic"):
         robot_tables(urdf, "c", "s")
     with pytest.raises(ValueError, match="no link 'cc' in the URDF"):
         robot_tables(urdf, "cc", "s")
 
 
+@pytest.mark.slow
 def test_the_panda_from_its_urdf_runs_figure_5_and_adaptation_pays(cosim_run):
     # The first 5 s of studies/panda_joint_sine.toml (a 2 s sinusoid, ramped in over 1 s).
-    result = cosim_run(STUDIES / "panda_joint_sine.toml",
-                       settings=["study.duration=5.0", "metrics.rms_error_last_2s_deg.start=3.0"])
+    result = cosim_run(
+        STUDIES / "panda_joint_sine.toml", settings=["study.duration=5.0", "metrics.rms_error_last_2s_deg.start=3.0"]
+    )
     result.assert_ok()
     assert all(all(v["passed"] for v in audits.values()) for audits in result.summary["audits"].values())
     improvement = np.array(result.summary["metrics"]["improvement_last_2s"])

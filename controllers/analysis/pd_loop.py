@@ -131,33 +131,40 @@ def plant_matrices(robot: RobotModel, q: np.ndarray, plant: PlantSettings = Plan
     Cc = np.diag(_robot_vector(robot, "transmission", "cable_damping", plant.cable_damping))
     Bm = np.diag(_robot_vector(robot, "motor", "viscous", plant.motor_viscous))
     friction = robot.data.get("friction", {})
-    Dl = np.diag(_robot_vector(robot, "friction", "viscous", plant.joint_viscous)
-                 if plant.joint_viscous is not None or "viscous" in friction else np.zeros(n))
+    Dl = np.diag(
+        _robot_vector(robot, "friction", "viscous", plant.joint_viscous)
+        if plant.joint_viscous is not None or "viscous" in friction
+        else np.zeros(n)
+    )
     Jm_inv = np.diag(1.0 / robot.rotor_inertia)
     M_inv = np.linalg.inv(M)
-    bandwidth = (plant.current_loop_bandwidth if plant.current_loop_bandwidth is not None
-                 else float(robot.data["motor"].get("current_loop_bandwidth", 0.0)))
+    bandwidth = (
+        plant.current_loop_bandwidth
+        if plant.current_loop_bandwidth is not None
+        else float(robot.data["motor"].get("current_loop_bandwidth", 0.0))
+    )
     j2mt = np.linalg.inv(N).T
     eye, Z = np.eye(n), np.zeros((n, n))
     # Link side: M qdd = N^T [K (th - N q) + C (om - N qd)] - D qd - dG/dq q
-    link = np.hstack([M_inv @ (-N.T @ K @ N - gravity_stiffness), M_inv @ N.T @ K,
-                      M_inv @ (-N.T @ Cc @ N - Dl), M_inv @ N.T @ Cc])
+    link = np.hstack(
+        [M_inv @ (-N.T @ K @ N - gravity_stiffness), M_inv @ N.T @ K, M_inv @ (-N.T @ Cc @ N - Dl), M_inv @ N.T @ Cc]
+    )
     # Motor side: Jm om' = tau_m - K (th - N q) - C (om - N qd) - Bm om
     motor = np.hstack([Jm_inv @ K @ N, -Jm_inv @ K, Jm_inv @ Cc @ N, -Jm_inv @ (Cc + Bm)])
     mechanics = np.vstack([np.hstack([Z, Z, eye, Z]), np.hstack([Z, Z, Z, eye]), link, motor])
     if bandwidth > 0:
         A = np.zeros((5 * n, 5 * n))
-        A[:4 * n, :4 * n] = mechanics
-        A[3 * n:4 * n, 4 * n:] = Jm_inv
-        A[4 * n:, 4 * n:] = -bandwidth * eye
+        A[: 4 * n, : 4 * n] = mechanics
+        A[3 * n : 4 * n, 4 * n :] = Jm_inv
+        A[4 * n :, 4 * n :] = -bandwidth * eye
         B = np.zeros((5 * n, n))
-        B[4 * n:] = bandwidth * j2mt
+        B[4 * n :] = bandwidth * j2mt
     else:
         A = mechanics
         B = np.zeros((4 * n, n))
-        B[3 * n:4 * n] = Jm_inv @ j2mt
+        B[3 * n : 4 * n] = Jm_inv @ j2mt
     C = np.zeros((n, A.shape[0]))
-    C[:, n:2 * n] = np.linalg.inv(N)
+    C[:, n : 2 * n] = np.linalg.inv(N)
     return A, B, C
 
 
@@ -209,8 +216,7 @@ class LiftedLoop:
         """
         A, B, C = self.system.A, self.system.B, self.system.C
         others = [i for i in range(self.system.ninputs) if i != joint]
-        return control.ss(A + B[:, others] @ C[others], B[:, [joint]], -C[[joint]], np.zeros((1, 1)),
-                          dt=self.system.dt)
+        return control.ss(A + B[:, others] @ C[others], B[:, [joint]], -C[[joint]], np.zeros((1, 1)), dt=self.system.dt)
 
     def step(self, joint: int, amplitude: float, periods: int) -> np.ndarray:
         """Measured joint angles, per period, after a step of ``amplitude`` in one joint's ``q_d``.
@@ -230,8 +236,9 @@ class LiftedLoop:
         return out
 
 
-def lifted_loop(robot: RobotModel, q: np.ndarray, controller: ControllerSettings,
-                plant: PlantSettings = PlantSettings()) -> LiftedLoop:
+def lifted_loop(
+    robot: RobotModel, q: np.ndarray, controller: ControllerSettings, plant: PlantSettings = PlantSettings()
+) -> LiftedLoop:
     """The sampled-data P.D. loop at posture ``q``, lifted over one P.D. period (see :class:`LiftedLoop`).
 
     The state holds the plant's, the filter's last derivative and last sample,
@@ -256,25 +263,32 @@ def lifted_loop(robot: RobotModel, q: np.ndarray, controller: ControllerSettings
     command = identity[nx:]
     sample = C @ identity[iz]
     rate = decay * identity[ir] + gain * (sample - identity[im])
-    output = -(kd[:, None] * rate + kp[:, None] * sample)        # the P.D. at the period's first tick
+    output = -(kd[:, None] * rate + kp[:, None] * sample)  # the P.D. at the period's first tick
     first_sample = sample
     z = identity[iz]
     for tick in range(period):
         z = Ad @ z + Bd @ (identity[iu] if tick < delay else command)
-        if tick < period - 1:                                   # the filter runs on every tick
+        if tick < period - 1:  # the filter runs on every tick
             new_sample = C @ z
             rate, sample = decay * rate + gain * (new_sample - sample), new_sample
     new = np.vstack([z, rate, sample, command])
-    if delay == 0:                      # no command carried over: drop u_old from the state
-        keep = np.r_[0:nz + 2 * n, nx:nx + n]
+    if delay == 0:  # no command carried over: drop u_old from the state
+        keep = np.r_[0 : nz + 2 * n, nx : nx + n]
         new, output, first_sample = new[: nz + 2 * n][:, keep], output[:, keep], first_sample[:, keep]
         nx = nz + 2 * n
     system = control.ss(new[:, :nx], new[:, nx:], output[:, :nx], output[:, nx:], dt=h * period)
     return LiftedLoop(system, first_sample[:, :nx], kp)
 
 
-def stability_bound(robot: RobotModel, postures, controller: ControllerSettings, joint: int,
-                    plant: PlantSettings = PlantSettings(), high: float = 1024.0, tolerance: float = 1e-3) -> float:
+def stability_bound(
+    robot: RobotModel,
+    postures,
+    controller: ControllerSettings,
+    joint: int,
+    plant: PlantSettings = PlantSettings(),
+    high: float = 1024.0,
+    tolerance: float = 1e-3,
+) -> float:
     """The largest factor on one joint's gains (the others as given) with a stable loop at every posture.
 
     Bisection of the spectral radius of the closed one-period map; the factor
@@ -320,7 +334,7 @@ def margins(loop: control.StateSpace, points: int = 6000, lowest_hz: float = 0.1
     crossing = np.flatnonzero((np.sign(value.imag[:-1]) != np.sign(value.imag[1:])) & (value.real[:-1] < 0))
     gain_margin, phase_crossover = float("inf"), float("nan")
     for i in crossing:
-        w = value.imag[i] / (value.imag[i] - value.imag[i + 1])       # where Im L = 0, linearly
+        w = value.imag[i] / (value.imag[i] - value.imag[i + 1])  # where Im L = 0, linearly
         real = value.real[i] + w * (value.real[i + 1] - value.real[i])
         if -1.0 < real < 0.0 and -1.0 / real < gain_margin:
             gain_margin = -1.0 / real
@@ -331,8 +345,13 @@ def margins(loop: control.StateSpace, points: int = 6000, lowest_hz: float = 0.1
     if gain_crossings.size:
         i = gain_crossings[-1]
         crossover = omega[i]
-        phase_margin = float(np.degrees(np.angle(value[i] * np.exp(-1j * np.pi))))   # 180 + angle, wrapped
-    return {"gain_margin": float(gain_margin), "phase_margin_deg": phase_margin,
-            "crossover_hz": float(crossover / (2 * np.pi)),
-            "phase_crossover_hz": float(phase_crossover / (2 * np.pi)), "frequency_hz": omega / (2 * np.pi),
-            "magnitude": magnitude, "phase_deg": np.degrees(np.unwrap(phase))}
+        phase_margin = float(np.degrees(np.angle(value[i] * np.exp(-1j * np.pi))))  # 180 + angle, wrapped
+    return {
+        "gain_margin": float(gain_margin),
+        "phase_margin_deg": phase_margin,
+        "crossover_hz": float(crossover / (2 * np.pi)),
+        "phase_crossover_hz": float(phase_crossover / (2 * np.pi)),
+        "frequency_hz": omega / (2 * np.pi),
+        "magnitude": magnitude,
+        "phase_deg": np.degrees(np.unwrap(phase)),
+    }

@@ -17,8 +17,11 @@ def vector_of(value: float | Sequence[float], size: int, label: str) -> np.ndarr
     InputError
         Naming ``label`` when the size is wrong.
     """
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy() if np.ndim(value) == 0 \
+    arr = (
+        np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+        if np.ndim(value) == 0
         else np.asarray(value, dtype=float)
+    )
     if arr.shape != (size,):
         raise InputError(f"{label} must be a number or a list of {size} numbers")
     return arr

@@ -81,8 +81,17 @@ class JointReference(Block):
         Number of this block's samples averaged (a moving mean); 0 or 1: none.
     """
 
-    def __init__(self, name: str, *, n: int = 4, lambda_: float | Sequence[float] = 50.0,
-                 anti_alias: float = 0.0, anti_alias_order: int = 1, anti_alias_average: int = 0, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        n: int = 4,
+        lambda_: float | Sequence[float] = 50.0,
+        anti_alias: float = 0.0,
+        anti_alias_order: int = 1,
+        anti_alias_average: int = 0,
+        **kw,
+    ):
         super().__init__(name, **kw)
         self.lam = vector_of(lambda_, n, f"{name}.lambda_")
         if np.any(self.lam <= 0):
@@ -92,24 +101,36 @@ class JointReference(Block):
         if anti_alias_order not in (1, 2):
             raise InputError(f"{name}.anti_alias_order must be 1 or 2, got {anti_alias_order!r}")
         if not (isinstance(anti_alias_average, int) and anti_alias_average >= 0):
-            raise InputError(f"{name}.anti_alias_average must be a whole number of samples >= 0, "
-                             f"got {anti_alias_average!r}")
+            raise InputError(
+                f"{name}.anti_alias_average must be a whole number of samples >= 0, got {anti_alias_average!r}"
+            )
         self.anti_alias, self.order = float(anti_alias), int(anti_alias_order) if anti_alias > 0 else 0
         self.window = max(int(anti_alias_average), 1)
         self.filtered = self.anti_alias > 0 or self.window > 1
-        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"),
-                       Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
-        outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"),
-                   Port("e", n, "rad", description="q_d - q"))
+        self.inputs = (
+            Port("q", n, "rad"),
+            Port("qd", n, "rad/s"),
+            Port("q_d", n, "rad"),
+            Port("qd_d", n, "rad/s"),
+            Port("qdd_d", n, "rad/s2"),
+        )
+        outputs = (
+            Port("qd_r", n, "rad/s"),
+            Port("qdd_r", n, "rad/s2"),
+            Port("s", n, "rad/s"),
+            Port("e", n, "rad", description="q_d - q"),
+        )
         if self.filtered:
-            outputs += (Port("qd_f", n, "rad/s", description="qd_d + LP(qd - qd_d)"),
-                        Port("qdd_r_f", n, "rad/s2", description="qdd_d - Lambda LP(qd - qd_d)"),
-                        Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"))
+            outputs += (
+                Port("qd_f", n, "rad/s", description="qd_d + LP(qd - qd_d)"),
+                Port("qdd_r_f", n, "rad/s2", description="qdd_d - Lambda LP(qd - qd_d)"),
+                Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"),
+            )
         self.outputs = outputs
-        self._stages = np.zeros((2, self.order, n))     # committed, next
-        self._history = np.zeros((self.window, n))      # the last samples, for the mean
+        self._stages = np.zeros((2, self.order, n))  # committed, next
+        self._history = np.zeros((self.window, n))  # the last samples, for the mean
         self._latest = np.zeros(n)
-        self._unused = (np.zeros(n), np.zeros(n), np.zeros(n))   # the filtered outputs' places when off
+        self._unused = (np.zeros(n), np.zeros(n), np.zeros(n))  # the filtered outputs' places when off
         self._decay, self._slot = 1.0, 0
 
     def reset(self, ctx: RunContext) -> None:
@@ -120,8 +141,25 @@ class JointReference(Block):
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         filtered = (y.qd_f, y.qdd_r_f, y.s_f) if self.filtered else self._unused
-        _reference(self.lam, u.q, u.qd, u.q_d, u.qd_d, u.qdd_d, y.e, y.qd_r, y.qdd_r, y.s, self.filtered,
-                   self._decay, self._history, self._slot, self._stages, self._latest, *filtered)
+        _reference(
+            self.lam,
+            u.q,
+            u.qd,
+            u.q_d,
+            u.qd_d,
+            u.qdd_d,
+            y.e,
+            y.qd_r,
+            y.qdd_r,
+            y.s,
+            self.filtered,
+            self._decay,
+            self._history,
+            self._slot,
+            self._stages,
+            self._latest,
+            *filtered,
+        )
 
     def update(self, t: float, u: Signals) -> None:
         if self.order:
@@ -132,8 +170,9 @@ class JointReference(Block):
 
 
 @njit(cache=True)
-def _reference(lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay, history, slot, stages, latest,
-               qd_f, qdd_r_f, s_f):
+def _reference(
+    lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay, history, slot, stages, latest, qd_f, qdd_r_f, s_f
+):
     """One firing of :class:`JointReference` in one compiled call: eqs. 2-3, and with ``filtered`` the
     anti-aliased outputs from the mean of the window (this sample and the ``window - 1`` before it, the
     oldest in ``history[slot]`` left out) through the first-order ``stages`` (committed row 0, next row 1)."""
@@ -141,15 +180,15 @@ def _reference(lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay,
     for i in range(q.shape[0]):
         error = q_d[i] - q[i]
         e[i] = error
-        qd_r[i] = qd_d[i] + lam[i] * error          # eq. 2: qd_r = qd_d - lam (q - q_d)
-        s[i] = qd[i] - qd_r[i]                      # eq. 3
+        qd_r[i] = qd_d[i] + lam[i] * error  # eq. 2: qd_r = qd_d - lam (q - q_d)
+        s[i] = qd[i] - qd_r[i]  # eq. 3
         rate_error = qd[i] - qd_d[i]
         qdd_r[i] = qdd_d[i] - lam[i] * rate_error
         if not filtered:
             continue
         latest[i] = rate_error
         signal = rate_error
-        if window > 1:                              # summed in numpy's order: the figures stay bit-identical
+        if window > 1:  # summed in numpy's order: the figures stay bit-identical
             total = 0.0
             for k in range(window):
                 total += history[k, i]
@@ -162,8 +201,9 @@ def _reference(lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay,
         s_f[i] = signal - lam[i] * error
 
 
-def eq40_gains(model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14,
-               friction_eps: float = 0.0) -> np.ndarray:
+def eq40_gains(
+    model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14, friction_eps: float = 0.0
+) -> np.ndarray:
     """Eq. 40: ``P = gamma diag[ int Y(q_d, qd_d, qd_d, qdd_d)^T Y dt ]^-1`` along a trajectory.
 
     Parameters
@@ -270,13 +310,29 @@ class AdaptiveFeedforward(Block):
 
     feedthrough = True
 
-    def __init__(self, name: str, *, robot: str = "wam4", adapt: bool = True, gamma: float = 1.0,
-                 gain_trajectory: dict | None = None, friction_eps: float = 0.05, dead_zone: float = 0.0,
-                 parameter_bound: float | None = None, initial: str = "zero", parametrization: str = "base",
-                 base_gains: str = "projected", freeze_when_saturated: bool = False,
-                 initial_friction: str = "robot_file", implementation: str = "compiled",
-                 regressor_on: str = "actual", projection: str = "none", physically_consistent: bool = False,
-                 barrier: float = 1e-3, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        robot: str = "wam4",
+        adapt: bool = True,
+        gamma: float = 1.0,
+        gain_trajectory: dict | None = None,
+        friction_eps: float = 0.05,
+        dead_zone: float = 0.0,
+        parameter_bound: float | None = None,
+        initial: str = "zero",
+        parametrization: str = "base",
+        base_gains: str = "projected",
+        freeze_when_saturated: bool = False,
+        initial_friction: str = "robot_file",
+        implementation: str = "compiled",
+        regressor_on: str = "actual",
+        projection: str = "none",
+        physically_consistent: bool = False,
+        barrier: float = 1e-3,
+        **kw,
+    ):
         super().__init__(name, **kw)
         if implementation not in IMPLEMENTATIONS:
             raise InputError(f"{name}.implementation must be one of {sorted(IMPLEMENTATIONS)}, got {implementation!r}")
@@ -301,7 +357,7 @@ class AdaptiveFeedforward(Block):
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
             self.initial = true_parameters(model, friction)
-            if self.base is not None:   # the same torques, from the base parameters alone
+            if self.base is not None:  # the same torques, from the base parameters alone
                 self.initial = self.base.place(self.base.reduce(self.initial))
         self.model = model
         self.controller = IMPLEMENTATIONS[implementation](model, friction_eps=friction_eps)
@@ -312,7 +368,7 @@ class AdaptiveFeedforward(Block):
         if gamma < 0 or self.dead_zone < 0 or (self.bound is not None and self.bound <= 0):
             raise InputError(f"{name}: gamma and dead_zone must be >= 0, parameter_bound > 0")
         self.P = self._gains(gain_trajectory or {}, gamma, friction_eps) if adapt else np.zeros(p)
-        self.P_matrix = None            # the gain matrix over the base parameters ("projected")
+        self.P_matrix = None  # the gain matrix over the base parameters ("projected")
         if self.base is not None:
             self.P, self.P_matrix = self._base_gains(self.P, base_gains)
             self._unit = (self.P > 0).astype(float)
@@ -320,8 +376,13 @@ class AdaptiveFeedforward(Block):
         self.mirror = None
         if physically_consistent:
             self.mirror = self._mirror(name, parametrization, initial, projection, regressor_on, barrier)
-        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"),
-                       Port("qdd_r", n, "rad/s2"), Port("s", n, "rad/s"))
+        self.inputs = (
+            Port("q", n, "rad"),
+            Port("qd", n, "rad/s"),
+            Port("qd_r", n, "rad/s"),
+            Port("qdd_r", n, "rad/s2"),
+            Port("s", n, "rad/s"),
+        )
         if regressor_on == "desired":
             self.inputs += (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
         self.freeze_when_saturated = bool(freeze_when_saturated)
@@ -330,15 +391,20 @@ class AdaptiveFeedforward(Block):
         self.frozen_steps = 0
         self.outputs = (Port("tau_ff", n, "N.m"), Port("a_hat", p, "", description="parameter estimates"))
 
-    def _mirror(self, name: str, parametrization: str, initial: str, projection: str, regressor_on: str,
-                barrier: float) -> MirrorMap:
+    def _mirror(
+        self, name: str, parametrization: str, initial: str, projection: str, regressor_on: str, barrier: float
+    ) -> MirrorMap:
         """The mirror map of ``physically_consistent``, after checking the settings it needs."""
         if parametrization != "full":
-            raise InputError(f"{name}.physically_consistent needs parametrization = 'full': consistency is a "
-                             "property of each body's 10 parameters, not of their base combinations")
+            raise InputError(
+                f"{name}.physically_consistent needs parametrization = 'full': consistency is a "
+                "property of each body's 10 parameters, not of their base combinations"
+            )
         if initial != "zero" or projection != "none" or regressor_on != "actual" or self.bound is not None:
-            raise InputError(f"{name}.physically_consistent keeps the estimates consistent itself: it takes "
-                             "initial = 'zero', projection = 'none', no parameter_bound and regressor_on = 'actual'")
+            raise InputError(
+                f"{name}.physically_consistent keeps the estimates consistent itself: it takes "
+                "initial = 'zero', projection = 'none', no parameter_bound and regressor_on = 'actual'"
+            )
         if not barrier > 0:
             raise InputError(f"{name}.barrier must be > 0 (J), got {barrier!r}")
         return MirrorMap(self.P, self.model.n, len(self.model.rotor_inertia), barrier)
@@ -347,12 +413,11 @@ class AdaptiveFeedforward(Block):
         """Friction coefficients and rotor inertias, where each is a parameter of its own."""
         layout = self.controller.layout
         n = self.model.n
-        own = np.arange(10 * n, layout.size)         # rotors, then friction
+        own = np.arange(10 * n, layout.size)  # rotors, then friction
         if self.base is None:
             return own
         mapping, independent = self.base.mapping, list(self.base.independent)
-        alone = [i for i in own if i in independent
-                 and np.count_nonzero(mapping[independent.index(i)]) == 1]
+        alone = [i for i in own if i in independent and np.count_nonzero(mapping[independent.index(i)]) == 1]
         return np.array(alone, dtype=int)
 
     def _base_gains(self, P_full: np.ndarray, rule: str) -> tuple[np.ndarray, np.ndarray | None]:
@@ -381,17 +446,23 @@ class AdaptiveFeedforward(Block):
     def _gains(self, trajectory: dict, gamma: float, friction_eps: float) -> np.ndarray:
         unknown = set(trajectory) - {"centre", "amplitude", "cycle"}
         if unknown:
-            raise InputError(f"{self.name}.gain_trajectory: unknown keys {sorted(unknown)} "
-                             "(expected centre, amplitude, cycle)")
+            raise InputError(
+                f"{self.name}.gain_trajectory: unknown keys {sorted(unknown)} (expected centre, amplitude, cycle)"
+            )
         n = self.model.n
         centre = vector_of(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
         amplitude = vector_of(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
         omega = 2 * np.pi / float(trajectory.get("cycle", 1.0))
         times = np.linspace(0.0, 2 * np.pi / omega, 200, endpoint=False)
-        return eq40_gains(self.model, lambda t: centre + amplitude * np.sin(omega * t),
-                          lambda t: amplitude * omega * np.cos(omega * t),
-                          lambda t: -amplitude * omega**2 * np.sin(omega * t), times, gamma,
-                          friction_eps=friction_eps)
+        return eq40_gains(
+            self.model,
+            lambda t: centre + amplitude * np.sin(omega * t),
+            lambda t: amplitude * omega * np.cos(omega * t),
+            lambda t: -amplitude * omega**2 * np.sin(omega * t),
+            times,
+            gamma,
+            friction_eps=friction_eps,
+        )
 
     @property
     def adapted_count(self) -> int:
@@ -402,7 +473,7 @@ class AdaptiveFeedforward(Block):
         self.dt = ctx.dt
         size = self.controller.layout.size
         self.a_hat = np.zeros(size) if self.initial is None else self.initial.copy()
-        if self.mirror is not None:             # the integrator integrates theta; a_hat follows from it
+        if self.mirror is not None:  # the integrator integrates theta; a_hat follows from it
             self.theta = np.zeros(size)
             self.a_hat = self.mirror.estimates(self.theta)
             self._all = np.ones(size)
@@ -421,13 +492,13 @@ class AdaptiveFeedforward(Block):
                 self.rate[:] = self.P * unit_rate
             else:
                 self.rate[self.base.independent] = self.P_matrix @ unit_rate[self.base.independent]
-        elif self.mirror is not None:   # the unit-gain rate -Y^T s, the rate of theta
+        elif self.mirror is not None:  # the unit-gain rate -Y^T s, the rate of theta
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._all)
             self.rate[:] = rate
         elif self.P_matrix is None:
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
             self.rate[:] = rate
-        else:                           # -Y_base^T s from the recursion, then the gain matrix
+        else:  # -Y_base^T s from the recursion, then the gain matrix
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._unit)
             self.rate[self.base.independent] = self.P_matrix @ rate[self.base.independent]
         y.tau_ff[:] = tau
@@ -438,13 +509,13 @@ class AdaptiveFeedforward(Block):
             return
         if self.freeze_when_saturated and np.any(u.saturated):
             self.frozen_steps += 1
-            self.previous_rate = None       # restart Adams-Bashforth with Euler afterwards
+            self.previous_rate = None  # restart Adams-Bashforth with Euler afterwards
             return
         integrated = self.a_hat if self.mirror is None else self.theta
-        if self.previous_rate is None:      # first step: Euler
+        if self.previous_rate is None:  # first step: Euler
             integrated += self.dt * self.rate
             self.previous_rate = self.rate.copy()
-        else:                               # second-order Adams-Bashforth
+        else:  # second-order Adams-Bashforth
             integrated += self.dt * (1.5 * self.rate - 0.5 * self.previous_rate)
             self.previous_rate[:] = self.rate
         if self.mirror is not None:
@@ -459,15 +530,21 @@ class AdaptiveFeedforward(Block):
         if self.frozen_steps:
             import logging
 
-            logging.getLogger(__name__).info("%s: estimates held on %d saturated adaptation steps",
-                                             self.name, self.frozen_steps)
+            logging.getLogger(__name__).info(
+                "%s: estimates held on %d saturated adaptation steps", self.name, self.frozen_steps
+            )
 
     def metadata(self) -> dict:
         """Adds the parameter names, the gains, how many are adapted and the base set's grouping."""
-        meta = {**super().metadata(), "parameters": self.controller.layout.names(),
-                "adapted": self.adapted_count, "P": self.P.tolist(),
-                "friction_eps": self.controller.friction_eps, "parametrization": self.parametrization,
-                "physically_consistent": self.mirror is not None}
+        meta = {
+            **super().metadata(),
+            "parameters": self.controller.layout.names(),
+            "adapted": self.adapted_count,
+            "P": self.P.tolist(),
+            "friction_eps": self.controller.friction_eps,
+            "parametrization": self.parametrization,
+            "physically_consistent": self.mirror is not None,
+        }
         if self.mirror is not None:
             meta["barrier"] = self.mirror.mu
         if self.base is not None:
@@ -493,8 +570,12 @@ class SlidingVariable(Block):
     def __init__(self, name: str, *, n: int = 4, extrapolate: bool = False, **kw):
         super().__init__(name, **kw)
         self.extrapolate = bool(extrapolate)
-        self.inputs = (Port("qd", n, "rad/s"), Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"),
-                       Port("t_r", 1, "s", description="when qd_r and qdd_r were computed"))
+        self.inputs = (
+            Port("qd", n, "rad/s"),
+            Port("qd_r", n, "rad/s"),
+            Port("qdd_r", n, "rad/s2"),
+            Port("t_r", 1, "s", description="when qd_r and qdd_r were computed"),
+        )
         self.outputs = (Port("s", n, "rad/s"),)
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
@@ -513,12 +594,15 @@ class SlidingPD(Block):
         if np.any(self.kd < 0):
             raise InputError(f"{name}.kd must be non-negative")
         if torque_limit is not None and np.size(torque_limit) not in (1, n):
-            raise InputError(f"{name}: kd has {n} values and torque_limit {np.size(torque_limit)}; "
-                             "give one of each per joint")
+            raise InputError(
+                f"{name}: kd has {n} values and torque_limit {np.size(torque_limit)}; give one of each per joint"
+            )
         self.limit = None if torque_limit is None else vector_of(torque_limit, n, f"{name}.torque_limit")
         self.inputs = (Port("s", n, "rad/s"), Port("tau_ff", n, "N.m"))
-        self.outputs = (Port("tau", n, "N.m", role="effort"),
-                        Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"))
+        self.outputs = (
+            Port("tau", n, "N.m", role="effort"),
+            Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"),
+        )
         self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)
         self._minus_limit = None if self.limit is None else -self.limit
 

@@ -52,7 +52,7 @@ def triplet_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
 
 def triplet_error_rate(R, R_d, w, w_d) -> np.ndarray:
     """Time derivative of :func:`triplet_error` for angular velocities w (actual) and w_d."""
-    Rdot, Rd_dot = np.cross(w, R.T), np.cross(w_d, R_d.T)   # rows: d/dt of n, o, a
+    Rdot, Rd_dot = np.cross(w, R.T), np.cross(w_d, R_d.T)  # rows: d/dt of n, o, a
     return 0.5 * (np.cross(Rdot, R_d.T) + np.cross(R.T, Rd_dot)).sum(axis=0)
 
 
@@ -80,9 +80,9 @@ def orientation_reference(R, R_d, w, w_d, wd_d, lam: float, kind: str = "triplet
         raise InputError(f"orientation must be 'triplet' or 'quaternion', got {kind!r}")
     R_e = R_d @ R.T
     eta, eps = (q := quaternion_of(R_e))[0], q[1:]
-    w_e = w_d - R_e @ w                                          # angular velocity of R_e
+    w_e = w_d - R_e @ w  # angular velocity of R_e
     eps_dot = 0.5 * (eta * w_e + np.cross(w_e, eps))
-    Re_dot = np.cross(w_e, R_e.T).T                              # [w_e]x R_e
+    Re_dot = np.cross(w_e, R_e.T).T  # [w_e]x R_e
     w_r = R_e.T @ w_d + lam * eps
     wd_r = Re_dot.T @ w_d + R_e.T @ wd_d + lam * eps_dot
     return w_r, wd_r
@@ -93,7 +93,7 @@ def orientation_reference(R, R_d, w, w_d, wd_d, lam: float, kind: str = "triplet
 
 def row_qr(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 30: ``J = R Q``, R (m, m) lower triangular, Q (m, n) with orthonormal rows."""
-    Qt, Rt = np.linalg.qr(J.T)                # J^T = Qt Rt  ->  J = Rt^T Qt^T
+    Qt, Rt = np.linalg.qr(J.T)  # J^T = Qt Rt  ->  J = Rt^T Qt^T
     return Rt.T, Qt.T
 
 
@@ -150,8 +150,9 @@ def filter_input(R, Q, Jdot, qd_r, xd_r, xdd_r, psi, psi_dot, lam: float, mu2: f
     return q_star + pinv_apply(R, Q, x_star - R @ (Q @ q_star), mu2)
 
 
-def decay_step(state: np.ndarray, forcing: np.ndarray, lam: float, dt: float,
-               forcing_rate: np.ndarray | float = 0.0) -> np.ndarray:
+def decay_step(
+    state: np.ndarray, forcing: np.ndarray, lam: float, dt: float, forcing_rate: np.ndarray | float = 0.0
+) -> np.ndarray:
     """One exact step of ``x' = -lambda x + f(t)`` with ``f = forcing + forcing_rate (t - t_k)`` over the step.
 
     With ``forcing_rate = 0`` the forcing is held (zero-order hold).
@@ -207,13 +208,27 @@ class CartesianReference(Block):
 
     feedthrough = True
 
-    def __init__(self, name: str, *, robot: str = "wam4", chain: Chain | None = None, task: str = "position",
-                 lambda_: float | Sequence[float] = 20.0, filter_lambda: float = 50.0,
-                 null_space_gain: float = 5.0, null_space_centre: Sequence[float] | None = None,
-                 gradient: str | None = None, mode: str = "filter", orientation: str = "triplet",
-                 singular_threshold: float = 0.02, max_damping: float = 0.05,
-                 cartesian_kd: float | Sequence[float] | None = None, stop_at_joint_limits: bool = True,
-                 filter_hold: str = "zero", **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        robot: str = "wam4",
+        chain: Chain | None = None,
+        task: str = "position",
+        lambda_: float | Sequence[float] = 20.0,
+        filter_lambda: float = 50.0,
+        null_space_gain: float = 5.0,
+        null_space_centre: Sequence[float] | None = None,
+        gradient: str | None = None,
+        mode: str = "filter",
+        orientation: str = "triplet",
+        singular_threshold: float = 0.02,
+        max_damping: float = 0.05,
+        cartesian_kd: float | Sequence[float] | None = None,
+        stop_at_joint_limits: bool = True,
+        filter_hold: str = "zero",
+        **kw,
+    ):
         super().__init__(name, **kw)
         robot_model = None if chain is not None else load_robot(robot)
         self.chain: Chain = chain if chain is not None else chain_of(robot_model)
@@ -235,8 +250,7 @@ class CartesianReference(Block):
         if np.any(self.lam <= 0) or filter_lambda <= 0 or null_space_gain < 0:
             raise InputError(f"{name}: lambda_ and filter_lambda must be > 0, null_space_gain >= 0")
         self.filter_lambda, self.null_gain = float(filter_lambda), float(null_space_gain)
-        self.centre = vector_of(0.0 if null_space_centre is None else null_space_centre, n,
-                              f"{name}.null_space_centre")
+        self.centre = vector_of(0.0 if null_space_centre is None else null_space_centre, n, f"{name}.null_space_centre")
         self.gradient = _load_gradient(gradient, name) if gradient else None
         if singular_threshold <= 0 or max_damping < 0:
             raise InputError(f"{name}: singular_threshold must be > 0 and max_damping >= 0")
@@ -244,23 +258,33 @@ class CartesianReference(Block):
         self.kd_cart = None if cartesian_kd is None else vector_of(cartesian_kd, m, f"{name}.cartesian_kd")
         self.limits = None
         if stop_at_joint_limits and robot_model is not None:
-            self.limits = (np.array([link.q_min for link in robot_model.links]),
-                           np.array([link.q_max for link in robot_model.links]))
+            self.limits = (
+                np.array([link.q_min for link in robot_model.links]),
+                np.array([link.q_max for link in robot_model.links]),
+            )
         size_x = 3 if task == "position" else 12
-        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("x_d", size_x, "m"),
-                       Port("xd_d", m, "m/s"), Port("xdd_d", m, "m/s2"))
-        self.outputs = (Port("qd_r", n, "rad/s"), Port("qdd_r", n, "rad/s2"),
-                        Port("x", 3, "m", description="tool position"),
-                        Port("x_err", 3, "m", description="x - x_d"),
-                        Port("orientation_err", 3, "", description="eq. 28 or quaternion error (pose task)"),
-                        Port("q_d", n, "rad", description="the desired joint trajectory of eq. 22"),
-                        Port("sigma_min", 1, "m", description="smallest singular value of the task Jacobian"),
-                        Port("tau_cart", n, "N.m", description="-J^T K_D (xd - xd_r), if cartesian_kd"),
-                        Port("t_r", 1, "s", description="time the references were computed"))
+        self.inputs = (
+            Port("q", n, "rad"),
+            Port("qd", n, "rad/s"),
+            Port("x_d", size_x, "m"),
+            Port("xd_d", m, "m/s"),
+            Port("xdd_d", m, "m/s2"),
+        )
+        self.outputs = (
+            Port("qd_r", n, "rad/s"),
+            Port("qdd_r", n, "rad/s2"),
+            Port("x", 3, "m", description="tool position"),
+            Port("x_err", 3, "m", description="x - x_d"),
+            Port("orientation_err", 3, "", description="eq. 28 or quaternion error (pose task)"),
+            Port("q_d", n, "rad", description="the desired joint trajectory of eq. 22"),
+            Port("sigma_min", 1, "m", description="smallest singular value of the task Jacobian"),
+            Port("tau_cart", n, "N.m", description="-J^T K_D (xd - xd_r), if cartesian_kd"),
+            Port("t_r", 1, "s", description="time the references were computed"),
+        )
 
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
-        self.qd_r = None            # the filter's state, set from eq. 25 on the first firing
+        self.qd_r = None  # the filter's state, set from eq. 25 on the first firing
         self.q_d = None
         self._forcing = None
         self._previous_forcing = None
@@ -272,7 +296,7 @@ class CartesianReference(Block):
         if self.gradient is None:
             return -self.null_gain * (q - self.centre), -self.null_gain * qd
         g = np.asarray(self.gradient(q), dtype=float)
-        h = 1e-6                    # a user gradient's rate by a central difference along qd
+        h = 1e-6  # a user gradient's rate by a central difference along qd
         rate = (np.asarray(self.gradient(q + h * qd)) - np.asarray(self.gradient(q - h * qd))) / (2 * h)
         return -self.null_gain * g, -self.null_gain * rate
 
@@ -284,10 +308,14 @@ class CartesianReference(Block):
         if self.task == "position":
             return xd_r, xdd_r, np.zeros(3)
         R_d = x_d[3:12].reshape(3, 3)
-        w_r, wd_r = orientation_reference(tip.rotation, R_d, tip.velocity[3:], u.xd_d[3:], u.xdd_d[3:],
-                                          float(np.mean(self.lam[3:])), self.orientation)
-        error = triplet_error(tip.rotation, R_d) if self.orientation == "triplet" \
+        w_r, wd_r = orientation_reference(
+            tip.rotation, R_d, tip.velocity[3:], u.xd_d[3:], u.xdd_d[3:], float(np.mean(self.lam[3:])), self.orientation
+        )
+        error = (
+            triplet_error(tip.rotation, R_d)
+            if self.orientation == "triplet"
             else quaternion_of(R_d @ tip.rotation.T)[1:]
+        )
         return np.concatenate([xd_r, w_r]), np.concatenate([xdd_r, wd_r]), error
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
@@ -299,17 +327,16 @@ class CartesianReference(Block):
             J, Jdot = tip.jacobian, tip.jacobian_rate
         xd_r, xdd_r, orientation_error = self._task_references(tip, u)
         psi, psi_dot = self._psi(q, qd)
-        R, Q = self._row_qr = row_qr(J)      # kept for _more_outputs
+        R, Q = self._row_qr = row_qr(J)  # kept for _more_outputs
         sigma, mu2 = damping(R, self.threshold, self.mu_max)
         self._filtered = not (self.mode == "exact" and mu2 == 0.0)
         if not self._filtered:
             qd_r, qdd_r = exact_reference(J, Jdot, xd_r, xdd_r, psi, psi_dot)
             self.qd_r = qd_r
-        else:                       # eq. 29 (also the exact mode's fallback while damped)
-            if self.qd_r is None:   # start the filter on eq. 25: no transient of its own
+        else:  # eq. 29 (also the exact mode's fallback while damped)
+            if self.qd_r is None:  # start the filter on eq. 25: no transient of its own
                 self.qd_r = pinv_apply(R, Q, xd_r, mu2) + psi - pinv_apply(R, Q, J @ psi, mu2)
-            self._forcing = filter_input(R, Q, Jdot, self.qd_r, xd_r, xdd_r, psi, psi_dot,
-                                         self.filter_lambda, mu2)
+            self._forcing = filter_input(R, Q, Jdot, self.qd_r, xd_r, xdd_r, psi, psi_dot, self.filter_lambda, mu2)
             qd_r, qdd_r = self.qd_r, self._forcing - self.filter_lambda * self.qd_r
         if self.q_d is None:
             self.q_d = q.copy()
@@ -329,14 +356,14 @@ class CartesianReference(Block):
 
     def update(self, t: float, u: Signals) -> None:
         lam = self.filter_lambda
-        if self._filtered:              # eq. 29 over the step, the forcing held or carried at its last rate
+        if self._filtered:  # eq. 29 over the step, the forcing held or carried at its last rate
             ramp = self.filter_hold == "first" and self._previous_forcing is not None
             rate = (self._forcing - self._previous_forcing) / self.dt if ramp else 0.0
             self.qd_r = decay_step(self.qd_r, self._forcing, lam, self.dt, rate)
             self._previous_forcing = self._forcing.copy()
         else:
             self._previous_forcing = None
-        forcing = self.qd_r + lam * self._q                                       # eq. 22
+        forcing = self.qd_r + lam * self._q  # eq. 22
         ramp = self.filter_hold == "first" and self._previous_qd_forcing is not None
         rate = (forcing - self._previous_qd_forcing) / self.dt if ramp else 0.0
         self.q_d = decay_step(self.q_d, forcing, lam, self.dt, rate)
@@ -349,14 +376,22 @@ class CartesianReference(Block):
         outside = np.flatnonzero((q < low) | (q > high))
         if outside.size:
             j = int(outside[0])
-            raise RunError(f"{self.name}: joint {j + 1} at {q[j]:.4f} rad left its limits "
-                           f"[{low[j]:g}, {high[j]:g}] at t = {t:.4f} s; the Cartesian goal is not reachable "
-                           "from here (move it, or set stop_at_joint_limits = false)")
+            raise RunError(
+                f"{self.name}: joint {j + 1} at {q[j]:.4f} rad left its limits "
+                f"[{low[j]:g}, {high[j]:g}] at t = {t:.4f} s; the Cartesian goal is not reachable "
+                "from here (move it, or set stop_at_joint_limits = false)"
+            )
 
     def metadata(self) -> dict:
         """Adds the inversion settings."""
-        return {**super().metadata(), "task": self.task, "mode": self.mode, "filter_lambda": self.filter_lambda,
-                "null_space_gain": self.null_gain, "orientation": self.orientation}
+        return {
+            **super().metadata(),
+            "task": self.task,
+            "mode": self.mode,
+            "filter_lambda": self.filter_lambda,
+            "null_space_gain": self.null_gain,
+            "orientation": self.orientation,
+        }
 
 
 def _load_gradient(spec: str, name: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -375,8 +410,11 @@ def _load_gradient(spec: str, name: str) -> Callable[[np.ndarray], np.ndarray]:
 def min_jerk(tau: np.ndarray | float) -> tuple:
     """``s, ds, dds`` of the rest-to-rest quintic ``10 t^3 - 15 t^4 + 6 t^5`` on [0, 1]."""
     tau = np.clip(tau, 0.0, 1.0)
-    return (10 * tau**3 - 15 * tau**4 + 6 * tau**5, 30 * tau**2 - 60 * tau**3 + 30 * tau**4,
-            60 * tau - 180 * tau**2 + 120 * tau**3)
+    return (
+        10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+        30 * tau**2 - 60 * tau**3 + 30 * tau**4,
+        60 * tau - 180 * tau**2 + 120 * tau**3,
+    )
 
 
 def trapezoid(t: float, T: float, blend: float) -> tuple[float, float, float]:
@@ -417,10 +455,21 @@ class CartesianSquare(Block):
         side/2 (horizontal + vertical)).
     """
 
-    def __init__(self, name: str, *, robot: str = "wam4", q0: Sequence[float] | None = None,
-                 centre: Sequence[float] = (0.6, 0.0, 0.0), side: float = 1.0, side_time: float = 0.4,
-                 horizontal: Sequence[float] = (0.0, 1.0, 0.0), vertical: Sequence[float] = (0.0, 0.0, 1.0),
-                 approach: float = 1.0, laps: int = 10, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        robot: str = "wam4",
+        q0: Sequence[float] | None = None,
+        centre: Sequence[float] = (0.6, 0.0, 0.0),
+        side: float = 1.0,
+        side_time: float = 0.4,
+        horizontal: Sequence[float] = (0.0, 1.0, 0.0),
+        vertical: Sequence[float] = (0.0, 0.0, 1.0),
+        approach: float = 1.0,
+        laps: int = 10,
+        **kw,
+    ):
         super().__init__(name, **kw)
         chain = chain_of(load_robot(robot))
         n = chain.tree.n
@@ -436,8 +485,12 @@ class CartesianSquare(Block):
         q_start = np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0")
         self.start = tip_pose(chain, q_start)[0]
         self.side_time, self.approach, self.laps = float(side_time), float(approach), int(laps)
-        self.outputs = (Port("x_d", 3, "m"), Port("xd_d", 3, "m/s"), Port("xdd_d", 3, "m/s2"),
-                        Port("lap", 1, "", description="lap number (0 during the approach)"))
+        self.outputs = (
+            Port("x_d", 3, "m"),
+            Port("xd_d", 3, "m/s"),
+            Port("xdd_d", 3, "m/s2"),
+            Port("lap", 1, "", description="lap number (0 during the approach)"),
+        )
 
     @property
     def lap_time(self) -> float:
@@ -504,9 +557,17 @@ class CartesianWaypoints(Block):
         minimum-jerk stop faster than friction brakes it); else minimum jerk.
     """
 
-    def __init__(self, name: str, *, robot: str = "wam4", q0: Sequence[float] | None = None,
-                 points: Sequence[Sequence[float]] = (), durations: Sequence[float] = (),
-                 blend: float | None = None, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        robot: str = "wam4",
+        q0: Sequence[float] | None = None,
+        points: Sequence[Sequence[float]] = (),
+        durations: Sequence[float] = (),
+        blend: float | None = None,
+        **kw,
+    ):
         super().__init__(name, **kw)
         chain = chain_of(load_robot(robot))
         n = chain.tree.n
@@ -523,8 +584,12 @@ class CartesianWaypoints(Block):
         self.points = np.vstack([start, pts])
         self.durations = times
         self.starts = np.concatenate([[0.0], np.cumsum(times)])
-        self.outputs = (Port("x_d", 3, "m"), Port("xd_d", 3, "m/s"), Port("xdd_d", 3, "m/s2"),
-                        Port("segment", 1, "", description="index of the segment being run (1-based; 0 at the end)"))
+        self.outputs = (
+            Port("x_d", 3, "m"),
+            Port("xd_d", 3, "m/s"),
+            Port("xdd_d", 3, "m/s2"),
+            Port("segment", 1, "", description="index of the segment being run (1-based; 0 at the end)"),
+        )
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         k = int(np.searchsorted(self.starts, t, side="right")) - 1
@@ -541,4 +606,3 @@ class CartesianWaypoints(Block):
         y.xd_d[:] = ds * (b - a)
         y.xdd_d[:] = dds * (b - a)
         y.segment[:] = k + 1
-

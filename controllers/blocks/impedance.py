@@ -63,10 +63,21 @@ class ImpedanceReference(CartesianReference):
         Everything :class:`~controllers.blocks.cartesian.CartesianReference` takes (position task only).
     """
 
-    def __init__(self, name: str, *, normal: str | Sequence[float] = "estimated", stiffness: float = 400.0,
-                 damping: float = 0.0, contact_threshold: float = 0.005, normal_bandwidth: float = 20.0,
-                 min_speed: float = 0.05, adapt_contact_friction: bool = False, friction_gain: float = 1.0,
-                 friction_velocity: float = 0.02, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        normal: str | Sequence[float] = "estimated",
+        stiffness: float = 400.0,
+        damping: float = 0.0,
+        contact_threshold: float = 0.005,
+        normal_bandwidth: float = 20.0,
+        min_speed: float = 0.05,
+        adapt_contact_friction: bool = False,
+        friction_gain: float = 1.0,
+        friction_velocity: float = 0.02,
+        **kw,
+    ):
         super().__init__(name, **kw)
         if self.task != "position":
             raise InputError(f"{name}: impedance control takes a position task")
@@ -80,8 +91,7 @@ class ImpedanceReference(CartesianReference):
                 raise InputError(f"{name}.normal must be 'estimated' or a non-zero vector of 3 numbers")
             self.fixed_normal = n / np.linalg.norm(n)
         if stiffness < 0 or damping < 0 or contact_threshold <= 0 or normal_bandwidth <= 0:
-            raise InputError(f"{name}: stiffness and damping must be >= 0, contact_threshold and "
-                             "normal_bandwidth > 0")
+            raise InputError(f"{name}: stiffness and damping must be >= 0, contact_threshold and normal_bandwidth > 0")
         self.stiffness, self.damper = float(stiffness), float(damping)
         self.threshold_contact, self.normal_bandwidth = float(contact_threshold), float(normal_bandwidth)
         self.min_speed = float(min_speed)
@@ -90,16 +100,26 @@ class ImpedanceReference(CartesianReference):
         self.adapt_friction = bool(adapt_contact_friction)
         self.friction_gain, self.friction_velocity = float(friction_gain), float(friction_velocity)
         n_joints = self.chain.tree.n
-        self.outputs += (Port("tau_imp", n_joints, "N.m", description="J^T F of eq. 39"),
-                         Port("normal", 3, "1", description="the surface normal used (zero when free)"),
-                         Port("in_contact", 1, "1", description="1 while eq. 38 applies"),
-                         Port("spring_force", 1, "N",
-                              description="K ((x - x_0) . n): how hard eq. 39 presses the tool on the surface"),
-                         Port("tangential_err", 3, "m", description="(1 - n n^T) (x - x_d)"),
-                         Port("mu_hat", 1, "1", description="adapted contact friction coefficient"))
-        if self.adapt_friction:     # s is read by update only: wiring it back closes no loop
-            self.inputs += (Port("s", n_joints, "rad/s", description="sliding variable, for the friction "
-                                 "adaptation", feedthrough=False),)
+        self.outputs += (
+            Port("tau_imp", n_joints, "N.m", description="J^T F of eq. 39"),
+            Port("normal", 3, "1", description="the surface normal used (zero when free)"),
+            Port("in_contact", 1, "1", description="1 while eq. 38 applies"),
+            Port(
+                "spring_force", 1, "N", description="K ((x - x_0) . n): how hard eq. 39 presses the tool on the surface"
+            ),
+            Port("tangential_err", 3, "m", description="(1 - n n^T) (x - x_d)"),
+            Port("mu_hat", 1, "1", description="adapted contact friction coefficient"),
+        )
+        if self.adapt_friction:  # s is read by update only: wiring it back closes no loop
+            self.inputs += (
+                Port(
+                    "s",
+                    n_joints,
+                    "rad/s",
+                    description="sliding variable, for the friction adaptation",
+                    feedthrough=False,
+                ),
+            )
 
     def reset(self, ctx: RunContext) -> None:
         super().reset(ctx)
@@ -110,7 +130,7 @@ class ImpedanceReference(CartesianReference):
 
     def update(self, t: float, u: Signals) -> None:
         super().update(t, u)
-        if self.adapt_friction:     # like joint friction (eq. 7): mu_hat' = -P y^T s
+        if self.adapt_friction:  # like joint friction (eq. 7): mu_hat' = -P y^T s
             self.mu_hat -= self.dt * self.friction_gain * (self._friction_regressor @ u.s)
 
     def _estimate_normal(self, error: np.ndarray, velocity: np.ndarray) -> None:
@@ -131,7 +151,7 @@ class ImpedanceReference(CartesianReference):
             direction = across / size
             if self.n_hat is None:
                 self.n_hat = direction
-            elif moving:                        # low pass, renormalised
+            elif moving:  # low pass, renormalised
                 w = 1.0 - np.exp(-self.normal_bandwidth * self.dt)
                 self.n_hat = (1.0 - w) * self.n_hat + w * direction
                 self.n_hat /= np.linalg.norm(self.n_hat)
@@ -143,7 +163,7 @@ class ImpedanceReference(CartesianReference):
         error = tip.position - u.x_d[:3]
         if self.fixed_normal is None:
             self._estimate_normal(error, tip.velocity[:3])
-        else:                       # the surface holds the tool off x_d along the known normal
+        else:  # the surface holds the tool off x_d along the known normal
             along = error @ self.fixed_normal
             self.contact = along > (0.5 if self.contact else 1.0) * self.threshold_contact
         if self.contact:
@@ -165,10 +185,10 @@ class ImpedanceReference(CartesianReference):
         # Eq. 38 on the joint references too: eq. 29's filter follows xd_r only
         # after its transient and between samples, and a residual along n
         # would ask for motion the surface blocks.
-        along = pinv_apply(*self._row_qr, n)                  # J+ n, from the factors output() made
+        along = pinv_apply(*self._row_qr, n)  # J+ n, from the factors output() made
         y.qd_r[:] -= along * (n @ (J @ y.qd_r))
         y.qdd_r[:] -= along * (n @ (J @ y.qdd_r + tip.jacobian_rate[:3] @ y.qd_r))
-        depth = error @ n                                     # (x - x_0) . n, x_0 = x_d
+        depth = error @ n  # (x - x_0) . n, x_0 = x_d
         force = -(self.stiffness * depth + self.damper * (tip.velocity[:3] @ n)) * n
         pressing = max(self.stiffness * depth, 0.0)
         # Contact friction opposes the sliding; its compensation pushes along the
@@ -186,6 +206,9 @@ class ImpedanceReference(CartesianReference):
 
     def metadata(self) -> dict:
         """Adds the impedance settings."""
-        return {**super().metadata(), "stiffness": self.stiffness, "damping": self.damper,
-                "normal": "estimated" if self.fixed_normal is None else self.fixed_normal.tolist()}
-
+        return {
+            **super().metadata(),
+            "stiffness": self.stiffness,
+            "damping": self.damper,
+            "normal": "estimated" if self.fixed_normal is None else self.fixed_normal.tolist(),
+        }

@@ -25,21 +25,35 @@ class JointPD(Block):
         Joint torque saturation per joint (N.m), or None.
     """
 
-    def __init__(self, name: str, *, kp: Sequence[float], kd: Sequence[float],
-                 scale: float | Sequence[float] = 1.0, torque_limit: Sequence[float] | None = None, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        kp: Sequence[float],
+        kd: Sequence[float],
+        scale: float | Sequence[float] = 1.0,
+        torque_limit: Sequence[float] | None = None,
+        **kw,
+    ):
         super().__init__(name, **kw)
         kp, kd, scale = (np.asarray(v, dtype=float) for v in (kp, kd, scale))
         n = kp.size
-        if (kp.shape != (n,) or kd.shape != (n,) or scale.size not in (1, n) or np.any(kp < 0)
-                or np.any(kd < 0) or np.any(scale <= 0)):
-            raise InputError(f"{name}: kp and kd must be non-negative lists of equal length, "
-                             f"scale positive (one number or {n})")
+        if (
+            kp.shape != (n,)
+            or kd.shape != (n,)
+            or scale.size not in (1, n)
+            or np.any(kp < 0)
+            or np.any(kd < 0)
+            or np.any(scale <= 0)
+        ):
+            raise InputError(
+                f"{name}: kp and kd must be non-negative lists of equal length, scale positive (one number or {n})"
+            )
         self.kp, self.kd = scale * kp, scale * kd
         self.limit = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
         if self.limit is not None and (self.limit.shape != (n,) or np.any(self.limit <= 0)):
             raise InputError(f"{name}.torque_limit must list {n} positive values")
-        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"),
-                       Port("qd_d", n, "rad/s"))
+        self.inputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"), Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"))
         self.outputs = (Port("tau", n, "N.m"), Port("e", n, "rad", description="q_d - q (measured)"))
 
     def output(self, t: float, u: Signals, y: Signals) -> None:

@@ -34,8 +34,7 @@ class JointSensing(Block):
         ``"position"`` or ``"error"`` (see the module docstring).
     """
 
-    def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0,
-                 mode: str = "position", **kw):
+    def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
         super().__init__(name, **kw)
         model = load(robot)
         if mode not in ("position", "error"):
@@ -60,13 +59,14 @@ class JointSensing(Block):
         # differentiated signal at the last firing, and at this one.
         self._state = np.zeros((4, self.n))
         self._started = False
-        self._unused = np.zeros(self.n)     # q_d, qd_d in position mode
+        self._unused = np.zeros(self.n)  # q_d, qd_d in position mode
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         error = self.mode == "error"
         q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)
-        _filtered_difference(self.motor_to_joint, u.theta_m, q_d, qd_d, error, self._started, self.decay,
-                             self.dt, self._state, y.q, y.qd)
+        _filtered_difference(
+            self.motor_to_joint, u.theta_m, q_d, qd_d, error, self._started, self.decay, self.dt, self._state, y.q, y.qd
+        )
 
     def update(self, t: float, u: Signals) -> None:
         _commit(self._state)

@@ -39,9 +39,18 @@ class JointSine(Block):
 
     feedthrough = False
 
-    def __init__(self, name: str, *, robot: str = "wam4", centre: Sequence[float] | None = None,
-                 amplitude: float | Sequence[float] = np.pi / 4, cycle: float = 1.0,
-                 phase: float | Sequence[float] = 0.0, ramp: float = 0.0, **kw):
+    def __init__(
+        self,
+        name: str,
+        *,
+        robot: str = "wam4",
+        centre: Sequence[float] | None = None,
+        amplitude: float | Sequence[float] = np.pi / 4,
+        cycle: float = 1.0,
+        phase: float | Sequence[float] = 0.0,
+        ramp: float = 0.0,
+        **kw,
+    ):
         super().__init__(name, **kw)
         model = load(robot)
         n = model.dof
@@ -68,8 +77,11 @@ class JointSine(Block):
         if t <= 0.0:
             return 0.0, 0.0, 0.0
         x, T = t / self.ramp, self.ramp
-        return (10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / T,
-                (60 * x - 180 * x**2 + 120 * x**3) / T**2)
+        return (
+            10 * x**3 - 15 * x**4 + 6 * x**5,
+            (30 * x**2 - 60 * x**3 + 30 * x**4) / T,
+            (60 * x - 180 * x**2 + 120 * x**3) / T**2,
+        )
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         b, bd, bdd = self._blend(t)

@@ -26,8 +26,9 @@ def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return closed_forms.mass_matrix(from_robot(model), q)
 
 
-def forward_dynamics(model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-                     rotors: bool = True) -> np.ndarray:
+def forward_dynamics(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, rotors: bool = True
+) -> np.ndarray:
     """Joint accelerations for joint torques ``tau`` (rigid transmission).
 
     With ``rotors`` the reflected rotor inertia ``j2mp^T Jm j2mp`` is added to H.
@@ -42,8 +43,12 @@ def forward_dynamics(model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.n
 def potential_energy(model: RobotModel, q: np.ndarray) -> float:
     """Gravitational potential energy of the links (J), zero at height 0."""
     frames = model.frames(q)
-    return float(-sum(link.mass * model.gravity @ (p + R @ link.com)
-                      for link, (R, p) in zip(model.links, frames[:-1], strict=True)))
+    return float(
+        -sum(
+            link.mass * model.gravity @ (p + R @ link.com)
+            for link, (R, p) in zip(model.links, frames[:-1], strict=True)
+        )
+    )
 
 
 def kinetic_energy(model: RobotModel, q: np.ndarray, qd: np.ndarray, rotors: bool = True) -> float:

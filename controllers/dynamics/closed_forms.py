@@ -17,7 +17,7 @@ from .tree import TreeModel, joint_transform
 def _base_frame(model: TreeModel, q: np.ndarray, qd: np.ndarray, parameters: np.ndarray):
     """Axes, body velocities and inertias in the base frame; the ancestor sets."""
     n = model.n
-    X0 = np.zeros((n, 6, 6))          # base -> body k
+    X0 = np.zeros((n, 6, 6))  # base -> body k
     for k in range(n):
         Xup = model.X_after[k] @ joint_transform(int(model.joint_type[k]), q[k]) @ model.X_before[k]
         p = model.parent[k]
@@ -45,7 +45,7 @@ def mass_matrix(model: TreeModel, q, parameters=None) -> np.ndarray:
 def coriolis_matrix(model: TreeModel, q, qd, parameters=None) -> np.ndarray:
     """Eq. 15, the C of eq. 12 (``dH/dt = C + C^T``)::
 
-        c_ij = d_i^T sum_k [ I_k (v_j x d_j) + 1/2 (v_k x* I_k d_j + d_j x* I_k v_k + I_k (d_j x v_k)) ]
+    c_ij = d_i^T sum_k [ I_k (v_j x d_j) + 1/2 (v_k x* I_k d_j + d_j x* I_k v_k + I_k (d_j x v_k)) ]
     """
     parameters = model.parameters if parameters is None else parameters
     d, v, inertia, anc = _base_frame(model, q, qd, parameters)
@@ -54,9 +54,9 @@ def coriolis_matrix(model: TreeModel, q, qd, parameters=None) -> np.ndarray:
     for k in range(n):
         Ik = inertia[k]
         for j in anc[k]:
-            column = (Ik @ cross_motion(v[j], d[j])
-                      + 0.5 * (cross_force(v[k], Ik @ d[j]) + cross_force(d[j], Ik @ v[k])
-                               + Ik @ cross_motion(d[j], v[k])))
+            column = Ik @ cross_motion(v[j], d[j]) + 0.5 * (
+                cross_force(v[k], Ik @ d[j]) + cross_force(d[j], Ik @ v[k]) + Ik @ cross_motion(d[j], v[k])
+            )
             for i in anc[k]:
                 C[i, j] += d[i] @ column
     return C

@@ -53,9 +53,9 @@ def pack_geometry(model: TreeModel) -> np.ndarray:
         E_a, r_a = split_transform(model.X_after[k])
         E_b, r_b = split_transform(model.X_before[k])
         geometry[k, PARENT], geometry[k, TYPE] = model.parent[k], model.joint_type[k]
-        geometry[k, E_AFTER:E_AFTER + 9], geometry[k, R_AFTER:R_AFTER + 3] = E_a.ravel(), r_a
-        geometry[k, E_BEFORE:E_BEFORE + 9], geometry[k, R_BEFORE:R_BEFORE + 3] = E_b.ravel(), r_b
-    geometry[:, AXIS:AXIS + 6] = model.axes
+        geometry[k, E_AFTER : E_AFTER + 9], geometry[k, R_AFTER : R_AFTER + 3] = E_a.ravel(), r_a
+        geometry[k, E_BEFORE : E_BEFORE + 9], geometry[k, R_BEFORE : R_BEFORE + 3] = E_b.ravel(), r_b
+    geometry[:, AXIS : AXIS + 6] = model.axes
     return geometry
 
 
@@ -71,12 +71,17 @@ def pack_constants(model: TreeModel, kd: np.ndarray, friction_eps: float) -> np.
 @njit(cache=True, inline="always")
 def _matmul3(A, B):
     """3x3 product of row-major 9-tuples."""
-    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
-            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
-            A[3] * B[0] + A[4] * B[3] + A[5] * B[6], A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
-            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
-            A[6] * B[0] + A[7] * B[3] + A[8] * B[6], A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
-            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+    return (
+        A[0] * B[0] + A[1] * B[3] + A[2] * B[6],
+        A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+        A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+        A[3] * B[0] + A[4] * B[3] + A[5] * B[6],
+        A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+        A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+        A[6] * B[0] + A[7] * B[3] + A[8] * B[6],
+        A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+        A[6] * B[2] + A[7] * B[5] + A[8] * B[8],
+    )
 
 
 @njit(cache=True, inline="always")
@@ -137,8 +142,14 @@ def _inertia_times(a, v):
     w0, w1, w2, u0, u1, u2 = v
     h0, h1, h2 = _cross(a[6], a[7], a[8], u0, u1, u2)
     k0, k1, k2 = _cross(a[6], a[7], a[8], w0, w1, w2)
-    return (a[0] * w0 + a[3] * w1 + a[4] * w2 + h0, a[3] * w0 + a[1] * w1 + a[5] * w2 + h1,
-            a[4] * w0 + a[5] * w1 + a[2] * w2 + h2, a[9] * u0 - k0, a[9] * u1 - k1, a[9] * u2 - k2)
+    return (
+        a[0] * w0 + a[3] * w1 + a[4] * w2 + h0,
+        a[3] * w0 + a[1] * w1 + a[5] * w2 + h1,
+        a[4] * w0 + a[5] * w1 + a[2] * w2 + h2,
+        a[9] * u0 - k0,
+        a[9] * u1 - k1,
+        a[9] * u2 - k2,
+    )
 
 
 @njit(cache=True, inline="always")
@@ -146,8 +157,18 @@ def _bilinear(x, y):
     """``[x^T R_i y]_i``, the 10 coefficients of ``x^T I(a) y`` (``spatial.inertia_bilinear``)."""
     c0, c1, c2 = _cross(y[3], y[4], y[5], x[0], x[1], x[2])
     d0, d1, d2 = _cross(x[3], x[4], x[5], y[0], y[1], y[2])
-    return (x[0] * y[0], x[1] * y[1], x[2] * y[2], x[0] * y[1] + x[1] * y[0], x[0] * y[2] + x[2] * y[0],
-            x[1] * y[2] + x[2] * y[1], c0 + d0, c1 + d1, c2 + d2, x[3] * y[3] + x[4] * y[4] + x[5] * y[5])
+    return (
+        x[0] * y[0],
+        x[1] * y[1],
+        x[2] * y[2],
+        x[0] * y[1] + x[1] * y[0],
+        x[0] * y[2] + x[2] * y[0],
+        x[1] * y[2] + x[2] * y[1],
+        c0 + d0,
+        c1 + d1,
+        c2 + d2,
+        x[3] * y[3] + x[4] * y[4] + x[5] * y[5],
+    )
 
 
 @njit(cache=True, inline="always")
@@ -157,8 +178,17 @@ def _row6(A, k, c):
 
 @njit(cache=True, inline="always")
 def _row9(A, k, c):
-    return A[k, c], A[k, c + 1], A[k, c + 2], A[k, c + 3], A[k, c + 4], A[k, c + 5], A[k, c + 6], A[k, c + 7], \
-        A[k, c + 8]
+    return (
+        A[k, c],
+        A[k, c + 1],
+        A[k, c + 2],
+        A[k, c + 3],
+        A[k, c + 4],
+        A[k, c + 5],
+        A[k, c + 6],
+        A[k, c + 7],
+        A[k, c + 8],
+    )
 
 
 @njit(cache=True, inline="always")
@@ -172,11 +202,11 @@ def _body_transform(geometry, k, q):
     g = geometry
     E_a, E_b = _row9(g, k, E_AFTER), _row9(g, k, E_BEFORE)
     r_a = (g[k, R_AFTER], g[k, R_AFTER + 1], g[k, R_AFTER + 2])
-    if g[k, TYPE] == 0.0:              # revolute about z: E_J = Rz(q)^T, r_J = 0
+    if g[k, TYPE] == 0.0:  # revolute about z: E_J = Rz(q)^T, r_J = 0
         c, s = np.cos(q), np.sin(q)
         E_j = (c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0)
         r_j = (0.0, 0.0, 0.0)
-    else:                               # prismatic along z
+    else:  # prismatic along z
         E_j = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         r_j = (0.0, 0.0, q)
     E_jb = _matmul3(E_j, E_b)
@@ -213,9 +243,15 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
     m = int(constants[C_ROTORS])
     eps = constants[C_EPS]
     q, qd, qd_r, qdd_r, s = x[0], x[1], x[2], x[3], x[4]
-    base = (constants[C_BASE], constants[C_BASE + 1], constants[C_BASE + 2], constants[C_BASE + 3],
-            constants[C_BASE + 4], constants[C_BASE + 5])
-    for k in range(n):                  # upward: eqs. 8-10 in body k's frame
+    base = (
+        constants[C_BASE],
+        constants[C_BASE + 1],
+        constants[C_BASE + 2],
+        constants[C_BASE + 3],
+        constants[C_BASE + 4],
+        constants[C_BASE + 5],
+    )
+    for k in range(n):  # upward: eqs. 8-10 in body k's frame
         E, r = _body_transform(geometry, k, q[k])
         for i in range(9):
             work[k, W_E + i] = E[i]
@@ -224,40 +260,95 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
         p = int(geometry[k, PARENT])
         dqr = (d[0] * qd_r[k], d[1] * qd_r[k], d[2] * qd_r[k], d[3] * qd_r[k], d[4] * qd_r[k], d[5] * qd_r[k])
         if p >= 0:
-            vp, wp, wdp = _motion(E, r, _row6(work, p, W_V)), _motion(E, r, _row6(work, p, W_W)), \
-                _motion(E, r, _row6(work, p, W_WD))
+            vp, wp, wdp = (
+                _motion(E, r, _row6(work, p, W_V)),
+                _motion(E, r, _row6(work, p, W_W)),
+                _motion(E, r, _row6(work, p, W_WD)),
+            )
             ep = _motion(E, r, _row6(work, p, W_S))
         else:
             vp, wp, wdp, ep = (0.0,) * 6, (0.0,) * 6, _motion(E, r, base), (0.0,) * 6
-        v = (vp[0] + d[0] * qd[k], vp[1] + d[1] * qd[k], vp[2] + d[2] * qd[k],
-             vp[3] + d[3] * qd[k], vp[4] + d[4] * qd[k], vp[5] + d[5] * qd[k])
+        v = (
+            vp[0] + d[0] * qd[k],
+            vp[1] + d[1] * qd[k],
+            vp[2] + d[2] * qd[k],
+            vp[3] + d[3] * qd[k],
+            vp[4] + d[4] * qd[k],
+            vp[5] + d[5] * qd[k],
+        )
         c = _cross_motion(v, dqr)
         _put6(work, k, W_V, v)
-        _put6(work, k, W_W, (wp[0] + dqr[0], wp[1] + dqr[1], wp[2] + dqr[2],
-                             wp[3] + dqr[3], wp[4] + dqr[4], wp[5] + dqr[5]))
-        _put6(work, k, W_WD, (wdp[0] + d[0] * qdd_r[k] + c[0], wdp[1] + d[1] * qdd_r[k] + c[1],
-                              wdp[2] + d[2] * qdd_r[k] + c[2], wdp[3] + d[3] * qdd_r[k] + c[3],
-                              wdp[4] + d[4] * qdd_r[k] + c[4], wdp[5] + d[5] * qdd_r[k] + c[5]))
+        _put6(
+            work,
+            k,
+            W_W,
+            (wp[0] + dqr[0], wp[1] + dqr[1], wp[2] + dqr[2], wp[3] + dqr[3], wp[4] + dqr[4], wp[5] + dqr[5]),
+        )
+        _put6(
+            work,
+            k,
+            W_WD,
+            (
+                wdp[0] + d[0] * qdd_r[k] + c[0],
+                wdp[1] + d[1] * qdd_r[k] + c[1],
+                wdp[2] + d[2] * qdd_r[k] + c[2],
+                wdp[3] + d[3] * qdd_r[k] + c[3],
+                wdp[4] + d[4] * qdd_r[k] + c[4],
+                wdp[5] + d[5] * qdd_r[k] + c[5],
+            ),
+        )
         _put6(work, k, W_F, (0.0,) * 6)
-        _put6(work, k, W_S, (ep[0] + d[0] * s[k], ep[1] + d[1] * s[k], ep[2] + d[2] * s[k],
-                             ep[3] + d[3] * s[k], ep[4] + d[4] * s[k], ep[5] + d[5] * s[k]))
-    rate0 = n                           # out = [tau | rate]
-    for k in range(n - 1, -1, -1):      # downward: link forces, torques, adaptation
-        ak = (a[10 * k], a[10 * k + 1], a[10 * k + 2], a[10 * k + 3], a[10 * k + 4], a[10 * k + 5],
-              a[10 * k + 6], a[10 * k + 7], a[10 * k + 8], a[10 * k + 9])
+        _put6(
+            work,
+            k,
+            W_S,
+            (
+                ep[0] + d[0] * s[k],
+                ep[1] + d[1] * s[k],
+                ep[2] + d[2] * s[k],
+                ep[3] + d[3] * s[k],
+                ep[4] + d[4] * s[k],
+                ep[5] + d[5] * s[k],
+            ),
+        )
+    rate0 = n  # out = [tau | rate]
+    for k in range(n - 1, -1, -1):  # downward: link forces, torques, adaptation
+        ak = (
+            a[10 * k],
+            a[10 * k + 1],
+            a[10 * k + 2],
+            a[10 * k + 3],
+            a[10 * k + 4],
+            a[10 * k + 5],
+            a[10 * k + 6],
+            a[10 * k + 7],
+            a[10 * k + 8],
+            a[10 * k + 9],
+        )
         v, w, wd = _row6(work, k, W_V), _row6(work, k, W_W), _row6(work, k, W_WD)
         wxv = _cross_motion(w, v)
-        y = (wd[0] + 0.5 * wxv[0], wd[1] + 0.5 * wxv[1], wd[2] + 0.5 * wxv[2],
-             wd[3] + 0.5 * wxv[3], wd[4] + 0.5 * wxv[4], wd[5] + 0.5 * wxv[5])
+        y = (
+            wd[0] + 0.5 * wxv[0],
+            wd[1] + 0.5 * wxv[1],
+            wd[2] + 0.5 * wxv[2],
+            wd[3] + 0.5 * wxv[3],
+            wd[4] + 0.5 * wxv[4],
+            wd[5] + 0.5 * wxv[5],
+        )
         Iy, Iw, Iv = _inertia_times(ak, y), _inertia_times(ak, w), _inertia_times(ak, v)
         g1, g2 = _cross_force(v, Iw), _cross_force(w, Iv)
         F = _row6(work, k, W_F)
-        F = (F[0] + Iy[0] + 0.5 * (g1[0] + g2[0]), F[1] + Iy[1] + 0.5 * (g1[1] + g2[1]),
-             F[2] + Iy[2] + 0.5 * (g1[2] + g2[2]), F[3] + Iy[3] + 0.5 * (g1[3] + g2[3]),
-             F[4] + Iy[4] + 0.5 * (g1[4] + g2[4]), F[5] + Iy[5] + 0.5 * (g1[5] + g2[5]))
+        F = (
+            F[0] + Iy[0] + 0.5 * (g1[0] + g2[0]),
+            F[1] + Iy[1] + 0.5 * (g1[1] + g2[1]),
+            F[2] + Iy[2] + 0.5 * (g1[2] + g2[2]),
+            F[3] + Iy[3] + 0.5 * (g1[3] + g2[3]),
+            F[4] + Iy[4] + 0.5 * (g1[4] + g2[4]),
+            F[5] + Iy[5] + 0.5 * (g1[5] + g2[5]),
+        )
         d = _row6(geometry, k, AXIS)
         out[k] = d[0] * F[0] + d[1] * F[1] + d[2] * F[2] + d[3] * F[3] + d[4] * F[4] + d[5] * F[5]
-        e = _row6(work, k, W_S)     # e = v - w, propagated from the s given (a dead zone shapes it)
+        e = _row6(work, k, W_S)  # e = v - w, propagated from the s given (a dead zone shapes it)
         b1 = _bilinear(e, y)
         b2 = _bilinear(_cross_motion(v, e), w)
         b3 = _bilinear(_cross_motion(w, e), v)
@@ -270,10 +361,11 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
             r = (work[k, W_R], work[k, W_R + 1], work[k, W_R + 2])
             Fp = _force_back(E, r, F)
             Fq = _row6(work, p, W_F)
-            _put6(work, p, W_F, (Fq[0] + Fp[0], Fq[1] + Fp[1], Fq[2] + Fp[2],
-                                 Fq[3] + Fp[3], Fq[4] + Fp[4], Fq[5] + Fp[5]))
+            _put6(
+                work, p, W_F, (Fq[0] + Fp[0], Fq[1] + Fp[1], Fq[2] + Fp[2], Fq[3] + Fp[3], Fq[4] + Fp[4], Fq[5] + Fp[5])
+            )
     rotor0, kd0 = 10 * n, C_KD
-    for i in range(m):                  # rotors through the transmission
+    for i in range(m):  # rotors through the transmission
         row = C_KD + n + i * n
         acc, gs = 0.0, 0.0
         for k in range(n):
@@ -283,7 +375,7 @@ def slotine_li_tick(geometry, constants, x, a, P, out, work):
             out[k] += a[rotor0 + i] * acc * constants[row + k]
         out[rate0 + rotor0 + i] = -P[rotor0 + i] * gs * acc
     friction0 = rotor0 + m
-    for k in range(n):                  # friction at the reference velocity, and -K_D s
+    for k in range(n):  # friction at the reference velocity, and -K_D s
         sign = np.tanh(qd_r[k] / eps) if eps > 0.0 else np.sign(qd_r[k]) * 1.0
         pos, neg = max(sign, 0.0), min(sign, 0.0)
         j = friction0 + 3 * k
@@ -316,7 +408,7 @@ class CompiledSlotineLi:
         self.kd, self.friction_eps = kd, float(friction_eps)
         self.geometry = pack_geometry(model)
         self.constants = pack_constants(model, kd, float(friction_eps))
-        self.x = np.zeros((5, n))       # q, qd, qd_r, qdd_r, s: write here and call step()
+        self.x = np.zeros((5, n))  # q, qd, qd_r, qdd_r, s: write here and call step()
         self.out = np.zeros(n + self.layout.size)
         self.work = np.zeros((n, WORKSPACE_COLUMNS))
         self.tau, self.rate = self.out[:n], self.out[n:]
@@ -331,6 +423,13 @@ class CompiledSlotineLi:
         """Torque ``Y a_hat - K_D s`` and adaptation rate ``-P Y^T s`` (views, overwritten next call)."""
         x = self.x
         x[0], x[1], x[2], x[3], x[4] = q, qd, qd_r, qdd_r, s
-        slotine_li_tick(self.geometry, self.constants, x, np.asarray(a_hat, dtype=float),
-                        np.asarray(P, dtype=float), self.out, self.work)
+        slotine_li_tick(
+            self.geometry,
+            self.constants,
+            x,
+            np.asarray(a_hat, dtype=float),
+            np.asarray(P, dtype=float),
+            self.out,
+            self.work,
+        )
         return self.tau, self.rate

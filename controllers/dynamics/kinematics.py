@@ -108,20 +108,20 @@ def tip_state(chain: Chain, q: np.ndarray, qd: np.ndarray | None = None) -> TipS
     tree = chain.tree
     n = tree.n
     qd = np.zeros(n) if qd is None else np.asarray(qd, dtype=float)
-    rotation, origin, twist = {}, {}, {}            # per body: base-frame pose and spatial velocity
-    S, Sdot = np.zeros((6, n)), np.zeros((6, n))    # spatial Jacobian [angular; linear] about the base origin
+    rotation, origin, twist = {}, {}, {}  # per body: base-frame pose and spatial velocity
+    S, Sdot = np.zeros((6, n)), np.zeros((6, n))  # spatial Jacobian [angular; linear] about the base origin
     axes = tree.axes
-    for k in chain.joints:                           # upward pass
+    for k in chain.joints:  # upward pass
         p = int(tree.parent[k])
         R_p, o_p = (rotation[p], origin[p]) if p >= 0 else (np.eye(3), np.zeros(3))
         R_rel, o_rel = _pose_of(tree.X_after[k] @ joint_transform(int(tree.joint_type[k]), q[k]) @ tree.X_before[k])
         R, o = R_p @ R_rel, o_p + R_p @ o_rel
         rotation[k], origin[k] = R, o
-        d = axes[k]                                  # body frame -> base coordinates: [R 0; o x R, R]
+        d = axes[k]  # body frame -> base coordinates: [R 0; o x R, R]
         axis = np.concatenate([R @ d[:3], R @ d[3:] + np.cross(o, R @ d[:3])])
         S[:, k] = axis
         twist[k] = (twist[p] if p >= 0 else np.zeros(6)) + axis * qd[k]
-        Sdot[:, k] = cross_motion(twist[k], axis)    # d/dt S_j = v_j x S_j
+        Sdot[:, k] = cross_motion(twist[k], axis)  # d/dt S_j = v_j x S_j
     R_b, o_b = rotation[chain.body], origin[chain.body]
     position, tool = o_b + R_b @ chain.tool_origin, R_b @ chain.tool_rotation
     S_w, S_v, Sd_w, Sd_v = S[:3], S[3:], Sdot[:3], Sdot[3:]

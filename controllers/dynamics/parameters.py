@@ -154,19 +154,21 @@ def _basis(vectors: list[np.ndarray], size: int, tolerance: float = 1e-10) -> np
 
 def _joint_transforms(model: TreeModel, k: int) -> list[np.ndarray]:
     """``X_k(q)`` (parent to body k) at the nodes that make a degree-2 condition hold for all q."""
-    return [model.X_after[k] @ joint_transform(int(model.joint_type[k]), q) @ model.X_before[k]
-            for q in _NODES[int(model.joint_type[k])]]
+    return [
+        model.X_after[k] @ joint_transform(int(model.joint_type[k]), q) @ model.X_before[k]
+        for q in _NODES[int(model.joint_type[k])]
+    ]
 
 
 @dataclass
 class _Reach:
     """What body k can do, in its own frame, over every state of the joints up to k."""
 
-    velocities: np.ndarray      # rows spanning its spatial velocities (U)
-    outer: np.ndarray           # rows spanning sym(u u'^T), u, u' at one state (W), flattened 6x6
-    gravity: np.ndarray         # rows spanning gravity as a base acceleration [0; -g] in its frame
-    axis_at_zero: dict          # ancestor joint j -> its motion axis at q = 0, in this frame
-    axis_variation: dict        # ancestor joint j -> rows spanning how that axis moves with q
+    velocities: np.ndarray  # rows spanning its spatial velocities (U)
+    outer: np.ndarray  # rows spanning sym(u u'^T), u, u' at one state (W), flattened 6x6
+    gravity: np.ndarray  # rows spanning gravity as a base acceleration [0; -g] in its frame
+    axis_at_zero: dict  # ancestor joint j -> its motion axis at q = 0, in this frame
+    axis_variation: dict  # ancestor joint j -> rows spanning how that axis moves with q
 
 
 def reachable_sets(model: TreeModel) -> list[_Reach]:
@@ -186,13 +188,18 @@ def reachable_sets(model: TreeModel) -> list[_Reach]:
             velocities = _basis([X @ u for X in Xs for u in up.velocities] + [d], 6)
             w_parent = [w.reshape(6, 6) for w in up.outer]
             cross = [np.outer(X @ u, d) for X in Xs for u in up.velocities]
-            outer = _basis([X @ w @ X.T for X in Xs for w in w_parent] + [c + c.T for c in cross]
-                           + [np.outer(d, d)], 36)
+            outer = _basis(
+                [X @ w @ X.T for X in Xs for w in w_parent] + [c + c.T for c in cross] + [np.outer(d, d)], 36
+            )
             gravity = _basis([X @ g for X in Xs for g in up.gravity], 6)
             at_zero = {j: X0 @ w0 for j, w0 in up.axis_at_zero.items()}
-            variation = {j: _basis([X @ v for X in Xs for v in up.axis_variation[j]]
-                                   + [(X - X0) @ up.axis_at_zero[j] for X in Xs[1:]], 6)
-                         for j in up.axis_at_zero}
+            variation = {
+                j: _basis(
+                    [X @ v for X in Xs for v in up.axis_variation[j]] + [(X - X0) @ up.axis_at_zero[j] for X in Xs[1:]],
+                    6,
+                )
+                for j in up.axis_at_zero
+            }
         at_zero[k], variation[k] = d.copy(), np.zeros((0, 6))
         sets.append(_Reach(velocities, outer, gravity, at_zero, variation))
     return sets
@@ -221,20 +228,20 @@ def unobservable_conditions(model: TreeModel, k: int, reach: list[_Reach]) -> tu
     """
     Xs, p, d = _joint_transforms(model, k), int(model.parent[k]), model.axes[k]
     X0 = Xs[0]
-    dR = np.array([d @ R for R in _PLACEMENT])                  # (10, 6): d^T R_i
-    rows, rotor_terms = [dR @ d], {0: (k, k)}                   # d^T dI d + M_kk = 0
+    dR = np.array([d @ R for R in _PLACEMENT])  # (10, 6): d^T R_i
+    rows, rotor_terms = [dR @ d], {0: (k, k)}  # d^T dI d + M_kk = 0
     up = reach[p] if p >= 0 else None
-    for j in (up.axis_at_zero if up else {}):                  # cross terms with each ancestor's rate
+    for j in up.axis_at_zero if up else {}:  # cross terms with each ancestor's rate
         rows += [dR @ (X @ v) for X in Xs for v in up.axis_variation[j]]
         rows += [dR @ ((X - X0) @ up.axis_at_zero[j]) for X in Xs[1:]]
         rotor_terms[len(rows)] = (k, j)
         rows.append(dR @ (X0 @ up.axis_at_zero[j]))
-    if up is not None:                                          # eq. 18 over the reachable velocities
+    if up is not None:  # eq. 18 over the reachable velocities
         for X in Xs[1:]:
             change = np.array([(X.T @ R @ X - X0.T @ R @ X0).ravel() for R in _PLACEMENT])
             rows += [change @ w for w in up.outer]
     gravity = up.gravity if up is not None else _basis([model.base_acceleration], 6)
-    rows += [dR @ (X @ g) for X in Xs for g in gravity]         # potential energy
+    rows += [dR @ (X @ g) for X in Xs for g in gravity]  # potential energy
     return np.array(rows), rotor_terms
 
 
@@ -292,7 +299,7 @@ def rule_base(model: TreeModel, tolerance: float = 1e-9) -> BaseParameters:
 
     def rotor_inertia(i: int, j: int) -> np.ndarray:
         row = np.zeros(inertial)
-        row[10 * n:] = model.rotor_map[:, i] * model.rotor_map[:, j]   # M_ij = sum_r G_ri G_rj Jm_r
+        row[10 * n :] = model.rotor_map[:, i] * model.rotor_map[:, j]  # M_ij = sum_r G_ri G_rj Jm_r
         return row
 
     conditions = []
@@ -309,8 +316,9 @@ def rule_base(model: TreeModel, tolerance: float = 1e-9) -> BaseParameters:
             X0 = model.X_after[k] @ joint_transform(int(model.joint_type[k]), 0.0) @ model.X_before[k]
             effective[p] = effective[p] + transfer_matrix(X0) @ effective[k]
     Z, scale = _null_space(np.vstack(conditions), inertial, tolerance)
-    order = list(range(10 * n, inertial)) + [10 * k + i for k in reversed(range(n))
-                                             for i in elimination_order(model, k)]
+    order = list(range(10 * n, inertial)) + [
+        10 * k + i for k in reversed(range(n)) for i in elimination_order(model, k)
+    ]
     dependent = np.array(_choose_dependent(Z, order), dtype=int)
     independent = np.array(sorted(set(range(inertial)) - set(dependent.tolist())), dtype=int)
     # a_I - N_I N_D^-1 a_D with N = Z / scale, in coordinates scaled to match
@@ -338,8 +346,9 @@ def elimination_order(model: TreeModel, k: int) -> list[int]:
         first = [b, a, _PRODUCT[frozenset((a, b))], _PRODUCT[frozenset((a, c))], _PRODUCT[frozenset((b, c))], c]
     else:
         first = [9, _FIRST_MOMENT[c], b]
-    return first + [i for i in (a, b, c, 3, 4, 5, _FIRST_MOMENT[a], _FIRST_MOMENT[b], _FIRST_MOMENT[c], 9)
-                    if i not in first]
+    return first + [
+        i for i in (a, b, c, 3, 4, 5, _FIRST_MOMENT[a], _FIRST_MOMENT[b], _FIRST_MOMENT[c], 9) if i not in first
+    ]
 
 
 def _grouped(model: TreeModel, independent: np.ndarray, dependent: np.ndarray, K: np.ndarray) -> BaseParameters:
@@ -365,8 +374,9 @@ def _grouped(model: TreeModel, independent: np.ndarray, dependent: np.ndarray, K
 # --------------------------------------------------------------------------- the numerical cross-check
 
 
-def stacked_regressor(model: TreeModel, samples: int, rng: np.random.Generator,
-                      friction_eps: float = 0.05) -> np.ndarray:
+def stacked_regressor(
+    model: TreeModel, samples: int, rng: np.random.Generator, friction_eps: float = 0.05
+) -> np.ndarray:
     """Regressors at random states, stacked: shape (samples * n, p)."""
     n = model.n
     rows = []
@@ -380,8 +390,13 @@ def _default_samples(model: TreeModel) -> int:
     return max(10, int(np.ceil(3 * ParameterLayout(model.n, len(model.rotor_inertia)).size / model.n)))
 
 
-def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
-                   tolerance: float = 1e-8, stacked: np.ndarray | None = None) -> BaseParameters:
+def numerical_base(
+    model: TreeModel,
+    samples: int | None = None,
+    seed: int = 0,
+    tolerance: float = 1e-8,
+    stacked: np.ndarray | None = None,
+) -> BaseParameters:
     """The base parameters by QR with column pivoting of stacked regressors.
 
     Parameters
@@ -396,8 +411,11 @@ def numerical_base(model: TreeModel, samples: int | None = None, seed: int = 0,
     """
     layout = ParameterLayout(model.n, len(model.rotor_inertia))
     p = layout.size
-    W = stacked if stacked is not None else \
-        stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
+    W = (
+        stacked
+        if stacked is not None
+        else stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
+    )
     norms = np.linalg.norm(W, axis=0)
     # Columns that vanish identically (a parameter that never enters, like the
     # mass of a link turning about a fixed vertical axis) carry only round-off;
@@ -439,10 +457,12 @@ def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = No
     sv = np.linalg.svd(Wb, compute_uv=False)
     U, _, _ = np.linalg.svd(Wb, full_matrices=False)
     outside = W[:, live] - U @ (U.T @ W[:, live])
-    return {"numerical_rank": numerical_base(model, stacked=W).count,
-            "base_rank": int(np.sum(sv > 1e-8 * sv[0])),
-            "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
-            "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live]))}
+    return {
+        "numerical_rank": numerical_base(model, stacked=W).count,
+        "base_rank": int(np.sum(sv > 1e-8 * sv[0])),
+        "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
+        "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live])),
+    }
 
 
 # --------------------------------------------------------------------------- CLI
@@ -453,7 +473,13 @@ def summary(tree: TreeModel) -> dict:
     base = rule_base(tree)
     check = cross_check(tree, base)
     friction = 3 * tree.n
-    return {"robot": tree.name, "count": base.count, "inertial": base.count - friction, "friction": friction,
-            "numerical_rank": check["numerical_rank"], "torque_mismatch": check["torque_mismatch"],
-            "column_space_residual": check["column_space_residual"],
-            "parameters": [{"name": n, "expression": e} for n, e in base.expressions()]}
+    return {
+        "robot": tree.name,
+        "count": base.count,
+        "inertial": base.count - friction,
+        "friction": friction,
+        "numerical_rank": check["numerical_rank"],
+        "torque_mismatch": check["torque_mismatch"],
+        "column_space_residual": check["column_space_residual"],
+        "parameters": [{"name": n, "expression": e} for n, e in base.expressions()],
+    }

@@ -42,14 +42,14 @@ import numpy as np
 
 # The 10 basis matrices J(e_i) of the pseudo-inertia, for the parameter order of spatial.PARAMETER_NAMES.
 _BASIS = np.zeros((10, 4, 4))
-for _axis in range(3):                                  # Jxx, Jyy, Jzz: 1/2 tr(J) 1 - J on the diagonal
+for _axis in range(3):  # Jxx, Jyy, Jzz: 1/2 tr(J) 1 - J on the diagonal
     _BASIS[_axis, :3, :3] = 0.5 * np.eye(3)
     _BASIS[_axis, _axis, _axis] -= 1.0
-for _index, (_i, _j) in zip((3, 4, 5), ((0, 1), (0, 2), (1, 2)), strict=True):   # Jxy, Jxz, Jyz
+for _index, (_i, _j) in zip((3, 4, 5), ((0, 1), (0, 2), (1, 2)), strict=True):  # Jxy, Jxz, Jyz
     _BASIS[_index, _i, _j] = _BASIS[_index, _j, _i] = -1.0
-for _axis in range(3):                                  # px, py, pz
+for _axis in range(3):  # px, py, pz
     _BASIS[6 + _axis, _axis, 3] = _BASIS[6 + _axis, 3, _axis] = 1.0
-_BASIS[9, 3, 3] = 1.0                                   # m
+_BASIS[9, 3, 3] = 1.0  # m
 
 
 def pseudo_inertia(a: np.ndarray) -> np.ndarray:
@@ -75,7 +75,7 @@ class _Body:
     def __init__(self, weights: np.ndarray, mu: float):
         self.W, self.mu = weights, mu
         self.a = np.zeros(10)
-        self.a[[0, 1, 2, 9]] = 1.0                      # J(a) = 1/2 I3 (+) 1: a feasible start
+        self.a[[0, 1, 2, 9]] = 1.0  # J(a) = 1/2 I3 (+) 1: a feasible start
         self.a = self.solve(np.zeros(10))
 
     def _terms(self, a: np.ndarray, theta: np.ndarray):
@@ -86,9 +86,9 @@ class _Body:
         inverse = np.linalg.inv(J)
         log_det = 2.0 * np.sum(np.log(np.diag(L)))
         value = 0.5 * a @ (self.W * a) - self.mu * log_det - theta @ a
-        projected = np.einsum("ij,kji->k", inverse, _BASIS)                 # tr(J^-1 E_k)
+        projected = np.einsum("ij,kji->k", inverse, _BASIS)  # tr(J^-1 E_k)
         gradient = self.W * a - self.mu * projected - theta
-        products = np.einsum("ij,kjl->kil", inverse, _BASIS)                # J^-1 E_k
+        products = np.einsum("ij,kjl->kil", inverse, _BASIS)  # J^-1 E_k
         hessian = np.diag(self.W) + self.mu * np.einsum("kij,lji->kl", products, products)
         return value, gradient, hessian
 
@@ -104,13 +104,13 @@ class _Body:
             if decrement <= 1e-15 * (abs(value) + self.mu):
                 break
             t = 1.0
-            for _halving in range(30):                  # stay in the set and decrease psi
+            for _halving in range(30):  # stay in the set and decrease psi
                 trial = self._terms(a + t * step, theta)
                 if trial is not None and trial[0] <= value - 0.25 * t * decrement:
                     break
                 t *= 0.5
             else:
-                break                                   # no descent left: at round-off
+                break  # no descent left: at round-off
             a, terms = a + t * step, trial
         return a
 
@@ -148,7 +148,7 @@ class MirrorMap:
             if np.any(gains <= 0):
                 raise ValueError(f"body {k + 1}: no gain to weigh its parameters by")
             self.bodies.append(_Body(1.0 / gains, self.mu))
-        self.scalar_gain = self.P[10 * n:]
+        self.scalar_gain = self.P[10 * n :]
 
     def estimates(self, theta: np.ndarray) -> np.ndarray:
         """``a_hat`` with ``grad psi(a_hat) = theta``: every body realisable, rotors and friction >= 0."""
@@ -156,10 +156,10 @@ class MirrorMap:
         out = np.empty_like(theta)
         n = self.n
         for k, body in enumerate(self.bodies):
-            body.a = body.solve(theta[10 * k: 10 * k + 10])
-            out[10 * k: 10 * k + 10] = body.a
-        gain, t = self.scalar_gain, theta[10 * n:]
+            body.a = body.solve(theta[10 * k : 10 * k + 10])
+            out[10 * k : 10 * k + 10] = body.a
+        gain, t = self.scalar_gain, theta[10 * n :]
         # 1/2 a^2 / P - mu log a: a / P - mu / a = theta, the positive root (0 where the gain is 0).
         pt = gain * t
-        out[10 * n:] = np.where(gain > 0, 0.5 * (pt + np.sqrt(pt * pt + 4.0 * self.mu * gain)), 0.0)
+        out[10 * n :] = np.where(gain > 0, 0.5 * (pt + np.sqrt(pt * pt + 4.0 * self.mu * gain)), 0.0)
         return out

@@ -19,8 +19,12 @@ def _fixed_part(alpha: float, a: float, d: float, theta_offset: float):
     def rot(axis, angle):
         return pin.SE3(pin.utils.rotate(axis, angle), np.zeros(3))
 
-    return (rot("z", theta_offset) * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
-            * pin.SE3(np.eye(3), np.array([a, 0.0, 0.0])) * rot("x", alpha))
+    return (
+        rot("z", theta_offset)
+        * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+        * pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
+        * rot("x", alpha)
+    )
 
 
 def to_pinocchio(model: RobotModel):

@@ -132,6 +132,7 @@ class RobotModel:
         I_p = Rt @ inertia_matrix(inertia) @ Rt.T
         m = last.mass + mass
         c = (last.mass * last.com + mass * c_p) / m
+
         # Parallel-axis theorem: both tensors moved to the combined COM.
         def about_c(tensor, mi, ci):
             r = ci - c
@@ -154,9 +155,21 @@ def load_robot(path: Path | str) -> RobotModel:
     try:
         robot, joints, tool = data["robot"], data["joint"], data["tool"]
         n = robot["dof"]
-        links = tuple(Link(j["name"], j["alpha"], j["a"], j["d"], j["theta_offset"], j["mass"],
-                           np.array(j["com"], dtype=float), inertia_matrix(j["inertia"]),
-                           j.get("q_min", -np.inf), j.get("q_max", np.inf)) for j in joints)
+        links = tuple(
+            Link(
+                j["name"],
+                j["alpha"],
+                j["a"],
+                j["d"],
+                j["theta_offset"],
+                j["mass"],
+                np.array(j["com"], dtype=float),
+                inertia_matrix(j["inertia"]),
+                j.get("q_min", -np.inf),
+                j.get("q_max", np.inf),
+            )
+            for j in joints
+        )
         j2mp = np.array(data["transmission"]["j2mp"], dtype=float)
         rotor = np.array(data["motor"]["rotor_inertia"], dtype=float)
         tool_dh = (tool["alpha"], tool["a"], tool["d"], tool["theta_offset"])

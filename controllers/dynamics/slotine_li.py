@@ -69,8 +69,8 @@ class ParameterLayout:
     def split(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Views ``(links (n, 10), rotors (m,), friction (n, 3))`` of a parameter vector."""
         links = a[: 10 * self.n].reshape(self.n, 10)
-        rotors = a[10 * self.n: 10 * self.n + self.rotors]
-        friction = a[10 * self.n + self.rotors:].reshape(self.n, 3)
+        rotors = a[10 * self.n : 10 * self.n + self.rotors]
+        friction = a[10 * self.n + self.rotors :].reshape(self.n, 3)
         return links, rotors, friction
 
     def names(self) -> list[str]:
@@ -99,17 +99,45 @@ def friction_basis(qd_r: float, eps: float) -> tuple[float, float]:
     return max(sign, 0.0), min(sign, 0.0)
 
 
-def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
-              q, qd, qd_r, qdd_r, s, a_links, a_rotors, a_friction, kd, friction_eps,
-              P_links, P_rotors, P_friction, tau, rate_links, rate_rotors, rate_friction,
-              Xup, v, w, wd, F, e):
+def recursion(
+    parent,
+    joint_type,
+    X_before,
+    X_after,
+    axes,
+    base_acc,
+    rotor_map,
+    q,
+    qd,
+    qd_r,
+    qdd_r,
+    s,
+    a_links,
+    a_rotors,
+    a_friction,
+    kd,
+    friction_eps,
+    P_links,
+    P_rotors,
+    P_friction,
+    tau,
+    rate_links,
+    rate_rotors,
+    rate_friction,
+    Xup,
+    v,
+    w,
+    wd,
+    F,
+    e,
+):
     """One Table-1 pass: ``tau = Y a - K_D s`` and ``rate = -P Y^T s``, in O(n).
 
     All arguments are arrays (outputs and workspace preallocated); see
     :class:`SlotineLi` for their shapes.
     """
     n = q.shape[0]
-    for k in range(n):                      # upward: eqs. 8-10, in body k's frame
+    for k in range(n):  # upward: eqs. 8-10, in body k's frame
         X = X_after[k] @ joint_transform(joint_type[k], q[k]) @ X_before[k]
         Xup[k] = X
         d = axes[k]
@@ -126,7 +154,7 @@ def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
             e[k] = d * s[k]
     for k in range(n):
         F[k] = 0.0
-    for k in range(n - 1, -1, -1):          # downward: link forces, torques, adaptation
+    for k in range(n - 1, -1, -1):  # downward: link forces, torques, adaptation
         inertia = inertia_from_parameters(a_links[k])
         Iw = inertia @ w[k]
         Iv = inertia @ v[k]
@@ -134,18 +162,21 @@ def recursion(parent, joint_type, X_before, X_after, axes, base_acc, rotor_map,
         f = inertia @ wd[k] + 0.5 * (cross_force(v[k], Iw) + cross_force(w[k], Iv) + inertia @ wxv)
         F[k] += f
         tau[k] = axes[k] @ F[k]
-        rate = (inertia_bilinear(e[k], wd[k] + 0.5 * wxv) - 0.5 * inertia_bilinear(cross_motion(v[k], e[k]), w[k])
-                - 0.5 * inertia_bilinear(cross_motion(w[k], e[k]), v[k]))
+        rate = (
+            inertia_bilinear(e[k], wd[k] + 0.5 * wxv)
+            - 0.5 * inertia_bilinear(cross_motion(v[k], e[k]), w[k])
+            - 0.5 * inertia_bilinear(cross_motion(w[k], e[k]), v[k])
+        )
         rate_links[k] = -P_links[k] * rate
         p = parent[k]
         if p >= 0:
             F[p] += np.ascontiguousarray(Xup[k].T) @ F[k]
-    for i in range(rotor_map.shape[0]):     # rotors through the transmission
+    for i in range(rotor_map.shape[0]):  # rotors through the transmission
         g = rotor_map[i]
         acc = g @ qdd_r
         tau += a_rotors[i] * acc * g
         rate_rotors[i] = -P_rotors[i] * (g @ s) * acc
-    for k in range(n):                      # friction at the reference velocity, and -K_D s
+    for k in range(n):  # friction at the reference velocity, and -K_D s
         pos, neg = friction_basis(qd_r[k], friction_eps)
         tau[k] += a_friction[k, 0] * pos + a_friction[k, 1] * neg + a_friction[k, 2] * qd_r[k] - kd[k] * s[k]
         rate_friction[k, 0] = -P_friction[k, 0] * s[k] * pos
@@ -172,14 +203,25 @@ class SlotineLi:
         self.layout = ParameterLayout(n, m)
         self.kd = np.zeros(n) if kd is None else np.asarray(kd, dtype=float)
         self.friction_eps = float(friction_eps)
-        self._geometry = (model.parent.astype(np.int64), model.joint_type.astype(np.int64),
-                          np.ascontiguousarray(model.X_before), np.ascontiguousarray(model.X_after),
-                          np.ascontiguousarray(model.axes), model.base_acceleration,
-                          np.ascontiguousarray(model.rotor_map, dtype=float))
+        self._geometry = (
+            model.parent.astype(np.int64),
+            model.joint_type.astype(np.int64),
+            np.ascontiguousarray(model.X_before),
+            np.ascontiguousarray(model.X_after),
+            np.ascontiguousarray(model.axes),
+            model.base_acceleration,
+            np.ascontiguousarray(model.rotor_map, dtype=float),
+        )
         self.tau = np.zeros(n)
         self.rate = np.zeros(self.layout.size)
-        self._workspace = (np.zeros((n, 6, 6)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)),
-                           np.zeros((n, 6)), np.zeros((n, 6)))
+        self._workspace = (
+            np.zeros((n, 6, 6)),
+            np.zeros((n, 6)),
+            np.zeros((n, 6)),
+            np.zeros((n, 6)),
+            np.zeros((n, 6)),
+            np.zeros((n, 6)),
+        )
 
     def tick(self, q, qd, qd_r, qdd_r, s, a_hat, P) -> tuple[np.ndarray, np.ndarray]:
         """Torque ``Y a_hat - K_D s`` and adaptation rate ``-P Y^T s`` (P diagonal, as a vector).
@@ -189,10 +231,27 @@ class SlotineLi:
         links, rotors, friction = self.layout.split(np.asarray(a_hat, dtype=float))
         P_links, P_rotors, P_friction = self.layout.split(np.asarray(P, dtype=float))
         rate_links, rate_rotors, rate_friction = self.layout.split(self.rate)
-        recursion(*self._geometry, np.asarray(q, float), np.asarray(qd, float), np.asarray(qd_r, float),
-                  np.asarray(qdd_r, float), np.asarray(s, float), links, rotors, friction, self.kd,
-                  self.friction_eps, P_links, P_rotors, P_friction, self.tau, rate_links, rate_rotors,
-                  rate_friction, *self._workspace)
+        recursion(
+            *self._geometry,
+            np.asarray(q, float),
+            np.asarray(qd, float),
+            np.asarray(qd_r, float),
+            np.asarray(qdd_r, float),
+            np.asarray(s, float),
+            links,
+            rotors,
+            friction,
+            self.kd,
+            self.friction_eps,
+            P_links,
+            P_rotors,
+            P_friction,
+            self.tau,
+            rate_links,
+            rate_rotors,
+            rate_friction,
+            *self._workspace,
+        )
         return self.tau, self.rate
 
 
@@ -215,15 +274,13 @@ def regressor(model: TreeModel, q, qd, qd_r, qdd_r, friction_eps: float = 0.0) -
         Xup[k] = X
         v[k] = (X @ v[p] if p >= 0 else 0.0) + d * qd[k]
         w[k] = (X @ w[p] if p >= 0 else 0.0) + d * qd_r[k]
-        wd[k] = (X @ wd[p] if p >= 0 else X @ model.base_acceleration) + d * qdd_r[k] \
-            + cross_motion(v[k], d * qd_r[k])
+        wd[k] = (X @ wd[p] if p >= 0 else X @ model.base_acceleration) + d * qdd_r[k] + cross_motion(v[k], d * qd_r[k])
     for k in range(n):
-        Iw, Iv = _PLACEMENT @ w[k], _PLACEMENT @ v[k]          # (10, 6): R_i w, R_i v
-        A = (_PLACEMENT @ (wd[k] + 0.5 * cross_motion(w[k], v[k]))).T \
-            + 0.5 * (crf(v[k]) @ Iw.T + crf(w[k]) @ Iv.T)
+        Iw, Iv = _PLACEMENT @ w[k], _PLACEMENT @ v[k]  # (10, 6): R_i w, R_i v
+        A = (_PLACEMENT @ (wd[k] + 0.5 * cross_motion(w[k], v[k]))).T + 0.5 * (crf(v[k]) @ Iw.T + crf(w[k]) @ Iv.T)
         j = k
-        while j >= 0:                                           # the force loads joint k and its ancestors
-            Y[j, 10 * k: 10 * k + 10] = axes[j] @ A
+        while j >= 0:  # the force loads joint k and its ancestors
+            Y[j, 10 * k : 10 * k + 10] = axes[j] @ A
             A = Xup[j].T @ A
             j = int(model.parent[j])
     for i, g in enumerate(model.rotor_map):

@@ -113,14 +113,22 @@ def from_robot(robot: RobotModel) -> TreeModel:
         R, p = dh_transform(link.alpha, link.a, link.d, link.theta_offset)
         after.append(homogeneous_to_motion(R, p))
     params = np.array([parameters_of(link.mass, link.com, link.inertia) for link in robot.links])
-    return TreeModel(parent=np.arange(-1, n - 1), joint_type=np.zeros(n, dtype=np.int64),
-                     X_before=np.repeat(np.eye(6)[None], n, axis=0), X_after=np.array(after),
-                     parameters=params, gravity=robot.gravity.copy(), rotor_map=robot.j2mp.copy(),
-                     rotor_inertia=robot.rotor_inertia.copy(), name=robot.name)
+    return TreeModel(
+        parent=np.arange(-1, n - 1),
+        joint_type=np.zeros(n, dtype=np.int64),
+        X_before=np.repeat(np.eye(6)[None], n, axis=0),
+        X_after=np.array(after),
+        parameters=params,
+        gravity=robot.gravity.copy(),
+        rotor_map=robot.j2mp.copy(),
+        rotor_inertia=robot.rotor_inertia.copy(),
+        name=robot.name,
+    )
 
 
-def random_tree(n: int, rng: np.random.Generator, prismatic: float = 0.3, branching: bool = True,
-                rotors: int = 0) -> TreeModel:
+def random_tree(
+    n: int, rng: np.random.Generator, prismatic: float = 0.3, branching: bool = True, rotors: int = 0
+) -> TreeModel:
     """A seeded random tree for tests: random joint types, frames and (physical) inertias."""
     from scipy.spatial.transform import Rotation
 
@@ -142,14 +150,22 @@ def random_tree(n: int, rng: np.random.Generator, prismatic: float = 0.3, branch
         inertia = 0.05 * (A @ A.T + 0.5 * np.eye(3))  # positive definite
         params.append(parameters_of(mass, rng.normal(0.0, 0.2, 3), inertia))
     rotor_map = rng.normal(0.0, 10.0, (rotors, n))
-    return TreeModel(parent=parent, joint_type=jtype, X_before=np.array(before),
-                     X_after=np.repeat(np.eye(6)[None], n, axis=0), parameters=np.array(params),
-                     gravity=np.array([0.0, 0.0, -9.81]), rotor_map=rotor_map,
-                     rotor_inertia=rng.uniform(1e-5, 1e-4, rotors), name=f"random{n}")
+    return TreeModel(
+        parent=parent,
+        joint_type=jtype,
+        X_before=np.array(before),
+        X_after=np.repeat(np.eye(6)[None], n, axis=0),
+        parameters=np.array(params),
+        gravity=np.array([0.0, 0.0, -9.81]),
+        rotor_map=rotor_map,
+        rotor_inertia=rng.uniform(1e-5, 1e-4, rotors),
+        name=f"random{n}",
+    )
 
 
-def random_chain(n: int, rng: np.random.Generator, prismatic: float = 0.3, gravity_along_first_axis: bool = True,
-                 rotors: int = 0) -> TreeModel:
+def random_chain(
+    n: int, rng: np.random.Generator, prismatic: float = 0.3, gravity_along_first_axis: bool = True, rotors: int = 0
+) -> TreeModel:
     """A seeded random serial chain in standard DH form, for the base-parameter tests.
 
     Each joint is prismatic with probability ``prismatic``; each twist is 0,
@@ -175,7 +191,14 @@ def random_chain(n: int, rng: np.random.Generator, prismatic: float = 0.3, gravi
     if not gravity_along_first_axis:
         direction = rng.normal(size=3)
         gravity = -9.81 * direction / np.linalg.norm(direction)
-    return TreeModel(parent=np.arange(-1, n - 1), joint_type=jtype, X_before=np.repeat(np.eye(6)[None], n, axis=0),
-                     X_after=np.array(after), parameters=np.array(params), gravity=gravity,
-                     rotor_map=rng.normal(0.0, 10.0, (rotors, n)) * (rng.random((rotors, n)) < 0.5),
-                     rotor_inertia=rng.uniform(1e-5, 1e-4, rotors), name=f"chain{n}")
+    return TreeModel(
+        parent=np.arange(-1, n - 1),
+        joint_type=jtype,
+        X_before=np.repeat(np.eye(6)[None], n, axis=0),
+        X_after=np.array(after),
+        parameters=np.array(params),
+        gravity=gravity,
+        rotor_map=rng.normal(0.0, 10.0, (rotors, n)) * (rng.random((rotors, n)) < 0.5),
+        rotor_inertia=rng.uniform(1e-5, 1e-4, rotors),
+        name=f"chain{n}",
+    )

@@ -40,8 +40,10 @@ import numpy as np
 
 EPS = 1e-9
 # Arms of the example-robot-data package (pip install example-robot-data): URDF and tip link.
-EXAMPLE_ARMS = {"panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
-                "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0")}
+EXAMPLE_ARMS = {
+    "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+}
 
 
 def example_robot_urdf(name: str) -> tuple[Path, str]:
@@ -64,7 +66,7 @@ class UrdfJoint:
     kind: str
     parent: str
     child: str
-    origin: np.ndarray            # 4x4 in the parent link's frame
+    origin: np.ndarray  # 4x4 in the parent link's frame
     axis: np.ndarray
     lower: float = -math.pi
     upper: float = math.pi
@@ -77,15 +79,19 @@ class UrdfJoint:
 class UrdfLink:
     name: str
     mass: float = 0.0
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))        # in the link frame
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))  # in the link frame
     inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # about the COM, link frame
 
 
 def _rpy(r: float, p: float, y: float) -> np.ndarray:
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def _origin(element) -> np.ndarray:
@@ -108,16 +114,22 @@ def parse_urdf(path: Path | str) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoi
             link.mass = float(inertial.find("mass").get("value"))
             i = inertial.find("inertia")
             v = {k: float(i.get(k, 0.0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
-            tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
-                               [v["ixz"], v["iyz"], v["izz"]]])
+            tensor = np.array(
+                [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+            )
             link.com, link.inertia = T[:3, 3].copy(), T[:3, :3] @ tensor @ T[:3, :3].T
         links[link.name] = link
     joints = {}
     for el in root.findall("joint"):
         axis = el.find("axis")
-        joint = UrdfJoint(el.get("name"), el.get("type"), el.find("parent").get("link"), el.find("child").get("link"),
-                          _origin(el.find("origin")),
-                          np.array([float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]))
+        joint = UrdfJoint(
+            el.get("name"),
+            el.get("type"),
+            el.find("parent").get("link"),
+            el.find("child").get("link"),
+            _origin(el.find("origin")),
+            np.array([float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]),
+        )
         limit, dynamics = el.find("limit"), el.find("dynamics")
         if limit is not None and joint.kind == "revolute":
             joint.lower, joint.upper = float(limit.get("lower", -math.pi)), float(limit.get("upper", math.pi))
@@ -197,7 +209,7 @@ def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray
     """Standard DH frames fitted to joint axis lines: (R, o) of frames 0..n, and (alpha, a, d, theta0) per joint."""
     n = len(axes)
     z0 = axes[0]
-    o0 = points[0] - (points[0] @ z0) * z0      # the point of axis 1 nearest the root origin
+    o0 = points[0] - (points[0] @ z0) * z0  # the point of axis 1 nearest the root origin
     x0 = base_x - (base_x @ z0) * z0
     if np.linalg.norm(x0) < 1e-6:
         x0 = np.array([0.0, 1.0, 0.0]) - z0[1] * z0
@@ -210,7 +222,7 @@ def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray
         if i + 1 < n:
             z, p = axes[i + 1], points[i + 1]
             cross = np.cross(z_prev, z)
-            if np.linalg.norm(cross) > EPS:       # skew or intersecting: the common normal
+            if np.linalg.norm(cross) > EPS:  # skew or intersecting: the common normal
                 w = o_prev - p
                 b, d_, e = z_prev @ z, z_prev @ w, z @ w
                 denom = 1.0 - b * b
@@ -218,13 +230,13 @@ def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray
                 P, Q = o_prev + s * z_prev, p + t * z
                 a = np.linalg.norm(Q - P)
                 x = (Q - P) / a if a > EPS else cross / np.linalg.norm(cross)
-            else:                                 # parallel: the normal through o_(i-1)
+            else:  # parallel: the normal through o_(i-1)
                 s = 0.0
                 P = o_prev
                 Q = p + ((o_prev - p) @ z) * z
                 a = np.linalg.norm(Q - P)
                 x = (Q - P) / a if a > EPS else x_prev
-        else:                                     # the last frame: at the tip link's origin, z along axis n
+        else:  # the last frame: at the tip link's origin, z along axis n
             z = z_prev
             s = (tip - o_prev) @ z_prev
             P = o_prev + s * z_prev
@@ -240,8 +252,15 @@ def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray
     return frames, params
 
 
-def robot_tables(urdf: Path | str, tip: str, name: str, gear: float = 100.0, rotor_inertia: float = 1e-5,
-                 joint_stiffness: float = 3e4, gravity=(0.0, 0.0, -9.81)) -> dict:
+def robot_tables(
+    urdf: Path | str,
+    tip: str,
+    name: str,
+    gear: float = 100.0,
+    rotor_inertia: float = 1e-5,
+    joint_stiffness: float = 3e4,
+    gravity=(0.0, 0.0, -9.81),
+) -> dict:
     """The robot file's tables (for ``tomllib``-style dumping) of the URDF chain from its root to ``tip``."""
     links, joints = parse_urdf(urdf)
     root, pose = _zero_pose(links, joints)
@@ -266,33 +285,63 @@ def robot_tables(urdf: Path | str, tip: str, name: str, gear: float = 100.0, rot
         R, o = frames[i + 1]
         mass, com, inertia = _lumped(body, links, pose)
         c, I_ = R.T @ (com - o), R.T @ inertia @ R
-        joint_tables.append({
-            "name": j.name, "alpha": alpha, "a": a, "d": d, "theta_offset": theta0,
-            "q_min": j.lower if j.kind == "revolute" else -math.pi,
-            "q_max": j.upper if j.kind == "revolute" else math.pi,
-            "mass": mass, "com": [float(x) for x in c],
-            "inertia": [float(I_[0, 0]), float(I_[1, 1]), float(I_[2, 2]), float(I_[0, 1]), float(I_[0, 2]),
-                        float(I_[1, 2])],
-        })
+        joint_tables.append(
+            {
+                "name": j.name,
+                "alpha": alpha,
+                "a": a,
+                "d": d,
+                "theta_offset": theta0,
+                "q_min": j.lower if j.kind == "revolute" else -math.pi,
+                "q_max": j.upper if j.kind == "revolute" else math.pi,
+                "mass": mass,
+                "com": [float(x) for x in c],
+                "inertia": [
+                    float(I_[0, 0]),
+                    float(I_[1, 1]),
+                    float(I_[2, 2]),
+                    float(I_[0, 1]),
+                    float(I_[0, 2]),
+                    float(I_[1, 2]),
+                ],
+            }
+        )
     R0 = frames[0][0]
     motor_stiffness = joint_stiffness / gear**2
     return {
-        "robot": {"name": name, "description": f"{name} from {Path(urdf).name} (root '{root}' to '{tip}'), "
-                  "standard DH fitted by controllers.dynamics.urdf", "dof": n,
-                  "gravity": [float(x) for x in R0.T @ np.asarray(gravity, dtype=float)],
-                  "source_urdf": str(Path(urdf).name), "tip_link": tip,
-                  "base_rotation": [float(x) for x in R0.ravel()], "base_origin": [float(x) for x in frames[0][1]]},
+        "robot": {
+            "name": name,
+            "description": f"{name} from {Path(urdf).name} (root '{root}' to '{tip}'), "
+            "standard DH fitted by controllers.dynamics.urdf",
+            "dof": n,
+            "gravity": [float(x) for x in R0.T @ np.asarray(gravity, dtype=float)],
+            "source_urdf": str(Path(urdf).name),
+            "tip_link": tip,
+            "base_rotation": [float(x) for x in R0.ravel()],
+            "base_origin": [float(x) for x in frames[0][1]],
+        },
         "joint": joint_tables,
         "tool": {"alpha": 0.0, "a": 0.0, "d": 0.0, "theta_offset": 0.0},
-        "postures": {"home": [0.5 * (t["q_min"] + t["q_max"]) for t in joint_tables]},   # mid-range
-        "transmission": {"j2mp": (np.eye(n) * gear).tolist(), "cable_stiffness": [motor_stiffness] * n,
-                         "cable_damping": [1e-4] * n},
-        "motor": {"rotor_inertia": [rotor_inertia] * n,
-                  "torque_limit": [max(j.effort, 1e-3) / gear for j in moving],
-                  "viscous": [1e-4] * n, "current_loop_bandwidth": 2 * math.pi * 1000.0, "ripple": 0.0,
-                  "ripple_periods": 8.0},
-        "friction": {"viscous": [j.damping for j in moving], "coulomb_positive": [j.friction for j in moving],
-                     "coulomb_negative": [j.friction for j in moving], "velocity": 0.01},
+        "postures": {"home": [0.5 * (t["q_min"] + t["q_max"]) for t in joint_tables]},  # mid-range
+        "transmission": {
+            "j2mp": (np.eye(n) * gear).tolist(),
+            "cable_stiffness": [motor_stiffness] * n,
+            "cable_damping": [1e-4] * n,
+        },
+        "motor": {
+            "rotor_inertia": [rotor_inertia] * n,
+            "torque_limit": [max(j.effort, 1e-3) / gear for j in moving],
+            "viscous": [1e-4] * n,
+            "current_loop_bandwidth": 2 * math.pi * 1000.0,
+            "ripple": 0.0,
+            "ripple_periods": 8.0,
+        },
+        "friction": {
+            "viscous": [j.damping for j in moving],
+            "coulomb_positive": [j.friction for j in moving],
+            "coulomb_negative": [j.friction for j in moving],
+            "velocity": 0.01,
+        },
         "sensor": {"resolver_counts": 65536},
         "simulation": {"internal_step": 5e-5},
     }
@@ -346,9 +395,12 @@ def write_plant(tables: dict, out: Path | str, name: str, urdf_name: str) -> Pat
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_robot_file(tables, out / "robot.toml",
-                     f"{name}: generated by python -m controllers.tools.urdf from {urdf_name}.\n"
-                     "Kinematics and inertias from the URDF; the motor, transmission and friction\n"
-                     "data are the converter's defaults (the URDF has none): edit them here.")
+    write_robot_file(
+        tables,
+        out / "robot.toml",
+        f"{name}: generated by python -m controllers.tools.urdf from {urdf_name}.\n"
+        "Kinematics and inertias from the URDF; the motor, transmission and friction\n"
+        "data are the converter's defaults (the URDF has none): edit them here.",
+    )
     (out / "fmu.toml").write_text(FMU_TOML.format(name=name, urdf=urdf_name))
     return out

@@ -75,7 +75,7 @@ class Case:
         self.controller = CompiledSlotineLi(tree)
         x = self.controller.x
         x[:4] = rng.normal(size=(4, tree.n))
-        x[4] = x[1] - x[2]              # s = qd - qd_r: the pass's e = v - w is its spatial form
+        x[4] = x[1] - x[2]  # s = qd - qd_r: the pass's e = v - w is its spatial form
         self.a = true_parameters(tree, friction=rng.uniform(0.1, 1.0, (tree.n, 3)))
         self.P = rng.uniform(0.5, 2.0, self.a.size)
         self.pin = pin
@@ -113,7 +113,7 @@ class Case:
         """The tick's link torque and link rates (rotors and friction removed), in Pinocchio's order."""
         c, n = self.controller, self.n
         a = self.a.copy()
-        a[10 * n:] = 0.0
+        a[10 * n :] = 0.0
         slotine_li_tick(c.geometry, c.constants, c.x, a, self.P, c.out, c.work)
         rate = c.rate[: 10 * n].reshape(n, 10)[:, TO_PINOCCHIO].ravel()
         return c.tau.copy(), rate
@@ -125,12 +125,14 @@ class Case:
         if regressor:
             tau_y, rate_y = self.regressor()
             gaps.append(np.max(np.abs(tau_y - tau)) / max(1.0, np.max(np.abs(tau))))
-            if np.allclose(self.tree.X_after, np.eye(6)):   # same body frames: the rates compare entry by entry
+            if np.allclose(self.tree.X_after, np.eye(6)):  # same body frames: the rates compare entry by entry
                 gaps.append(np.max(np.abs(rate_y - rate)) / max(1.0, np.max(np.abs(rate))))
-            else:       # other frames (DH): compare the power s^T Y a = -sum_j rate_j a_j / P_j
+            else:  # other frames (DH): compare the power s^T Y a = -sum_j rate_j a_j / P_j
                 power = self.controller.x[4] @ tau
-                gaps += [abs(-(rate_y / self.P_pin) @ self.a_pin - power) / max(1.0, abs(power)),
-                         abs(-(rate / self.P_pin) @ self.a_links - power) / max(1.0, abs(power))]
+                gaps += [
+                    abs(-(rate_y / self.P_pin) @ self.a_pin - power) / max(1.0, abs(power)),
+                    abs(-(rate / self.P_pin) @ self.a_links - power) / max(1.0, abs(power)),
+                ]
         if max(gaps) > 1e-9:
             raise SystemExit(f"error: {self.tree.name}: Pinocchio's routes differ from the tick by {max(gaps):.3g}")
         return max(gaps)
@@ -141,10 +143,15 @@ def measure(sizes=SIZES, quick: bool = False) -> dict:
     repeats = 3 if quick else 5
     wam = Case(from_robot(robot("wam4")), seed=0)
     wam.check()
-    result = {"wam_tick_us": best_time(wam.tick, 20000, repeats),
-              "wam_pin_rnea3_us": best_time(wam.rnea3, 5000, repeats),
-              "wam_pin_regressor_us": best_time(wam.regressor, 2000, repeats),
-              "n": list(sizes), "tick_us": [], "pin_rnea3_us": [], "pin_regressor_us": []}
+    result = {
+        "wam_tick_us": best_time(wam.tick, 20000, repeats),
+        "wam_pin_rnea3_us": best_time(wam.rnea3, 5000, repeats),
+        "wam_pin_regressor_us": best_time(wam.regressor, 2000, repeats),
+        "n": list(sizes),
+        "tick_us": [],
+        "pin_rnea3_us": [],
+        "pin_regressor_us": [],
+    }
     for n in sizes:
         case = Case(random_tree(n, np.random.default_rng(n), prismatic=0.0, branching=False), seed=n)
         case.check()
@@ -216,28 +223,42 @@ def startup() -> dict:
             out = subprocess.run([sys.executable, "-c", _START], env=env, capture_output=True, text=True, check=True)
             runs.append([float(x) for x in out.stdout.split()])
         for _ in range(2):
-            out = subprocess.run([sys.executable, "-c", _STUDY, study], env=env, capture_output=True, text=True,
-                                 check=True)
+            out = subprocess.run(
+                [sys.executable, "-c", _STUDY, study], env=env, capture_output=True, text=True, check=True
+            )
             code, seconds = out.stdout.split()[-2:]
             if code != "0":
                 raise RuntimeError(f"cosim run {study} failed in the start-up benchmark: {out.stderr}")
             study_runs.append(float(seconds))
-    return {"compile_first_process_s": runs[0][1], "first_call_cached_s": runs[1][1],
-            "import_s": runs[1][0], "study_numba_cached_s": study_runs[1]}
+    return {
+        "compile_first_process_s": runs[0][1],
+        "first_call_cached_s": runs[1][1],
+        "import_s": runs[1][0],
+        "study_numba_cached_s": study_runs[1],
+    }
 
 
 def table(result: dict) -> str:
     """The timings as a text table."""
-    lines = [f"{'model':>8} {'tick us':>9} {'pin rnea x3 us':>15} {'pin regressor us':>17} "
-             f"{'vs rnea3':>9} {'vs regressor':>13}",
-             f"{'wam4':>8} {result['wam_tick_us']:9.2f} {result['wam_pin_rnea3_us']:15.2f} "
-             f"{result['wam_pin_regressor_us']:17.2f} {result['wam_tick_us'] / result['wam_pin_rnea3_us']:9.3f} "
-             f"{result['wam_tick_us'] / result['wam_pin_regressor_us']:13.4f}"]
+    lines = [
+        f"{'model':>8} {'tick us':>9} {'pin rnea x3 us':>15} {'pin regressor us':>17} "
+        f"{'vs rnea3':>9} {'vs regressor':>13}",
+        f"{'wam4':>8} {result['wam_tick_us']:9.2f} {result['wam_pin_rnea3_us']:15.2f} "
+        f"{result['wam_pin_regressor_us']:17.2f} {result['wam_tick_us'] / result['wam_pin_rnea3_us']:9.3f} "
+        f"{result['wam_tick_us'] / result['wam_pin_regressor_us']:13.4f}",
+    ]
     rows = zip(result["n"], result["tick_us"], result["pin_rnea3_us"], result["pin_regressor_us"], strict=True)
     for n, t, r, y in rows:
         lines.append(f"{'n=' + str(n):>8} {t:9.2f} {r:15.2f} {y:17.2f} {t / r:9.3f} {t / y:13.4f}")
-    for key in ("ratio_vs_rnea3_n7", "ratio_vs_regressor_n7", "ratio_vs_rnea3_n64", "slope_16_64",
-                "compile_first_process_s", "first_call_cached_s", "study_numba_cached_s"):
+    for key in (
+        "ratio_vs_rnea3_n7",
+        "ratio_vs_regressor_n7",
+        "ratio_vs_rnea3_n64",
+        "slope_16_64",
+        "compile_first_process_s",
+        "first_call_cached_s",
+        "study_numba_cached_s",
+    ):
         if key in result:
             lines.append(f"{key} = {result[key]:.4g}")
     return "\n".join(lines)

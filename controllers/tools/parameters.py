@@ -37,9 +37,11 @@ def main(argv: list[str] | None = None) -> dict:
         print(json.dumps(result, indent=2))
         return result
     agree = "agrees" if result["count"] == result["numerical_rank"] else "DISAGREES"
-    print(f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
-          f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
-          f"numerical rank {result['numerical_rank']} ({agree})")
+    print(
+        f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
+        f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
+        f"numerical rank {result['numerical_rank']} ({agree})"
+    )
     for item in result["parameters"]:
         print(f"  {item['name']:<8} = {item['expression']}")
     return result

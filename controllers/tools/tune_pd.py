@@ -73,8 +73,7 @@ def _high_frequency_share(tau: np.ndarray, dt: float, hf_hz: float) -> np.ndarra
     return spectrum[freqs > hf_hz].sum(axis=0) / np.maximum(spectrum.sum(axis=0), 1e-30)
 
 
-def _judge(log, pd_block: str, max_error_deg: float, hf_hz: float,
-           torque_limit: np.ndarray | None) -> tuple[bool, str]:
+def _judge(log, pd_block: str, max_error_deg: float, hf_hz: float, torque_limit: np.ndarray | None) -> tuple[bool, str]:
     t, e = log.t, log[f"{pd_block}.e"].reshape(len(log.t), -1)
     tau = log[f"{pd_block}.tau"].reshape(len(log.t), -1)
     after = t >= 1.0
@@ -111,11 +110,21 @@ def _pd_spec(case: CaseConfig, pd_block: str):
     return blocks, spec
 
 
-def trial(study_path: Path, scale: list[float], duration: float, pd_block: str, case: str | None,
-          max_error_deg: float, hf_hz: float) -> Trial:
+def trial(
+    study_path: Path,
+    scale: list[float],
+    duration: float,
+    pd_block: str,
+    case: str | None,
+    max_error_deg: float,
+    hf_hz: float,
+) -> Trial:
     """Run the study once with the gains times ``scale`` and judge stability."""
-    settings = [f"blocks.{pd_block}.parameters.scale={[float(x) for x in scale]!r}",
-                f"study.duration={duration!r}", "record.decimation=2"]
+    settings = [
+        f"blocks.{pd_block}.parameters.scale={[float(x) for x in scale]!r}",
+        f"study.duration={duration!r}",
+        "record.decimation=2",
+    ]
     study = load_study(study_path, settings)
     name = case or study.cases[0].name
     _, spec = _pd_spec(next(c for c in study.cases if c.name == name), pd_block)
@@ -125,8 +134,9 @@ def trial(study_path: Path, scale: list[float], duration: float, pd_block: str, 
         if run.error is not None:
             return Trial(list(scale), False, f"run failed: {str(run.error).splitlines()[0]}", [])
         log = load_log(run.logs[name])
-        stable, reason = _judge(log, pd_block, max_error_deg, hf_hz,
-                                None if limit is None else np.asarray(limit, float))
+        stable, reason = _judge(
+            log, pd_block, max_error_deg, hf_hz, None if limit is None else np.asarray(limit, float)
+        )
         e = log[f"{pd_block}.e"][log.t >= 1.0]
         return Trial(list(scale), stable, reason, list(np.sqrt(np.mean(e**2, axis=0)) * DEG))
 
@@ -144,8 +154,9 @@ class LoopSetup:
     postures: tuple[np.ndarray, ...]
 
 
-def loop_setup(study_path: Path, pd_block: str = "pd", case: str | None = None,
-               postures_per_cycle: int = 8) -> LoopSetup:
+def loop_setup(
+    study_path: Path, pd_block: str = "pd", case: str | None = None, postures_per_cycle: int = 8
+) -> LoopSetup:
     """The linear model's settings from a study whose P.D. is a JointPD fed by JointSensing.
 
     ``K_D = kd``, ``Lambda = kp / kd`` (scale 1); the sensing block's
@@ -167,14 +178,18 @@ def loop_setup(study_path: Path, pd_block: str = "pd", case: str | None = None,
     name = str(sensing.parameters.get("robot", plant.fmu))
     arm = robot(name)
     bandwidth = float(sensing.parameters.get("bandwidth", 1000.0))
-    controller = ControllerSettings(kd=kd, lambda_=kp / kd, bandwidth=bandwidth, tick=config.step,
-                                    pd_period=spec.period)
+    controller = ControllerSettings(
+        kd=kd, lambda_=kp / kd, bandwidth=bandwidth, tick=config.step, pd_period=spec.period
+    )
     p = plant.parameters
     plant_settings = PlantSettings(
         payload_mass=float(p.get("payload_mass", 0.0)),
-        cable_stiffness=p.get("cable_stiffness"), cable_damping=p.get("cable_damping"),
-        motor_viscous=p.get("motor_viscous"), joint_viscous=p.get("joint_viscous"),
-        current_loop_bandwidth=None if "current_loop_bandwidth" not in p else float(p["current_loop_bandwidth"]))
+        cable_stiffness=p.get("cable_stiffness"),
+        cable_damping=p.get("cable_damping"),
+        motor_viscous=p.get("motor_viscous"),
+        joint_viscous=p.get("joint_viscous"),
+        current_loop_bandwidth=None if "current_loop_bandwidth" not in p else float(p["current_loop_bandwidth"]),
+    )
     centre = np.asarray(trajectory.parameters.get("centre", arm.data["postures"]["sine_centre"]), float)
     amplitude = np.broadcast_to(np.asarray(trajectory.parameters.get("amplitude", np.pi / 4), float), centre.shape)
     phases = np.linspace(0.0, 2 * np.pi, postures_per_cycle, endpoint=False)
@@ -185,16 +200,24 @@ def analytic_bounds(setup: LoopSetup, payloads: list[float]) -> np.ndarray:
     """Per joint, the largest stable scale over the postures and payloads (the others at scale 1)."""
     arm = robot(setup.robot_name)
     start = replace(setup.controller, scale=np.ones(arm.dof))
-    return np.array([min(stability_bound(arm, setup.postures, start, j, replace(setup.plant, payload_mass=m))
-                         for m in payloads) for j in range(arm.dof)])
+    return np.array(
+        [
+            min(stability_bound(arm, setup.postures, start, j, replace(setup.plant, payload_mass=m)) for m in payloads)
+            for j in range(arm.dof)
+        ]
+    )
 
 
 def analysis_at(setup: LoopSetup, scale: np.ndarray, payload: float) -> tuple[LiftedLoop, list[dict]]:
     """The loop at the sinusoid's centre with the given scale, and each joint's margins."""
     arm = robot(setup.robot_name)
     centre = np.mean(setup.postures, axis=0)
-    loop = lifted_loop(arm, centre, replace(setup.controller, scale=np.asarray(scale, float)),
-                       replace(setup.plant, payload_mass=payload))
+    loop = lifted_loop(
+        arm,
+        centre,
+        replace(setup.controller, scale=np.asarray(scale, float)),
+        replace(setup.plant, payload_mass=payload),
+    )
     return loop, [margins(loop.joint(j)) for j in range(arm.dof)]
 
 
@@ -219,27 +242,41 @@ def write_report(folder: Path, study_path: Path, result: dict, setup: LoopSetup)
     chosen, heaviest = np.asarray(result["chosen_scale"]), max(result["payloads"])
     loop, joint_margins = analysis_at(setup, chosen, heaviest)
     n = len(joint_margins)
-    lines = [f"# P.D. gain bounds for {study_path}", "",
-             f"Lambda = K_P / K_D = {np.round(setup.controller.lambda_, 2).tolist()} 1/s; velocity filter "
-             f"{setup.controller.bandwidth:g} rad/s; tick {setup.controller.tick:g} s, P.D. every "
-             f"{setup.controller.pd_period} ticks; payloads analysed {result['payloads']} kg.", "",
-             f"Margins at the chosen gains, at the sinusoid's centre with {heaviest:g} kg:", "",
-             "| joint | analytic bound | nonlinear bound (unstable at) | nonlinear / analytic | chosen scale |"
-             " K_D (N.m.s/rad) | gain margin | phase margin | at (Hz) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# P.D. gain bounds for {study_path}",
+        "",
+        f"Lambda = K_P / K_D = {np.round(setup.controller.lambda_, 2).tolist()} 1/s; velocity filter "
+        f"{setup.controller.bandwidth:g} rad/s; tick {setup.controller.tick:g} s, P.D. every "
+        f"{setup.controller.pd_period} ticks; payloads analysed {result['payloads']} kg.",
+        "",
+        f"Margins at the chosen gains, at the sinusoid's centre with {heaviest:g} kg:",
+        "",
+        "| joint | analytic bound | nonlinear bound (unstable at) | nonlinear / analytic | chosen scale |"
+        " K_D (N.m.s/rad) | gain margin | phase margin | at (Hz) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     simulated = bool(result.get("nonlinear_bounds"))
     for j in range(n):
         m = joint_margins[j]
         if simulated:
-            nonlinear = (f"{result['nonlinear_bounds'][j]:.4g} ({result['nonlinear_unstable_at'][j]:.4g}) | "
-                         f"{result['agreement'][j]:.3f}")
+            nonlinear = (
+                f"{result['nonlinear_bounds'][j]:.4g} ({result['nonlinear_unstable_at'][j]:.4g}) | "
+                f"{result['agreement'][j]:.3f}"
+            )
         else:
             nonlinear = "not run | -"
-        lines.append(f"| {j + 1} | {result['analytic_bounds'][j]:.4g} | {nonlinear} | "
-                     f"{result['chosen_scale'][j]:.4g} | {result['chosen_kd'][j]:.4g} | {m['gain_margin']:.3g} | "
-                     f"{m['phase_margin_deg']:.1f} deg | {m['crossover_hz']:.0f} |")
-    lines += ["", f"Chosen: {result['margin']} x the analytic bound per joint; run together: "
-              f"{result['check']}.", "", "Least damped closed-loop modes at the chosen gains (sinusoid centre):", ""]
+        lines.append(
+            f"| {j + 1} | {result['analytic_bounds'][j]:.4g} | {nonlinear} | "
+            f"{result['chosen_scale'][j]:.4g} | {result['chosen_kd'][j]:.4g} | {m['gain_margin']:.3g} | "
+            f"{m['phase_margin_deg']:.1f} deg | {m['crossover_hz']:.0f} |"
+        )
+    lines += [
+        "",
+        f"Chosen: {result['margin']} x the analytic bound per joint; run together: {result['check']}.",
+        "",
+        "Least damped closed-loop modes at the chosen gains (sinusoid centre):",
+        "",
+    ]
     for payload in result["payloads"]:
         modes = slowest_modes(analysis_at(setup, chosen, payload)[0])
         lines.append(f"- {payload:g} kg: " + ", ".join(f"{f:.1f} Hz (damping {z:.3f})" for f, z in modes))
@@ -250,8 +287,11 @@ def write_report(folder: Path, study_path: Path, result: dict, setup: LoopSetup)
         ax_mag.semilogx(m["frequency_hz"], 20 * np.log10(np.maximum(m["magnitude"], 1e-12)))
         ax_mag.axhline(0.0, color="k", lw=0.5)
         ax_mag.set_ylabel("|L| (dB)")
-        ax_mag.set_title(f"joint {j + 1} ({heaviest:g} kg): loop broken at its torque, the others closed; "
-                         f"GM {m['gain_margin']:.3g}, PM {m['phase_margin_deg']:.1f} deg", fontsize=9)
+        ax_mag.set_title(
+            f"joint {j + 1} ({heaviest:g} kg): loop broken at its torque, the others closed; "
+            f"GM {m['gain_margin']:.3g}, PM {m['phase_margin_deg']:.1f} deg",
+            fontsize=9,
+        )
         ax_phase.semilogx(m["frequency_hz"], m["phase_deg"])
         ax_phase.axhline(-180.0, color="k", lw=0.5)
         ax_phase.set_ylabel("phase (deg)")
@@ -284,6 +324,7 @@ def nonlinear_bounds(study_path: Path, n: int, test, limit: float) -> tuple[list
     """Per joint, doubling then geometric bisection to 10 %: ``(highest stable, lowest unstable)``."""
     bounds, unstable = [], []
     for joint in range(n):
+
         def with_joint(value: float, joint: int = joint) -> list[float]:
             return [value if i == joint else 1.0 for i in range(n)]
 
@@ -300,9 +341,19 @@ def nonlinear_bounds(study_path: Path, n: int, test, limit: float) -> tuple[list
     return bounds, unstable
 
 
-def search(study_path: Path, duration: float = 4.0, pd_block: str = "pd", case: str | None = None,
-           max_error_deg: float = 10.0, hf_hz: float = 10.0, margin: float = 0.8,
-           payloads: list[float] | None = None, simulate: bool = True, limit: float = 1024.0, log=print) -> dict:
+def search(
+    study_path: Path,
+    duration: float = 4.0,
+    pd_block: str = "pd",
+    case: str | None = None,
+    max_error_deg: float = 10.0,
+    hf_hz: float = 10.0,
+    margin: float = 0.8,
+    payloads: list[float] | None = None,
+    simulate: bool = True,
+    limit: float = 1024.0,
+    log=print,
+) -> dict:
     """Analytic bounds, the nonlinear search beside them, and the chosen scales."""
     setup = loop_setup(study_path, pd_block, case)
     n = len(setup.controller.kd)
@@ -314,23 +365,32 @@ def search(study_path: Path, duration: float = 4.0, pd_block: str = "pd", case: 
         trials.append(result)
         errors = ", ".join(f"{x:.3g}" for x in result.rms_error_deg)
         shown = ", ".join(f"{x:.3g}" for x in scale)
-        log(f"scale [{shown}]: {'stable  ' if result.stable else 'UNSTABLE'} {result.reason}"
-            + (f"; RMS error after 1 s [{errors}] deg" if errors else ""))
+        log(
+            f"scale [{shown}]: {'stable  ' if result.stable else 'UNSTABLE'} {result.reason}"
+            + (f"; RMS error after 1 s [{errors}] deg" if errors else "")
+        )
         return result.stable
 
     analytic = analytic_bounds(setup, payloads)
-    log(f"analytic bounds (python-control, {len(setup.postures)} postures, payloads {payloads} kg): "
-        f"[{', '.join(f'{b:.4g}' for b in analytic)}]")
+    log(
+        f"analytic bounds (python-control, {len(setup.postures)} postures, payloads {payloads} kg): "
+        f"[{', '.join(f'{b:.4g}' for b in analytic)}]"
+    )
     result = {"analytic_bounds": analytic.tolist(), "payloads": payloads, "margin": margin, "duration": duration}
     if simulate:
         if not test([1.0] * n):
             raise SystemExit("the study's gains are unstable at scale 1: lower them first")
         stable, unstable = nonlinear_bounds(study_path, n, test, limit)
-        result.update(nonlinear_bounds=stable, nonlinear_unstable_at=unstable,
-                      agreement=[s / a for s, a in zip(stable, analytic, strict=True)])
+        result.update(
+            nonlinear_bounds=stable,
+            nonlinear_unstable_at=unstable,
+            agreement=[s / a for s, a in zip(stable, analytic, strict=True)],
+        )
         for j in range(n):
-            log(f"joint {j + 1}: analytic bound {analytic[j]:.4g}, nonlinear {stable[j]:.4g} (unstable at "
-                f"{unstable[j]:.4g}): nonlinear / analytic = {stable[j] / analytic[j]:.3f}")
+            log(
+                f"joint {j + 1}: analytic bound {analytic[j]:.4g}, nonlinear {stable[j]:.4g} (unstable at "
+                f"{unstable[j]:.4g}): nonlinear / analytic = {stable[j] / analytic[j]:.3f}"
+            )
     chosen = margin * analytic
     if simulate:
         while not test(list(chosen)):
@@ -340,8 +400,10 @@ def search(study_path: Path, duration: float = 4.0, pd_block: str = "pd", case: 
         result["check"] = "not simulated"
     kd = round_up(chosen * setup.controller.kd)
     result.update(chosen_scale=chosen.tolist(), chosen_kd=kd.tolist(), trials=[t.__dict__ for t in trials])
-    log(f"chosen scale [{', '.join(f'{c:.4g}' for c in chosen)}] = {chosen[0] / analytic[0]:.3g} x the analytic "
-        f"bounds: K_D = [{', '.join(f'{k:.4g}' for k in kd)}] N.m.s/rad (rounded up)")
+    log(
+        f"chosen scale [{', '.join(f'{c:.4g}' for c in chosen)}] = {chosen[0] / analytic[0]:.3g} x the analytic "
+        f"bounds: K_D = [{', '.join(f'{k:.4g}' for k in kd)}] N.m.s/rad (rounded up)"
+    )
     return result
 
 
@@ -355,15 +417,29 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--max-error", type=float, default=10.0, help="degrees")
     p.add_argument("--hf", type=float, default=10.0, help="Hz")
     p.add_argument("--margin", type=float, default=0.8, help="chosen gains = margin x analytic bound")
-    p.add_argument("--payload", type=float, action="append", default=[],
-                   help="also analyse at this payload (kg); the bound is the lowest")
+    p.add_argument(
+        "--payload",
+        type=float,
+        action="append",
+        default=[],
+        help="also analyse at this payload (kg); the bound is the lowest",
+    )
     p.add_argument("--no-simulation", action="store_true", help="the analysis only")
     p.add_argument("--json")
     p.add_argument("--report", help="folder for tune_pd.md and the Bode plots")
     args = p.parse_args(argv)
     study = Path(args.study)
-    result = search(study, args.duration, args.pd_block, args.case, args.max_error, args.hf, args.margin,
-                    args.payload, not args.no_simulation)
+    result = search(
+        study,
+        args.duration,
+        args.pd_block,
+        args.case,
+        args.max_error,
+        args.hf,
+        args.margin,
+        args.payload,
+        not args.no_simulation,
+    )
     if args.report:
         setup = loop_setup(study, args.pd_block, args.case)
         print(f"report: {write_report(Path(args.report), study, result, setup)}")

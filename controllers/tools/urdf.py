@@ -16,8 +16,9 @@ from ..dynamics.urdf import EXAMPLE_ARMS, example_robot_urdf, robot_tables, writ
 def main(argv: list[str] | None = None) -> None:
     """Convert a URDF arm and write its plant folder."""
     parser = argparse.ArgumentParser(prog="python -m controllers.tools.urdf", description=__doc__.split("\n")[0])
-    parser.add_argument("urdf", help="a URDF file, or the name of an example-robot-data arm "
-                        f"({', '.join(sorted(EXAMPLE_ARMS))})")
+    parser.add_argument(
+        "urdf", help=f"a URDF file, or the name of an example-robot-data arm ({', '.join(sorted(EXAMPLE_ARMS))})"
+    )
     parser.add_argument("--tip", help="the last link of the arm (e.g. panda_hand_tcp, tool0)")
     parser.add_argument("--name", help="plant name, a C identifier (default: the example's name)")
     parser.add_argument("--out", type=Path, required=True, help="plant folder to write (robot.toml, fmu.toml)")

@@ -22,5 +22,15 @@ from .block import FmuBlock
 from .files import FmuFile, binary_platform, open_fmu, sha256_file
 from .ports import PortMap, group_ports, parse_port_maps, power_ports, unit_factor
 
-__all__ = ["FmuBlock", "FmuFile", "PortMap", "binary_platform", "group_ports", "open_fmu", "parse_port_maps",
-           "power_ports", "sha256_file", "unit_factor"]
+__all__ = [
+    "FmuBlock",
+    "FmuFile",
+    "PortMap",
+    "binary_platform",
+    "group_ports",
+    "open_fmu",
+    "parse_port_maps",
+    "power_ports",
+    "sha256_file",
+    "unit_factor",
+]

@@ -51,9 +51,19 @@ class FmuBlock(Block):
         For a bad FMU or an unknown variable (with the closest names).
     """
 
-    def __init__(self, name: str, fmu: Path | str | FmuFile, *, parameters: dict | None = None,
-                 start: dict | None = None, period: int = 1, offset: int = 0,
-                 logging: bool = False, feedthrough: bool | None = None, ports: dict | None = None):
+    def __init__(
+        self,
+        name: str,
+        fmu: Path | str | FmuFile,
+        *,
+        parameters: dict | None = None,
+        start: dict | None = None,
+        period: int = 1,
+        offset: int = 0,
+        logging: bool = False,
+        feedthrough: bool | None = None,
+        ports: dict | None = None,
+    ):
         super().__init__(name, period=period, offset=offset)
         self._owns_file = not isinstance(fmu, FmuFile)
         self.file = open_fmu(fmu) if self._owns_file else fmu
@@ -72,8 +82,9 @@ class FmuBlock(Block):
             in_ports, out_ports, self.port_maps = map_ports(ports, in_ports, out_ports, self.file.path.name)
         self.inputs = tuple(in_ports)
         self.outputs = tuple(out_ports)
-        self.ignored = [v.name for v in variables if v.causality in ("input", "output")
-                        and v.type not in REAL_TYPES]  # only Float64 signals become ports
+        self.ignored = [
+            v.name for v in variables if v.causality in ("input", "output") and v.type not in REAL_TYPES
+        ]  # only Float64 signals become ports
         self._in_vars = [v for group in in_members for v in group]
         self._out_vars = [v for group in out_members for v in group]
         self.feedthrough = model_feedthrough(md, self._in_vars) if feedthrough is None else bool(feedthrough)
@@ -89,8 +100,12 @@ class FmuBlock(Block):
         md, file = self.file.model_description, self.file
         _instance_counter += 1
         instance_name = f"{self.name}#{_instance_counter}"
-        kwargs = dict(guid=md.guid, unzipDirectory=str(file.unzip_dir),
-                      modelIdentifier=file.identifier, instanceName=instance_name)
+        kwargs = dict(
+            guid=md.guid,
+            unzipDirectory=str(file.unzip_dir),
+            modelIdentifier=file.identifier,
+            instanceName=instance_name,
+        )
         try:
             if file.fmi_version == 2:
                 from fmpy.fmi2 import FMU2Slave
@@ -104,8 +119,7 @@ class FmuBlock(Block):
                 self._slave = FMU3Slave(**kwargs)
                 self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
         except Exception as exc:
-            raise FmuLoadError(f"FMU {file.path.name}: could not instantiate: {exc}"
-                               + self.fmu_log.tail()) from exc
+            raise FmuLoadError(f"FMU {file.path.name}: could not instantiate: {exc}" + self.fmu_log.tail()) from exc
         self._bind_calls()
 
     def _fmi3_log(self, env, status, category, message) -> None:
@@ -127,7 +141,8 @@ class FmuBlock(Block):
         prefix, kind = ("fmi2", "Real") if version == 2 else ("fmi3", "Float64")
         self._dll = ctypes.CDLL(self._slave.dll._name)  # same library, refcounted
         self._set_fn, self._get_fn, self._step_fn = (
-            getattr(self._dll, f"{prefix}{name}") for name in (f"Set{kind}", f"Get{kind}", "DoStep"))
+            getattr(self._dll, f"{prefix}{name}") for name in (f"Set{kind}", f"Get{kind}", "DoStep")
+        )
         for fn in (self._set_fn, self._get_fn, self._step_fn):
             fn.restype = ctypes.c_int
         self._comp = ctypes.c_void_p(self._slave.component)
@@ -142,8 +157,7 @@ class FmuBlock(Block):
             flags = [ctypes.c_bool(False) for _ in range(3)]
             self._terminate_flag = flags[1]
             self._last_time = ctypes.c_double(0.0)
-            self._step_tail = (ctypes.c_bool(True), *[ctypes.byref(f) for f in flags],
-                               ctypes.byref(self._last_time))
+            self._step_tail = (ctypes.c_bool(True), *[ctypes.byref(f) for f in flags], ctypes.byref(self._last_time))
 
     def bind(self, u: Signals, y: Signals) -> None:
         """Point the FMU's value buffers at the master's signal memory."""
@@ -165,10 +179,15 @@ class FmuBlock(Block):
             self._in_buffer = np.zeros(len(self._in_vars))
             in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in self.inputs])
-            self._in_copies = [(self._in_buffer[a:b], v, i if i != 1.0 else None)
-                               for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)]
-        self._out_scaled = [(y[p.name], self.port_maps[p.name].scale) for p in self.outputs
-                            if p.name in self.port_maps and self.port_maps[p.name].scale != 1.0]
+            self._in_copies = [
+                (self._in_buffer[a:b], v, i if i != 1.0 else None)
+                for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)
+            ]
+        self._out_scaled = [
+            (y[p.name], self.port_maps[p.name].scale)
+            for p in self.outputs
+            if p.name in self.port_maps and self.port_maps[p.name].scale != 1.0
+        ]
         # Whole argument lists, built once; FMI 3 repeats the value count.
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
         self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
@@ -189,22 +208,27 @@ class FmuBlock(Block):
         self.fmu_log.clear()
         self.warnings = 0
         for var, value in self._settings:
-            self._call_setup(lambda var=var, value=value: self._setter(var)([var.valueReference], [value]),
-                             f"setting '{var.name}'")
+            self._call_setup(
+                lambda var=var, value=value: self._setter(var)([var.valueReference], [value]), f"setting '{var.name}'"
+            )
         if self.file.fmi_version == 2:
             self._call_setup(lambda: self._slave.setupExperiment(startTime=ctx.t0), "setupExperiment")
             self._call_setup(self._slave.enterInitializationMode, "enterInitializationMode")
         else:
-            self._call_setup(lambda: self._slave.enterInitializationMode(startTime=ctx.t0),
-                             "enterInitializationMode")
+            self._call_setup(lambda: self._slave.enterInitializationMode(startTime=ctx.t0), "enterInitializationMode")
         self._call_setup(self._slave.exitInitializationMode, "exitInitializationMode")
         self._initialized = True
 
     def _setter(self, var: Any):
         kind = var.type
         if self.file.fmi_version == 2:
-            name = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-                    "Boolean": "setBoolean", "String": "setString"}[kind]
+            name = {
+                "Real": "setReal",
+                "Integer": "setInteger",
+                "Enumeration": "setInteger",
+                "Boolean": "setBoolean",
+                "String": "setString",
+            }[kind]
         else:
             name = "setInt64" if kind == "Enumeration" else f"set{kind}"
         return getattr(self._slave, name)
@@ -215,8 +239,9 @@ class FmuBlock(Block):
         try:
             call()
         except FMICallException as exc:
-            raise FmuInitError(f"FMU {self.name} ({self.file.path.name}) failed at {what}: {exc}"
-                               + self.fmu_log.tail()) from exc
+            raise FmuInitError(
+                f"FMU {self.name} ({self.file.path.name}) failed at {what}: {exc}" + self.fmu_log.tail()
+            ) from exc
 
     # --- per tick -------------------------------------------------------------
 
@@ -248,20 +273,20 @@ class FmuBlock(Block):
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
         if self._has_inputs and not self.feedthrough:
             self._set_inputs(t)
-        self._t.value = t               # one ctypes double, reused: no allocation per step
+        self._t.value = t  # one ctypes double, reused: no allocation per step
         status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
         if status:
             self._status(status, "doStep", t)
         if self._terminate_flag is not None and self._terminate_flag.value:
-            raise FmuStatusError(f"FMU {self.name} requested termination at t={t:.6g} s"
-                                 + self.fmu_log.tail(), time=t)
+            raise FmuStatusError(f"FMU {self.name} requested termination at t={t:.6g} s" + self.fmu_log.tail(), time=t)
 
     def _status(self, status: int, what: str, t: float) -> None:
         if status == 1:
             self.warnings += 1
             return  # the FMU's message was logged as a warning on arrival
-        raise FmuStatusError(f"FMU {self.name} returned {status_name(status)} from {what} at t={t:.6g} s"
-                             + self.fmu_log.tail(), time=t)
+        raise FmuStatusError(
+            f"FMU {self.name} returned {status_name(status)} from {what} at t={t:.6g} s" + self.fmu_log.tail(), time=t
+        )
 
     # --- life cycle -----------------------------------------------------------
 
@@ -300,6 +325,10 @@ class FmuBlock(Block):
 
     def metadata(self) -> dict[str, Any]:
         """FMU file name, hash, FMI version and the settings applied."""
-        return {**super().metadata(), "fmu": str(self.file.path), "fmu_sha256": self.file.sha256,
-                "fmi_version": self.file.fmi_version,
-                "settings": {var.name: value for var, value in self._settings}}
+        return {
+            **super().metadata(),
+            "fmu": str(self.file.path),
+            "fmu_sha256": self.file.sha256,
+            "fmi_version": self.file.fmi_version,
+            "settings": {var.name: value for var, value in self._settings},
+        }

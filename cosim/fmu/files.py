@@ -74,9 +74,11 @@ def _safe_members(zf: zipfile.ZipFile, path: Path) -> list[zipfile.ZipInfo]:
     for info in members:
         name = info.filename
         parts = PurePosixPath(name).parts
-        if (name.startswith(("/", "\\")) or "\\" in name or ":" in name or ".." in parts):
-            raise FmuLoadError(f"{path}: zip entry '{name}' would be extracted outside the "
-                               "extraction folder; refusing to extract this FMU")
+        if name.startswith(("/", "\\")) or "\\" in name or ":" in name or ".." in parts:
+            raise FmuLoadError(
+                f"{path}: zip entry '{name}' would be extracted outside the "
+                "extraction folder; refusing to extract this FMU"
+            )
     return members
 
 
@@ -138,5 +140,7 @@ def _check_binary(path: Path, unzip_dir: Path, version: int, identifier: str) ->
         return
     present = sorted(p.name for p in (unzip_dir / "binaries").glob("*") if p.is_dir())
     have = ", ".join(present) if present else "none"
-    raise FmuLoadError(f"{path}: no binary for this platform ({platform}/{library.name}); "
-                       f"the FMU has binaries for: {have}. Rebuild it from its sources for {platform}.")
+    raise FmuLoadError(
+        f"{path}: no binary for this platform ({platform}/{library.name}); "
+        f"the FMU has binaries for: {have}. Rebuild it from its sources for {platform}."
+    )

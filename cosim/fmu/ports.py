@@ -45,8 +45,10 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
         if var.causality != causality or var.type not in REAL_TYPES:
             continue
         if getattr(var, "dimensions", None):
-            raise FmuLoadError(f"{causality} '{var.name}' is an FMI 3 array variable; array variables "
-                               f"are not supported yet (scalars named '{var.name}[1]', ... are)")
+            raise FmuLoadError(
+                f"{causality} '{var.name}' is an FMI 3 array variable; array variables "
+                f"are not supported yet (scalars named '{var.name}[1]', ... are)"
+            )
         match = ELEMENT.match(var.name)
         base, index = (match["base"], int(match["index"])) if match else (var.name, 0)
         groups.setdefault(base, []).append((index, var))
@@ -59,8 +61,7 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
         units = {_unit(v) for _, v in items}
         if len(units) > 1:
             raise FmuLoadError(f"elements of port '{base}' have different units: {sorted(units)}")
-        ports.append(Port(base, size=len(items), unit=units.pop(),
-                          description=items[0][1].description or ""))
+        ports.append(Port(base, size=len(items), unit=units.pop(), description=items[0][1].description or ""))
         members.append([v for _, v in items])
     return ports, members
 
@@ -99,10 +100,20 @@ def with_role(port: Port, roles: dict[str, tuple[str, str | None]]) -> Port:
 
 # Factors f with (value in the second unit) = f * (value in the first).
 UNIT_FACTORS = {
-    ("deg", "rad"): math.pi / 180.0, ("deg/s", "rad/s"): math.pi / 180.0, ("deg/s2", "rad/s2"): math.pi / 180.0,
-    ("rpm", "rad/s"): 2.0 * math.pi / 60.0, ("mm", "m"): 1e-3, ("cm", "m"): 1e-2, ("mm/s", "m/s"): 1e-3,
-    ("N.mm", "N.m"): 1e-3, ("mN.m", "N.m"): 1e-3, ("kN", "N"): 1e3, ("g", "kg"): 1e-3, ("kJ", "J"): 1e3,
-    ("mrad", "rad"): 1e-3, ("kW", "W"): 1e3,
+    ("deg", "rad"): math.pi / 180.0,
+    ("deg/s", "rad/s"): math.pi / 180.0,
+    ("deg/s2", "rad/s2"): math.pi / 180.0,
+    ("rpm", "rad/s"): 2.0 * math.pi / 60.0,
+    ("mm", "m"): 1e-3,
+    ("cm", "m"): 1e-2,
+    ("mm/s", "m/s"): 1e-3,
+    ("N.mm", "N.m"): 1e-3,
+    ("mN.m", "N.m"): 1e-3,
+    ("kN", "N"): 1e3,
+    ("g", "kg"): 1e-3,
+    ("kJ", "J"): 1e3,
+    ("mrad", "rad"): 1e-3,
+    ("kW", "W"): 1e3,
 }
 
 
@@ -121,10 +132,10 @@ def unit_factor(unit_from: str, unit_to: str) -> float | None:
 class PortMap:
     """One study port mapped onto an FMU port: ``study value = scale * FMU value``."""
 
-    name: str          # the study's port name
-    variable: str      # the FMU's port (variable base name)
-    scale: float       # gain times the unit factor
-    unit: str          # the study's unit
+    name: str  # the study's port name
+    variable: str  # the FMU's port (variable base name)
+    scale: float  # gain times the unit factor
+    unit: str  # the study's unit
 
 
 def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, str | None]]:
@@ -134,8 +145,10 @@ def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, s
         if isinstance(spec, str):
             spec = {"variable": spec}
         if not isinstance(spec, dict) or "variable" not in spec:
-            raise InputError(f"ports.{name} of FMU {fmu_name}: expected a variable name or "
-                             "{ variable = ..., gain = ..., unit = ... }")
+            raise InputError(
+                f"ports.{name} of FMU {fmu_name}: expected a variable name or "
+                "{ variable = ..., gain = ..., unit = ... }"
+            )
         unknown = set(spec) - {"variable", "gain", "unit"}
         if unknown:
             raise InputError(f"ports.{name}: unknown keys {sorted(unknown)} (expected variable, gain, unit)")
@@ -146,8 +159,9 @@ def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, s
     return out
 
 
-def map_ports(ports: dict, in_ports: list[Port], out_ports: list[Port],
-              fmu_name: str) -> tuple[list[Port], list[Port], dict[str, PortMap]]:
+def map_ports(
+    ports: dict, in_ports: list[Port], out_ports: list[Port], fmu_name: str
+) -> tuple[list[Port], list[Port], dict[str, PortMap]]:
     """Rename FMU ports to the study's names, with their gain and unit conversion.
 
     Returns
@@ -166,15 +180,18 @@ def map_ports(ports: dict, in_ports: list[Port], out_ports: list[Port],
     renamed: dict[str, str] = {}
     for name, variable, gain, unit in parse_port_maps(ports, fmu_name):
         if variable not in by_name:
-            raise InputError(f"ports.{name}: FMU {fmu_name} has no input or output '{variable}'"
-                             + closest(variable, list(by_name)))
+            raise InputError(
+                f"ports.{name}: FMU {fmu_name} has no input or output '{variable}'" + closest(variable, list(by_name))
+            )
         if variable in renamed.values():
             raise InputError(f"ports.{name}: FMU variable '{variable}' is already mapped")
         port = by_name[variable]
         factor = unit_factor(port.unit, unit) if unit is not None else 1.0
         if factor is None:
-            raise InputError(f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
-                             f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})")
+            raise InputError(
+                f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
+                f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})"
+            )
         renamed[name] = variable
         port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit)
     taken = set(by_name) - set(renamed.values())
@@ -187,8 +204,14 @@ def map_ports(ports: dict, in_ports: list[Port], out_ports: list[Port],
         if port.name not in back:
             return replace(port, pair=back.get(port.pair, port.pair)) if port.pair else port
         mapping = port_maps[back[port.name]]
-        return replace(port, name=mapping.name, unit=mapping.unit, pair=back.get(port.pair, port.pair),
-                       description=(port.description + f" (FMU variable '{port.name}')").strip())
+        return replace(
+            port,
+            name=mapping.name,
+            unit=mapping.unit,
+            pair=back.get(port.pair, port.pair),
+            description=(port.description + f" (FMU variable '{port.name}')").strip(),
+        )
+
     return [rename(p) for p in in_ports], [rename(p) for p in out_ports], port_maps
 
 

@@ -33,20 +33,21 @@ def resolve_settings(variables: dict[str, Any], parameters: dict, start: dict, f
             elif key in arrays:
                 names = sorted(arrays[key], key=lambda n: int(ELEMENT.match(n)["index"]))
                 if not isinstance(value, (list, tuple)) or len(value) != len(names):
-                    raise InputError(f"{label} '{key}' of FMU {fmu} is an array "
-                                     f"of {len(names)}: give a list of {len(names)} values")
+                    raise InputError(
+                        f"{label} '{key}' of FMU {fmu} is an array of {len(names)}: give a list of {len(names)} values"
+                    )
                 values = list(value)
             else:
-                raise InputError(f"FMU {fmu} has no variable '{key}'"
-                                 + closest(key, [*variables, *arrays]))
+                raise InputError(f"FMU {fmu} has no variable '{key}'" + closest(key, [*variables, *arrays]))
             for vname, v in zip(names, values, strict=True):
                 var = variables[vname]
                 is_parameter = var.causality == "parameter"
                 if is_parameter != want_parameter or var.variability == "constant":
                     kind = "a parameter" if is_parameter else f"a variable of causality {var.causality}"
-                    raise InputError(f"'{vname}' of FMU {fmu} is {kind}; "
-                                     + ("set it under parameters" if is_parameter
-                                        else "it cannot be set as a parameter"))
+                    raise InputError(
+                        f"'{vname}' of FMU {fmu} is {kind}; "
+                        + ("set it under parameters" if is_parameter else "it cannot be set as a parameter")
+                    )
                 settings.append((var, checked_value(var, v, fmu)))
     return settings
 
