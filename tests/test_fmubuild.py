@@ -90,6 +90,30 @@ def test_a_plant_folder_outside_fmus_extends_the_arm_by_name(tmp_path):
     assert len(spec.variables) == len(load_plant_spec(ROOT / "fmus" / "panda").variables)
 
 
+@pytest.mark.slow
+def test_cosim_fmu_build_builds_a_plant_folder_written_outside_fmus(tmp_path):
+    """The README's two commands for another arm, with the folder outside the repository: it builds,
+    validates, and is the panda with another name."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "elsewhere" / "my_panda"
+    convert = [sys.executable, "-m", "controllers.tools.urdf", "panda", "--out", str(folder), "--name", "my_panda"]
+    assert subprocess.run(convert, capture_output=True, text=True, cwd=tmp_path).returncode == 0
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "fmu", "build", str(folder), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    fmu = tmp_path / "my_panda.fmu"
+    assert validate_fmu(str(fmu)) == []
+    built = {v.name for v in read_model_description(str(fmu)).modelVariables}
+    reference = {v.name for v in read_model_description(str(build_fmu(ROOT / "fmus" / "panda", 3))).modelVariables}
+    assert built == reference
+
+
 def test_extends_errors_name_the_file_and_key(tmp_path):
     folder = tmp_path / "p"
     folder.mkdir()
