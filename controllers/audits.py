@@ -14,6 +14,12 @@ A log of ``physically_consistent`` adaptation is refused: that law's storage
 holds the Bregman divergence of its barrier potential in place of eq. 5's
 parameter term (controllers.dynamics.physical).
 
+The robot, the adaptation gains and K_D are read from the blocks' metadata in
+the log (the adaptive block's ``robot`` and ``P``, the sliding P.D.'s ``kd``,
+block ``pd`` unless the audit names another): what the loop ran with. The
+audit's keys are checked on the built diagram before the run
+(``check_slotine_li_storage``, which cosim calls as the audit's ``check``).
+
 The verdict passes when V never rises by more than ``tolerance`` times V(0)
 over any window (the worst window is the largest rise). On a plant with
 unmodeled dynamics V need not be monotone: the verdict then says how far.
@@ -26,17 +32,20 @@ from dataclasses import replace
 import numpy as np
 
 from cosim.audits import Verdict, running_integral, worst_drawdown
-from cosim.errors import StudyError
+from cosim.errors import StudyError, closest
 from cosim.recorder import Log
 
 from .blocks.adaptive import robot_friction
 from .dynamics.compiled import CompiledSlotineLi
 from .dynamics.parameters import rule_base
-from .dynamics.robot_files import robot
+from .dynamics.robot_files import find_robot
 from .dynamics.slotine_li import true_parameters
 from .dynamics.tree import from_robot
 
-_KEYS = {"kind", "type", "robot", "adaptive", "reference", "plant", "kd", "tolerance", "balance_tolerance", "samples"}
+_KEYS = {"kind", "type", "adaptive", "reference", "plant", "pd", "tolerance", "balance_tolerance", "samples"}
+_BLOCK_KEYS = {"adaptive": "adaptive", "reference": "reference", "plant": "plant", "pd": "pd"}  # key: default block
+# Facts the blocks record and the audit reads from there, never from a copy in the study.
+_FROM_BLOCKS = {"kd": "the K_D block's recorded 'kd' (key pd)", "robot": "the adaptive block's recorded robot"}
 
 
 def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarray:
@@ -76,43 +85,77 @@ def inertia_product(tree):
     return product
 
 
-def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
-    """The V audit of eq. 5 with the balances of eqs. 34 and 35."""
-    unknown = set(spec) - _KEYS
-    if unknown:
-        raise StudyError(f"audits.{name}: unknown keys {sorted(unknown)}; expected {sorted(_KEYS - {'kind'})}")
-    if "kd" not in spec:
-        raise StudyError(f"audits.{name}.kd: required (the K_D of the sliding P.D.)")
-    robot_model = robot(spec.get("robot", "wam4"))
-    tree = from_robot(robot_model)
-    adaptive, reference, plant = (
-        spec.get(k, d) for k, d in (("adaptive", "adaptive"), ("reference", "reference"), ("plant", "plant"))
-    )
-    meta = log.metadata.get("blocks", {}).get(adaptive)
-    if not meta or "P" not in meta:
-        raise StudyError(f"audits.{name}: block '{adaptive}' left no adaptation gains in the log metadata")
+def check_slotine_li_storage(name: str, spec: dict, blocks: dict[str, dict], recorded) -> None:
+    """The audit's keys against the blocks' metadata and the recorded signals (before the run, and on a log).
+
+    Raises
+    ------
+    StudyError
+        Naming the key: an unknown key (``kd`` and ``robot`` are read from the
+        blocks, not copied into the audit), a block that is not there or left
+        no gains, a physically consistent law, a signal not recorded.
+    """
+    for key in sorted(set(spec) - _KEYS):
+        if key in _FROM_BLOCKS:
+            raise StudyError(f"audits.{name}.{key}: not an audit key: the audit reads {_FROM_BLOCKS[key]}; remove it")
+        raise StudyError(f"audits.{name}.{key}: unknown key" + closest(key, _KEYS - {"kind"}))
+    adaptive, reference, plant, pd = (spec.get(k, d) for k, d in _BLOCK_KEYS.items())
+    for key, block in (("adaptive", adaptive), ("reference", reference), ("plant", plant), ("pd", pd)):
+        if block not in blocks:
+            raise StudyError(f"audits.{name}.{key}: no block '{block}'" + closest(block, blocks))
+    meta = blocks[adaptive]
+    if "P" not in meta or "robot" not in meta:
+        raise StudyError(f"audits.{name}.adaptive: block '{adaptive}' left no adaptation gains in the metadata")
     if meta.get("physically_consistent"):
         raise StudyError(
             f"audits.{name}: block '{adaptive}' adapted with physically_consistent = true, whose "
             "storage holds the Bregman divergence of its barrier potential, not eq. 5's "
             "1/2 a~^T P^-1 a~; this audit does not compute it"
         )
-    P = np.array(meta["P"])
-    for signal in (
+    if "kd" not in blocks[pd]:
+        raise StudyError(f"audits.{name}.pd: block '{pd}' records no K_D ('kd'): name the sliding P.D. block")
+    for signal in _signals(adaptive, reference, plant):
+        if signal not in recorded:
+            raise StudyError(f"audits.{name}: signal '{signal}' is not recorded" + closest(signal, list(recorded)))
+
+
+def _signals(adaptive: str, reference: str, plant: str) -> tuple[str, ...]:
+    return (
         f"{adaptive}.a_hat",
         f"{reference}.s",
         f"{reference}.qd_r",
         f"{reference}.qdd_r",
         f"{plant}.q",
         f"{plant}.qd",
-    ):
-        if signal not in log:
-            raise StudyError(f"audits.{name}: signal '{signal}' was not recorded")
+    )
+
+
+def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
+    """The V audit of eq. 5 with the balances of eqs. 34 and 35.
+
+    The robot, the adaptation gains and K_D are the ones the blocks recorded
+    in the log's metadata: what the loop ran with, whatever ``--set`` or a
+    sweep changed.
+    """
+    blocks = log.metadata.get("blocks", {})
+    if "kd" in spec and "kd" not in blocks.get(spec.get("pd", "pd"), {}):
+        raise StudyError(
+            f"audits.{name}: this log is older than the blocks' recorded K_D (its audit carried a copy "
+            "of kd); run the study again to audit it"
+        )
+    check_slotine_li_storage(name, spec, blocks, log.signals)
+    adaptive, reference, plant, pd = (spec.get(k, d) for k, d in _BLOCK_KEYS.items())
+    meta = blocks[adaptive]
+    robot_model = find_robot(meta.get("robot_file", meta["robot"]))
+    tree = from_robot(robot_model)
+    P = np.array(meta["P"])
     a_true = true_parameters(tree, _friction_from_plant(log, plant, robot_model, tree.n))
     if meta.get("parametrization", "full") == "base":  # the estimates' targets are the base parameters
         base = rule_base(tree)
         a_true = base.place(base.reduce(a_true))
-    kd = np.asarray(spec["kd"], dtype=float)
+    kd = np.asarray(blocks[pd]["kd"], dtype=float)
+    if kd.size != tree.n:
+        raise StudyError(f"audits.{name}.pd: block '{pd}' has {kd.size} gains for a {tree.n}-joint robot")
     stride = max(1, int(np.ceil(len(log) / int(spec.get("samples", 2000)))))  # V at most ~2000 times
     pick = slice(None, None, stride)
     t = log.t[pick]
@@ -154,3 +197,6 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     if "balance_tolerance" in spec:
         passed = passed and detail["eq35_residual_relative"] <= float(spec["balance_tolerance"])
     return Verdict(name, "storage", bool(passed), tol, float(max(-rise, 0.0)), window, detail)
+
+
+slotine_li_storage.check = check_slotine_li_storage  # what cosim runs on the built diagram, before the run

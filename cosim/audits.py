@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import StudyError
+from .errors import InputError, StudyError
 from .recorder import Log
 
 
@@ -179,6 +179,51 @@ def interface(log: Log, name: str, spec: dict) -> Verdict:
 
 
 KINDS = {"energy_balance": energy_balance, "passivity": passivity, "interface": interface}
+
+
+def check_audits(specs: dict[str, dict], blocks: dict[str, dict], recorded: list[str], bonds: dict) -> None:
+    """Resolve every key of a case's audits against its built diagram, before anything runs.
+
+    Parameters
+    ----------
+    specs
+        The case's audit tables by name.
+    blocks
+        Each block's :meth:`~cosim.block.Block.metadata`, as the log will record it.
+    recorded
+        The signals the case records.
+    bonds
+        The declared power bonds (``cosim.recorder.declared_bonds``).
+
+    Raises
+    ------
+    StudyError
+        Naming the audit and key: a ``bond`` no block declares, a signal not
+        recorded, an unknown storage type, or what the storage type's own
+        ``check`` finds (its keys, its blocks, their recorded gains).
+    """
+    from . import registry
+    from .errors import closest
+
+    for name, spec in specs.items():
+        if "bond" in spec:
+            if spec["bond"] not in bonds:
+                raise StudyError(
+                    f"audits.{name}.bond: '{spec['bond']}' is not a declared power port" + closest(spec["bond"], bonds)
+                )
+            for role in ("effort", "flow"):
+                if bonds[spec["bond"]][role] not in recorded:
+                    raise StudyError(
+                        f"audits.{name}.bond: its {role} '{bonds[spec['bond']][role]}' is not a recorded signal"
+                    )
+        if spec.get("kind") == "storage":
+            try:
+                storage = registry.resolve_audit(spec["type"])
+            except InputError as exc:
+                raise StudyError(f"audits.{name}.type: {exc}") from None
+            check = getattr(storage, "check", None)
+            if check is not None:
+                check(name, spec, blocks, recorded)
 
 
 def run_audits(log: Log, specs: dict[str, dict]) -> dict[str, Verdict]:

@@ -68,6 +68,28 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
     return _windows(spec, log.t, x, mask)
 
 
+def check_metric_window(spec: MetricSpec, start_time: float, t_end: float) -> None:
+    """The metric's window against the run's, before anything runs.
+
+    Raises
+    ------
+    StudyError
+        If ``stop`` is before the run starts, ``start`` is not before ``stop``, or an
+        ``every`` metric's window holds no whole window of that length.
+    """
+    first = start_time if spec.start is None else max(spec.start, start_time)
+    last = t_end if spec.stop is None else min(spec.stop, t_end)
+    if spec.stop is not None and spec.stop < start_time:
+        raise StudyError(f"metrics.{spec.name}.stop: {spec.stop:g} s is before the run starts ({start_time:g} s)")
+    if last < first:
+        raise StudyError(f"metrics.{spec.name}: start {first:g} s is after stop {last:g} s: no rows to measure")
+    if spec.every is not None and (last - first) / spec.every + 1e-9 < 1:
+        raise StudyError(
+            f"metrics.{spec.name}.every: the window from {first:g} s to {last:g} s is shorter than "
+            f"every = {spec.every:g} s"
+        )
+
+
 def _fraction(spec: MetricSpec, x: np.ndarray, mask: np.ndarray) -> float | list[float]:
     """Share of rows (per element) with ``x > above``; with ``from_first``, from the first such row on."""
     above = x[mask] > spec.above

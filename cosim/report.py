@@ -15,7 +15,7 @@ from .study import REPORT_UNITS, Study
 
 MAX_PLOTS = 12
 MAX_ELEMENTS = 8
-# Angles are radians inside and degrees in plots (DESIGN.md conventions).
+# Angles are radians inside and degrees in plots (the project's convention: SI units in signals).
 _DEGREES = {
     "rad": ("deg", 180.0 / 3.141592653589793),
     "rad/s": ("deg/s", 180.0 / 3.141592653589793),

@@ -20,14 +20,15 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
+from .audits import check_audits
 from .diagram import Diagram
-from .errors import CosimError, DiagramError, InputError, RunError, StudyError
+from .errors import CosimError, DiagramError, InputError, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
 from .fmubuild import build_fmu, find_plant, load_plant_spec, source_digest
 from .master import Master, TickProfile, ticks_for
-from .metrics import compare, compute_metric
+from .metrics import check_metric_window, compare, compute_metric
 from .progress import ProgressBar
-from .recorder import Recorder, holds_log, load_log, select_signals
+from .recorder import Recorder, declared_bonds, holds_log, load_log, select_signals
 from .study import BlockSpec, CaseConfig, Study, audit_signals, names_fmu_file
 
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
@@ -176,12 +177,18 @@ def _check_parameters(cls: type, spec: BlockSpec, where: str) -> None:
 
 
 def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
-    """The case's blocks wired into a checked diagram.
+    """The case's blocks wired into a checked diagram, every key of the case resolved against it.
 
     Returns
     -------
     blocks, built
         The blocks (to close after the run) and the built diagram.
+
+    Raises
+    ------
+    StudyError
+        Naming the file and key: a wire, a recorded signal, a metric's signals
+        or window, an audit's signals, bond or storage-audit keys.
     """
     blocks = []
     try:
@@ -194,37 +201,45 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
             built = diagram.build()
         except DiagramError as exc:
             raise StudyError(f"{study.path}: wires: {exc}") from None
-        ticks_for(case.duration, case.step)
-        recorded = select_signals(built, list(case.record.signals))
-        t_end = case.start_time + case.duration
-        for metric in case.metrics:
-            if metric.start is not None and metric.start > t_end:
-                raise StudyError(
-                    f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after "
-                    f"the end of the run ({t_end} s)"
-                )
-            named = [("signal", metric.signal)] + [("plus", s) for s in metric.plus]
-            for label, name in named + [("minus", s) for s in metric.minus]:
-                if name not in recorded:
-                    from .errors import closest
-
-                    raise StudyError(
-                        f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
-                        "a recorded signal" + closest(name, recorded)
-                    )
-        for name, audit in case.audits.items():
-            for signal in audit_signals(audit):
-                if signal not in recorded:
-                    from .errors import closest
-
-                    raise StudyError(
-                        f"{study.path}: audits.{name}: '{signal}' is not a recorded signal" + closest(signal, recorded)
-                    )
+        _check_case(study, case, built, blocks)
     except BaseException:
         for block in blocks:
             block.close()
         raise
     return blocks, built
+
+
+def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
+    """Every metric and audit key of ``case`` against its built diagram (``build_case``)."""
+    ticks_for(case.duration, case.step)
+    recorded = select_signals(built, list(case.record.signals))
+    t_end = case.start_time + case.duration
+    for metric in case.metrics:
+        if metric.start is not None and metric.start > t_end:
+            raise StudyError(
+                f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after the end of the run ({t_end} s)"
+            )
+        named = [("signal", metric.signal)] + [("plus", s) for s in metric.plus]
+        for label, name in named + [("minus", s) for s in metric.minus]:
+            if name not in recorded:
+                raise StudyError(
+                    f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
+                    "a recorded signal" + closest(name, recorded)
+                )
+        try:
+            check_metric_window(metric, case.start_time, t_end)
+        except StudyError as exc:
+            raise StudyError(f"{study.path}: {exc}") from None
+    for name, audit in case.audits.items():
+        for signal in audit_signals(audit):
+            if signal not in recorded:
+                raise StudyError(
+                    f"{study.path}: audits.{name}: '{signal}' is not a recorded signal" + closest(signal, recorded)
+                )
+    try:
+        check_audits(dict(case.audits), {b.name: b.metadata() for b in blocks}, recorded, declared_bonds(built))
+    except StudyError as exc:
+        raise StudyError(f"{study.path}: case '{case.name}': {exc}") from None
 
 
 @dataclass
@@ -288,9 +303,14 @@ def run_study(
     }
     run = StudyRun(summary, out)
     fmus = FmuFiles(study)
+    prepared: list[tuple[CaseConfig, list, Any]] = []
     try:
+        # Every case is built and checked before the first one runs: a typo in
+        # the last case's audit must not cost the first case's simulation.
         for case in selected:
-            entry = _run_case(study, case, out, fmus, progress, run, profile)
+            prepared.append((case, *build_case(study, case, fmus)))
+        for case, blocks, built in prepared:
+            entry = _run_case(study, case, out, blocks, built, progress, run, profile)
             summary["cases"][case.name] = entry
             summary["sim_time_s"] += entry.get("sim_time_s", 0.0)
             if run.error is not None:
@@ -298,6 +318,9 @@ def run_study(
     except CosimError as exc:
         run.error = exc
     finally:
+        for _, blocks, _ in prepared:
+            for block in blocks:
+                block.close()
         fmus.close()
     if run.error is not None:
         summary["status"], summary["error"] = "failed", str(run.error)
@@ -318,9 +341,20 @@ def run_study(
 
 
 def _run_case(
-    study: Study, case: CaseConfig, out: Path, fmus: FmuFiles, progress: bool, run: StudyRun, profile: bool = False
+    study: Study,
+    case: CaseConfig,
+    out: Path,
+    blocks: list,
+    built,
+    progress: bool,
+    run: StudyRun,
+    profile: bool = False,
 ) -> dict[str, Any]:
-    blocks, built = build_case(study, case, fmus)
+    """Run one built case (``build_case``), record it and evaluate its metrics and audits.
+
+    A failure in the metrics or audits marks the case failed and keeps its entry
+    (and its log). The case's blocks are closed when it ends.
+    """
     folder = out / case.name / "log"
     entry: dict[str, Any] = {
         "status": "ok",
@@ -367,15 +401,24 @@ def _run_case(
         if recorder.rows_written:
             run.logs[case.name] = folder
         if entry["status"] == "ok":
-            log = load_log(folder)
-            entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
-            if case.audits:
-                from .audits import run_audits
-
-                verdicts = run_audits(log, dict(case.audits))
-                run.summary["audits"][case.name] = {k: v.as_dict() for k, v in verdicts.items()}
-                entry["audits_passed"] = all(v.passed for v in verdicts.values())
+            _evaluate(case, folder, entry, run)
     finally:
-        for block in blocks:
+        for block in blocks:  # at once: a long study must not hold every case's FMU instances
             block.close()
     return entry
+
+
+def _evaluate(case: CaseConfig, folder: Path, entry: dict[str, Any], run: StudyRun) -> None:
+    """The case's metrics and audits on its log; a failure marks the case failed, its entry kept."""
+    from .audits import run_audits
+
+    try:
+        log = load_log(folder)
+        entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
+        if case.audits:
+            verdicts = run_audits(log, dict(case.audits))
+            run.summary["audits"][case.name] = {k: v.as_dict() for k, v in verdicts.items()}
+            entry["audits_passed"] = all(v.passed for v in verdicts.values())
+    except CosimError as exc:
+        entry.update(status="failed", error=f"metrics and audits: {exc}")
+        run.error = exc

@@ -11,7 +11,7 @@ from controllers.blocks.adaptive import AdaptiveFeedforward, JointReference, Sli
 from controllers.blocks.trajectories import JointSine
 from controllers.dynamics.closed_forms import mass_matrix, rotor_inertia_matrix
 from controllers.dynamics.parameters import rule_base
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from controllers.dynamics.slotine_li import regressor, true_parameters
 from controllers.dynamics.tree import from_robot
 from cosim.block import RunContext
@@ -36,7 +36,7 @@ def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run,
     meta = log.metadata["blocks"]["adaptive"]
     assert meta["parametrization"] == parametrization
     P = np.array(meta["P"])
-    tree = from_robot(robot("wam4"))
+    tree = from_robot(find_robot("wam4"))
     R = rotor_inertia_matrix(tree)
     a_true = true_parameters(tree)
     if parametrization == "base":
@@ -187,7 +187,7 @@ def test_adams_bashforth_integrates_the_adaptation():
 
 
 def test_eq40_gains_normalise_each_column_and_skip_unexcited_ones():
-    tree = from_robot(robot("wam4"))
+    tree = from_robot(find_robot("wam4"))
     c, A, w = np.array([0.0, 0.6, 0.0, 1.6]), np.pi / 4, 2 * np.pi
     times = np.linspace(0, 1, 100, endpoint=False)
     P = eq40_gains(
@@ -521,7 +521,7 @@ def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run)
     from cosim.errors import StudyError
 
     with pytest.raises(StudyError, match="Bregman"):  # eq. 5's V is not this law's storage: refused, not wrong
-        slotine_li_storage(log, "lyapunov", {"kind": "storage", "type": "SlotineLiStorage", "kd": [1.0] * 4})
+        slotine_li_storage(log, "lyapunov", {"kind": "storage", "type": "SlotineLiStorage"})
 
 
 def test_physically_consistent_settings_are_checked():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from cosim.audits import run_audits
+from cosim.errors import StudyError
 from cosim.recorder import load_log
 from cosim.runner import run_study
 from cosim.study import load_study
@@ -136,7 +138,6 @@ def test_cosim_audit_recomputes_the_same_verdicts_from_the_logs(tmp_path):
 
 
 def test_bad_audit_tables_are_rejected(tmp_path):
-    from cosim.errors import StudyError
 
     path = tmp_path / "bad.toml"
     path.write_text(ACTIVE.replace('kind = "energy_balance"', 'kind = "energy_balanse"'))
@@ -175,15 +176,87 @@ def test_a_bond_on_an_input_port_audits_the_signal_wired_to_it(cosim_run):
 def test_the_storage_audits_inertia_product_is_the_mass_matrix_with_rotors(seed):
     from controllers.audits import inertia_product
     from controllers.dynamics.closed_forms import mass_matrix, rotor_inertia_matrix
-    from controllers.dynamics.robot_files import robot
+    from controllers.dynamics.robot_files import find_robot
     from controllers.dynamics.slotine_li import true_parameters
     from controllers.dynamics.tree import from_robot, random_tree
 
     rng = np.random.default_rng(seed)
-    for tree in (from_robot(robot("wam4")), random_tree(7, rng, rotors=3)):
+    for tree in (from_robot(find_robot("wam4")), random_tree(7, rng, rotors=3)):
         a = true_parameters(tree, rng.uniform(0.1, 1.0, (tree.n, 3)))  # friction must drop out
         product = inertia_product(tree)
         for _ in range(5):
             q, v = rng.uniform(-np.pi, np.pi, tree.n), rng.normal(size=tree.n)
             expected = (mass_matrix(tree, q) + rotor_inertia_matrix(tree)) @ v
             assert np.allclose(product(q, v, a), expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        (
+            ["audits.typo.kind='passivity'", "audits.typo.bond='plant.Fx'"],
+            r"audits.typo.bond: 'plant.Fx' is not a declared",
+        ),
+        (
+            ["metrics.laps.kind='rms'", "metrics.laps.signal='plant.x'", "metrics.laps.every=50.0"],
+            r"metrics.laps.every",
+        ),
+        (["metrics.late.kind='rms'", "metrics.late.signal='plant.x'", "metrics.late.stop=-1.0"], r"metrics.late.stop"),
+    ],
+)
+def test_a_bad_audit_or_metric_key_is_refused_before_any_case_runs(tmp_path, settings, message):
+    """Every key is resolved against the built diagrams first: nothing simulates, nothing is written."""
+    out = tmp_path / "run"
+    run = run_study(load_study(STUDIES / "msd_pd.toml", settings), out, progress=False, report=False)
+    assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
+    assert run.summary["cases"] == {} and run.summary["sim_time_s"] == 0.0
+    assert not any(out.rglob("part-*.parquet"))
+
+
+def test_a_metric_that_fails_on_the_log_marks_its_case_failed_and_keeps_its_entry(tmp_path):
+    """A failure after the simulation keeps what was recorded: here a window that holds no logged row
+    (logged every 0.1 s, measured over 0.52-0.53 s)."""
+    settings = [
+        "study.duration=3.0",
+        "record.decimation=100",
+        "metrics.gap.kind='rms'",
+        "metrics.gap.signal='plant.x'",
+        "metrics.gap.start=0.52",
+        "metrics.gap.stop=0.53",
+    ]
+    out = tmp_path / "run"
+    run = run_study(load_study(STUDIES / "msd_pd.toml", settings), out, progress=False, report=False)
+    first = next(iter(run.summary["cases"].values()))
+    assert run.exit_code == 2 and first["status"] == "failed" and "no recorded rows" in first["error"], first
+    assert first["rows"] > 0 and (out / first["log"]).is_dir()
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["status"] == "failed" and saved["cases"] == run.summary["cases"]
+
+
+@pytest.mark.slow
+def test_the_storage_audit_uses_the_k_d_the_loop_ran_with(cosim_run):
+    """A --set of the P.D.'s K_D reaches the V audit: eq. 34 (V - V(0) = -int s^T K_D s) still balances
+    with K_D halved, which it would not with a copy of the old K_D in the study."""
+    halved = "blocks.pd.parameters.kd=[87.25, 73.36, 30.845, 12.9625]"
+    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml", settings=[halved])
+    detail = result.summary["audits"]["default"]["lyapunov"]["detail"]
+    assert result.log("default").metadata["blocks"]["pd"]["kd"] == [87.25, 73.36, 30.845, 12.9625]
+    assert detail["eq34_residual_relative"] < 1e-2, detail
+
+
+def test_the_storage_audit_keys_are_checked_before_the_run(tmp_path):
+    study = TEST_STUDIES / "lyapunov_rigid.toml"
+    for i, (settings, message) in enumerate(
+        (
+            (
+                ["audits.lyapunov.kd=[1.0, 1.0, 1.0, 1.0]"],
+                r"audits.lyapunov.kd: not an audit key: the audit reads the K_D",
+            ),
+            (["audits.lyapunov.pd='motors'"], r"audits.lyapunov.pd: block 'motors' records no K_D"),
+            (["audits.lyapunov.adaptive='adaptve'"], r"audits.lyapunov.adaptive: no block 'adaptve'.*adaptive"),
+            (["audits.lyapunov.tolerence=1e-3"], r"audits.lyapunov.tolerence: unknown key.*tolerance"),
+        )
+    ):
+        run = run_study(load_study(study, settings), tmp_path / str(i), progress=False, report=False)
+        assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
+        assert run.summary["cases"] == {}

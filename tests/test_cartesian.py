@@ -24,7 +24,7 @@ from controllers.blocks.cartesian import (
 )
 from controllers.dynamics.kinematics import Chain, chain_of, tip_state
 from controllers.dynamics.robot import dh_transform
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from controllers.dynamics.tree import random_chain
 from cosim.block import RunContext, Signals
 from cosim.errors import InputError, RunError
@@ -61,8 +61,8 @@ def test_pose_jacobian_and_its_rate_agree_with_pinocchio(which):
     if which == "wam":
         from controllers.dynamics.pinocchio_model import to_pinocchio
 
-        chain = chain_of(robot("wam4"))
-        pm, data = to_pinocchio(robot("wam4"))
+        chain = chain_of(find_robot("wam4"))
+        pm, data = to_pinocchio(find_robot("wam4"))
         fid = pm.getFrameId("tool")
     else:
         chain = random_dh_chain(int(which[-1]))
@@ -128,7 +128,7 @@ def test_pseudo_inverse_rate_is_the_derivative_of_the_pseudo_inverse():
 
 def test_exact_transformation_is_consistent():
     """Eqs. 25-26: J qd_r = xd_r, J qdd_r + Jdot qd_r = xdd_r, and qdd_r is the derivative of qd_r."""
-    chain, rng, h = chain_of(robot("wam4")), np.random.default_rng(8), 1e-6
+    chain, rng, h = chain_of(find_robot("wam4")), np.random.default_rng(8), 1e-6
     q, qd = np.array([0.2, 0.7, -0.3, 1.5]), rng.normal(0, 1, 4)
     xd_r, xdd_r = rng.normal(size=(2, 3))
 

@@ -9,7 +9,7 @@ from controllers.blocks.pd import JointPD
 from controllers.blocks.sensing import JointSensing
 from controllers.blocks.trajectories import JointSine
 from controllers.blocks.transmission import JointToMotor
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from cosim import Diagram, Master
 from cosim.block import Block, Port
 from cosim.errors import InputError
@@ -40,7 +40,7 @@ class MotorAngles(Block):
 
 
 def _sensing_run(bandwidth, counts=None, mode="position", duration=2.0):
-    wam = robot("wam4")
+    wam = find_robot("wam4")
     d = Diagram()
     d.add(MotorAngles("motors", wam.j2mp, counts))
     d.add(JointSensing("sensing", bandwidth=bandwidth, mode=mode))
@@ -89,7 +89,7 @@ class JointRamp(Block):
 
 def test_the_velocity_filter_is_the_first_order_recursion_on_a_ramp():
     # rate_k = decay rate_(k-1) + (1 - decay) speed from the second firing on: rate_k = speed (1 - decay^k)
-    wam, speed, bandwidth, h, ticks = robot("wam4"), np.array([0.5, -1.0, 2.0, 0.25]), 400.0, 2.5e-4, 40
+    wam, speed, bandwidth, h, ticks = find_robot("wam4"), np.array([0.5, -1.0, 2.0, 0.25]), 400.0, 2.5e-4, 40
     d = Diagram()
     d.add(JointRamp("ramp", wam.j2mp, speed))
     d.add(JointSensing("sensing", bandwidth=bandwidth))
@@ -119,7 +119,7 @@ def test_joint_sine_derivatives_and_limits():
 
 
 def test_pd_and_torque_map():
-    wam = robot("wam4")
+    wam = find_robot("wam4")
     pd = JointPD("pd", kp=[1, 2, 3, 4], kd=[0.1, 0.2, 0.3, 0.4], scale=[1, 1, 2, 2], torque_limit=[10] * 4)
     mapper = JointToMotor("m")
 

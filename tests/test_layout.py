@@ -112,6 +112,28 @@ def documented_commands() -> list[str]:
     return sorted(set(re.findall(r"python -m ((?:cosim|controllers)(?:\.[a-z_]+)*)", text)))
 
 
+def documented_cosim_commands() -> list[tuple[str, ...]]:
+    """The ``cosim`` subcommands the README shows, in its shell blocks or inline (``run``, ``fmu build``, ...)."""
+    text = (ROOT / "README.md").read_text()
+    lines = "\n".join(re.findall(r"```sh\n(.*?)```", text, re.S)).splitlines()
+    lines += re.findall(r"`(cosim [^`]+)`", text)
+    found = set()
+    for line in lines:
+        match = re.search(r"(?:^|\s|/)cosim ((?:fmu )?[a-z]+)", line)
+        if match:
+            found.add(tuple(match[1].split()))
+    return sorted(found)
+
+
+@pytest.mark.parametrize("command", documented_cosim_commands(), ids=" ".join)
+def test_each_documented_cosim_command_answers_help(command):
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", *command, "--help"], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "usage:" in done.stdout
+
+
 def test_the_readme_documents_the_tools():
     assert {
         "controllers.tools.tune_pd",

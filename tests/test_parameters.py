@@ -19,7 +19,7 @@ from controllers.dynamics.parameters import (
     unobservable_conditions,
 )
 from controllers.dynamics.robot import dh_transform
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from controllers.dynamics.spatial import parameters_of
 from controllers.dynamics.tree import PRISMATIC, TreeModel, from_robot, homogeneous_to_motion, random_chain, random_tree
 from controllers.tools.parameters import main
@@ -65,7 +65,7 @@ def assert_rules_match_the_rank(tree: TreeModel, seed: int) -> None:
 
 
 def test_wam_counts():
-    wam = from_robot(robot("wam4"))
+    wam = from_robot(find_robot("wam4"))
     friction = 3 * wam.n
     one_per_joint = replace(wam, rotor_map=np.diag(np.abs(np.diag(wam.rotor_map))))
     for tree, inertial in (
@@ -79,7 +79,7 @@ def test_wam_counts():
 
 
 def test_wam_groupings_are_the_physical_ones():
-    base = rule_base(from_robot(robot("wam4")))
+    base = rule_base(from_robot(find_robot("wam4")))
     rows = dict(zip(base.base_names, base.mapping, strict=True))
     names = base.names
     # Joint 1 turns about a fixed vertical axis (y of frame 1): one inertia, with motor 1 reflected

@@ -11,7 +11,7 @@ from controllers.analysis.pd_loop import ControllerSettings, PlantSettings, lift
 from controllers.blocks.pd import JointPD
 from controllers.blocks.sensing import JointSensing
 from controllers.blocks.transmission import JointToMotor
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from cosim import Diagram, FmuBlock, Master
 from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Step
@@ -86,7 +86,7 @@ def step_responses(wam_fmu):
 def step_mismatch(step_responses, joint: int, settings: ControllerSettings, plant: PlantSettings) -> float:
     amplitude, responses = step_responses
     nonlinear = responses[joint]
-    linear = lifted_loop(robot("wam4"), Q0, settings, plant).step(joint, amplitude, len(nonlinear))
+    linear = lifted_loop(find_robot("wam4"), Q0, settings, plant).step(joint, amplitude, len(nonlinear))
     return float(np.max(np.abs(nonlinear[:, joint] - linear[:, joint])) / amplitude)
 
 
@@ -103,7 +103,7 @@ def test_linear_model_step_response_matches_the_plant_fmu(step_responses, joint)
 )
 def test_a_wrong_linear_model_misses_the_step_response(step_responses, defect):
     """Each modelling error the comparison above must catch moves the response by more than its 1 %."""
-    stiffness = np.asarray(robot("wam4").data["transmission"]["cable_stiffness"], float)
+    stiffness = np.asarray(find_robot("wam4").data["transmission"]["cable_stiffness"], float)
     settings, plant = {
         "cables twice as stiff": (controller(), PlantSettings(cable_stiffness=2 * stiffness)),
         "velocity filter at 2000 rad/s": (controller(bandwidth=2000.0), PlantSettings()),
@@ -116,7 +116,7 @@ def test_a_wrong_linear_model_misses_the_step_response(step_responses, defect):
 def test_gain_margin_is_the_bisected_stability_bound():
     """Two independent computations of the same factor: the frequency response's nearest crossing of the
     negative real axis, and the bisection of the closed loop's spectral radius."""
-    arm = robot("wam4")
+    arm = find_robot("wam4")
     settings = controller()
     loop = lifted_loop(arm, Q0, settings)
     assert loop.spectral_radius() < 1.0
@@ -131,7 +131,7 @@ def test_gain_margin_is_the_bisected_stability_bound():
 
 def test_the_bound_falls_with_the_filter_lag_and_the_delay():
     """More phase lag in the loop, less gain: a slower velocity filter, a tick of I/O delay."""
-    arm = robot("wam4")
+    arm = find_robot("wam4")
     base = controller(kd=np.array([10.0, 20.0, 10.0, 2.5]), scale=np.ones(4))
     bounds = [
         stability_bound(arm, [Q0], c, 3, tolerance=1e-3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from controllers.dynamics.closed_forms import coriolis_matrix, gravity_vector, mass_matrix, rnea, rotor_inertia_matrix
-from controllers.dynamics.robot_files import robot
+from controllers.dynamics.robot_files import find_robot
 from controllers.dynamics.slotine_li import SlotineLi, regressor, true_parameters
 from controllers.dynamics.spatial import crf, crm, inertia_bilinear, inertia_from_parameters, placement_matrices
 from controllers.dynamics.tree import from_robot, random_tree
@@ -16,7 +16,7 @@ pin = pytest.importorskip("pinocchio")
 
 def trees():
     rng = np.random.default_rng(2026)
-    yield from_robot(robot("wam4"))
+    yield from_robot(find_robot("wam4"))
     for n, branching in ((3, False), (6, True), (9, True), (7, False)):
         yield random_tree(n, rng, branching=branching, rotors=2)
 
@@ -124,7 +124,7 @@ def test_spatial_algebra_identities():
 
 def compiled_cases():
     rng = np.random.default_rng(2027)
-    yield from_robot(robot("wam4")), 0.05
+    yield from_robot(find_robot("wam4")), 0.05
     for n, branching, prismatic, rotors, eps in (
         (1, False, 0.0, 0, 0.0),
         (5, True, 0.5, 2, 0.01),
@@ -157,14 +157,14 @@ def test_compiled_rejects_a_wrong_kd():
     from controllers.dynamics.compiled import CompiledSlotineLi
 
     with pytest.raises(ValueError, match="kd must have 4 entries"):
-        CompiledSlotineLi(from_robot(robot("wam4")), kd=np.ones(3))
+        CompiledSlotineLi(from_robot(find_robot("wam4")), kd=np.ones(3))
 
 
 def test_dh_robot_energies_match_the_tree():
     from controllers.dynamics.arm_dynamics import kinetic_energy, potential_energy
     from controllers.dynamics.pinocchio_model import to_pinocchio
 
-    wam = robot("wam4")
+    wam = find_robot("wam4")
     pm, pd = to_pinocchio(wam)
     q, qd = np.random.default_rng(8).normal(size=(2, 4))
     pin.computeAllTerms(pm, pd, q, qd)
@@ -178,7 +178,7 @@ def test_tick_equals_pinocchio_rnea_and_regressor_routes(which):
     from controllers.tools.bench import Case
 
     tree = (
-        from_robot(robot("wam4"))
+        from_robot(find_robot("wam4"))
         if which == "wam4"
         else random_tree(int(which[5:]), np.random.default_rng(3), prismatic=0.0, branching=False)
     )

@@ -34,7 +34,7 @@ from cosim.errors import InputError
 from ..dynamics.compiled import CompiledSlotineLi
 from ..dynamics.parameters import BaseParameters, rule_base
 from ..dynamics.physical import MirrorMap
-from ..dynamics.robot_files import robot as load_robot
+from ..dynamics.robot_files import find_robot, robot_file
 from ..dynamics.slotine_li import SlotineLi, regressor, true_parameters
 from ..dynamics.tree import TreeModel, from_robot
 from ._checks import vector_of
@@ -341,7 +341,8 @@ class AdaptiveFeedforward(Block):
         self.regressor_on = regressor_on
         if projection not in ("none", "nonnegative"):
             raise InputError(f"{name}.projection must be 'none' or 'nonnegative', got {projection!r}")
-        robot_model = load_robot(robot)
+        robot_model = find_robot(robot)
+        self.robot = robot  # as given: the storage audit loads the same model from the log's metadata
         model = from_robot(robot_model)
         if initial not in ("zero", "robot_file"):
             raise InputError(f"{name}.initial must be 'zero' or 'robot_file', got {initial!r}")
@@ -544,6 +545,8 @@ class AdaptiveFeedforward(Block):
             "friction_eps": self.controller.friction_eps,
             "parametrization": self.parametrization,
             "physically_consistent": self.mirror is not None,
+            "robot": str(self.robot),
+            "robot_file": str(robot_file(self.robot)),
         }
         if self.mirror is not None:
             meta["barrier"] = self.mirror.mu
@@ -605,6 +608,14 @@ class SlidingPD(Block):
         )
         self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)
         self._minus_limit = None if self.limit is None else -self.limit
+
+    def metadata(self) -> dict:
+        """Adds K_D and the torque limit: the storage audit reads the gain the loop ran with from here."""
+        return {
+            **super().metadata(),
+            "kd": self.kd.tolist(),
+            "torque_limit": None if self.limit is None else self.limit.tolist(),
+        }
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         tau = y.tau

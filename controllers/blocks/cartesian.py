@@ -34,7 +34,7 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError, RunError
 
 from ..dynamics.kinematics import Chain, chain_of, tip_pose, tip_state
-from ..dynamics.robot_files import robot as load_robot
+from ..dynamics.robot_files import find_robot
 from ._checks import vector_of
 
 # --------------------------------------------------------------------------- references (eqs. 19, 28)
@@ -179,7 +179,8 @@ class CartesianReference(Block):
         ``"position"`` (3-D tip position) or ``"pose"`` (position and
         orientation: ``x_d`` carries the rotation row by row after the position).
     lambda_
-        Lambda of eq. 19 (1/s): one value, or one per task coordinate.
+        Lambda of eq. 19 (1/s): one value, or one per task coordinate. With ``task = "pose"``
+        the orientation error takes one gain, the mean of the orientation coordinates' values.
     filter_lambda
         The filter constant lambda of eqs. 29 and 22 (1/s).
     null_space_gain
@@ -230,7 +231,7 @@ class CartesianReference(Block):
         **kw,
     ):
         super().__init__(name, **kw)
-        robot_model = None if chain is not None else load_robot(robot)
+        robot_model = None if chain is not None else find_robot(robot)
         self.chain: Chain = chain if chain is not None else chain_of(robot_model)
         n = self.chain.tree.n
         if task not in ("position", "pose"):
@@ -471,7 +472,7 @@ class CartesianSquare(Block):
         **kw,
     ):
         super().__init__(name, **kw)
-        chain = chain_of(load_robot(robot))
+        chain = chain_of(find_robot(robot))
         n = chain.tree.n
         if side <= 0 or side_time <= 0 or approach <= 0 or laps < 1:
             raise InputError(f"{name}: side, side_time and approach must be > 0 and laps >= 1")
@@ -527,7 +528,7 @@ class TipPosition(Block):
 
     def __init__(self, name: str, *, robot: str = "wam4", **kw):
         super().__init__(name, **kw)
-        self.chain = chain_of(load_robot(robot))
+        self.chain = chain_of(find_robot(robot))
         n = self.chain.tree.n
         self.inputs = (Port("q", n, "rad"), Port("x_d", 3, "m"))
         self.outputs = (Port("x", 3, "m"), Port("x_err", 3, "m", description="x - x_d"))
@@ -569,7 +570,7 @@ class CartesianWaypoints(Block):
         **kw,
     ):
         super().__init__(name, **kw)
-        chain = chain_of(load_robot(robot))
+        chain = chain_of(find_robot(robot))
         n = chain.tree.n
         pts = np.asarray(points, dtype=float)
         times = np.asarray(durations, dtype=float)

@@ -48,7 +48,8 @@ class ImpedanceReference(CartesianReference):
     damping
         B, an optional damper along n (N.s/m); the adaptive controller damps too.
     contact_threshold
-        The error across the desired velocity (m) that signals contact (estimated normal).
+        The tracking error (m) that signals contact: along the known normal, or (estimated
+        normal) across the tool's measured velocity; contact ends below half of it.
     normal_bandwidth
         Low pass of the normal estimate (1/s).
     min_speed

@@ -18,7 +18,7 @@ from numba import njit
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
-from ..dynamics.robot_files import robot as load
+from ..dynamics.robot_files import find_robot
 
 
 class JointSensing(Block):
@@ -36,7 +36,7 @@ class JointSensing(Block):
 
     def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
         super().__init__(name, **kw)
-        model = load(robot)
+        model = find_robot(robot)
         if mode not in ("position", "error"):
             raise InputError(f"{name}.mode must be 'position' or 'error', got {mode!r}")
         if not bandwidth > 0:

@@ -10,12 +10,12 @@ from functools import cache
 
 import numpy as np
 
-from ..dynamics.robot_files import robot
+from ..dynamics.robot_files import find_robot
 
 
 @cache
 def _wam():
-    return robot("wam4")
+    return find_robot("wam4")
 
 
 def forearm_y(q: np.ndarray) -> float:

@@ -10,7 +10,7 @@ from numba import njit
 from cosim.block import Block, Port, Signals
 from cosim.errors import InputError
 
-from ..dynamics.robot_files import robot as load
+from ..dynamics.robot_files import find_robot
 
 
 class JointSine(Block):
@@ -52,7 +52,7 @@ class JointSine(Block):
         **kw,
     ):
         super().__init__(name, **kw)
-        model = load(robot)
+        model = find_robot(robot)
         n = model.dof
         postures = model.data.get("postures", {})
         self.centre = np.asarray(centre if centre is not None else postures.get("sine_centre", [0.0] * n), float)

@@ -6,7 +6,7 @@ import numpy as np
 
 from cosim.block import Block, Port, Signals
 
-from ..dynamics.robot_files import robot as load
+from ..dynamics.robot_files import find_robot
 
 
 class JointToMotor(Block):
@@ -20,7 +20,7 @@ class JointToMotor(Block):
 
     def __init__(self, name: str, *, robot: str = "wam4", **kw):
         super().__init__(name, **kw)
-        model = load(robot)
+        model = find_robot(robot)
         self.j2mt = model.j2mt
         n = model.dof
         self.inputs = (Port("tau", n, "N.m", role="effort"),)

@@ -179,3 +179,19 @@ def load_robot(path: Path | str) -> RobotModel:
     if len(links) != n or j2mp.shape != (n, n) or rotor.shape != (n,):
         raise ValueError(f"{path}: robot.dof = {n} but the joints, j2mp or rotor_inertia disagree")
     return RobotModel(robot["name"], links, tool_dh, gravity, j2mp, rotor, data, path)
+
+
+def read_only(model: RobotModel) -> RobotModel:
+    """``model`` with every array (its own and its links') made read-only, for sharing.
+
+    Returns
+    -------
+    RobotModel
+        The same object: the arrays' ``writeable`` flags are cleared in place.
+    """
+    arrays = [model.gravity, model.j2mp, model.rotor_inertia]
+    for link in model.links:
+        arrays += [value for value in vars(link).values() if isinstance(value, np.ndarray)]
+    for array in arrays:
+        array.flags.writeable = False
+    return model

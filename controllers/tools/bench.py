@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dynamics.compiled import CompiledSlotineLi, slotine_li_tick
-from ..dynamics.robot_files import robot
+from ..dynamics.robot_files import find_robot
 from ..dynamics.slotine_li import true_parameters
 from ..dynamics.tree import from_robot, random_tree
 
@@ -141,7 +141,7 @@ class Case:
 def measure(sizes=SIZES, quick: bool = False) -> dict:
     """Per-call times on the WAM and the random chains, and the ratios the issue asks for."""
     repeats = 3 if quick else 5
-    wam = Case(from_robot(robot("wam4")), seed=0)
+    wam = Case(from_robot(find_robot("wam4")), seed=0)
     wam.check()
     result = {
         "wam_tick_us": best_time(wam.tick, 20000, repeats),
@@ -178,8 +178,8 @@ t0 = time.perf_counter()
 import numpy as np
 from controllers.dynamics.compiled import CompiledSlotineLi
 from controllers.dynamics.tree import from_robot
-from controllers.dynamics.robot_files import robot
-model = from_robot(robot("wam4"))
+from controllers.dynamics.robot_files import find_robot
+model = from_robot(find_robot("wam4"))
 t1 = time.perf_counter()
 c = CompiledSlotineLi(model)        # compiles, or loads numba's cache, before its first tick
 t2 = time.perf_counter()

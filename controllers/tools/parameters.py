@@ -15,7 +15,7 @@ import numpy as np
 from cosim.errors import InputError
 
 from ..dynamics.parameters import summary
-from ..dynamics.robot_files import robot
+from ..dynamics.robot_files import find_robot
 from ..dynamics.tree import from_robot
 
 
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--no-rotors", action="store_true", help="leave the rotor inertias out")
     args = p.parse_args(argv)
     try:
-        tree = from_robot(robot(args.robot_file))
+        tree = from_robot(find_robot(args.robot_file))
     except InputError as exc:
         p.exit(2, f"error: {exc}\n")
     if args.no_rotors:

@@ -50,7 +50,7 @@ from cosim.runner import run_study
 from cosim.study import CaseConfig, load_study
 
 from ..analysis.pd_loop import ControllerSettings, LiftedLoop, PlantSettings, lifted_loop, margins, stability_bound
-from ..dynamics.robot_files import robot
+from ..dynamics.robot_files import find_robot
 
 DEG = 180.0 / np.pi
 
@@ -176,7 +176,7 @@ def loop_setup(
     if sensing is None or trajectory is None:
         raise SystemExit("the analysis needs a JointSensing and a JointSine block in the study")
     name = str(sensing.parameters.get("robot", plant.fmu))
-    arm = robot(name)
+    arm = find_robot(name)
     bandwidth = float(sensing.parameters.get("bandwidth", 1000.0))
     controller = ControllerSettings(
         kd=kd, lambda_=kp / kd, bandwidth=bandwidth, tick=config.step, pd_period=spec.period
@@ -198,7 +198,7 @@ def loop_setup(
 
 def analytic_bounds(setup: LoopSetup, payloads: list[float]) -> np.ndarray:
     """Per joint, the largest stable scale over the postures and payloads (the others at scale 1)."""
-    arm = robot(setup.robot_name)
+    arm = find_robot(setup.robot_name)
     start = replace(setup.controller, scale=np.ones(arm.dof))
     return np.array(
         [
@@ -210,7 +210,7 @@ def analytic_bounds(setup: LoopSetup, payloads: list[float]) -> np.ndarray:
 
 def analysis_at(setup: LoopSetup, scale: np.ndarray, payload: float) -> tuple[LiftedLoop, list[dict]]:
     """The loop at the sinusoid's centre with the given scale, and each joint's margins."""
-    arm = robot(setup.robot_name)
+    arm = find_robot(setup.robot_name)
     centre = np.mean(setup.postures, axis=0)
     loop = lifted_loop(
         arm,
