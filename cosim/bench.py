@@ -148,8 +148,8 @@ def wam_master_run(fmu: Path, ticks: int):
 
     def run():
         with tempfile.TemporaryDirectory() as folder:
-            recorder = Recorder(Path(folder) / "log", built, ["plant.*"], 1)
-            Master(built, WAM_STEP).run(ticks * WAM_STEP, recorder)
+            with Recorder(Path(folder) / "log", built, ["plant.*"], 1) as recorder:
+                Master(built, WAM_STEP).run(ticks * WAM_STEP, recorder)
 
     return run, block.close
 

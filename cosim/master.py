@@ -10,6 +10,7 @@ a run of duration T logs t0..t0+T inclusive.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import zlib
@@ -23,6 +24,8 @@ from .diagram import BuiltDiagram, Diagram
 from .errors import CosimError, InputError, Interrupted, NonFiniteSignal, RunError
 
 Progress = Callable[[int, int], None]
+
+logger = logging.getLogger("cosim.master")
 
 
 def ticks_for(duration: float, h: float) -> int:
@@ -216,8 +219,9 @@ class Master:
         duration
             Length of the run (a whole number of base steps).
         recorder
-            Anything with ``sample(k, t)``, ``decimation``, ``flush()`` and
-            ``close()``; it is flushed whatever happens.
+            Anything with ``sample(k, t)`` and ``decimation``. The caller owns
+            it and closes it (``with Recorder(...) as recorder``); the master
+            only samples it.
         progress
             Called as ``progress(k, n)`` every ``progress_every`` ticks.
         profile
@@ -239,8 +243,9 @@ class Master:
             for block, ctx in zip(built.blocks, self._contexts(), strict=True):
                 block.reset(ctx)
             decimation = recorder.decimation if recorder is not None else 0
-            if profile is not None and recorder is not None:
-                recorder.sample = profile.timed("recorder.sample", recorder.sample)
+            sample = recorder.sample if recorder is not None else None
+            if profile is not None and sample is not None:  # wrapped here, the recorder left as it is
+                sample = profile.timed("recorder.sample", sample)
             every = progress_every if progress is not None else 0
             # A NaN or inf anywhere makes the dot product with ones non-finite (half a sum's cost).
             t0, h, isfinite, total, ones = self.t0, self.h, math.isfinite, memory.dot, np.ones_like(memory)
@@ -253,11 +258,11 @@ class Master:
                 for output, u, y in outputs:
                     output(t, u, y)
                 if not isfinite(total(ones)):
-                    if recorder is not None:
-                        recorder.sample(k, t)
+                    if sample is not None:
+                        sample(k, t)
                     self._non_finite(k, t)
                 if decimation and k % decimation == 0:
-                    recorder.sample(k, t)
+                    sample(k, t)
                 if every and k % every == 0:
                     progress(k, n)
                 if k == n:
@@ -285,10 +290,8 @@ class Master:
             for block in built.blocks:
                 try:
                     block.finish()
-                except Exception:  # noqa: BLE001 - finishing must not hide the first error
-                    pass
-            if recorder is not None:
-                recorder.close()
+                except Exception as exc:  # noqa: BLE001 - logged: finishing must not hide the run's own error
+                    logger.warning("block %s: finish failed: %s: %s", block.name, type(exc).__name__, exc)
         return RunResult(ticks=n, t_end=self.time(n))
 
     def _non_finite(self, k: int, t: float) -> None:

@@ -138,7 +138,7 @@ class Recorder:
         self._spare: tuple | None = None  # the other chunk buffer, once its write has finished
         self._writing: Future | None = None
         self._failed = False
-        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
+        self._writer: ThreadPoolExecutor | None = None  # started by the first part: a recorder never used holds none
         self._row = 0
         self._part = 0
         self.rows_written = 0
@@ -177,6 +177,8 @@ class Recorder:
         with _ctrl_c_deferred():
             n, chunk = self._row, (self._ticks, self._times, self._values)
             part = self.folder / f"part-{self._part:05d}.parquet"
+            if self._writer is None:
+                self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
             self._writing = self._writer.submit(self._write, chunk, n, part)
             if self._spare is None:
                 self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
@@ -225,7 +227,15 @@ class Recorder:
                 self.flush()
                 self._wait()
             finally:
-                self._writer.shutdown(wait=True)
+                if self._writer is not None:
+                    self._writer.shutdown(wait=True)
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close on every way out (a failed or interrupted run keeps every finished part)."""
+        self.close()
 
 
 class Log:

@@ -376,25 +376,24 @@ def _run_case(
             "audits": {k: dict(v) for k, v in case.audits.items()},
             "versions": package_versions(),
         }
-        recorder = Recorder(
-            folder, built, list(case.record.signals), case.record.decimation, case.record.chunk_rows, metadata
-        )
         master = Master(built, case.step, case.start_time, case.seed)
         n = ticks_for(case.duration, case.step)
         bar = ProgressBar(case.name) if progress else None
         timings = TickProfile() if profile else None
-        start = time.perf_counter()
-        try:
-            result = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
-            entry["sim_time_s"] = result.t_end - case.start_time
-        except RunError as exc:
-            entry.update(status="failed", error=str(exc), stopped_at_s=exc.time)
-            entry["sim_time_s"] = (exc.time or case.start_time) - case.start_time
-            run.error = exc
-        finally:
-            if bar is not None:
-                bar.close()
-        entry["wall_time_s"] = time.perf_counter() - start
+        record = case.record
+        with Recorder(folder, built, list(record.signals), record.decimation, record.chunk_rows, metadata) as recorder:
+            start = time.perf_counter()
+            try:
+                result = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
+                entry["sim_time_s"] = result.t_end - case.start_time
+            except RunError as exc:
+                entry.update(status="failed", error=str(exc), stopped_at_s=exc.time)
+                entry["sim_time_s"] = (exc.time or case.start_time) - case.start_time
+                run.error = exc
+            finally:
+                if bar is not None:
+                    bar.close()
+        entry["wall_time_s"] = time.perf_counter() - start  # the last parts' writing included
         if timings is not None:
             entry["profile"] = timings.as_dict()
         entry["rows"] = recorder.rows_written

@@ -106,8 +106,8 @@ def run_logged(fmu, parameters, source, duration, tmp_path, decimation=20):
     d.add(source)
     d.connect(f"{source.name}.y", "plant.tau_cmd")
     built = d.build()
-    recorder = Recorder(tmp_path / "log", built, ["plant.*"], decimation=decimation)
-    Master(built, 2.5e-4).run(duration, recorder=recorder)
+    with Recorder(tmp_path / "log", built, ["plant.*"], decimation=decimation) as recorder:
+        Master(built, 2.5e-4).run(duration, recorder=recorder)
     block.close()
     return load_log(tmp_path / "log")
 

@@ -263,8 +263,25 @@ def test_a_constant_source_is_computed_once_and_holds_its_value(tmp_path):
     d.connect("c.y", "g.u")
     built = d.build()
     profile = TickProfile()
-    Master(built, 0.01).run(0.2, recorder=Recorder(tmp_path / "log", built), profile=profile)
+    with Recorder(tmp_path / "log", built) as recorder:
+        Master(built, 0.01).run(0.2, recorder=recorder, profile=profile)
     assert profile.calls["c.output"] == 1
     log = load_log(tmp_path / "log")
     assert np.all(log["c.y"][:3] == 0.0) and np.all(log["c.y"][3:] == [2.5, -1.0])  # from its offset on
     assert np.all(log["g.y"][3:] == [5.0, -2.0])
+
+
+def test_a_block_whose_finish_fails_is_logged_and_the_run_kept(caplog):
+    """finish() errors are reported, not swallowed, and do not turn a good run into a failed one."""
+    from cosim.library import Constant
+
+    class BadFinish(Constant):
+        def finish(self) -> None:
+            raise OSError("device gone")
+
+    d = Diagram()
+    d.add(BadFinish("c"))
+    with caplog.at_level("WARNING", logger="cosim.master"):
+        result = Master(d.build(), 0.1).run(0.3)
+    assert result.ticks == 3
+    assert "block c: finish failed: OSError: device gone" in caplog.text

@@ -43,7 +43,8 @@ def test_round_trip_with_units_metadata_and_decimation(msd_fmu, tmp_path):
         expected.append((k, t, built.memory[built.slices["plant.x"]][0]))
 
     recorder.sample = sample
-    master.run(0.1, recorder=recorder)
+    with recorder:
+        master.run(0.1, recorder=recorder)
     log = load_log(tmp_path / "log")
     ks, ts, xs = map(np.array, zip(*expected, strict=True))
     assert list(log.tick) == list(range(0, 101, 3)) == list(ks)
@@ -63,7 +64,8 @@ def test_vector_signals_come_back_as_columns(tmp_path):
     d = Diagram()
     d.add(Constant("c", value=[1.0, 2.0, 3.0], unit="rad"))
     built = d.build()
-    Master(built, 0.1).run(0.2, recorder=Recorder(tmp_path / "log", built))
+    with Recorder(tmp_path / "log", built) as recorder:
+        Master(built, 0.1).run(0.2, recorder=recorder)
     log = load_log(tmp_path / "log")
     assert log["c.y"].shape == (3, 3)
     assert np.array_equal(log["c.y"][0], [1.0, 2.0, 3.0])
@@ -79,8 +81,7 @@ def test_log_survives_an_exception_mid_run(tmp_path):
     d = Diagram()
     d.add(Raiser("r", at=0.05))
     built = d.build()
-    recorder = Recorder(tmp_path / "log", built, chunk_rows=16)
-    with pytest.raises(RunError):
+    with pytest.raises(RunError), Recorder(tmp_path / "log", built, chunk_rows=16) as recorder:
         Master(built, 1e-3).run(1.0, recorder=recorder)
     log = load_log(tmp_path / "log")
     assert list(log.tick) == list(range(50))  # every tick before the failing one
@@ -99,7 +100,8 @@ def test_recorder_does_not_overwrite_an_existing_log(tmp_path):
     d = Diagram()
     d.add(Constant("c"))
     built = d.build()
-    Master(built, 0.1).run(0.1, recorder=Recorder(tmp_path / "log", built))
+    with Recorder(tmp_path / "log", built) as recorder:
+        Master(built, 0.1).run(0.1, recorder=recorder)
     with pytest.raises(InputError, match="already holds a log"):
         Recorder(tmp_path / "log", built)
     assert len(load_log(tmp_path / "log")) == 2
@@ -113,8 +115,9 @@ def test_parts_written_behind_the_run_come_back_complete_and_in_order(tmp_path):
     d.add(Sine("s", amplitude=[1.0, 2.0], frequency=3.0, unit="m"))
     d.add(Constant("c", value=[5.0], unit="m"))
     built = d.build()
-    recorder = Recorder(tmp_path / "log", built, chunk_rows=80)
-    Master(built, 1e-3).run(1.0, recorder=recorder)
+    with Recorder(tmp_path / "log", built, chunk_rows=80) as recorder:
+        Master(built, 1e-3).run(1.0, recorder=recorder)
+        assert not recorder.closed  # the master samples the recorder; its owner closes it
     assert recorder.closed and recorder.rows_written == 1001
     log = load_log(tmp_path / "log")
     assert list(log.tick) == list(range(1001))
@@ -138,7 +141,7 @@ def test_a_failing_part_write_is_reported_at_close_and_earlier_parts_stay(tmp_pa
         return real_write(chunk, n, final)
 
     monkeypatch.setattr(recorder, "_write", write)
-    with pytest.raises(RunError, match="disk full"):
+    with pytest.raises(RunError, match="disk full"), recorder:
         Master(built, 1e-3).run(0.05, recorder=recorder)
     assert sorted(p.name for p in (tmp_path / "log").glob("part-*.parquet")) == [
         "part-00000.parquet",
@@ -186,3 +189,17 @@ def test_ctrl_c_at_any_moment_leaves_every_tick_once(tmp_path):
             assert len(log) > 0 and list(log.tick) == list(range(len(log))), attempt
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_recorder_never_sampled_starts_no_writer_thread(tmp_path):
+    import threading
+
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Constant("c"))
+    built = d.build()
+    before = {t.name for t in threading.enumerate()}
+    with Recorder(tmp_path / "log", built) as recorder:
+        assert {t.name for t in threading.enumerate()} == before
+    assert recorder.closed and recorder.rows_written == 0

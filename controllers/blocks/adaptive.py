@@ -253,7 +253,10 @@ class AdaptiveFeedforward(Block):
         paper notes smoothing "may still be desirable to avoid abrupt
         switchings of the torque command".
     dead_zone
-        Adaptation stops for components with ``|s_i|`` below this (rad/s).
+        A soft threshold (rad/s) on each component of the ``s`` the adaptation
+        law sees: ``sign(s_i) max(|s_i| - dead_zone, 0)``. Adaptation stops while
+        every ``|s_i|`` is below it, and larger components are shrunk by it (no
+        jump at the threshold). The torque's ``-K_D s`` (``SlidingPD``) is not affected.
     parameter_bound
         If set, every estimate is held within +-bound.
     projection
