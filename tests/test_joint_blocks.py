@@ -192,3 +192,16 @@ def test_nonlinear_stability_boundary_brackets_the_analytic_bound():
         assert not beyond.stable and f"joint {joint + 1}" in beyond.reason, (joint, beyond.reason)
     share = int(near.reason.split("at most ")[1].split(" %")[0])  # joint 4, the last: the noisiest
     assert share > 50, near.reason
+
+
+def test_a_block_option_outside_its_choices_names_the_key_and_the_closest():
+    from controllers.blocks.adaptive import AdaptiveFeedforward
+    from controllers.blocks.sensing import JointSensing
+    from cosim.errors import InputError
+
+    with pytest.raises(
+        InputError, match=r"a.projection must be one of 'none', 'nonnegative', got 'nonegative'.*'nonnegative'"
+    ):
+        AdaptiveFeedforward("a", projection="nonegative")
+    with pytest.raises(InputError, match=r"s.mode must be one of 'error', 'position', got 3"):
+        JointSensing("s", mode=3)

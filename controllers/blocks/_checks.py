@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
-from cosim.errors import InputError
+from cosim.errors import InputError, closest
 
 
 def vector_of(value: float | Sequence[float], size: int, label: str) -> np.ndarray:
@@ -25,3 +25,18 @@ def vector_of(value: float | Sequence[float], size: int, label: str) -> np.ndarr
     if arr.shape != (size,):
         raise InputError(f"{label} must be a number or a list of {size} numbers")
     return arr
+
+
+def choice(value: object, allowed: Collection[str], label: str) -> str:
+    """``value`` if it is one of the ``allowed`` strings of a block's option.
+
+    Raises
+    ------
+    InputError
+        Naming ``label``, the allowed values and the closest one.
+    """
+    if not isinstance(value, str) or value not in allowed:
+        options = ", ".join(repr(a) for a in sorted(allowed))
+        hint = closest(value, sorted(allowed)) if isinstance(value, str) else ""
+        raise InputError(f"{label} must be one of {options}, got {value!r}" + hint)
+    return value

@@ -37,7 +37,7 @@ from ..dynamics.physical import MirrorMap
 from ..dynamics.robot_files import find_robot, robot_file
 from ..dynamics.slotine_li import SlotineLi, regressor, true_parameters
 from ..dynamics.tree import TreeModel, from_robot
-from ._checks import vector_of
+from ._checks import choice, vector_of
 
 
 def robot_friction(robot_model) -> np.ndarray | None:
@@ -337,27 +337,19 @@ class AdaptiveFeedforward(Block):
         **kw,
     ):
         super().__init__(name, **kw)
-        if implementation not in IMPLEMENTATIONS:
-            raise InputError(f"{name}.implementation must be one of {sorted(IMPLEMENTATIONS)}, got {implementation!r}")
-        if regressor_on not in ("actual", "desired"):
-            raise InputError(f"{name}.regressor_on must be 'actual' or 'desired', got {regressor_on!r}")
-        self.regressor_on = regressor_on
-        if projection not in ("none", "nonnegative"):
-            raise InputError(f"{name}.projection must be 'none' or 'nonnegative', got {projection!r}")
+        choice(implementation, IMPLEMENTATIONS, f"{name}.implementation")
+        self.regressor_on = choice(regressor_on, ("actual", "desired"), f"{name}.regressor_on")
+        choice(projection, ("none", "nonnegative"), f"{name}.projection")
+        choice(initial, ("zero", "robot_file"), f"{name}.initial")
+        choice(parametrization, ("base", "full"), f"{name}.parametrization")
+        choice(base_gains, ("projected", "diagonal", "eq40"), f"{name}.base_gains")
+        choice(initial_friction, ("robot_file", "zero"), f"{name}.initial_friction")
         robot_model = find_robot(robot)
         self.robot = robot  # as given: the storage audit loads the same model from the log's metadata
         model = from_robot(robot_model)
-        if initial not in ("zero", "robot_file"):
-            raise InputError(f"{name}.initial must be 'zero' or 'robot_file', got {initial!r}")
-        if parametrization not in ("base", "full"):
-            raise InputError(f"{name}.parametrization must be 'base' or 'full', got {parametrization!r}")
-        if base_gains not in ("projected", "diagonal", "eq40"):
-            raise InputError(f"{name}.base_gains must be 'projected', 'diagonal' or 'eq40', got {base_gains!r}")
         self.parametrization = parametrization
         self.base: BaseParameters | None = rule_base(model) if parametrization == "base" else None
         self.initial = None
-        if initial_friction not in ("robot_file", "zero"):
-            raise InputError(f"{name}.initial_friction must be 'robot_file' or 'zero', got {initial_friction!r}")
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
             self.initial = true_parameters(model, friction)

@@ -35,7 +35,7 @@ from cosim.errors import InputError, RunError
 
 from ..dynamics.kinematics import Chain, chain_of, tip_pose, tip_state
 from ..dynamics.robot_files import find_robot
-from ._checks import vector_of
+from ._checks import choice, vector_of
 
 # --------------------------------------------------------------------------- references (eqs. 19, 28)
 
@@ -234,14 +234,10 @@ class CartesianReference(Block):
         robot_model = None if chain is not None else find_robot(robot)
         self.chain: Chain = chain if chain is not None else chain_of(robot_model)
         n = self.chain.tree.n
-        if task not in ("position", "pose"):
-            raise InputError(f"{name}.task must be 'position' or 'pose', got {task!r}")
-        if mode not in ("filter", "exact"):
-            raise InputError(f"{name}.mode must be 'filter' or 'exact', got {mode!r}")
-        if orientation not in ("triplet", "quaternion"):
-            raise InputError(f"{name}.orientation must be 'triplet' or 'quaternion', got {orientation!r}")
-        if filter_hold not in ("zero", "first"):
-            raise InputError(f"{name}.filter_hold must be 'zero' or 'first', got {filter_hold!r}")
+        choice(task, ("position", "pose"), f"{name}.task")
+        choice(mode, ("filter", "exact"), f"{name}.mode")
+        choice(orientation, ("triplet", "quaternion"), f"{name}.orientation")
+        choice(filter_hold, ("zero", "first"), f"{name}.filter_hold")
         self.filter_hold = filter_hold
         m = 3 if task == "position" else 6
         if m > n:

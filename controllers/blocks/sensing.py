@@ -19,6 +19,7 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from ..dynamics.robot_files import find_robot
+from ._checks import choice
 
 
 class JointSensing(Block):
@@ -37,8 +38,7 @@ class JointSensing(Block):
     def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
         super().__init__(name, **kw)
         model = find_robot(robot)
-        if mode not in ("position", "error"):
-            raise InputError(f"{name}.mode must be 'position' or 'error', got {mode!r}")
+        choice(mode, ("position", "error"), f"{name}.mode")
         if not bandwidth > 0:
             raise InputError(f"{name}.bandwidth must be > 0, got {bandwidth!r}")
         n = model.dof
