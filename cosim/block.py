@@ -135,6 +135,11 @@ class Block:
     inputs: tuple[Port, ...] = ()
     outputs: tuple[Port, ...] = ()
     feedthrough: bool = True
+    # Parameters that name a plant's data file (a plant name such as "wam4", or a
+    # path to the file): a study's runner resolves them as it resolves the study's
+    # plant FMUs (the study's own fmus/ folders first, a path relative to the study)
+    # and passes the block the file's absolute path.
+    plant_data: tuple[str, ...] = ()
     #: True for a block whose outputs never change during a run (a constant
     #: source: no inputs, no state): the master computes them at its first
     #: firing only.

@@ -80,9 +80,36 @@ class FmuFiles:
 
     def _plant_folder(self, spec: BlockSpec, dotted: str) -> Path:
         try:
-            return find_plant(spec.fmu or "", [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")])
+            return find_plant(spec.fmu or "", self.plant_search_path())
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
+
+    def plant_search_path(self) -> list[Path]:
+        """Where the study's plant names are looked up first: ``fmus/`` beside or above each of its files."""
+        return [f for d in self.study.folders for f in (d / "fmus", d.parent / "fmus")]
+
+    def plant_data(self, reference: str, where: str) -> Path:
+        """The data file (e.g. a robot file) a block parameter names: a plant name, looked up as the
+        study's plants are, or a ``.toml`` path relative to the study file.
+
+        Raises
+        ------
+        StudyError
+            Naming ``where``, for no such file or plant, or a plant without a data file.
+        """
+        if reference.endswith(".toml"):
+            path = Path(reference)
+            path = path if path.is_absolute() else self.study.folder / path
+            if not path.is_file():
+                raise StudyError(f"{self.study.path}: {where}: no file {path}")
+            return path.resolve()
+        try:
+            data_file = load_plant_spec(find_plant(reference, self.plant_search_path())).data_file
+        except InputError as exc:
+            raise StudyError(f"{self.study.path}: {where}: {exc}") from None
+        if data_file is None:
+            raise StudyError(f"{self.study.path}: {where}: plant '{reference}' has no data file ([model] data)")
+        return data_file
 
     def get(self, path: Path) -> FmuFile:
         """Open ``path`` once per study."""
@@ -136,7 +163,11 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
                 ports=dict(spec.ports),
             )
         _check_parameters(cls, spec, where)
-        return cls(spec.name, period=spec.period, offset=spec.offset, **spec.parameters)
+        parameters = dict(spec.parameters)
+        for key in getattr(cls, "plant_data", ()):
+            if isinstance(parameters.get(key), str):
+                parameters[key] = str(fmus.plant_data(parameters[key], f"{_dotted(spec)}.parameters.{key}"))
+        return cls(spec.name, period=spec.period, offset=spec.offset, **parameters)
     except StudyError:
         raise
     except InputError as exc:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import shutil
+
 import numpy as np
 import pytest
 
@@ -9,7 +12,7 @@ from cosim.errors import StudyError
 from cosim.runner import run_study
 from cosim.study import load_study
 
-from .conftest import STUDIES
+from .conftest import ROOT, STUDIES
 
 BASE = """
 [study]
@@ -373,3 +376,44 @@ ratio = "a.err_windows / b.err_windows"
         'dissipated = "plant.D"\nenabled = "no"\n',
         "audits.other.enabled: expected true or false",
     )
+
+
+def _own_plant_study(tmp_path, robot_refs: dict[str, str]):
+    """A study in its own folder with its own plant, myarm (the WAM's robot file under another name)."""
+    folder = tmp_path / "project"
+    plant = folder / "fmus" / "myarm"
+    plant.mkdir(parents=True)
+    shutil.copyfile(ROOT / "fmus" / "wam4" / "robot.toml", plant / "robot.toml")
+    (plant / "fmu.toml").write_text('[model]\nextends = "arm"\nidentifier = "myarm"\ndata = "robot.toml"\n')
+    blocks = "".join(f'[blocks.{b}.parameters]\nrobot = "{ref}"\n' for b, ref in robot_refs.items())
+    study = folder / "study.toml"
+    study.write_text(
+        f'[study]\nextends = "{STUDIES / "wam_pd_sine.toml"}"\nduration = 1.5\n[plant]\nfmu = "myarm"\n{blocks}'
+    )
+    return study
+
+
+@pytest.mark.slow
+def test_a_study_with_its_own_plant_folder_gives_its_blocks_that_robot(tmp_path):
+    """The blocks' robot is found as the plant is: by name in the study's fmus/, or by a path relative to
+    the study file (not to the current directory), and the run is the WAM's, number for number."""
+    study = _own_plant_study(tmp_path, {"trajectory": "myarm", "sensing": "fmus/myarm/robot.toml", "motors": "myarm"})
+    own = run_study(load_study(study), tmp_path / "own", progress=False, report=False)
+    assert own.error is None, own.error
+    wam = run_study(
+        load_study(STUDIES / "wam_pd_sine.toml", ["study.duration=1.5"]), tmp_path / "wam", progress=False, report=False
+    )
+    assert own.summary["cases"]["default"]["metrics"] == wam.summary["cases"]["default"]["metrics"]
+
+
+def test_a_block_robot_that_leads_nowhere_names_the_study_key(tmp_path):
+    for i, (refs, message) in enumerate(
+        (
+            ({"trajectory": "myarmm"}, r"blocks.trajectory.parameters.robot: no plant named 'myarmm'.*myarm"),
+            ({"sensing": "fmus/myarm/robt.toml"}, r"blocks.sensing.parameters.robot: no file .*robt.toml"),
+        )
+    ):
+        study = _own_plant_study(tmp_path / str(i), refs)
+        run = run_study(load_study(study), tmp_path / f"out{i}", progress=False, report=False)
+        assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
+        assert run.summary["cases"] == {}

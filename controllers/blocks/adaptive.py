@@ -311,6 +311,8 @@ class AdaptiveFeedforward(Block):
         regressor formed analytically (O(n^2)) at the adaptation rate.
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     feedthrough = True
 
     def __init__(

@@ -207,6 +207,8 @@ class CartesianReference(Block):
         at the rate of its last two values, second order in the step.
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     feedthrough = True
 
     def __init__(
@@ -452,6 +454,8 @@ class CartesianSquare(Block):
         side/2 (horizontal + vertical)).
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     def __init__(
         self,
         name: str,
@@ -520,6 +524,8 @@ class TipPosition(Block):
     ``x_err = x - x_d`` (the paper's x~).
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     feedthrough = True
 
     def __init__(self, name: str, *, robot: str = "wam4", **kw):
@@ -553,6 +559,8 @@ class CartesianWaypoints(Block):
         long, cruise, constant deceleration (a pushed box slides off a
         minimum-jerk stop faster than friction brakes it); else minimum jerk.
     """
+
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
 
     def __init__(
         self,

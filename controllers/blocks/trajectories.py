@@ -37,6 +37,8 @@ class JointSine(Block):
         velocity step. 0: the sinusoid starts at full speed.
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     feedthrough = False
 
     def __init__(

@@ -18,6 +18,8 @@ class JointToMotor(Block):
         Plant name or robot-file path.
     """
 
+    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+
     def __init__(self, name: str, *, robot: str = "wam4", **kw):
         super().__init__(name, **kw)
         model = find_robot(robot)
