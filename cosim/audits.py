@@ -67,6 +67,21 @@ def _signal(log: Log, name: str, audit: str) -> np.ndarray:
     return log[name].reshape(len(log), -1)
 
 
+def bond_signals(name: str, bond: str, bonds: dict) -> tuple[str, str]:
+    """The (effort, flow) signals of a declared power bond (``block.effort_port``).
+
+    Raises
+    ------
+    StudyError
+        Naming ``audits.NAME.bond`` and the closest declared bonds.
+    """
+    from .errors import closest
+
+    if bond not in bonds:
+        raise StudyError(f"audits.{name}.bond: '{bond}' is not a declared power port" + closest(bond, bonds))
+    return bonds[bond]["effort"], bonds[bond]["flow"]
+
+
 def running_integral(t: np.ndarray, power: np.ndarray) -> np.ndarray:
     """Trapezoidal cumulative integral, starting at 0."""
     out = np.zeros_like(power, dtype=float)
@@ -112,14 +127,7 @@ def passivity(log: Log, name: str, spec: dict) -> Verdict:
     t = log.t
     effort, flow = spec.get("effort"), spec.get("flow")
     if "bond" in spec:  # a power port a block declared: the log's metadata has its signals
-        bonds = log.metadata.get("bonds", {})
-        if spec["bond"] not in bonds:
-            from .errors import closest
-
-            raise StudyError(
-                f"audits.{name}.bond: '{spec['bond']}' is not a declared power port" + closest(spec["bond"], bonds)
-            )
-        effort, flow = bonds[spec["bond"]]["effort"], bonds[spec["bond"]]["flow"]
+        effort, flow = bond_signals(name, spec["bond"], log.metadata.get("bonds", {}))
     e, f = _signal(log, effort, name), _signal(log, flow, name)
     sign = float(spec.get("sign", 1.0))  # -1: audit the side that delivers e . f
     supplied = running_integral(t, sign * np.sum(e * f, axis=1))
@@ -203,19 +211,12 @@ def check_audits(specs: dict[str, dict], blocks: dict[str, dict], recorded: list
         ``check`` finds (its keys, its blocks, their recorded gains).
     """
     from . import registry
-    from .errors import closest
 
     for name, spec in specs.items():
         if "bond" in spec:
-            if spec["bond"] not in bonds:
-                raise StudyError(
-                    f"audits.{name}.bond: '{spec['bond']}' is not a declared power port" + closest(spec["bond"], bonds)
-                )
-            for role in ("effort", "flow"):
-                if bonds[spec["bond"]][role] not in recorded:
-                    raise StudyError(
-                        f"audits.{name}.bond: its {role} '{bonds[spec['bond']][role]}' is not a recorded signal"
-                    )
+            for role, signal in zip(("effort", "flow"), bond_signals(name, spec["bond"], bonds), strict=True):
+                if signal not in recorded:
+                    raise StudyError(f"audits.{name}.bond: its {role} '{signal}' is not a recorded signal")
         if spec.get("kind") == "storage":
             try:
                 storage = registry.resolve_audit(spec["type"])

@@ -683,6 +683,20 @@ def plant_search_path(extra: list[Path] | None = None) -> list[Path]:
     return paths
 
 
+def plant_data_file(name: str, extra: list[Path] | None = None) -> Path:
+    """The data file (e.g. robot file) of the plant called ``name``, its base's if it names none itself.
+
+    Raises
+    ------
+    BuildError
+        If there is no such plant, or the plant has no data file.
+    """
+    spec = load_plant_spec(find_plant(name, extra))
+    if spec.data_file is None:
+        raise BuildError(f"plant '{name}' has no data file ([model] data in its fmu.toml)")
+    return spec.data_file
+
+
 def find_plant(name: str, extra: list[Path] | None = None) -> Path:
     """Locate the plant folder called ``name``.
 

@@ -74,11 +74,13 @@ def check_metric_window(spec: MetricSpec, start_time: float, t_end: float) -> No
     Raises
     ------
     StudyError
-        If ``stop`` is before the run starts, ``start`` is not before ``stop``, or an
+        If ``start`` is after the run ends, ``stop`` before it starts, ``start`` after ``stop``, or an
         ``every`` metric's window holds no whole window of that length.
     """
     first = start_time if spec.start is None else max(spec.start, start_time)
     last = t_end if spec.stop is None else min(spec.stop, t_end)
+    if spec.start is not None and spec.start > t_end:
+        raise StudyError(f"metrics.{spec.name}.start: {spec.start} s is after the end of the run ({t_end} s)")
     if spec.stop is not None and spec.stop < start_time:
         raise StudyError(f"metrics.{spec.name}.stop: {spec.stop:g} s is before the run starts ({start_time:g} s)")
     if last < first:

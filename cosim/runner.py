@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
-from .audits import check_audits
+from .audits import check_audits, run_audits
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
-from .fmubuild import build_fmu, find_plant, load_plant_spec, source_digest
+from .fmubuild import build_fmu, find_plant, load_plant_spec, plant_data_file, source_digest
 from .master import Master, TickProfile, ticks_for
 from .metrics import check_metric_window, compare, compute_metric
 from .progress import ProgressBar
@@ -104,12 +104,9 @@ class FmuFiles:
                 raise StudyError(f"{self.study.path}: {where}: no file {path}")
             return path.resolve()
         try:
-            data_file = load_plant_spec(find_plant(reference, self.plant_search_path())).data_file
+            return plant_data_file(reference, self.plant_search_path())
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {where}: {exc}") from None
-        if data_file is None:
-            raise StudyError(f"{self.study.path}: {where}: plant '{reference}' has no data file ([model] data)")
-        return data_file
 
     def get(self, path: Path) -> FmuFile:
         """Open ``path`` once per study."""
@@ -246,10 +243,6 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
     recorded = select_signals(built, list(case.record.signals))
     t_end = case.start_time + case.duration
     for metric in case.metrics:
-        if metric.start is not None and metric.start > t_end:
-            raise StudyError(
-                f"{study.path}: metrics.{metric.name}.start: {metric.start} s is after the end of the run ({t_end} s)"
-            )
         named = [("signal", metric.signal)] + [("plus", s) for s in metric.plus]
         for label, name in named + [("minus", s) for s in metric.minus]:
             if name not in recorded:
@@ -440,8 +433,6 @@ def _run_case(
 
 def _evaluate(case: CaseConfig, folder: Path, entry: dict[str, Any], run: StudyRun) -> None:
     """The case's metrics and audits on its log; a failure marks the case failed, its entry kept."""
-    from .audits import run_audits
-
     try:
         log = load_log(folder)
         entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}

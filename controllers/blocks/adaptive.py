@@ -311,7 +311,7 @@ class AdaptiveFeedforward(Block):
         regressor formed analytically (O(n^2)) at the adaptation rate.
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     feedthrough = True
 

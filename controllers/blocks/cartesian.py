@@ -207,7 +207,7 @@ class CartesianReference(Block):
         at the rate of its last two values, second order in the step.
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     feedthrough = True
 
@@ -454,7 +454,7 @@ class CartesianSquare(Block):
         side/2 (horizontal + vertical)).
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     def __init__(
         self,
@@ -524,7 +524,7 @@ class TipPosition(Block):
     ``x_err = x - x_d`` (the paper's x~).
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     feedthrough = True
 
@@ -560,7 +560,7 @@ class CartesianWaypoints(Block):
         minimum-jerk stop faster than friction brakes it); else minimum jerk.
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     def __init__(
         self,

@@ -35,7 +35,7 @@ class JointSensing(Block):
         ``"position"`` or ``"error"`` (see the module docstring).
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
         super().__init__(name, **kw)

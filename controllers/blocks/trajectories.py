@@ -37,7 +37,7 @@ class JointSine(Block):
         velocity step. 0: the sinusoid starts at full speed.
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     feedthrough = False
 

@@ -18,7 +18,7 @@ class JointToMotor(Block):
         Plant name or robot-file path.
     """
 
-    plant_data = ("robot",)  # resolved by the study runner against the study's plant folders
+    plant_data = ("robot",)  # see Block.plant_data
 
     def __init__(self, name: str, *, robot: str = "wam4", **kw):
         super().__init__(name, **kw)

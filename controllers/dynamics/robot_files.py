@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from functools import lru_cache
 from pathlib import Path
 
@@ -19,16 +18,12 @@ def robot_file(name_or_path: str | Path) -> Path:
     InputError
         If neither a file nor a plant with a data file goes by that name.
     """
-    from cosim.fmubuild import find_plant
+    from cosim.fmubuild import plant_data_file
 
     path = Path(name_or_path)
     if path.suffix == ".toml" and path.is_file():
         return path.resolve()
-    folder = find_plant(str(name_or_path))
-    model = tomllib.loads((folder / "fmu.toml").read_text()).get("model", {})
-    if "data" not in model:
-        raise InputError(f"plant '{name_or_path}' has no robot file (no [model] data in its fmu.toml)")
-    return (folder / model["data"]).resolve()
+    return plant_data_file(str(name_or_path))
 
 
 def find_robot(name_or_path: str | Path) -> RobotModel:
