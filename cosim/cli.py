@@ -15,12 +15,22 @@ from pathlib import Path
 from .errors import CosimError, InputError
 
 
+def _fresh_folder(default: Path) -> Path:
+    """The default result folder, or ``NAME-2``, ``NAME-3``... if it holds results already: running a
+    command again never overwrites a run nor is refused. An explicit ``--out`` is guarded instead."""
+    folder, n = default, 1
+    while folder.exists() and any(folder.iterdir()):
+        n += 1
+        folder = default.with_name(f"{default.name}-{n}")
+    return folder
+
+
 def _run(args: argparse.Namespace) -> int:
     from .runner import run_study
     from .study import load_study
 
     study = load_study(args.study, args.set or [])
-    out = Path(args.out) if args.out else Path("results") / study.name
+    out = Path(args.out) if args.out else _fresh_folder(Path("results") / study.name)
     run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet, profile=args.profile)
     summary = run.summary
     if not args.quiet:
@@ -234,7 +244,7 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a study file")
     run.add_argument("study", help="the study's TOML file")
-    run.add_argument("--out", help="result folder (default results/<study name>)")
+    run.add_argument("--out", help="result folder (default results/<study name>, or -2, -3... if that one is used)")
     run.add_argument("--case", help="run only this case")
     run.add_argument(
         "--set",

@@ -75,6 +75,20 @@ def test_one_case_only_and_unknown_case(tmp_path):
     assert done.stdout == "" and not (tmp_path / "x").exists()  # nothing run, nothing written
 
 
+def test_running_the_same_command_twice_keeps_both_runs_in_the_default_folders(tmp_path):
+    """The README's first command works when run again: without --out the second run goes to
+    results/<study>-2, and the first run's results are untouched."""
+    command = [sys.executable, "-m", "cosim", "run", str(STUDIES / "msd_pd.toml"), "--quiet"]
+    command += ["--case", "pd", "--set", "study.duration=2.5"]
+    first = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    summary = (tmp_path / "results" / "msd_pd" / "summary.json").read_text()
+    again = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "results" / "msd_pd" / "summary.json").read_text() == summary
+    assert json.loads((tmp_path / "results" / "msd_pd-2" / "summary.json").read_text())["status"] == "ok"
+
+
 def test_a_used_output_folder_is_refused_and_its_results_kept(tmp_path):
     first = cosim(
         "run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--quiet", "--set", "study.duration=2.5"
