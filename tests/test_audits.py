@@ -240,8 +240,18 @@ def test_the_storage_audit_uses_the_k_d_the_loop_ran_with(cosim_run):
     halved = "blocks.pd.parameters.kd=[87.25, 73.36, 30.845, 12.9625]"
     result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml", settings=[halved])
     detail = result.summary["audits"]["default"]["lyapunov"]["detail"]
-    assert result.log("default").metadata["blocks"]["pd"]["kd"] == [87.25, 73.36, 30.845, 12.9625]
+    log = result.log("default")
+    assert log.metadata["blocks"]["pd"]["kd"] == [87.25, 73.36, 30.845, 12.9625]
     assert detail["eq34_residual_relative"] < 1e-2, detail
+    # The check can fail: the same log audited with the study's old K_D (what a copy would have held).
+    from controllers.audits import slotine_li_storage
+    from cosim.recorder import Log
+
+    stale = json.loads(json.dumps(log.metadata))
+    stale["blocks"]["pd"]["kd"] = [174.5, 146.72, 61.69, 25.925]
+    spec = dict(log.metadata["audits"]["lyapunov"])
+    wrong = slotine_li_storage(Log(log._table, stale), "lyapunov", spec)
+    assert wrong.detail["eq34_residual_relative"] > 1e-2, wrong.detail
 
 
 def test_the_storage_audit_keys_are_checked_before_the_run(tmp_path):

@@ -96,14 +96,29 @@ def test_the_circle_check_finds_a_circle(tmp_path):
     assert import_circles(tmp_path, ("pkg",)) == [["pkg.a", "pkg.c", "pkg.sub.b"]]
 
 
+def engine_imports_of(root: Path, engine: str = "cosim", forbidden: str = "controllers") -> dict[str, list[str]]:
+    """The engine modules that import anything of ``forbidden``, with what they import."""
+    modules = module_files(root, (engine, forbidden))
+    found = {}
+    for name, path in modules.items():
+        if name.split(".")[0] == engine:
+            bad = sorted(t for t in imports_of(name, path, modules) if t.split(".")[0] == forbidden)
+            if bad:
+                found[name] = bad
+    return found
+
+
 def test_the_engine_never_imports_the_controllers():
-    modules = module_files(ROOT, PACKAGES)
-    engine = {name: imports_of(name, path, modules) for name, path in modules.items() if name.startswith("cosim")}
-    assert {
-        name: sorted(t for t in targets if t.startswith("controllers"))
-        for name, targets in engine.items()
-        if any(t.startswith("controllers") for t in targets)
-    } == {}
+    assert engine_imports_of(ROOT) == {}
+
+
+def test_the_engine_check_finds_an_engine_importing_the_controllers(tmp_path):
+    for package in ("cosim", "controllers"):
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / "controllers" / "blocks.py").write_text("X = 1\n")
+    (tmp_path / "cosim" / "runner.py").write_text("def f():\n    from controllers.blocks import X\n")
+    assert engine_imports_of(tmp_path) == {"cosim.runner": ["controllers.blocks"]}
 
 
 def documented_commands() -> list[str]:
