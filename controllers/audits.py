@@ -27,7 +27,9 @@ unmodeled dynamics V need not be monotone: the verdict then says how far.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -42,10 +44,66 @@ from .dynamics.robot_files import find_robot
 from .dynamics.slotine_li import true_parameters
 from .dynamics.tree import from_robot
 
-_KEYS = {"kind", "type", "adaptive", "reference", "plant", "pd", "tolerance", "balance_tolerance", "samples"}
-_BLOCK_KEYS = {"adaptive": "adaptive", "reference": "reference", "plant": "plant", "pd": "pd"}  # key: default block
 # Facts the blocks record and the audit reads from there, never from a copy in the study.
 _FROM_BLOCKS = {"kd": "the K_D block's recorded 'kd' (key pd)", "robot": "the adaptive block's recorded robot"}
+
+
+@dataclass(frozen=True)
+class SlotineLiStorageOptions:
+    """The audit's keys (beside ``kind`` and ``type``) and their defaults.
+
+    The four block keys name the blocks whose signals and metadata the audit
+    reads; ``tolerance`` bounds V's largest rise relative to V(0);
+    ``balance_tolerance`` (off by default) bounds eq. 35's residual; V is
+    evaluated at about ``samples`` instants.
+    """
+
+    adaptive: str = "adaptive"
+    reference: str = "reference"
+    plant: str = "plant"
+    pd: str = "pd"
+    tolerance: float = 1e-3
+    balance_tolerance: float | None = None
+    samples: int = 2000
+
+    @classmethod
+    def of(cls, name: str, spec: Mapping[str, Any]) -> SlotineLiStorageOptions:
+        """The options of the audit's table ``spec``.
+
+        Raises
+        ------
+        StudyError
+            Naming ``audits.NAME.key``: an unknown key (``kd`` and ``robot``
+            are read from the blocks, not copied into the audit) or a value
+            of the wrong type.
+        """
+        known = {f.name: f for f in fields(cls)}
+        options = {}
+        for key, value in spec.items():
+            if key in ("kind", "type"):
+                continue
+            if key in _FROM_BLOCKS:
+                raise StudyError(
+                    f"audits.{name}.{key}: not an audit key: the audit reads {_FROM_BLOCKS[key]}; remove it"
+                )
+            if key not in known:
+                raise StudyError(f"audits.{name}.{key}: unknown key" + closest(key, known))
+            number = key in ("tolerance", "balance_tolerance", "samples")
+            if number != (isinstance(value, int | float) and not isinstance(value, bool)):
+                raise StudyError(f"audits.{name}.{key}: expected {'a number' if number else 'a block name'}")
+            options[key] = value
+        return cls(**options)
+
+    def signals(self) -> tuple[str, ...]:
+        """The recorded signals the audit reads."""
+        return (
+            f"{self.adaptive}.a_hat",
+            f"{self.reference}.s",
+            f"{self.reference}.qd_r",
+            f"{self.reference}.qdd_r",
+            f"{self.plant}.q",
+            f"{self.plant}.qd",
+        )
 
 
 def _friction_from_plant(log: Log, plant: str, robot_model, n: int) -> np.ndarray:
@@ -85,7 +143,7 @@ def inertia_product(tree):
     return product
 
 
-def check_slotine_li_storage(name: str, spec: dict, blocks: dict[str, dict], recorded) -> None:
+def check_slotine_li_storage(name: str, spec: Mapping[str, Any], blocks: dict[str, dict], recorded) -> None:
     """The audit's keys against the blocks' metadata and the recorded signals (before the run, and on a log).
 
     Raises
@@ -95,42 +153,28 @@ def check_slotine_li_storage(name: str, spec: dict, blocks: dict[str, dict], rec
         blocks, not copied into the audit), a block that is not there or left
         no gains, a physically consistent law, a signal not recorded.
     """
-    for key in sorted(set(spec) - _KEYS):
-        if key in _FROM_BLOCKS:
-            raise StudyError(f"audits.{name}.{key}: not an audit key: the audit reads {_FROM_BLOCKS[key]}; remove it")
-        raise StudyError(f"audits.{name}.{key}: unknown key" + closest(key, _KEYS - {"kind"}))
-    adaptive, reference, plant, pd = (spec.get(k, d) for k, d in _BLOCK_KEYS.items())
-    for key, block in (("adaptive", adaptive), ("reference", reference), ("plant", plant), ("pd", pd)):
+    options = SlotineLiStorageOptions.of(name, spec)
+    for key in ("adaptive", "reference", "plant", "pd"):
+        block = getattr(options, key)
         if block not in blocks:
             raise StudyError(f"audits.{name}.{key}: no block '{block}'" + closest(block, blocks))
-    meta = blocks[adaptive]
+    meta = blocks[options.adaptive]
     if "P" not in meta or "robot" not in meta:
-        raise StudyError(f"audits.{name}.adaptive: block '{adaptive}' left no adaptation gains in the metadata")
+        raise StudyError(f"audits.{name}.adaptive: block '{options.adaptive}' left no adaptation gains in the metadata")
     if meta.get("physically_consistent"):
         raise StudyError(
-            f"audits.{name}: block '{adaptive}' adapted with physically_consistent = true, whose "
+            f"audits.{name}: block '{options.adaptive}' adapted with physically_consistent = true, whose "
             "storage holds the Bregman divergence of its barrier potential, not eq. 5's "
             "1/2 a~^T P^-1 a~; this audit does not compute it"
         )
-    if "kd" not in blocks[pd]:
-        raise StudyError(f"audits.{name}.pd: block '{pd}' records no K_D ('kd'): name the sliding P.D. block")
-    for signal in _signals(adaptive, reference, plant):
+    if "kd" not in blocks[options.pd]:
+        raise StudyError(f"audits.{name}.pd: block '{options.pd}' records no K_D ('kd'): name the sliding P.D. block")
+    for signal in options.signals():
         if signal not in recorded:
             raise StudyError(f"audits.{name}: signal '{signal}' is not recorded" + closest(signal, list(recorded)))
 
 
-def _signals(adaptive: str, reference: str, plant: str) -> tuple[str, ...]:
-    return (
-        f"{adaptive}.a_hat",
-        f"{reference}.s",
-        f"{reference}.qd_r",
-        f"{reference}.qdd_r",
-        f"{plant}.q",
-        f"{plant}.qd",
-    )
-
-
-def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
+def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
     """The V audit of eq. 5 with the balances of eqs. 34 and 35.
 
     The robot, the adaptation gains and K_D are the ones the blocks recorded
@@ -144,7 +188,8 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
             "of kd); run the study again to audit it"
         )
     check_slotine_li_storage(name, spec, blocks, log.signals)
-    adaptive, reference, plant, pd = (spec.get(k, d) for k, d in _BLOCK_KEYS.items())
+    options = SlotineLiStorageOptions.of(name, spec)
+    adaptive, reference, plant, pd = options.adaptive, options.reference, options.plant, options.pd
     meta = blocks[adaptive]
     robot_model = find_robot(meta.get("robot_file", meta["robot"]))
     tree = from_robot(robot_model)
@@ -156,7 +201,7 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
     kd = np.asarray(blocks[pd]["kd"], dtype=float)
     if kd.size != tree.n:
         raise StudyError(f"audits.{name}.pd: block '{pd}' has {kd.size} gains for a {tree.n}-joint robot")
-    stride = max(1, int(np.ceil(len(log) / int(spec.get("samples", 2000)))))  # V at most ~2000 times
+    stride = max(1, int(np.ceil(len(log) / int(options.samples))))  # V at most ~2000 times
     pick = slice(None, None, stride)
     t = log.t[pick]
     a_hat, s = log[f"{adaptive}.a_hat"][pick], log[f"{reference}.s"][pick]
@@ -178,7 +223,7 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
         coupling[k] = s[k] @ Ya
     V = kinetic + parameter
     rise, window = worst_drawdown(t, -V)  # the largest rise of V is the largest fall of -V
-    tol = float(spec.get("tolerance", 1e-3))
+    tol = float(options.tolerance)
     dissipated = running_integral(t, np.einsum("ki,i,ki->k", s, kd, s))
     eq34 = (V - V[0]) + dissipated  # zero on the ideal plant
     eq35 = running_integral(t, -coupling) - (parameter - parameter[0])
@@ -194,8 +239,8 @@ def slotine_li_storage(log: Log, name: str, spec: dict) -> Verdict:
         "series": {"t": t[:: max(1, len(t) // 400)].tolist(), "V": V[:: max(1, len(t) // 400)].tolist()},
     }
     passed = -rise <= tol * V[0]
-    if "balance_tolerance" in spec:
-        passed = passed and detail["eq35_residual_relative"] <= float(spec["balance_tolerance"])
+    if options.balance_tolerance is not None:
+        passed = passed and detail["eq35_residual_relative"] <= float(options.balance_tolerance)
     return Verdict(name, "storage", bool(passed), tol, float(max(-rise, 0.0)), window, detail)
 
 

@@ -202,22 +202,22 @@ def bench_fig5() -> dict:
     study = load_study(ROOT / "studies" / "fig5_joint_sine.toml")
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        run = run_study(study, Path(out) / "run", cases=["pd", "adaptive"], progress=False, report=False)
+        result = run_study(study, Path(out) / "run", cases=["pd", "adaptive"], progress=False, report=False)
         wall = time.perf_counter() - start
-        if run.error is not None:
-            raise SystemExit(f"error: the Figure-5 study failed: {run.error}")
-        cases = run.summary["cases"]
+        if result.error is not None:
+            raise SystemExit(f"error: the Figure-5 study failed: {result.error}")
+        cases = result.cases
         profiled = run_study(
             study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False, profile=True
         )
-    simulated = sum(c["sim_time_s"] for c in cases.values())
-    master_wall = sum(c["wall_time_s"] for c in cases.values())
+    simulated = sum(c.sim_time_s for c in cases.values())
+    master_wall = sum(c.wall_time_s for c in cases.values())
     return {
         "fig5_real_time_factor": simulated / master_wall,
         "fig5_simulated_s": simulated,
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
-        "fig5_profile_us_per_tick": profiled.summary["cases"]["adaptive"]["profile"],
+        "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),
     }
 
 

@@ -11,8 +11,12 @@ import json
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import CosimError, InputError
+
+if TYPE_CHECKING:
+    from .audits import Verdict
 
 
 def _fresh_folder(default: Path) -> Path:
@@ -31,38 +35,37 @@ def _run(args: argparse.Namespace) -> int:
 
     study = load_study(args.study, args.set or [])
     out = Path(args.out) if args.out else _fresh_folder(Path("results") / study.name)
-    run = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet, profile=args.profile)
-    summary = run.summary
+    result = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet, profile=args.profile)
     if not args.quiet:
-        for name, entry in summary["cases"].items():
-            figures = ", ".join(f"{k}={_short(v)}" for k, v in entry.get("metrics", {}).items())
-            print(f"{name}: {entry['status']}" + (f"  {figures}" if figures else ""))
-            verdicts = summary["audits"].get(name, {})
+        for name, case in result.cases.items():
+            figures = ", ".join(f"{k}={_short(v)}" for k, v in case.metrics.items())
+            print(f"{name}: {case.status}" + (f"  {figures}" if figures else ""))
+            verdicts = result.audits.get(name, {})
             if verdicts:
                 print("  audits: " + ", ".join(_verdict(audit, v) for audit, v in verdicts.items()))
-    for name, entry in summary["cases"].items():
-        if "profile" in entry:
+    for name, case in result.cases.items():
+        if case.profile is not None:
             from .master import profile_table
 
             print(
-                f"{name}: {entry['wall_time_s']:.2f} s wall for {entry['sim_time_s']:g} s simulated "
-                f"(real-time factor {entry['sim_time_s'] / entry['wall_time_s']:.2f}); per tick:"
+                f"{name}: {case.wall_time_s:.2f} s wall for {case.sim_time_s:g} s simulated "
+                f"(real-time factor {case.sim_time_s / case.wall_time_s:.2f}); per tick:"
             )
-            print(profile_table(entry["profile"]))
+            print(profile_table(dict(case.profile)))
     if not args.quiet:
-        for name, value in summary["metrics"].items():
+        for name, value in result.comparisons.items():
             print(f"{name} = {_short(value)}")
-        print(f"{summary['status']}: results in {out}")
-    if run.error is not None:
-        print(f"cosim: error: {run.error}", file=sys.stderr)
-    return run.exit_code
+        print(f"{result.status}: results in {out}")
+    if result.exception is not None:
+        print(f"cosim: error: {result.exception}", file=sys.stderr)
+    return result.exit_code
 
 
-def _verdict(name: str, verdict: dict) -> str:
+def _verdict(name: str, verdict: Verdict) -> str:
     """``name pass`` or ``name FAIL (worst W > tolerance T)``."""
-    if verdict["passed"]:
+    if verdict.passed:
         return f"{name} pass"
-    return f"{name} FAIL (worst {_short(verdict['worst'])} > {_short(verdict['tolerance'])})"
+    return f"{name} FAIL (worst {_short(verdict.worst)} > {_short(verdict.tolerance)})"
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -47,7 +47,7 @@ def ticks_for(duration: float, h: float) -> int:
 
 
 @dataclass
-class RunResult:
+class RunEnd:
     """What a finished (or stopped) run reached."""
 
     ticks: int
@@ -211,7 +211,7 @@ class Master:
         progress: Progress | None = None,
         progress_every: int = 0,
         profile: TickProfile | None = None,
-    ) -> RunResult:
+    ) -> RunEnd:
         """Run for ``duration`` seconds.
 
         Parameters
@@ -292,7 +292,7 @@ class Master:
                     block.finish()
                 except Exception as exc:  # noqa: BLE001 - logged: finishing must not hide the run's own error
                     logger.warning("block %s: finish failed: %s: %s", block.name, type(exc).__name__, exc)
-        return RunResult(ticks=n, t_end=self.time(n))
+        return RunEnd(ticks=n, t_end=self.time(n))
 
     def _non_finite(self, k: int, t: float) -> None:
         bad = int(np.flatnonzero(~np.isfinite(self.built.memory))[0])

@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from .audits import AuditSpec, EnergyBalanceAudit, InterfaceAudit, PassivityAudit, Verdict, audit_spec
 from .recorder import Log, load_log
+from .results import StudyResult
 from .study import REPORT_UNITS, Study
 
 MAX_PLOTS = 12
@@ -133,7 +135,7 @@ def _plot(signal: str, logs: dict[str, Log], path: Path, units: dict[str, str] |
     plt.close(fig)
 
 
-def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path: Path) -> None:
+def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Log, path: Path) -> None:
     """Energy curves of one audit, the worst window shaded."""
     import matplotlib
 
@@ -145,42 +147,42 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
 
     fig, ax = plt.subplots(figsize=(8, 3.2))
     t = log.t
-    kind = verdict["kind"]
-    if kind == "energy_balance":
-        E, W, D = (log[spec[k]].reshape(len(t), -1)[:, 0] for k in ("stored", "supplied", "dissipated"))
+    kind = verdict.kind
+    if isinstance(spec, EnergyBalanceAudit):
+        E, W, D = (log[s].reshape(len(t), -1)[:, 0] for s in (spec.stored, spec.supplied, spec.dissipated))
         ax.plot(*envelope(t, E - E[0]), label="stored change")
         ax.plot(*envelope(t, W - W[0]), label="supplied")
         ax.plot(*envelope(t, D - D[0]), label="dissipated")
         ax.plot(*envelope(t, (E - E[0]) - (W - W[0]) + (D - D[0])), label="residual", color="k")
-    elif kind == "passivity":
-        detail = verdict["detail"]
+    elif isinstance(spec, PassivityAudit):
+        detail = verdict.detail
         e, f = (log[detail[k]].reshape(len(t), -1) for k in ("effort", "flow"))
         ax.plot(
-            *envelope(t, running_integral(t, float(spec.get("sign", 1.0)) * np.sum(e * f, axis=1))),
+            *envelope(t, running_integral(t, float(spec.sign) * np.sum(e * f, axis=1))),
             label="energy supplied to the port",
         )
-        ax.axhline(-verdict["detail"].get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
-    elif kind == "interface":
+        ax.axhline(-detail.get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
+    elif isinstance(spec, InterfaceAudit):
         from .audits import interface_energy
 
         injected, work = interface_energy(log, spec)
         ax.plot(*envelope(t, work), label="work through the hold")
         ax.plot(*envelope(t, injected), label="energy injected by the hold", color="k")
-    elif kind == "storage" and "series" in verdict["detail"]:
-        series = verdict["detail"]["series"]
+    elif kind == "storage" and "series" in verdict.detail:
+        series = verdict.detail["series"]
         ax.plot(series["t"], series["V"], label="V (eq. 5)")
     else:
         plt.close(fig)
         return
-    lo, hi = verdict["window"]
+    lo, hi = verdict.window
     ax.axvspan(
         lo,
         max(hi, lo + 1e-3 * (t[-1] - t[0])),
-        color="r" if not verdict["passed"] else "orange",
+        color="r" if not verdict.passed else "orange",
         alpha=0.25,
         label="worst window",
     )
-    ax.set_title(f"{case}: {name} ({'pass' if verdict['passed'] else 'FAIL'})")
+    ax.set_title(f"{case}: {name} ({'pass' if verdict.passed else 'FAIL'})")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("J")
     ax.grid(True, alpha=0.3)
@@ -190,8 +192,8 @@ def _audit_plot(case: str, name: str, verdict: dict, spec: dict, log: Log, path:
     plt.close(fig)
 
 
-def _audit_section(summary: dict[str, Any], logs: dict[str, Log], plots: Path, out: Path) -> list[str]:
-    if not summary.get("audits"):
+def _audit_section(result: StudyResult, logs: dict[str, Log], plots: Path) -> list[str]:
+    if not result.audits:
         return []
     lines = [
         "",
@@ -201,25 +203,26 @@ def _audit_section(summary: dict[str, Any], logs: dict[str, Log], plots: Path, o
         "|---|---|---|---|---|---|---|",
     ]
     images = []
-    for case, verdicts in summary["audits"].items():
+    for case, verdicts in result.audits.items():
         specs = logs[case].metadata.get("audits", {}) if case in logs else {}
         for name, v in verdicts.items():
-            lo, hi = v["window"]
+            lo, hi = v.window
             lines.append(
-                f"| {case} | {name} | {v['kind']} | {'pass' if v['passed'] else '**FAIL**'} | "
-                f"{_fmt(v['worst'])} | {_fmt(v['tolerance'])} | {lo:.4g} to {hi:.4g} |"
+                f"| {case} | {name} | {v.kind} | {'pass' if v.passed else '**FAIL**'} | "
+                f"{_fmt(v.worst)} | {_fmt(v.tolerance)} | {lo:.4g} to {hi:.4g} |"
             )
             if case in logs and name in specs:
                 path = plots / f"audit_{case}_{name}.png"
-                _audit_plot(case, name, v, specs[name], logs[case], path)
+                _audit_plot(case, name, v, audit_spec(name, specs[name]), logs[case], path)
                 if path.exists():
-                    images.append(f"![{case} {name}]({path.relative_to(out).as_posix()})")
+                    images.append(f"![{case} {name}]({path.relative_to(result.out_dir).as_posix()})")
     return lines + [""] + images
 
 
-def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, Path], out: Path) -> Path:
-    """Write ``report.md`` (or ``report.html``) and its plots into ``out``."""
-    logs = {case: load_log(folder) for case, folder in log_folders.items()}
+def write_report(study: Study, result: StudyResult) -> Path:
+    """Write ``report.md`` (or ``report.html``) and its plots into the result's folder."""
+    out = result.out_dir
+    logs = {case: load_log(folder) for case, folder in result.logs.items()}
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     images = []
@@ -238,24 +241,24 @@ def write_report(study: Study, summary: dict[str, Any], log_folders: dict[str, P
         "",
         study.description,
         "",
-        f"- status: **{summary['status']}**" + (f": {summary['error']}" if summary["error"] else ""),
+        f"- status: **{result.status}**" + (f": {result.error}" if result.error else ""),
         f"- study file: `{study.path}`",
-        f"- simulated {summary['sim_time_s']:.6g} s in {summary['wall_time_s']:.3g} s of wall time",
+        f"- simulated {result.sim_time_s:.6g} s in {result.wall_time_s:.3g} s of wall time",
         "",
     ]
     lines += ["## Cases", "", "| case | status | metric | value |", "|---|---|---|---|"]
-    for name, entry in summary["cases"].items():
-        metrics = entry.get("metrics") or {"": None}
+    for name, case in result.cases.items():
+        metrics = case.metrics or {"": None}
         for metric, value in metrics.items():
-            lines.append(f"| {name} | {entry['status']} | {metric} | {_fmt(value)} |")
-    if summary["metrics"]:
+            lines.append(f"| {name} | {case.status} | {metric} | {_fmt(value)} |")
+    if result.comparisons:
         lines += ["", "## Comparisons", "", "| comparison | definition | value |", "|---|---|---|"]
         for comp in study.comparisons:
             definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
-            lines.append(f"| {comp.name} | {definition} | {_fmt(summary['metrics'].get(comp.name))} |")
+            lines.append(f"| {comp.name} | {definition} | {_fmt(result.comparisons.get(comp.name))} |")
     lines += ["", "## Signals", ""] + [f"![{s}]({p})" for s, p in images]
-    lines += _audit_section(summary, logs, plots, out)
-    lines += ["", "## Versions", "", "```", json.dumps(summary.get("versions", {}), indent=1), "```", ""]
+    lines += _audit_section(result, logs, plots)
+    lines += ["", "## Versions", "", "```", json.dumps(dict(result.versions), indent=1), "```", ""]
     text = "\n".join(lines)
     if study.report_format == "md":
         path = out / "report.md"

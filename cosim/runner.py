@@ -1,26 +1,23 @@
 """Running a study: build each case's diagram, run it, compute its metrics,
 and write ``summary.json``, the logs and the report into one folder.
 
-The summary contract (other tools rely on it): ``status`` ("ok" or
-"failed"), ``study`` (path), ``error`` (null or the reason), ``sim_time_s``,
-``wall_time_s``, ``cases`` (name -> ``{"metrics": {...}, ...}``), ``metrics``
-(comparisons across cases) and ``audits`` (may be empty).
+The result is a :class:`~cosim.results.StudyResult`, whose ``to_json`` is
+the ``summary.json`` contract.
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
-import json
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
 from . import registry
-from .audits import check_audits, run_audits
+from .audits import Verdict, check_audits, run_audits
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
@@ -29,7 +26,8 @@ from .master import Master, TickProfile, ticks_for
 from .metrics import check_metric_window, compare, compute_metric
 from .progress import ProgressBar
 from .recorder import Recorder, declared_bonds, holds_log, load_log, select_signals
-from .study import BlockSpec, CaseConfig, Study, audit_signals, names_fmu_file
+from .results import CaseResult, StudyResult
+from .study import BlockSpec, CaseConfig, Study, names_fmu_file
 
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
@@ -254,31 +252,10 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
             check_metric_window(metric, case.start_time, t_end)
         except StudyError as exc:
             raise StudyError(f"{study.path}: {exc}") from None
-    for name, audit in case.audits.items():
-        for signal in audit_signals(audit):
-            if signal not in recorded:
-                raise StudyError(
-                    f"{study.path}: audits.{name}: '{signal}' is not a recorded signal" + closest(signal, recorded)
-                )
     try:
-        check_audits(dict(case.audits), {b.name: b.metadata() for b in blocks}, recorded, declared_bonds(built))
+        check_audits(case.audits, {b.name: b.metadata() for b in blocks}, recorded, declared_bonds(built))
     except StudyError as exc:
         raise StudyError(f"{study.path}: case '{case.name}': {exc}") from None
-
-
-@dataclass
-class StudyRun:
-    """The outcome of :func:`run_study`."""
-
-    summary: dict[str, Any]
-    out_dir: Path
-    error: CosimError | None = None
-    logs: dict[str, Path] = field(default_factory=dict)
-
-    @property
-    def exit_code(self) -> int:
-        """0 ok, 1 the run failed, 2 bad input."""
-        return 0 if self.error is None else self.error.exit_code
 
 
 def run_study(
@@ -288,13 +265,14 @@ def run_study(
     progress: bool = True,
     report: bool = True,
     profile: bool = False,
-) -> StudyRun:
+) -> StudyResult:
     """Run a study's cases one after the other and write the result folder.
 
     Never raises for a failed run: the error is in the returned
-    :class:`StudyRun` and in ``summary.json``, which is always written.
-    With ``profile``, each case's entry gets the time per tick of every
-    block method and of the recorder (:class:`cosim.master.TickProfile`).
+    :class:`~cosim.results.StudyResult` and in ``summary.json``, which is
+    always written. With ``profile``, each case's result gets the time per
+    tick of every block method and of the recorder
+    (:class:`cosim.master.TickProfile`).
 
     Raises
     ------
@@ -313,19 +291,10 @@ def run_study(
             )
     out.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
-    summary: dict[str, Any] = {
-        "status": "ok",
-        "study": str(study.path),
-        "error": None,
-        "sim_time_s": 0.0,
-        "wall_time_s": 0.0,
-        "cases": {},
-        "metrics": {},
-        "audits": {},
-        "settings": list(study.settings),
-        "versions": package_versions(),
-    }
-    run = StudyRun(summary, out)
+    results: dict[str, CaseResult] = {}
+    audits: dict[str, dict[str, Verdict]] = {}
+    logs: dict[str, Path] = {}
+    error: CosimError | None = None
     fmus = FmuFiles(study)
     prepared: list[tuple[CaseConfig, list, Any]] = []
     try:
@@ -334,34 +303,57 @@ def run_study(
         for case in selected:
             prepared.append((case, *build_case(study, case, fmus)))
         for case, blocks, built in prepared:
-            entry = _run_case(study, case, out, blocks, built, progress, run, profile)
-            summary["cases"][case.name] = entry
-            summary["sim_time_s"] += entry.get("sim_time_s", 0.0)
-            if run.error is not None:
+            ran = _run_case(study, case, out, blocks, built, progress, profile)
+            results[case.name] = ran.result
+            if ran.verdicts:
+                audits[case.name] = ran.verdicts
+            if ran.result.rows:
+                logs[case.name] = out / ran.result.log
+            if ran.error is not None:
+                error = ran.error
                 break
     except CosimError as exc:
-        run.error = exc
+        error = exc
     finally:
         for _, blocks, _ in prepared:
             for block in blocks:
                 block.close()
         fmus.close()
-    if run.error is not None:
-        summary["status"], summary["error"] = "failed", str(run.error)
-    case_metrics = {name: c["metrics"] for name, c in summary["cases"].items() if c.get("metrics")}
-    for comparison in study.comparisons:
-        summary["metrics"][comparison.name] = compare(comparison, case_metrics)
-    summary["wall_time_s"] = time.perf_counter() - wall
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if report and run.logs:
+    case_metrics = {name: c.metrics for name, c in results.items() if c.metrics}
+    result = StudyResult(
+        study=str(study.path),
+        out_dir=out,
+        status="ok" if error is None else "failed",
+        error=None if error is None else str(error),
+        sim_time_s=sum((c.sim_time_s for c in results.values()), 0.0),
+        wall_time_s=time.perf_counter() - wall,
+        cases=results,
+        comparisons={c.name: compare(c, case_metrics) for c in study.comparisons},
+        audits=audits,
+        settings=tuple(study.settings),
+        versions=package_versions(),
+        logs=logs,
+        exception=error,
+    )
+    result.write()
+    if report and logs:
         from .report import write_report
 
         try:
-            summary["report"] = str(write_report(study, summary, run.logs, out))
+            result = result.replace(report=str(write_report(study, result)))
         except Exception as exc:  # noqa: BLE001 - a plotting problem must not lose the results
-            summary["report_error"] = f"{type(exc).__name__}: {exc}"
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return run
+            result = result.replace(report_error=f"{type(exc).__name__}: {exc}")
+        result.write()
+    return result
+
+
+@dataclass(frozen=True)
+class _CaseRun:
+    """What running one case gave: its result, its audits' verdicts and the error that stops the study."""
+
+    result: CaseResult
+    verdicts: dict[str, Verdict]
+    error: CosimError | None
 
 
 def _run_case(
@@ -371,21 +363,17 @@ def _run_case(
     blocks: list,
     built,
     progress: bool,
-    run: StudyRun,
     profile: bool = False,
-) -> dict[str, Any]:
+) -> _CaseRun:
     """Run one built case (``build_case``), record it and evaluate its metrics and audits.
 
-    A failure in the metrics or audits marks the case failed and keeps its entry
-    (and its log). The case's blocks are closed when it ends.
+    A failure in the metrics or audits marks the case failed and keeps its
+    result (and its log). The case's blocks are closed when it ends.
     """
     folder = out / case.name / "log"
-    entry: dict[str, Any] = {
-        "status": "ok",
-        "description": case.description,
-        "metrics": {},
-        "log": str(folder.relative_to(out)),
-    }
+    fields: dict[str, Any] = {"status": "ok", "description": case.description, "log": str(folder.relative_to(out))}
+    error: CosimError | None = None
+    verdicts: dict[str, Verdict] = {}
     try:
         metadata = {
             "study": str(study.path),
@@ -397,7 +385,7 @@ def _run_case(
             "duration": case.duration,
             "settings": list(study.settings),
             "blocks": {b.name: b.metadata() for b in blocks},
-            "audits": {k: dict(v) for k, v in case.audits.items()},
+            "audits": {k: v.table() for k, v in case.audits.items()},
             "versions": package_versions(),
         }
         master = Master(built, case.step, case.start_time, case.seed)
@@ -408,38 +396,30 @@ def _run_case(
         with Recorder(folder, built, list(record.signals), record.decimation, record.chunk_rows, metadata) as recorder:
             start = time.perf_counter()
             try:
-                result = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
-                entry["sim_time_s"] = result.t_end - case.start_time
+                end = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
+                fields["sim_time_s"] = end.t_end - case.start_time
             except RunError as exc:
-                entry.update(status="failed", error=str(exc), stopped_at_s=exc.time)
-                entry["sim_time_s"] = (exc.time or case.start_time) - case.start_time
-                run.error = exc
+                fields.update(status="failed", error=str(exc), stopped_at_s=exc.time)
+                fields["sim_time_s"] = (exc.time or case.start_time) - case.start_time
+                error = exc
             finally:
                 if bar is not None:
                     bar.close()
-        entry["wall_time_s"] = time.perf_counter() - start  # the last parts' writing included
+        fields["wall_time_s"] = time.perf_counter() - start  # the last parts' writing included
         if timings is not None:
-            entry["profile"] = timings.as_dict()
-        entry["rows"] = recorder.rows_written
-        if recorder.rows_written:
-            run.logs[case.name] = folder
-        if entry["status"] == "ok":
-            _evaluate(case, folder, entry, run)
+            fields["profile"] = timings.as_dict()
+        fields["rows"] = recorder.rows_written
+        if fields["status"] == "ok":
+            try:
+                log = load_log(folder)
+                fields["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
+                if case.audits:
+                    verdicts = run_audits(log, case.audits)
+                    fields["audits_passed"] = all(v.passed for v in verdicts.values())
+            except CosimError as exc:  # the case failed, its result and log kept
+                fields.update(status="failed", error=f"metrics and audits: {exc}")
+                error = exc
     finally:
         for block in blocks:  # at once: a long study must not hold every case's FMU instances
             block.close()
-    return entry
-
-
-def _evaluate(case: CaseConfig, folder: Path, entry: dict[str, Any], run: StudyRun) -> None:
-    """The case's metrics and audits on its log; a failure marks the case failed, its entry kept."""
-    try:
-        log = load_log(folder)
-        entry["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
-        if case.audits:
-            verdicts = run_audits(log, dict(case.audits))
-            run.summary["audits"][case.name] = {k: v.as_dict() for k, v in verdicts.items()}
-            entry["audits_passed"] = all(v.passed for v in verdicts.values())
-    except CosimError as exc:
-        entry.update(status="failed", error=f"metrics and audits: {exc}")
-        run.error = exc
+    return _CaseRun(CaseResult(**fields), verdicts, error)

@@ -21,6 +21,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from .audits import AuditSpec, audit_spec
 from .errors import StudyError, closest
 from .schema import Key, check_table, key
 
@@ -74,15 +75,6 @@ REPORT_UNITS = {
     ("m/s", "mm/s"): 1000.0,
     ("rad", "rad"): 1.0,
     ("rad/s", "rad/s"): 1.0,
-}
-_AUDIT_KEYS = {
-    "energy_balance": (
-        {"stored", "supplied", "dissipated"},
-        {"effort", "flow", "position", "tolerance", "recompute_tolerance"},
-    ),
-    "passivity": (set(), {"bond", "effort", "flow", "stored", "stored_minimum", "tolerance", "sign"}),
-    "interface": ({"effort", "flow", "position"}, {"tolerance"}),
-    "storage": ({"type"}, None),  # the storage function checks its own keys
 }
 _TOP = {
     "study": key(dict, required=True),
@@ -165,7 +157,7 @@ class CaseConfig:
     record: RecordSpec
     metrics: tuple[MetricSpec, ...]
     report_signals: tuple[str, ...]
-    audits: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    audits: Mapping[str, AuditSpec] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -517,8 +509,8 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     )
 
 
-def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
-    """The audit's table, checked; None when ``enabled = false`` (an extending study's way to drop one)."""
+def _audit(name: str, table: Any, path: Path) -> AuditSpec | None:
+    """The audit's table as its kind's spec; None when ``enabled = false`` (an extending study's way to drop one)."""
     where = f"{path}: audits.{name}"
     if not isinstance(table, dict):
         raise StudyError(f"{where}: expected a table")
@@ -527,32 +519,10 @@ def _audit(name: str, table: Any, path: Path) -> dict[str, Any] | None:
         raise StudyError(f"{where}.enabled: expected true or false, got {enabled!r}")
     if not enabled:
         return None
-    table = {k: v for k, v in table.items() if k != "enabled"}
-    kind = table.get("kind")
-    if kind not in _AUDIT_KEYS:
-        raise StudyError(f"{where}.kind: {kind!r}" + closest(str(kind), _AUDIT_KEYS))
-    required, optional = _AUDIT_KEYS[kind]
-    for k in required:
-        if k not in table:
-            raise StudyError(f"{where}.{k}: required for a {kind} audit")
-    if kind == "passivity" and ("bond" in table) == ("effort" in table or "flow" in table):
-        raise StudyError(
-            f'{where}: give either bond = "block.effort_port" (a declared power port) or both effort and flow'
-        )
-    if optional is not None:
-        for k in table:
-            if k not in required | optional | {"kind"}:
-                raise StudyError(f"{where}.{k}: unknown key" + closest(k, required | optional))
-    return dict(table)
-
-
-def audit_signals(audit: Mapping[str, Any]) -> list[str]:
-    """The signals an audit reads (the keys naming signals)."""
-    return [
-        audit[k]
-        for k in ("stored", "supplied", "dissipated", "effort", "flow", "position")
-        if isinstance(audit.get(k), str)
-    ]
+    try:
+        return audit_spec(name, {k: v for k, v in table.items() if k != "enabled"})
+    except StudyError as exc:
+        raise StudyError(f"{path}: {exc}") from None
 
 
 def _comparison(name: str, text: Any, path: Path, cases: list[CaseConfig]) -> Comparison:

@@ -39,20 +39,21 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import CosimError, InputError, StudyError
+from .results import SweepRow
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice")
 TABLE_NAME = "sweep"
 
 
 @dataclass(frozen=True)
-class SweepRun:
+class SweepPoint:
     """One run of a sweep: its position, its settings and its identity."""
 
     index: int
@@ -70,7 +71,7 @@ class Sweep:
 
     study_path: Path
     keys: tuple[str, ...]
-    runs: list[SweepRun] = field(default_factory=list)
+    runs: list[SweepPoint] = field(default_factory=list)
     plot_metrics: tuple[str, ...] = ()
     cases: tuple[str, ...] = ()  # the cases each run runs (all when empty)
 
@@ -205,22 +206,20 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
     for index, (point, sample) in enumerate(itertools.product(points, samples)):
         values = {**point, **sample}
         settings = tuple((k, values[k]) for k in keys)
-        run = SweepRun(index, settings, "")
+        run = SweepPoint(index, settings, "")
         texts = [*base_settings, *run.setting_texts()]
         try:
             study = load_study(path, texts)
         except StudyError as exc:
             raise StudyError(f"{where}: run {index} ({', '.join(run.setting_texts())}): {exc}") from None
-        sweep.runs.append(SweepRun(index, settings, run_identity(path, texts, cases, study)))
+        sweep.runs.append(SweepPoint(index, settings, run_identity(path, texts, cases, study)))
     return sweep
 
 
 # --- running ---------------------------------------------------------------
 
 
-def run_one(
-    study_path: str, settings: list[str], folder: str, run_id: str, cases: list[str] | None = None
-) -> dict[str, Any]:
+def run_one(study_path: str, settings: list[str], folder: str, run_id: str, cases: list[str] | None = None) -> SweepRow:
     """Run one sweep point into ``folder`` and return its row (never raises for a failed run).
 
     Module-level and argument-only, so that a process pool or a Dask worker
@@ -235,39 +234,29 @@ def run_one(
     out = Path(folder)
     if out.exists():  # an interrupted or failed attempt: stale by definition
         shutil.rmtree(out)
-    row: dict[str, Any] = {"run_id": run_id, "status": "failed", "error": None}
     try:
         study = load_study(study_path, settings)
-        run = run_study(study, out, cases or None, progress=False, report=False)
-        summary = run.summary
-        row["status"] = summary["status"]
-        row["error"] = summary["error"]
-        row["metrics"] = {name: c.get("metrics", {}) for name, c in summary["cases"].items()}
-        row["audits_passed"] = {name: c.get("audits_passed") for name, c in summary["cases"].items()}
-        row["comparisons"] = summary["metrics"]
-    except (CosimError, OSError, ValueError) as exc:
-        row["error"] = f"{type(exc).__name__}: {exc}"
+        row = SweepRow.of(run_id, run_study(study, out, cases or None, progress=False, report=False))
     except Exception as exc:  # noqa: BLE001 - a sweep records any run's failure and goes on
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    row["wall_time_s"] = time.perf_counter() - start
+        row = SweepRow(run_id, "failed", f"{type(exc).__name__}: {exc}")
+    row = replace(row, wall_time_s=time.perf_counter() - start)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep_run.json").write_text(json.dumps({**row, "settings": settings}, indent=2) + "\n")
+    (out / "sweep_run.json").write_text(json.dumps({**row.to_json(), "settings": settings}, indent=2) + "\n")
     return row
 
 
-def finished_row(folder: Path, run_id: str) -> dict[str, Any] | None:
+def finished_row(folder: Path, run_id: str) -> SweepRow | None:
     """The row a previous sweep left in ``folder`` for this run, if it finished."""
     record = folder / "sweep_run.json"
     if not record.is_file():
         return None
     try:
-        row = json.loads(record.read_text())
+        data = json.loads(record.read_text())
     except json.JSONDecodeError:
         return None
-    if row.get("run_id") != run_id or row.get("status") not in ("ok", "failed"):
+    if not isinstance(data, dict) or data.get("run_id") != run_id or data.get("status") not in ("ok", "failed"):
         return None
-    row.pop("settings", None)
-    return row
+    return SweepRow.from_json(data, resumed=True)
 
 
 Progress = Callable[[int, int, int], None]
@@ -300,24 +289,24 @@ def run_sweep(
     out = Path(out_dir)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     base_settings = list(base_settings)
-    rows: dict[int, dict[str, Any]] = {}
+    rows: dict[int, SweepRow] = {}
     pending = []
     for run in sweep.runs:
         previous = finished_row(out / "runs" / run.run_id, run.run_id)
-        if previous is not None and not (retry_failed and previous["status"] == "failed"):
-            rows[run.index] = {**previous, "resumed": True}
+        if previous is not None and not (retry_failed and previous.status == "failed"):
+            rows[run.index] = previous
         else:
             pending.append(run)
     skipped = len(rows)
     total = len(sweep.runs)
 
-    def finish(run: SweepRun, row: dict[str, Any]) -> None:
-        rows[run.index] = {**row, "resumed": False}
+    def finish(run: SweepPoint, row: SweepRow) -> None:
+        rows[run.index] = row
         write_table(sweep, rows, out)
         if progress is not None:
-            progress(len(rows), total, sum(r["status"] != "ok" for r in rows.values()))
+            progress(len(rows), total, sum(r.status != "ok" for r in rows.values()))
 
-    def args(run: SweepRun) -> tuple:
+    def args(run: SweepPoint) -> tuple:
         return (
             str(sweep.study_path),
             [*base_settings, *run.setting_texts()],
@@ -328,7 +317,7 @@ def run_sweep(
 
     start = time.perf_counter()
     if progress is not None:
-        progress(len(rows), total, sum(r["status"] != "ok" for r in rows.values()))
+        progress(len(rows), total, sum(r.status != "ok" for r in rows.values()))
     if scheduler:
         _run_on_dask(pending, args, finish, scheduler)
     elif workers > 1 and len(pending) > 1:
@@ -342,7 +331,7 @@ def run_sweep(
     return SweepResult(out, rows, skipped=skipped, ran=len(pending), wall_time_s=wall, report=report)
 
 
-def _run_on_pool(pending: list[SweepRun], args, finish, workers: int) -> None:
+def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -394,7 +383,7 @@ class _SingleThreadedBlas:
 DASK_CONNECT_TIMEOUT_S = 20
 
 
-def _run_on_dask(pending: list[SweepRun], args, finish, scheduler: str) -> None:
+def _run_on_dask(pending: list[SweepPoint], args, finish, scheduler: str) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -421,7 +410,7 @@ class SweepResult:
     """What :func:`run_sweep` did."""
 
     out_dir: Path
-    rows: dict[int, dict[str, Any]]
+    rows: dict[int, SweepRow]  # by the run's index
     skipped: int
     ran: int
     wall_time_s: float
@@ -430,7 +419,7 @@ class SweepResult:
     @property
     def failed(self) -> int:
         """How many runs failed."""
-        return sum(r["status"] != "ok" for r in self.rows.values())
+        return sum(r.status != "ok" for r in self.rows.values())
 
 
 # --- the table and the report ---------------------------------------------
@@ -442,7 +431,7 @@ def _flat(prefix: str, value: Any) -> dict[str, Any]:
     return {prefix: value}
 
 
-def table_rows(sweep: Sweep, rows: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
+def table_rows(sweep: Sweep, rows: dict[int, SweepRow]) -> list[dict[str, Any]]:
     """One flat dict per run, in sweep order: settings, status, metrics as ``case.metric[i]``, comparisons."""
     out = []
     for run in sweep.runs:
@@ -452,21 +441,21 @@ def table_rows(sweep: Sweep, rows: dict[int, dict[str, Any]]) -> list[dict[str, 
         flat: dict[str, Any] = {
             "index": run.index,
             "run_id": run.run_id,
-            "status": row["status"],
-            "error": row.get("error") or "",
+            "status": row.status,
+            "error": row.error or "",
         }
         flat.update({key: (json.dumps(v) if isinstance(v, list) else v) for key, v in run.settings})
-        for case, metrics in (row.get("metrics") or {}).items():
+        for case, metrics in row.metrics.items():
             for name, value in metrics.items():
                 flat.update(_flat(f"{case}.{name}", value))
-        for name, value in (row.get("comparisons") or {}).items():
+        for name, value in row.comparisons.items():
             flat.update(_flat(name, value))
-        flat["wall_time_s"] = row.get("wall_time_s", float("nan"))
+        flat["wall_time_s"] = row.wall_time_s
         out.append(flat)
     return out
 
 
-def write_table(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> None:
+def write_table(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> None:
     """``sweep.csv`` and ``sweep.parquet``, rewritten whole (through a temporary file) after every run."""
     import csv
 
@@ -501,15 +490,15 @@ def load_table(out: Path | str):
     return pd.read_parquet(Path(out) / f"{TABLE_NAME}.parquet")
 
 
-def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Path:
+def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
     """``sweep.md``: each metric against each numeric swept setting, one line per case."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index]["status"] == "ok"]
-    failed = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index]["status"] != "ok"]
+    ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status == "ok"]
+    failed = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status != "ok"]
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     lines = [
@@ -523,11 +512,11 @@ def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Pa
     ]
     if failed:
         lines += ["## Failed runs", ""]
-        lines += [f"- run {run.index} ({', '.join(run.setting_texts())}): {row.get('error')}" for run, row in failed]
+        lines += [f"- run {run.index} ({', '.join(run.setting_texts())}): {row.error}" for run, row in failed]
         lines.append("")
     numeric = [k for k in sweep.keys if all(isinstance(dict(run.settings)[k], int | float) for run, _ in ok) and ok]
-    cases = list(dict.fromkeys(c for _, row in ok for c in (row.get("metrics") or {})))
-    metric_names = list(dict.fromkeys(m for _, row in ok for ms in (row.get("metrics") or {}).values() for m in ms))
+    cases = list(dict.fromkeys(c for _, row in ok for c in row.metrics))
+    metric_names = list(dict.fromkeys(m for _, row in ok for ms in row.metrics.values() for m in ms))
     if sweep.plot_metrics:
         metric_names = [m for m in metric_names if m in sweep.plot_metrics]
     for key in numeric:
@@ -536,9 +525,9 @@ def write_report(sweep: Sweep, rows: dict[int, dict[str, Any]], out: Path) -> Pa
             series = {}
             for case in cases:
                 points = sorted(
-                    (dict(run.settings)[key], row["metrics"].get(case, {}).get(name))
+                    (dict(run.settings)[key], row.metrics.get(case, {}).get(name))
                     for run, row in ok
-                    if name in row["metrics"].get(case, {})
+                    if name in row.metrics.get(case, {})
                 )
                 if points:
                     series[case] = points

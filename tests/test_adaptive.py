@@ -64,7 +64,7 @@ def test_lyapunov_function_does_not_increase_on_the_rigid_ideal_plant(cosim_run,
 def test_fig5_end_to_end_short(cosim_run):
     result = cosim_run(STUDIES / "fig5_joint_sine.toml", settings=["study.duration=3.0"])
     result.assert_ok()
-    comparisons = result.summary["metrics"]
+    comparisons = result.comparisons
     for name in ("improvement_after_1s", "transient_max_error_ratio", "rms_torque_ratio"):
         assert len(comparisons[name]) == 4
     assert min(comparisons["improvement_after_1s"]) > 4.0  # 10-25 over 10 s; less in 3 s
@@ -87,7 +87,7 @@ def test_fig5_energy_residual_is_the_plants_fourth_order_truncation(cosim_run):
     fine = cosim_run(
         STUDIES / "fig5_joint_sine.toml", case="adaptive", settings=[*settings, "plant.parameters.internal_step=2.5e-5"]
     )
-    residuals = [abs(r.metrics("adaptive")["energy_residual"]) for r in (coarse, fine)]
+    residuals = [abs(r.cases["adaptive"].metrics["energy_residual"]) for r in (coarse, fine)]
     assert residuals[1] < residuals[0] / 8, residuals
 
 
@@ -516,7 +516,7 @@ def test_physically_consistent_adaptation_keeps_every_body_realisable(cosim_run)
     assert np.min(eigenvalues) > 0 and np.min(others) > 0
     assert np.min(_consistency(plain)[0]) < 0
     for result in (consistent, plain):
-        assert max(result.metrics("adaptive")["rms_error_after_1s_deg"]) < 0.02  # P.D.: 0.06-0.14 deg
+        assert max(result.cases["adaptive"].metrics["rms_error_after_1s_deg"]) < 0.02  # P.D.: 0.06-0.14 deg
     from controllers.audits import slotine_li_storage
     from cosim.errors import StudyError
 

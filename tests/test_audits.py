@@ -75,10 +75,10 @@ sign = -1.0
 
 def test_passive_plant_with_pd_passes_every_audit(cosim_run):
     result = cosim_run(STUDIES / "msd_pd.toml", case="pd")
-    verdicts = result.summary["audits"]["pd"]
+    verdicts = result.audits["pd"]
     assert set(verdicts) == {"plant_energy", "plant_passivity", "force_interface"}
-    assert all(v["passed"] for v in verdicts.values()), verdicts
-    assert verdicts["plant_energy"]["detail"]["recomputed_work_relative_gap"] < 1e-12
+    assert all(v.passed for v in verdicts.values()), verdicts
+    assert verdicts["plant_energy"].detail["recomputed_work_relative_gap"] < 1e-12
 
 
 def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_path):
@@ -86,24 +86,24 @@ def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_
     path.write_text(ACTIVE)
     run = run_study(load_study(path), tmp_path / "out", progress=False)
     assert run.error is None, run.error
-    verdicts = run.summary["audits"]["default"]
-    assert verdicts["plant_energy"]["passed"] and verdicts["plant_passivity"]["passed"]
+    verdicts = run.audits["default"]
+    assert verdicts["plant_energy"].passed and verdicts["plant_passivity"].passed
     element = verdicts["element_passivity"]
-    assert not element["passed"]
-    start, end = element["window"]
+    assert not element.passed
+    start, end = element.window
     assert start <= 1.0 + 1e-9 and end > 1.0  # the window contains the switch-on
-    assert element["worst"] < -1e-3
+    assert element.worst < -1e-3
 
 
 @pytest.mark.slow
 def test_lyapunov_and_eq35_balance_pass_on_the_rigid_ideal_plant(cosim_run):
-    verdicts = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml").summary["audits"]["default"]
+    verdicts = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml").audits["default"]
     v = verdicts["lyapunov"]
-    assert v["passed"], v["detail"]
-    assert v["detail"]["eq35_residual_relative"] < 1e-2  # the adaptation law and its integrator
-    assert v["detail"]["eq34_residual_relative"] < 1e-2  # V - V(0) = -int s^T K_D s
-    assert v["detail"]["V_end"] < v["detail"]["V0"]
-    assert verdicts["plant_energy"]["passed"]
+    assert v.passed, v.detail
+    assert v.detail["eq35_residual_relative"] < 1e-2  # the adaptation law and its integrator
+    assert v.detail["eq34_residual_relative"] < 1e-2  # V - V(0) = -int s^T K_D s
+    assert v.detail["V_end"] < v.detail["V0"]
+    assert verdicts["plant_energy"].passed
 
 
 def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
@@ -115,7 +115,7 @@ def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
             load_study(STUDIES / "msd_pd.toml", settings), tmp_path / f"p{p}", ["pd"], progress=False, report=False
         )
         assert run.error is None, run.error
-        injected.append(abs(run.summary["audits"]["pd"]["force_interface"]["worst"]))
+        injected.append(abs(run.audits["pd"]["force_interface"].worst))
     order = np.polyfit(np.log(periods), np.log(injected), 1)[0]
     assert 0.8 < order < 1.3, (injected, order)  # a zero-order hold: first order in the period
 
@@ -123,13 +123,13 @@ def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
 def test_cosim_audit_recomputes_the_same_verdicts_from_the_logs(tmp_path):
     out = tmp_path / "run"
     run = run_study(load_study(STUDIES / "msd_pd.toml", ["study.duration=3.0"]), out, progress=False)
-    recorded = run.summary["audits"]
+    recorded = run.audits
     for case in ("p", "pd"):
         log = load_log(out / case / "log")
         again = {k: v.as_dict() for k, v in run_audits(log, log.metadata["audits"]).items()}
-        assert json.loads(json.dumps(again)) == recorded[case]
+        assert json.loads(json.dumps(again)) == {k: v.as_dict() for k, v in recorded[case].items()}
     done = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True, cwd=ROOT)
-    assert done.returncode == (0 if all(v["passed"] for c in recorded.values() for v in c.values()) else 1)
+    assert done.returncode == (0 if all(v.passed for c in recorded.values() for v in c.values()) else 1)
     assert "plant_passivity" in done.stdout and "force_interface" in done.stdout
     empty = subprocess.run(
         [sys.executable, "-m", "cosim", "audit", str(tmp_path)], capture_output=True, text=True, cwd=ROOT
@@ -146,6 +146,22 @@ def test_bad_audit_tables_are_rejected(tmp_path):
     path.write_text(ACTIVE.replace("sign = -1.0", "sgn = -1.0"))
     with pytest.raises(StudyError, match="audits.element_passivity.sgn: unknown key; did you mean 'sign'"):
         load_study(path)
+    path.write_text(ACTIVE.replace("sign = -1.0", 'sign = "-1"'))
+    with pytest.raises(StudyError, match=r"audits.element_passivity.sign: expected a number, got '-1'"):
+        load_study(path)
+    path.write_text(ACTIVE.replace('flow = "plant.v"\nsign', "sign"))
+    with pytest.raises(StudyError, match="audits.element_passivity: give either bond"):
+        load_study(path)
+
+
+def test_an_audit_spec_holds_its_defaults_and_gives_back_the_table_as_written():
+    from cosim.audits import PassivityAudit, audit_spec
+
+    table = {"kind": "passivity", "tolerance": 1, "bond": "plant.F"}
+    spec = audit_spec("p", table)
+    assert isinstance(spec, PassivityAudit) and spec.sign == 1.0 and spec.stored_minimum == 0.0
+    assert spec.table() == table and list(spec.table()) == list(table)  # what the log records, in order
+    assert audit_spec("p", spec.table()) == spec
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -168,8 +184,8 @@ def test_a_bond_on_an_input_port_audits_the_signal_wired_to_it(cosim_run):
     result = cosim_run(STUDIES / "msd_pd.toml", case="pd")
     bonds = result.log("pd").metadata["bonds"]
     assert bonds["plant.F"] == {"effort": "controller.u", "flow": "plant.v"}
-    verdict = result.summary["audits"]["pd"]["plant_passivity"]
-    assert verdict["passed"] and verdict["detail"]["effort"] == "controller.u"
+    verdict = result.audits["pd"]["plant_passivity"]
+    assert verdict.passed and verdict.detail["effort"] == "controller.u"
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -209,7 +225,7 @@ def test_a_bad_audit_or_metric_key_is_refused_before_any_case_runs(tmp_path, set
     out = tmp_path / "run"
     run = run_study(load_study(STUDIES / "msd_pd.toml", settings), out, progress=False, report=False)
     assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
-    assert run.summary["cases"] == {} and run.summary["sim_time_s"] == 0.0
+    assert run.cases == {} and run.sim_time_s == 0.0
     assert not any(out.rglob("part-*.parquet"))
 
 
@@ -226,11 +242,11 @@ def test_a_metric_that_fails_on_the_log_marks_its_case_failed_and_keeps_its_entr
     ]
     out = tmp_path / "run"
     run = run_study(load_study(STUDIES / "msd_pd.toml", settings), out, progress=False, report=False)
-    first = next(iter(run.summary["cases"].values()))
-    assert run.exit_code == 2 and first["status"] == "failed" and "no recorded rows" in first["error"], first
-    assert first["rows"] > 0 and (out / first["log"]).is_dir()
+    first = next(iter(run.cases.values()))
+    assert run.exit_code == 2 and first.status == "failed" and "no recorded rows" in first.error, first
+    assert first.rows > 0 and (out / first.log).is_dir()
     saved = json.loads((out / "summary.json").read_text())
-    assert saved["status"] == "failed" and saved["cases"] == run.summary["cases"]
+    assert saved["status"] == "failed" and saved["cases"] == {k: c.to_json() for k, c in run.cases.items()}
 
 
 @pytest.mark.slow
@@ -239,7 +255,7 @@ def test_the_storage_audit_uses_the_k_d_the_loop_ran_with(cosim_run):
     with K_D halved, which it would not with a copy of the old K_D in the study."""
     halved = "blocks.pd.parameters.kd=[87.25, 73.36, 30.845, 12.9625]"
     result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml", settings=[halved])
-    detail = result.summary["audits"]["default"]["lyapunov"]["detail"]
+    detail = result.audits["default"]["lyapunov"].detail
     log = result.log("default")
     assert log.metadata["blocks"]["pd"]["kd"] == [87.25, 73.36, 30.845, 12.9625]
     assert detail["eq34_residual_relative"] < 1e-2, detail
@@ -269,4 +285,4 @@ def test_the_storage_audit_keys_are_checked_before_the_run(tmp_path):
     ):
         run = run_study(load_study(study, settings), tmp_path / str(i), progress=False, report=False)
         assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
-        assert run.summary["cases"] == {}
+        assert run.cases == {}

@@ -424,8 +424,8 @@ def test_fig6_end_to_end_short(cosim_run):
     result.assert_ok()
     pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
     assert len(pd["cartesian_rms_error_cm"]) == 2 and len(adaptive["cartesian_rms_error_cm"]) == 2
-    assert result.summary["metrics"]["improvement_after_first_lap"] > 5.0  # lap 2: about 9
-    assert result.summary["metrics"]["improvement_over_highest_pd"] > 1.5  # lap 2: about 2.5
+    assert result.comparisons["improvement_after_first_lap"] > 5.0  # lap 2: about 9
+    assert result.comparisons["improvement_over_highest_pd"] > 1.5  # lap 2: about 2.5
     # the per-lap metric recomputed from the log: RMS of |x - x_d| over lap 2, in cm
     log = result.log("adaptive")
     lap2 = (log.t >= 2.6 - 1e-12) & (log.t < 4.2 - 1e-12)

@@ -40,8 +40,8 @@ def test_drop_onto_a_sphere_penetration_force_and_energy(cosim_run):
     assert dissipated[-1] > 0.0 and np.all(np.diff(dissipated) >= -1e-12)
     residual = log["plant.E_stored"] + log["plant.D_total"] - log["plant.W_in"]
     assert np.max(np.abs(residual - residual[0])) < 1e-6 * np.max(np.abs(log["plant.E_stored"]))
-    audits = result.summary["audits"]["default"]
-    assert audits["energy"]["passed"] and audits["surface_passivity"]["passed"]
+    audits = result.audits["default"]
+    assert audits["energy"].passed and audits["surface_passivity"].passed
 
 
 @pytest.mark.parametrize(
@@ -139,8 +139,8 @@ def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run
     for case in ("impedance", "adaptive"):
         metrics = result.metrics(case)
         assert metrics["contact_fraction"] > 0.5 and metrics["max_depth_mm"] > 0.0
-        audits = result.summary["audits"][case]
-        assert all(a["passed"] for a in audits.values()), audits
+        audits = result.audits[case]
+        assert all(a.passed for a in audits.values()), audits
 
 
 def test_contact_friction_adaptation_raises_mu_hat_when_the_tool_lags():
@@ -208,8 +208,8 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
     # 1.1 % of the work at this 4 kHz log, 0.5 % at 8 kHz (measured); a missing term would be tens of %.
     assert np.max(np.abs(work - (held - held[0]))) < 2e-2 * work[-1]
     for case in ("slide", "fall"):
-        assert result.summary["audits"][case]["energy"]["passed"]
-        assert result.summary["audits"][case]["box_port_passivity"]["passed"]
+        assert result.audits[case]["energy"].passed
+        assert result.audits[case]["box_port_passivity"].passed
 
 
 @pytest.mark.slow
@@ -229,9 +229,9 @@ def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
     result.assert_ok()
     log = result.log("adaptive")
     assert log["plant.box_contact_points_last"].max() >= 2  # line contact at times
-    assert result.metrics("adaptive")["box_travel_m"][1] > 0.2  # pushed along y
-    assert abs(result.metrics("adaptive")["box_travel_m"][2]) < 0.1  # hardly turned
-    assert all(a["passed"] for case in result.summary["audits"].values() for a in case.values())
+    assert result.cases["adaptive"].metrics["box_travel_m"][1] > 0.2  # pushed along y
+    assert abs(result.cases["adaptive"].metrics["box_travel_m"][2]) < 0.1  # hardly turned
+    assert all(a.passed for case in result.audits.values() for a in case.values())
 
 
 def test_in_contact_the_joint_references_have_no_normal_component_with_the_filter_too():

@@ -10,8 +10,8 @@ from .conftest import STUDIES
 def test_pd_tracks_much_better_than_p(cosim_run):
     result = cosim_run(STUDIES / "msd_pd.toml")
     result.assert_ok()
-    assert result.summary["metrics"]["improvement"] > 5.0
-    assert result.metrics("pd")["tracking_rms"] < 2e-3
+    assert result.comparisons["improvement"] > 5.0
+    assert result.cases["pd"].metrics["tracking_rms"] < 2e-3
 
 
 def test_the_plant_conserves_energy_in_both_cases(cosim_run):

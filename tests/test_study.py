@@ -55,14 +55,14 @@ def _rejects(tmp_path, text, message, build=False):
         study = load_study(path)
         if build:
             run = run_study(study, tmp_path / "out", progress=False)
-            raise run.error
+            raise run.exception
     assert str(path) in str(info.value)
 
 
 def test_the_base_study_runs(tmp_path):
     run = run_study(load_study(_study(tmp_path, BASE)), tmp_path / "out", progress=False)
-    assert run.error is None and run.summary["status"] == "ok"
-    assert run.summary["cases"]["default"]["metrics"]["err"] > 0
+    assert run.error is None and run.status == "ok"
+    assert run.cases["default"].metrics["err"] > 0
 
 
 def test_unknown_key_names_the_closest(tmp_path):
@@ -166,9 +166,9 @@ ratio = "soft.err / stiff.err"
     soft = next(b for b in study.case("soft").blocks if b.name == "ctrl")
     assert soft.parameters["kp"] == 5.0 and soft.parameters["unit_in"] == "m" and soft.period == 2
     run = run_study(study, tmp_path / "out", progress=False)
-    m = run.summary["cases"]
-    assert run.summary["metrics"]["ratio"] == pytest.approx(m["soft"]["metrics"]["err"] / m["stiff"]["metrics"]["err"])
-    assert run.summary["metrics"]["ratio"] > 1.0
+    m = run.cases
+    assert run.comparisons["ratio"] == pytest.approx(m["soft"].metrics["err"] / m["stiff"].metrics["err"])
+    assert run.comparisons["ratio"] > 1.0
     _rejects(
         tmp_path,
         text.replace("soft.err / stiff.err", "soft.err / stif.err"),
@@ -213,8 +213,7 @@ parameters = { value = 0.0, unit = "m" }
     text = text.replace("parameters = { m = 1.0 }", "parameters = { m = 1.0, x0 = 0.05 }\nstart = { F = 0.0 }")
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     assert run.error is None, run.error
-    log = run.summary["cases"]["default"]
-    assert log["metrics"]["err"] > 0.01  # the controller pulls x from 0.05 m back to 0
+    assert run.cases["default"].metrics["err"] > 0.01  # the controller pulls x from 0.05 m back to 0
 
 
 def test_start_values_are_not_parameters(tmp_path):
@@ -255,7 +254,7 @@ every = 0.05
     )
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     assert run.error is None
-    values = run.summary["cases"]["default"]["metrics"]["err_windows"]
+    values = run.cases["default"].metrics["err_windows"]
     assert len(values) == 4  # rows 0 to 0.2 s in windows [0, 0.05), ..., [0.15, 0.2)
     from cosim.recorder import load_log
 
@@ -282,7 +281,7 @@ from_first = true
     log = load_log(run.logs["default"])
     above = log["ctrl.e"] > 0.0
     expected = float(np.mean(above[np.flatnonzero(above)[0] :]))
-    assert run.summary["cases"]["default"]["metrics"]["positive_share"] == pytest.approx(expected)
+    assert run.cases["default"].metrics["positive_share"] == pytest.approx(expected)
 
 
 def test_a_study_extends_another_and_its_identity_covers_both(tmp_path):
@@ -362,14 +361,14 @@ ratio = "a.err_windows / b.err_windows"
     )
     _study(tmp_path, base, "base.toml")
     ran = run_study(load_study(tmp_path / "base.toml"), tmp_path / "base_out", progress=False)
-    assert ran.error is None and "plant_energy" in ran.summary["audits"]["a"]
+    assert ran.error is None and "plant_energy" in ran.audits["a"]
     child = _study(tmp_path, '[study]\nextends = "base.toml"\n[audits.plant_energy]\nenabled = false\n', "child.toml")
     study = load_study(child)
     assert "plant_energy" not in study.case("a").audits
     run = run_study(study, tmp_path / "out", progress=False)
     assert run.error is None
-    a, b = (run.summary["cases"][c]["metrics"]["err_windows"] for c in ("a", "b"))
-    assert run.summary["metrics"]["ratio"] == pytest.approx([x / y for x, y in zip(a, b, strict=True)])
+    a, b = (run.cases[c].metrics["err_windows"] for c in ("a", "b"))
+    assert run.comparisons["ratio"] == pytest.approx([x / y for x, y in zip(a, b, strict=True)])
     _rejects(
         tmp_path,
         base + '[audits.other]\nkind = "energy_balance"\nstored = "plant.E"\nsupplied = "plant.W"\n'
@@ -403,7 +402,7 @@ def test_a_study_with_its_own_plant_folder_gives_its_blocks_that_robot(tmp_path)
     wam = run_study(
         load_study(STUDIES / "wam_pd_sine.toml", ["study.duration=1.5"]), tmp_path / "wam", progress=False, report=False
     )
-    assert own.summary["cases"]["default"]["metrics"] == wam.summary["cases"]["default"]["metrics"]
+    assert own.cases["default"].metrics == wam.cases["default"].metrics
 
 
 def test_a_block_robot_that_leads_nowhere_names_the_study_key(tmp_path):
@@ -416,4 +415,4 @@ def test_a_block_robot_that_leads_nowhere_names_the_study_key(tmp_path):
         study = _own_plant_study(tmp_path / str(i), refs)
         run = run_study(load_study(study), tmp_path / f"out{i}", progress=False, report=False)
         assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
-        assert run.summary["cases"] == {}
+        assert run.cases == {}

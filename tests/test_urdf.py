@@ -164,10 +164,10 @@ def test_the_panda_from_its_urdf_runs_figure_5_and_adaptation_pays(cosim_run):
         STUDIES / "panda_joint_sine.toml", settings=["study.duration=5.0", "metrics.rms_error_last_2s_deg.start=3.0"]
     )
     result.assert_ok()
-    assert all(all(v["passed"] for v in audits.values()) for audits in result.summary["audits"].values())
-    improvement = np.array(result.summary["metrics"]["improvement_last_2s"])
+    assert all(all(v.passed for v in audits.values()) for audits in result.audits.values())
+    improvement = np.array(result.comparisons["improvement_last_2s"])
     # t = 3-5 s: 3 (joint 5) to 47; the 10 s study's last 2 s: 15 to 155
     assert improvement.shape == (7,) and np.all(improvement > 2.5) and np.median(improvement) > 7, improvement
-    growth_pd = np.array(result.summary["metrics"]["payload_error_growth_pd"])
-    growth_adaptive = np.array(result.summary["metrics"]["payload_error_growth_adaptive"])
+    growth_pd = np.array(result.comparisons["payload_error_growth_pd"])
+    growth_adaptive = np.array(result.comparisons["payload_error_growth_adaptive"])
     assert np.max(growth_pd) > 1.2 and np.max(growth_pd) > np.max(growth_adaptive)

@@ -45,7 +45,6 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.recorder import load_log
 from cosim.runner import run_study
 from cosim.study import CaseConfig, load_study
 
@@ -130,10 +129,10 @@ def trial(
     _, spec = _pd_spec(next(c for c in study.cases if c.name == name), pd_block)
     limit = spec.parameters.get("torque_limit")
     with tempfile.TemporaryDirectory(prefix="tune-pd-") as out:
-        run = run_study(study, out, [name], progress=False, report=False)
-        if run.error is not None:
-            return Trial(list(scale), False, f"run failed: {str(run.error).splitlines()[0]}", [])
-        log = load_log(run.logs[name])
+        result = run_study(study, out, [name], progress=False, report=False)
+        if result.error is not None:
+            return Trial(list(scale), False, f"run failed: {result.error.splitlines()[0]}", [])
+        log = result.log(name)
         stable, reason = _judge(
             log, pd_block, max_error_deg, hf_hz, None if limit is None else np.asarray(limit, float)
         )
