@@ -37,7 +37,7 @@ import numpy as np
 from .block import RunContext
 from .diagram import Diagram
 from .fmu import FmuBlock
-from .fmubuild import build_fmu
+from .fmubuild import build_fmu, shipped_plants
 from .library import Constant
 from .master import Master
 
@@ -282,7 +282,7 @@ def bench_msd(ticks: int) -> dict:
     """FmuBlock against FMPy's wrappers and simulate_fmu on the mass-spring-damper FMU."""
     results = {}
     for version in (2, 3):
-        fmu = build_fmu(ROOT / "fmus" / "msd", version)
+        fmu = build_fmu(shipped_plants() / "msd", version)
         block, master = bench_fmublock(fmu, ticks)
         wrappers = bench_fmpy_wrappers(fmu, version, ticks)
         simulate = bench_simulate_fmu(fmu, ticks)
@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> dict:
         help="also time an 8-run sweep on 1 worker, 2 pool workers and a 2-worker Dask LocalCluster",
     )
     args = p.parse_args(argv)
-    fmu = build_fmu(ROOT / "fmus" / "wam4", 3)
+    fmu = build_fmu(shipped_plants() / "wam4", 3)
     master, fmpy_step = bench_wam(fmu, args.ticks)
     results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
     results.update(bench_fig5())

@@ -159,7 +159,7 @@ def _audit(args: argparse.Namespace) -> int:
 def _fmu_build(args: argparse.Namespace) -> int:
     from .fmubuild import build_fmu, find_plant
 
-    folder = Path(args.plant) if Path(args.plant, "fmu.toml").is_file() else find_plant(args.plant)
+    folder = find_plant(args.plant, [Path.cwd()])  # a folder here, or a plant on the search path
     for version in args.fmi_version:
         print(build_fmu(folder, version, args.out, force=args.force))
     return 0

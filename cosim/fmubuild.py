@@ -674,12 +674,25 @@ def _cmake(args: list[str], spec: PlantSpec) -> None:
         )
 
 
+def is_plant_name(reference: str) -> bool:
+    """Whether ``reference`` is a bare plant name (looked up on the search path), not a folder's path."""
+    return bool(_NAME.match(reference))
+
+
+def shipped_plants() -> Path:
+    """The plants that come with the package: ``cosim/plants`` when installed, ``fmus/`` in a source tree."""
+    here = Path(__file__).resolve().parent
+    installed = here / "plants"
+    return installed if installed.is_dir() else here.parent / "fmus"
+
+
 def plant_search_path(extra: list[Path] | None = None) -> list[Path]:
-    """Folders searched for plant names: given folders, ``$COSIM_FMU_PATH``, the repo's ``fmus/``."""
+    """Folders searched for plant names, in order: the given folders (a study's own ``fmus/``),
+    ``$COSIM_FMU_PATH``, then the plants shipped with the package (:func:`shipped_plants`)."""
     paths = list(extra or [])
     env = os.environ.get("COSIM_FMU_PATH", "")
     paths += [Path(p) for p in env.split(os.pathsep) if p]
-    paths.append(Path(__file__).resolve().parent.parent / "fmus")
+    paths.append(shipped_plants())
     return paths
 
 
@@ -698,14 +711,21 @@ def plant_data_file(name: str, extra: list[Path] | None = None) -> Path:
 
 
 def find_plant(name: str, extra: list[Path] | None = None) -> Path:
-    """Locate the plant folder called ``name``.
+    """Locate a plant: a bare name (``"wam4"``) on the search path (:func:`plant_search_path`, ``extra``
+    first), or a path to a plant folder. The one plant resolver: the runner, ``cosim fmu build`` and the
+    blocks' robot files all come here.
 
     Raises
     ------
     BuildError
-        If no folder on the search path has ``name/fmu.toml``; the message
-        lists the plants that do exist.
+        If a path holds no ``fmu.toml``, or no folder on the search path has
+        ``name/fmu.toml``; the message lists the plants that do exist.
     """
+    if not is_plant_name(name):
+        folder = Path(name)
+        if not (folder / "fmu.toml").is_file():
+            raise BuildError(f"{folder} is not a plant folder (no fmu.toml)")
+        return folder
     found = []
     for base in plant_search_path(extra):
         if (base / name / "fmu.toml").is_file():

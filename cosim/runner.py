@@ -21,7 +21,7 @@ from .audits import Verdict, check_audits, run_audits
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
-from .fmubuild import build_fmu, find_plant, load_plant_spec, plant_data_file, source_digest
+from .fmubuild import build_fmu, find_plant, is_plant_name, load_plant_spec, plant_data_file, source_digest
 from .master import Master, TickProfile, ticks_for
 from .metrics import check_metric_window, compare, compute_metric
 from .progress import ProgressBar
@@ -70,15 +70,20 @@ class FmuFiles:
         return "file:" + hashlib.sha256(file.read_bytes()).hexdigest()[:16]
 
     def _file(self, spec: BlockSpec) -> Path | None:
+        """The ``.fmu`` file a block names (relative to the study file), None for a plant to build."""
         ref = spec.fmu or ""
         if names_fmu_file(ref):
             path = Path(ref)
-            return path if path.is_absolute() else (self.study.folder / path)
+            path = path if path.is_absolute() else (self.study.folder / path)
+            return None if (path / "fmu.toml").is_file() else path  # a plant folder's path is built
         return None
 
     def _plant_folder(self, spec: BlockSpec, dotted: str) -> Path:
+        ref = spec.fmu or ""
+        if not is_plant_name(ref):  # a plant folder's path, relative to the study file
+            ref = str(Path(ref) if Path(ref).is_absolute() else self.study.folder / ref)
         try:
-            return find_plant(spec.fmu or "", self.plant_search_path())
+            return find_plant(ref, self.plant_search_path())
         except InputError as exc:
             raise StudyError(f"{self.study.path}: {dotted}.fmu: {exc}") from None
 

@@ -259,7 +259,8 @@ REPLACED_BY_EXTENSION = ("cases", "comparisons")
 
 
 def names_fmu_file(ref: str) -> bool:
-    """Whether a block's ``fmu`` is a file path (``*.fmu`` or with a ``/``) rather than a plant name."""
+    """Whether a block's ``fmu`` is a path (``*.fmu``, or with a ``/``: a file or a plant folder),
+    relative to the study file, rather than a plant name."""
     return ref.endswith(".fmu") or "/" in ref
 
 

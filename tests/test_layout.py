@@ -189,3 +189,82 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     assert done.stdout.strip() == str(tmp_path / "adaptive-cosim" / "numba")
     assert list((tmp_path / "adaptive-cosim" / "numba").rglob("trajectories._sinusoid-*.nbi"))
     assert {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")} == before
+
+
+def test_the_package_list_names_every_package_of_the_tree():
+    """pyproject lists the packages and plant folders (find cannot ship fmus/ as cosim.plants): a new
+    package or plant must be in it, or a non-editable install goes without it."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    in_tree = {
+        ".".join(init.parent.relative_to(ROOT).parts) for package in PACKAGES for init in (ROOT / package).rglob("*.py")
+    }
+    in_tree |= {
+        ".".join(("cosim", "plants", *folder.relative_to(ROOT / "fmus").parts))
+        for folder in [ROOT / "fmus", *(ROOT / "fmus").rglob("*")]
+        if folder.is_dir()
+    }  # each plant folder: setuptools installs data only from listed packages
+    in_tree = {name for name in in_tree if "__pycache__" not in name}
+    assert in_tree <= listed, f"add to pyproject's [tool.setuptools] packages: {sorted(in_tree - listed)}"
+
+
+def _fresh_install(tmp_path: Path) -> Path:
+    """The checkout's files (tracked and new, as a clean clone would have them) installed with
+    ``pip install .`` (not editable) into a new virtual environment; its ``bin`` folder."""
+    import shutil
+
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
+    source = tmp_path / "source"
+    for name in filter(None, listed):
+        if (ROOT / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, source / name)
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(source)]
+    done = subprocess.run(pip, capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
+    return venv / "bin"
+
+
+@pytest.mark.slow
+def test_a_non_editable_install_runs_the_studies(tmp_path):
+    """``pip install .`` into a fresh venv: the plants ship with the package, build from there into an
+    empty cache, and the mass-spring-damper and a WAM study run from another folder; the WAM's
+    metrics equal those of this tree's run."""
+    import json
+    import os
+
+    from cosim.runner import run_study
+    from cosim.study import load_study
+
+    bin_dir = _fresh_install(tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COSIM_FMU_PATH")}
+    env["COSIM_CACHE_DIR"] = str(tmp_path / "fmu-cache")  # empty: the installed sources are built
+    where = subprocess.run(
+        [str(bin_dir / "python"), "-c", "import cosim.fmubuild as b, controllers; print(b.shipped_plants())"],
+        capture_output=True,
+        text=True,
+        cwd=elsewhere,
+        env=env,
+    )
+    assert where.returncode == 0, where.stderr
+    plants = Path(where.stdout.strip())
+    assert plants.is_relative_to(tmp_path / "venv") and (plants / "arm" / "sources" / "multibody.c").is_file()
+    for study in ("msd_pd", "wam_pd_sine"):
+        run = [str(bin_dir / "cosim"), "run", str(tmp_path / "source" / "studies" / f"{study}.toml")]
+        done = subprocess.run([*run, "--out", study, "--quiet"], capture_output=True, text=True, cwd=elsewhere, env=env)
+        assert done.returncode == 0, done.stderr[-3000:]
+    assert sorted(p.name for p in (tmp_path / "fmu-cache").glob("*.fmu"))  # built from the installed plants
+    installed = json.loads((elsewhere / "wam_pd_sine" / "summary.json").read_text())
+    here = run_study(load_study(ROOT / "studies" / "wam_pd_sine.toml"), tmp_path / "here", progress=False, report=False)
+    assert {k: c["metrics"] for k, c in installed["cases"].items()} == {k: c.metrics for k, c in here.cases.items()}

@@ -333,6 +333,27 @@ def test_a_base_studys_relative_fmu_path_means_the_file_next_to_the_base(tmp_pat
     assert run.error is None, run.error
 
 
+def test_a_plant_folder_path_is_relative_to_the_study_and_built(tmp_path, monkeypatch):
+    """``fmu = "../plants/mymsd"`` names a plant folder beside the study's folder, whatever the current
+    directory; the result equals the shipped plant's (same sources)."""
+    import shutil
+
+    from .conftest import ROOT
+
+    shutil.copytree(ROOT / "fmus" / "msd", tmp_path / "lab" / "plants" / "mymsd")
+    (tmp_path / "lab" / "studies").mkdir()
+    text = (STUDIES / "msd_pd.toml").read_text().replace('fmu = "msd"', 'fmu = "../plants/mymsd"')
+    study = tmp_path / "lab" / "studies" / "s.toml"
+    study.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    own = run_study(load_study(study, ["study.duration=2.5"]), tmp_path / "own", ["pd"], progress=False, report=False)
+    assert own.error is None, own.error
+    shipped = run_study(
+        load_study(STUDIES / "msd_pd.toml", ["study.duration=2.5"]), tmp_path / "shipped", ["pd"], progress=False
+    )
+    assert own.cases["pd"].metrics == shipped.cases["pd"].metrics
+
+
 def test_an_extending_study_drops_a_base_audit_and_compares_windows_per_element(tmp_path):
     """``enabled = false`` removes a base audit (and must be a boolean); a comparison of two per-window
     metrics is per window, per element."""
