@@ -6,6 +6,12 @@ inputs and state, write them into ``y``; no state change), then, after every
 due block has produced its outputs and the recorder has sampled, ``update(t,
 u)`` (commit discrete state, or step a continuous block from t to t + dt).
 Outputs are held between firings (zero-order hold).
+
+The contract: ``output`` called again with the same inputs writes the same
+outputs and leaves the block as it found it. It may only fill the attributes
+its class names in ``output_cache``, values it computed for this firing's
+``update`` (never the state itself). :mod:`cosim.contract` checks it, and
+``cosim run --check-contract`` holds every block of a run to it.
 """
 
 from __future__ import annotations
@@ -140,6 +146,9 @@ class Block:
     # plant FMUs (the study's own fmus/ folders first, a path relative to the study)
     # and passes the block the file's absolute path.
     plant_data: tuple[str, ...] = ()
+    #: Attributes ``output`` may set: what it computed for this firing's ``update``
+    #: (see the module docstring); everything else is state, changed in ``update``.
+    output_cache: tuple[str, ...] = ()
     #: True for a block whose outputs never change during a run (a constant
     #: source: no inputs, no state): the master computes them at its first
     #: firing only.
@@ -164,7 +173,7 @@ class Block:
         """Prepare for a run: restore initial state."""
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        """Write the outputs at time ``t`` into ``y`` (no state change)."""
+        """Write the outputs at time ``t`` into ``y``; no state change (only ``output_cache``)."""
 
     def update(self, t: float, u: Signals) -> None:
         """Commit state from ``t`` to ``t + dt`` with the inputs held at ``t``."""

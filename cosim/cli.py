@@ -35,7 +35,14 @@ def _run(args: argparse.Namespace) -> int:
 
     study = load_study(args.study, args.set or [])
     out = Path(args.out) if args.out else _fresh_folder(Path("results") / study.name)
-    result = run_study(study, out, [args.case] if args.case else None, progress=not args.quiet, profile=args.profile)
+    result = run_study(
+        study,
+        out,
+        [args.case] if args.case else None,
+        progress=not args.quiet,
+        profile=args.profile,
+        check_contract=args.check_contract,
+    )
     if not args.quiet:
         for name, case in result.cases.items():
             figures = ", ".join(f"{k}={_short(v)}" for k, v in case.metrics.items())
@@ -260,6 +267,12 @@ def parser() -> argparse.ArgumentParser:
         "--profile",
         action="store_true",
         help="time every block method and the recorder, per tick (adds ~0.1 us per call)",
+    )
+    run.add_argument(
+        "--check-contract",
+        action="store_true",
+        help="hold every block to the block contract at every firing: output called twice, its state "
+        "compared (several times slower; for developing blocks)",
     )
     run.set_defaults(func=_run)
     check = sub.add_parser("check", help="verify a study's wiring and FMU interfaces without running it")

@@ -113,6 +113,35 @@ def profile_table(profile: dict) -> str:
     return "\n".join(lines)
 
 
+def contract_checked(block, output: Callable, firings: int) -> Callable:
+    """``output`` with its block held to the contract (:mod:`cosim.contract`) for its first ``firings`` calls.
+
+    Raises
+    ------
+    RunError
+        At the first firing whose ``output`` changes the block's state or
+        writes other outputs when called again.
+    """
+    from .contract import output_violations
+
+    left = [firings]
+
+    def checked(t, u, y):
+        if left[0] <= 0:
+            output(t, u, y)
+            return
+        left[0] -= 1
+        problems = output_violations(block, t, u, y)
+        if problems:
+            raise RunError(
+                f"block '{block.name}' ({type(block).__name__}) breaks the block contract at t={t:.6g} s: "
+                + "; ".join(problems)
+                + " (output must leave the state to update; name a per-firing cache in output_cache)"
+            )
+
+    return checked
+
+
 class Schedule:
     """Which blocks fire at each tick, worked out once per run.
 
@@ -128,7 +157,7 @@ class Schedule:
 
     MAX_PHASES = 100_000
 
-    def __init__(self, built: BuiltDiagram, timings: TickProfile | None = None):
+    def __init__(self, built: BuiltDiagram, timings: TickProfile | None = None, check_contract: int = 0):
         from .block import Block
 
         self.entries = []
@@ -137,6 +166,8 @@ class Schedule:
             out_fn, up_fn = b.output, b.update
             if timings is not None:
                 out_fn, up_fn = timings.timed(f"{b.name}.output", out_fn), timings.timed(f"{b.name}.update", up_fn)
+            if check_contract > 0:
+                out_fn = contract_checked(b, out_fn, check_contract)
             output = (out_fn, u, y) if type(b).output is not Block.output else None
             update = (up_fn, u) if type(b).update is not Block.update else None
             self.entries.append((b.period, b.offset, output, update, bool(b.constant_output and not b.inputs)))
@@ -211,6 +242,7 @@ class Master:
         progress: Progress | None = None,
         progress_every: int = 0,
         profile: TickProfile | None = None,
+        check_contract: int = 0,
     ) -> RunEnd:
         """Run for ``duration`` seconds.
 
@@ -226,6 +258,10 @@ class Master:
             Called as ``progress(k, n)`` every ``progress_every`` ticks.
         profile
             If given, filled with the time each block method and the recorder took.
+        check_contract
+            Hold each block to the contract (:mod:`cosim.contract`) for its first
+            ``check_contract`` firings: ``output`` called twice, the block's state
+            compared. Off (0) by default: it costs a copy of every block's state.
 
         Raises
         ------
@@ -236,7 +272,7 @@ class Master:
         built = self.built
         memory = built.memory
         built.initialize_memory()
-        schedule = Schedule(built, profile)
+        schedule = Schedule(built, profile, check_contract)
         k = -1
         start = time.perf_counter()
         try:

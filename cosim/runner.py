@@ -178,7 +178,8 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
 
 def accepted_parameters(cls: type) -> list[str]:
     """Keyword parameters a block class takes: its own, and through ``**kwargs``
-    (which forwards to the base class) those of its bases, up the MRO."""
+    those of its bases up the MRO, or of the block class it ``composes``
+    (a class attribute) when it forwards them there."""
     accepted: list[str] = []
     for klass in cls.__mro__:
         if "__init__" not in vars(klass):
@@ -192,6 +193,10 @@ def accepted_parameters(cls: type) -> list[str]:
             and n not in accepted
         ]
         if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            break
+        composed = vars(klass).get("composes")  # a block built around another takes its parameters
+        if composed is not None:
+            accepted += [n for n in accepted_parameters(composed) if n not in accepted]
             break
     return accepted
 
@@ -270,6 +275,7 @@ def run_study(
     progress: bool = True,
     report: bool = True,
     profile: bool = False,
+    check_contract: bool = False,
 ) -> StudyResult:
     """Run a study's cases one after the other and write the result folder.
 
@@ -277,7 +283,8 @@ def run_study(
     :class:`~cosim.results.StudyResult` and in ``summary.json``, which is
     always written. With ``profile``, each case's result gets the time per
     tick of every block method and of the recorder
-    (:class:`cosim.master.TickProfile`).
+    (:class:`cosim.master.TickProfile`). With ``check_contract``, every block
+    is held to the block contract at every firing (:mod:`cosim.contract`).
 
     Raises
     ------
@@ -308,7 +315,7 @@ def run_study(
         for case in selected:
             prepared.append((case, *build_case(study, case, fmus)))
         for case, blocks, built in prepared:
-            ran = _run_case(study, case, out, blocks, built, progress, profile)
+            ran = _run_case(study, case, out, blocks, built, progress, profile, check_contract)
             results[case.name] = ran.result
             if ran.verdicts:
                 audits[case.name] = ran.verdicts
@@ -369,6 +376,7 @@ def _run_case(
     built,
     progress: bool,
     profile: bool = False,
+    check_contract: bool = False,
 ) -> _CaseRun:
     """Run one built case (``build_case``), record it and evaluate its metrics and audits.
 
@@ -401,7 +409,8 @@ def _run_case(
         with Recorder(folder, built, list(record.signals), record.decimation, record.chunk_rows, metadata) as recorder:
             start = time.perf_counter()
             try:
-                end = master.run(case.duration, recorder, bar, max(1, n // 500), timings)
+                every_firing = n + 1 if check_contract else 0
+                end = master.run(case.duration, recorder, bar, max(1, n // 500), timings, every_firing)
                 fields["sim_time_s"] = end.t_end - case.start_time
             except RunError as exc:
                 fields.update(status="failed", error=str(exc), stopped_at_s=exc.time)

@@ -69,7 +69,7 @@ def test_fig5_end_to_end_short(cosim_run):
         assert len(comparisons[name]) == 4
     assert min(comparisons["improvement_after_1s"]) > 4.0  # 10-25 over 10 s; less in 3 s
     assert all(0.7 < r < 1.3 for r in comparisons["rms_torque_ratio"])
-    pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
+    pd, adaptive = (result.cases[c].metrics for c in ("pd", "adaptive"))
     assert len(pd["rms_error_after_1s_deg"]) == 4 and len(adaptive["rms_torque"]) == 4
     work = float(result.log("adaptive")["plant.W_in"][-1])
     assert abs(adaptive["energy_residual"]) < 2e-7 * work  # measured 1.1e-7 of 187 J

@@ -422,7 +422,7 @@ def test_fig6_end_to_end_short(cosim_run):
         ],
     )
     result.assert_ok()
-    pd, adaptive = (result.metrics(c) for c in ("pd", "adaptive"))
+    pd, adaptive = (result.cases[c].metrics for c in ("pd", "adaptive"))
     assert len(pd["cartesian_rms_error_cm"]) == 2 and len(adaptive["cartesian_rms_error_cm"]) == 2
     assert result.comparisons["improvement_after_first_lap"] > 5.0  # lap 2: about 9
     assert result.comparisons["improvement_over_highest_pd"] > 1.5  # lap 2: about 2.5

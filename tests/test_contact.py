@@ -137,7 +137,7 @@ def test_curved_surface_study_runs_makes_contact_and_passes_its_audits(cosim_run
     )
     result.assert_ok()
     for case in ("impedance", "adaptive"):
-        metrics = result.metrics(case)
+        metrics = result.cases[case].metrics
         assert metrics["contact_fraction"] > 0.5 and metrics["max_depth_mm"] > 0.0
         audits = result.audits[case]
         assert all(a.passed for a in audits.values()), audits

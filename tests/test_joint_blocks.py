@@ -149,7 +149,7 @@ def test_pd_and_torque_map():
 def test_wam_pd_study_end_to_end(cosim_run):
     result = cosim_run(STUDIES / "wam_pd_sine.toml", settings=["study.duration=3.0"])
     result.assert_ok()
-    m = result.metrics()
+    m = result.case().metrics
     assert len(m["rms_error_after_1s_deg"]) == 4
     assert max(m["rms_error_after_1s_deg"]) < 0.5  # the tuned P.D. tracks to a fraction of a degree
     assert all(

@@ -81,6 +81,8 @@ class JointReference(Block):
         Number of this block's samples averaged (a moving mean); 0 or 1: none.
     """
 
+    output_cache = ("_next_stages", "_latest")  # this firing's filter values, committed by update
+
     def __init__(
         self,
         name: str,
@@ -127,7 +129,8 @@ class JointReference(Block):
                 Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"),
             )
         self.outputs = outputs
-        self._stages = np.zeros((2, self.order, n))  # committed, next
+        self._stages = np.zeros((self.order, n))  # the low pass's committed state
+        self._next_stages = np.zeros((self.order, n))  # what output computes for update to commit
         self._history = np.zeros((self.window, n))  # the last samples, for the mean
         self._latest = np.zeros(n)
         self._unused = (np.zeros(n), np.zeros(n), np.zeros(n))  # the filtered outputs' places when off
@@ -136,6 +139,7 @@ class JointReference(Block):
     def reset(self, ctx: RunContext) -> None:
         self._decay = float(np.exp(-self.anti_alias * ctx.dt))
         self._stages[:] = 0.0
+        self._next_stages[:] = 0.0
         self._history[:] = 0.0
         self._slot = 0
 
@@ -157,13 +161,14 @@ class JointReference(Block):
             self._history,
             self._slot,
             self._stages,
+            self._next_stages,
             self._latest,
             *filtered,
         )
 
     def update(self, t: float, u: Signals) -> None:
         if self.order:
-            self._stages[0] = self._stages[1]
+            self._stages[:] = self._next_stages
         if self.window > 1:
             self._history[self._slot] = self._latest
             self._slot = (self._slot + 1) % self.window
@@ -171,12 +176,32 @@ class JointReference(Block):
 
 @njit(cache=True)
 def _reference(
-    lam, q, qd, q_d, qd_d, qdd_d, e, qd_r, qdd_r, s, filtered, decay, history, slot, stages, latest, qd_f, qdd_r_f, s_f
+    lam,
+    q,
+    qd,
+    q_d,
+    qd_d,
+    qdd_d,
+    e,
+    qd_r,
+    qdd_r,
+    s,
+    filtered,
+    decay,
+    history,
+    slot,
+    stages,
+    next_stages,
+    latest,
+    qd_f,
+    qdd_r_f,
+    s_f,
 ):
     """One firing of :class:`JointReference` in one compiled call: eqs. 2-3, and with ``filtered`` the
     anti-aliased outputs from the mean of the window (this sample and the ``window - 1`` before it, the
-    oldest in ``history[slot]`` left out) through the first-order ``stages`` (committed row 0, next row 1)."""
-    window, order = history.shape[0], stages.shape[1]
+    oldest in ``history[slot]`` left out) through the first-order ``stages`` (read only; the next values
+    go to ``next_stages`` and the sample to ``latest``, for update to commit)."""
+    window, order = history.shape[0], stages.shape[0]
     for i in range(q.shape[0]):
         error = q_d[i] - q[i]
         e[i] = error
@@ -194,8 +219,8 @@ def _reference(
                 total += history[k, i]
             signal = (total - history[slot, i] + rate_error) / window
         for stage in range(order):
-            signal = decay * stages[0, stage, i] + (1.0 - decay) * signal
-            stages[1, stage, i] = signal
+            signal = decay * stages[stage, i] + (1.0 - decay) * signal
+            next_stages[stage, i] = signal
         qd_f[i] = qd_d[i] + signal
         qdd_r_f[i] = qdd_d[i] - lam[i] * signal
         s_f[i] = signal - lam[i] * error
@@ -312,6 +337,7 @@ class AdaptiveFeedforward(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
+    output_cache = ("rate",)  # this firing's adaptation rate, integrated by update (cosim.contract)
 
     feedthrough = True
 
@@ -587,6 +613,8 @@ class SlidingVariable(Block):
 class SlidingPD(Block):
     """``tau = tau_ff - K_D s`` (eq. 6), saturated per joint if a limit is given."""
 
+    output_cache = ("_damping", "_clipped")  # scratch arrays, no state (cosim.contract)
+
     def __init__(self, name: str, *, kd: Sequence[float], torque_limit: Sequence[float] | None = None, **kw):
         super().__init__(name, **kw)
         self.kd = np.asarray(kd, dtype=float)
@@ -603,7 +631,7 @@ class SlidingPD(Block):
             Port("tau", n, "N.m", role="effort"),
             Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"),
         )
-        self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)
+        self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)  # scratch (output_cache)
         self._minus_limit = None if self.limit is None else -self.limit
 
     def metadata(self) -> dict:

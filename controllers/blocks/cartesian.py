@@ -26,6 +26,7 @@ is the Figure 6 trajectory.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -33,7 +34,7 @@ import scipy.linalg
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError, RunError
 
-from ..dynamics.kinematics import Chain, chain_of, tip_pose, tip_state
+from ..dynamics.kinematics import Chain, TipState, chain_of, tip_pose, tip_state
 from ..dynamics.robot_files import find_robot
 from ._checks import choice, vector_of
 
@@ -165,6 +166,32 @@ def decay_step(
 # --------------------------------------------------------------------------- blocks
 
 
+@dataclass(frozen=True)
+class CartesianFiring:
+    """What one firing of :class:`CartesianReference` computed: the outputs' ingredients (the tip,
+    ``J`` and its row factors ``R, Q`` of eq. 30, the task references) and what ``update`` commits
+    (the filter's starting state and forcing, eq. 22's ``q_d`` and the measured ``q``)."""
+
+    tip: TipState
+    J: np.ndarray
+    R: np.ndarray
+    Q: np.ndarray
+    xd_r: np.ndarray
+    orientation_error: np.ndarray
+    sigma: float
+    qd_r: np.ndarray
+    qdd_r: np.ndarray
+    filtered: bool
+    filter_state: np.ndarray
+    forcing: np.ndarray | None
+    q_d: np.ndarray
+    q: np.ndarray
+
+
+# ``(tip, xd_r, xdd_r) -> (xd_r, xdd_r)``: a change of the task references before the joint mapping.
+TaskConstraint = Callable[[TipState, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
 class CartesianReference(Block):
     """Joint reference velocity and acceleration from a Cartesian goal (section 3), at 200 Hz.
 
@@ -208,6 +235,7 @@ class CartesianReference(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
+    output_cache = ("_firing",)  # this firing's results, committed by update (cosim.contract)
 
     feedthrough = True
 
@@ -285,10 +313,9 @@ class CartesianReference(Block):
         self.dt = ctx.dt
         self.qd_r = None  # the filter's state, set from eq. 25 on the first firing
         self.q_d = None
-        self._forcing = None
         self._previous_forcing = None
         self._previous_qd_forcing = None
-        self._filtered = False
+        self._firing: CartesianFiring | None = None
 
     def _psi(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Eq. 27: ``Psi = -lambda grad f`` and its rate (grad f = q - q_c by default)."""
@@ -299,7 +326,7 @@ class CartesianReference(Block):
         rate = (np.asarray(self.gradient(q + h * qd)) - np.asarray(self.gradient(q - h * qd))) / (2 * h)
         return -self.null_gain * g, -self.null_gain * rate
 
-    def _task_references(self, tip, u: Signals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def task_references(self, tip, u: Signals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Task-space ``xd_r``, ``xdd_r`` (eqs. 19, 28) and the orientation error."""
         x_d = u.x_d
         xd = tip.velocity[: self.m] if self.task == "position" else tip.velocity
@@ -317,56 +344,75 @@ class CartesianReference(Block):
         )
         return np.concatenate([xd_r, w_r]), np.concatenate([xdd_r, wd_r]), error
 
-    def output(self, t: float, u: Signals, y: Signals) -> None:
+    def firing(self, t: float, u: Signals, constrain: TaskConstraint | None = None) -> CartesianFiring:
+        """Everything one firing computes, from the inputs and the state, changing neither.
+
+        ``constrain(tip, xd_r, xdd_r)`` may change the task references before
+        they are mapped to the joints (the impedance block's eq. 38).
+        """
         q, qd = u.q, u.qd
         self._check_limits(t, q)
         tip = tip_state(self.chain, q, qd)
         J, Jdot = tip.jacobian[: self.m], tip.jacobian_rate[: self.m]
         if self.task == "pose":
             J, Jdot = tip.jacobian, tip.jacobian_rate
-        xd_r, xdd_r, orientation_error = self._task_references(tip, u)
+        xd_r, xdd_r, orientation_error = self.task_references(tip, u)
+        if constrain is not None:
+            xd_r, xdd_r = constrain(tip, xd_r, xdd_r)
         psi, psi_dot = self._psi(q, qd)
-        R, Q = self._row_qr = row_qr(J)  # kept for _more_outputs
+        R, Q = row_qr(J)
         sigma, mu2 = damping(R, self.threshold, self.mu_max)
-        self._filtered = not (self.mode == "exact" and mu2 == 0.0)
-        if not self._filtered:
+        filtered = not (self.mode == "exact" and mu2 == 0.0)
+        forcing = None
+        if not filtered:
             qd_r, qdd_r = exact_reference(J, Jdot, xd_r, xdd_r, psi, psi_dot)
-            self.qd_r = qd_r
+            state = qd_r
         else:  # eq. 29 (also the exact mode's fallback while damped)
-            if self.qd_r is None:  # start the filter on eq. 25: no transient of its own
-                self.qd_r = pinv_apply(R, Q, xd_r, mu2) + psi - pinv_apply(R, Q, J @ psi, mu2)
-            self._forcing = filter_input(R, Q, Jdot, self.qd_r, xd_r, xdd_r, psi, psi_dot, self.filter_lambda, mu2)
-            qd_r, qdd_r = self.qd_r, self._forcing - self.filter_lambda * self.qd_r
-        if self.q_d is None:
-            self.q_d = q.copy()
-        y.qd_r[:], y.qdd_r[:] = qd_r, qdd_r
-        y.x[:] = tip.position
-        y.x_err[:] = tip.position - u.x_d[:3]
-        y.orientation_err[:] = orientation_error
-        y.q_d[:] = self.q_d
-        y.sigma_min[:] = sigma
-        y.tau_cart[:] = 0.0 if self.kd_cart is None else -J.T @ (self.kd_cart * (J @ qd - xd_r))
+            state = self.qd_r
+            if state is None:  # start the filter on eq. 25: no transient of its own
+                state = pinv_apply(R, Q, xd_r, mu2) + psi - pinv_apply(R, Q, J @ psi, mu2)
+            forcing = filter_input(R, Q, Jdot, state, xd_r, xdd_r, psi, psi_dot, self.filter_lambda, mu2)
+            qd_r, qdd_r = state, forcing - self.filter_lambda * state
+        q_d = q.copy() if self.q_d is None else self.q_d
+        return CartesianFiring(
+            tip, J, R, Q, xd_r, orientation_error, sigma, qd_r, qdd_r, filtered, state, forcing, q_d, q.copy()
+        )
+
+    def write_outputs(self, t: float, firing: CartesianFiring, u: Signals, y: Signals) -> None:
+        """The block's outputs from a firing's results."""
+        f = firing
+        y.qd_r[:], y.qdd_r[:] = f.qd_r, f.qdd_r
+        y.x[:] = f.tip.position
+        y.x_err[:] = f.tip.position - u.x_d[:3]
+        y.orientation_err[:] = f.orientation_error
+        y.q_d[:] = f.q_d
+        y.sigma_min[:] = f.sigma
+        y.tau_cart[:] = 0.0 if self.kd_cart is None else -f.J.T @ (self.kd_cart * (f.J @ u.qd - f.xd_r))
         y.t_r[:] = t
-        self._q = q.copy()
-        self._more_outputs(t, tip, J, u, y)
 
-    def _more_outputs(self, t: float, tip, J: np.ndarray, u: Signals, y: Signals) -> None:
-        """Outputs a subclass adds (the impedance's torque); none here."""
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        self._firing = self.firing(t, u)
+        self.write_outputs(t, self._firing, u, y)
 
-    def update(self, t: float, u: Signals) -> None:
-        lam = self.filter_lambda
-        if self._filtered:  # eq. 29 over the step, the forcing held or carried at its last rate
+    def commit(self, firing: CartesianFiring) -> None:
+        """The state after a firing: eq. 29's filter and eq. 22's desired joint path over the step."""
+        f, lam = firing, self.filter_lambda
+        if f.filtered:  # eq. 29 over the step, the forcing held or carried at its last rate
             ramp = self.filter_hold == "first" and self._previous_forcing is not None
-            rate = (self._forcing - self._previous_forcing) / self.dt if ramp else 0.0
-            self.qd_r = decay_step(self.qd_r, self._forcing, lam, self.dt, rate)
-            self._previous_forcing = self._forcing.copy()
+            rate = (f.forcing - self._previous_forcing) / self.dt if ramp else 0.0
+            self.qd_r = decay_step(f.filter_state, f.forcing, lam, self.dt, rate)
+            self._previous_forcing = f.forcing.copy()
         else:
+            self.qd_r = f.filter_state  # the exact reference, where a later filtered firing starts
             self._previous_forcing = None
-        forcing = self.qd_r + lam * self._q  # eq. 22
+        forcing = self.qd_r + lam * f.q  # eq. 22
         ramp = self.filter_hold == "first" and self._previous_qd_forcing is not None
         rate = (forcing - self._previous_qd_forcing) / self.dt if ramp else 0.0
-        self.q_d = decay_step(self.q_d, forcing, lam, self.dt, rate)
+        self.q_d = decay_step(f.q_d, forcing, lam, self.dt, rate)
         self._previous_qd_forcing = forcing
+
+    def update(self, t: float, u: Signals) -> None:
+        self.commit(self._firing)
 
     def _check_limits(self, t: float, q: np.ndarray) -> None:
         if self.limits is None:

@@ -27,17 +27,33 @@ that part falls below half the threshold.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.block import Port, RunContext, Signals
+from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
-from .cartesian import CartesianReference, pinv_apply
+from .cartesian import CartesianFiring, CartesianReference, pinv_apply
 
 
-class ImpedanceReference(CartesianReference):
-    """:class:`~controllers.blocks.cartesian.CartesianReference` with eqs. 38-39 along a surface normal.
+@dataclass(frozen=True)
+class ImpedanceFiring:
+    """One firing's results: the Cartesian reference's, the contact and normal it found (committed by
+    ``update``) and the contact-friction regressor the adaptation uses."""
+
+    cartesian: CartesianFiring
+    contact: bool
+    n_hat: np.ndarray | None
+    friction_regressor: np.ndarray
+
+
+class ImpedanceReference(Block):
+    """A :class:`~controllers.blocks.cartesian.CartesianReference` with eqs. 38-39 along a surface normal.
+
+    The Cartesian reference is a part of this block (``self.reference``), not
+    its base: this block changes its task references through the reference's
+    ``constrain`` hook and works with the factors its firing returns.
 
     Parameters
     ----------
@@ -64,6 +80,11 @@ class ImpedanceReference(CartesianReference):
         Everything :class:`~controllers.blocks.cartesian.CartesianReference` takes (position task only).
     """
 
+    plant_data = ("robot",)  # see Block.plant_data
+    composes = CartesianReference  # its parameters come through **kw (the runner checks them)
+    output_cache = ("_firing",)  # this firing's results, committed by update (cosim.contract)
+    feedthrough = True
+
     def __init__(
         self,
         name: str,
@@ -77,10 +98,13 @@ class ImpedanceReference(CartesianReference):
         adapt_contact_friction: bool = False,
         friction_gain: float = 1.0,
         friction_velocity: float = 0.02,
+        period: int = 1,
+        offset: int = 0,
         **kw,
     ):
-        super().__init__(name, **kw)
-        if self.task != "position":
+        super().__init__(name, period=period, offset=offset)
+        self.reference = CartesianReference(name, period=period, offset=offset, **kw)
+        if self.reference.task != "position":
             raise InputError(f"{name}: impedance control takes a position task")
         if isinstance(normal, str):
             if normal != "estimated":
@@ -101,7 +125,8 @@ class ImpedanceReference(CartesianReference):
         self.adapt_friction = bool(adapt_contact_friction)
         self.friction_gain, self.friction_velocity = float(friction_gain), float(friction_velocity)
         n_joints = self.chain.tree.n
-        self.outputs += (
+        self.inputs = self.reference.inputs
+        self.outputs = self.reference.outputs + (
             Port("tau_imp", n_joints, "N.m", description="J^T F of eq. 39"),
             Port("normal", 3, "1", description="the surface normal used (zero when free)"),
             Port("in_contact", 1, "1", description="1 while eq. 38 applies"),
@@ -122,71 +147,84 @@ class ImpedanceReference(CartesianReference):
                 ),
             )
 
+    @property
+    def chain(self):
+        """The arm's kinematic chain (the Cartesian reference's)."""
+        return self.reference.chain
+
     def reset(self, ctx: RunContext) -> None:
-        super().reset(ctx)
+        self.reference.reset(ctx)
+        self.dt = ctx.dt
         self.n_hat = None if self.fixed_normal is None else self.fixed_normal.copy()
         self.contact = False
         self.mu_hat = 0.0
-        self._friction_regressor = np.zeros(self.chain.tree.n)
+        self._firing: ImpedanceFiring | None = None
 
-    def update(self, t: float, u: Signals) -> None:
-        super().update(t, u)
-        if self.adapt_friction:  # like joint friction (eq. 7): mu_hat' = -P y^T s
-            self.mu_hat -= self.dt * self.friction_gain * (self._friction_regressor @ u.s)
-
-    def _estimate_normal(self, error: np.ndarray, velocity: np.ndarray) -> None:
-        """The error across the tool's velocity: its size says contact, its direction the normal.
+    def _estimated_contact(self, error: np.ndarray, velocity: np.ndarray) -> tuple[bool, np.ndarray | None]:
+        """The contact and the normal after this firing, from the error across the tool's velocity.
 
         Sliding on the surface the tool moves along it, so the part of the
-        error across its velocity is along the normal. At first contact (or
-        nearly at rest) the error's own direction starts the estimate; below
-        ``min_speed`` an estimate is held rather than updated.
+        error across its velocity is along the normal: its size says contact,
+        its direction the normal. At first contact (or nearly at rest) the
+        error's own direction starts the estimate; below ``min_speed`` an
+        estimate is held rather than updated.
         """
         speed = np.linalg.norm(velocity)
         moving = speed > self.min_speed
         across = error - (error @ velocity) / speed**2 * velocity if moving else error.copy()
         size = np.linalg.norm(across)
         if self.contact and size < 0.5 * self.threshold_contact:
-            self.contact, self.n_hat = False, None
-        elif size > self.threshold_contact:
+            return False, None
+        if size > self.threshold_contact:
             direction = across / size
             if self.n_hat is None:
-                self.n_hat = direction
-            elif moving:  # low pass, renormalised
+                return True, direction
+            if moving:  # low pass, renormalised
                 w = 1.0 - np.exp(-self.normal_bandwidth * self.dt)
-                self.n_hat = (1.0 - w) * self.n_hat + w * direction
-                self.n_hat /= np.linalg.norm(self.n_hat)
-            self.contact = True
+                n_hat = (1.0 - w) * self.n_hat + w * direction
+                return True, n_hat / np.linalg.norm(n_hat)
+            return True, self.n_hat
+        return self.contact, self.n_hat
 
-    def _task_references(self, tip, u: Signals):
-        """Eq. 38: the reference's components along n set to zero while in contact."""
-        xd_r, xdd_r, orientation_error = super()._task_references(tip, u)
-        error = tip.position - u.x_d[:3]
+    def _contact_after(self, error: np.ndarray, velocity: np.ndarray) -> tuple[bool, np.ndarray | None]:
+        """The contact and the normal after this firing (the state is committed by update)."""
         if self.fixed_normal is None:
-            self._estimate_normal(error, tip.velocity[:3])
-        else:  # the surface holds the tool off x_d along the known normal
-            along = error @ self.fixed_normal
-            self.contact = along > (0.5 if self.contact else 1.0) * self.threshold_contact
-        if self.contact:
-            n = self.n_hat
-            xd_r = xd_r - (xd_r @ n) * n
-            xdd_r = xdd_r - (xdd_r @ n) * n
-        return xd_r, xdd_r, orientation_error
+            return self._estimated_contact(error, velocity)
+        along = error @ self.fixed_normal  # the surface holds the tool off x_d along the known normal
+        return bool(along > (0.5 if self.contact else 1.0) * self.threshold_contact), self.n_hat
 
-    def _more_outputs(self, t: float, tip, J: np.ndarray, u: Signals, y: Signals) -> None:
-        """Eq. 39's spring (and damper) along n, as joint torques."""
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        found: dict = {}
+
+        def eq38(tip, xd_r: np.ndarray, xdd_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """Eq. 38: the task references' components along n set to zero while in contact."""
+            contact, n = self._contact_after(tip.position - u.x_d[:3], tip.velocity[:3])
+            found.update(contact=contact, n_hat=n)
+            if contact:
+                xd_r = xd_r - (xd_r @ n) * n
+                xdd_r = xdd_r - (xdd_r @ n) * n
+            return xd_r, xdd_r
+
+        cartesian = self.reference.firing(t, u, eq38)
+        self.reference.write_outputs(t, cartesian, u, y)
+        regressor = self._impedance_outputs(cartesian, found["contact"], found["n_hat"], u, y)
+        self._firing = ImpedanceFiring(cartesian, found["contact"], found["n_hat"], regressor)
+
+    def _impedance_outputs(
+        self, firing: CartesianFiring, contact: bool, n: np.ndarray | None, u: Signals, y: Signals
+    ) -> np.ndarray:
+        """Eq. 39's spring (and damper) along n, as joint torques; returns the friction regressor."""
+        tip, J = firing.tip, firing.J
         error = tip.position - u.x_d[:3]
-        if not self.contact:
+        if not contact:
             y.tau_imp[:], y.normal[:], y.in_contact[:], y.spring_force[:] = 0.0, 0.0, 0.0, 0.0
             y.tangential_err[:] = error
             y.mu_hat[:] = self.mu_hat
-            self._friction_regressor = np.zeros(self.chain.tree.n)
-            return
-        n = self.n_hat
+            return np.zeros(self.chain.tree.n)
         # Eq. 38 on the joint references too: eq. 29's filter follows xd_r only
         # after its transient and between samples, and a residual along n
         # would ask for motion the surface blocks.
-        along = pinv_apply(*self._row_qr, n)  # J+ n, from the factors output() made
+        along = pinv_apply(firing.R, firing.Q, n)  # J+ n, from the firing's factors of J
         y.qd_r[:] -= along * (n @ (J @ y.qd_r))
         y.qdd_r[:] -= along * (n @ (J @ y.qdd_r + tip.jacobian_rate[:3] @ y.qd_r))
         depth = error @ n  # (x - x_0) . n, x_0 = x_d
@@ -195,20 +233,29 @@ class ImpedanceReference(CartesianReference):
         # Contact friction opposes the sliding; its compensation pushes along the
         # tangential reference velocity with mu_hat times the force eq. 39 presses
         # with (a smoothed sign, as for joint friction).
-        xd_r = u.xd_d[:3] - self.lam[:3] * error
+        xd_r = u.xd_d[:3] - self.reference.lam[:3] * error
         along = xd_r - (xd_r @ n) * n
         speed = np.linalg.norm(along)
         direction = along / speed * np.tanh(speed / self.friction_velocity) if speed > 0 else np.zeros(3)
-        self._friction_regressor = J.T @ (pressing * direction)
-        y.tau_imp[:] = J.T @ force + self.mu_hat * self._friction_regressor
+        regressor = J.T @ (pressing * direction)
+        y.tau_imp[:] = J.T @ force + self.mu_hat * regressor
         y.normal[:], y.in_contact[:], y.spring_force[:] = n, 1.0, self.stiffness * depth
         y.tangential_err[:] = error - depth * n
         y.mu_hat[:] = self.mu_hat
+        return regressor
+
+    def update(self, t: float, u: Signals) -> None:
+        firing = self._firing
+        self.reference.commit(firing.cartesian)
+        self.contact, self.n_hat = firing.contact, firing.n_hat
+        if self.adapt_friction:  # like joint friction (eq. 7): mu_hat' = -P y^T s
+            self.mu_hat -= self.dt * self.friction_gain * (firing.friction_regressor @ u.s)
 
     def metadata(self) -> dict:
-        """Adds the impedance settings."""
+        """The Cartesian reference's settings and the impedance's."""
         return {
-            **super().metadata(),
+            **self.reference.metadata(),
+            "type": type(self).__name__,
             "stiffness": self.stiffness,
             "damping": self.damper,
             "normal": "estimated" if self.fixed_normal is None else self.fixed_normal.tolist(),

@@ -36,6 +36,7 @@ class JointSensing(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
+    output_cache = ("_pending",)  # this firing's next rate and signal, committed by update (cosim.contract)
 
     def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
         super().__init__(name, **kw)
@@ -57,9 +58,11 @@ class JointSensing(Block):
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
         self.decay = float(np.exp(-self.bandwidth * ctx.dt))
-        # Rows: the filtered derivative, the next one (computed by output), the
-        # differentiated signal at the last firing, and at this one.
-        self._state = np.zeros((4, self.n))
+        # The filter's state (rows: the filtered derivative, the differentiated
+        # signal at the last firing) and what output computes for update to commit
+        # (rows: the next derivative, the signal at this firing).
+        self._state = np.zeros((2, self.n))
+        self._pending = np.zeros((2, self.n))
         self._started = False
         self._unused = np.zeros(self.n)  # q_d, qd_d in position mode
 
@@ -67,25 +70,36 @@ class JointSensing(Block):
         error = self.mode == "error"
         q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)
         _filtered_difference(
-            self.motor_to_joint, u.theta_m, q_d, qd_d, error, self._started, self.decay, self.dt, self._state, y.q, y.qd
+            self.motor_to_joint,
+            u.theta_m,
+            q_d,
+            qd_d,
+            error,
+            self._started,
+            self.decay,
+            self.dt,
+            self._state,
+            self._pending,
+            y.q,
+            y.qd,
         )
 
     def update(self, t: float, u: Signals) -> None:
-        _commit(self._state)
+        self._state[:] = self._pending  # rate <- next rate, previous <- latest
         self._started = True
 
 
-RATE, NEXT_RATE, PREVIOUS, LATEST = 0, 1, 2, 3
+RATE, PREVIOUS = 0, 1  # rows of the state; of the pending firing: the next rate, the latest signal
 
 
 @njit(cache=True)
-def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, decay, dt, state, q, qd):
+def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, decay, dt, state, pending, q, qd):
     """One firing of :class:`JointSensing`: ``q = inv(j2mp) theta_m`` and the filtered derivative.
 
     ``rate' = decay rate + (1 - decay) (signal - previous) / dt`` with
     ``signal = q`` or ``q - q_d``; ``qd`` is that rate, plus ``qd_d`` in
-    error mode. The next rate goes into ``state[NEXT_RATE]`` and the signal
-    into ``state[LATEST]`` for :meth:`JointSensing.update`.
+    error mode. The next rate and the signal go into ``pending`` for
+    :meth:`JointSensing.update` to commit; ``state`` is only read.
     """
     n = q.shape[0]
     one_minus_decay = 1.0 - decay
@@ -96,16 +110,8 @@ def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, dec
         q[i] = angle
         signal = angle - q_d[i] if error else angle
         if started:
-            state[NEXT_RATE, i] = state[RATE, i] * decay + (signal - state[PREVIOUS, i]) * one_minus_decay / dt
+            pending[RATE, i] = state[RATE, i] * decay + (signal - state[PREVIOUS, i]) * one_minus_decay / dt
         else:
-            state[NEXT_RATE, i] = state[RATE, i]
-        state[LATEST, i] = signal
-        qd[i] = state[NEXT_RATE, i] + qd_d[i] if error else state[NEXT_RATE, i]
-
-
-@njit(cache=True)
-def _commit(state):
-    """The firing's results become the filter's state: rate <- next rate, previous <- latest."""
-    for i in range(state.shape[1]):
-        state[RATE, i] = state[NEXT_RATE, i]
-        state[PREVIOUS, i] = state[LATEST, i]
+            pending[RATE, i] = state[RATE, i]
+        pending[PREVIOUS, i] = signal
+        qd[i] = pending[RATE, i] + qd_d[i] if error else pending[RATE, i]
