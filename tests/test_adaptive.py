@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.blocks.adaptive import AdaptiveFeedforward, JointReference, SlidingPD, eq40_gains
+from controllers.blocks.adaptive import AdaptiveFeedforward, JointReference, SlidingPD
 from controllers.blocks.trajectories import JointSine
 from controllers.dynamics.closed_forms import mass_matrix, rotor_inertia_matrix
+from controllers.dynamics.gains import eq40_gains
 from controllers.dynamics.parameters import rule_base
 from controllers.dynamics.robot_files import find_robot
 from controllers.dynamics.slotine_li import regressor, true_parameters
@@ -333,9 +334,9 @@ def test_base_set_with_projected_gains_is_the_full_set_law():
     # The other two rules adapt the same 37 parameters, with different (diagonal) gains.
     for rule in ("diagonal", "eq40"):
         other = AdaptiveFeedforward("o", gain_trajectory=trajectory, base_gains=rule)
-        assert other.P_matrix is None and np.array_equal(np.flatnonzero(other.P), base.base.independent)
+        assert other.gains.matrix is None and np.array_equal(np.flatnonzero(other.gains.P), base.base.independent)
     diagonal = AdaptiveFeedforward("d", gain_trajectory=trajectory, base_gains="diagonal", gamma=50.0)
-    assert np.allclose(diagonal.P[base.base.independent], np.diag(base.P_matrix))
+    assert np.allclose(diagonal.gains.P[base.base.independent], np.diag(base.gains.matrix))
 
 
 def test_base_set_from_the_robot_file_gives_the_true_torques():
@@ -471,7 +472,7 @@ def test_desired_compensation_uses_the_desired_trajectory_only():
     assert np.array_equal(outputs[0][0], outputs[1][0]) and np.array_equal(outputs[0][1], outputs[1][1])
     Y = regressor(block.model, q_d, qd_d, qd_d, qdd_d, block.controller.friction_eps)
     assert np.allclose(outputs[0][0], Y @ block.initial, rtol=1e-12, atol=1e-12)
-    assert np.allclose(outputs[0][1], -block.P * (Y.T @ s), rtol=1e-12, atol=1e-14)
+    assert np.allclose(outputs[0][1], -block.gains.P * (Y.T @ s), rtol=1e-12, atol=1e-14)
     with pytest.raises(InputError, match="regressor_on"):
         AdaptiveFeedforward("b", regressor_on="filtered")
 
@@ -533,3 +534,21 @@ def test_physically_consistent_settings_are_checked():
         AdaptiveFeedforward("a", physically_consistent=True, parametrization="full", projection="nonnegative")
     with pytest.raises(InputError, match="barrier"):
         AdaptiveFeedforward("a", physically_consistent=True, parametrization="full", barrier=0.0)
+
+
+def test_every_option_of_the_adaptive_block_is_used_by_a_study_or_a_test():
+    """An option nobody runs is an option nobody has checked: each is set in a study file or a test."""
+    import re
+
+    from cosim.runner import accepted_parameters
+
+    from .conftest import ROOT
+
+    texts = [p.read_text() for p in [*ROOT.glob("studies/*.toml"), *ROOT.glob("tests/studies/*.toml")]]
+    texts += [p.read_text() for p in ROOT.glob("tests/test_*.py")]
+    unused = [
+        name
+        for name in accepted_parameters(AdaptiveFeedforward)
+        if not any(re.search(rf"\b{name}\s*=", text) for text in texts)
+    ]
+    assert unused == [], f"options no study or test sets: {unused}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Collection, Sequence
+from typing import Any, Literal, get_args, get_origin
 
 import numpy as np
 
@@ -27,14 +28,19 @@ def vector_of(value: float | Sequence[float], size: int, label: str) -> np.ndarr
     return arr
 
 
-def choice(value: object, allowed: Collection[str], label: str) -> str:
+def choice(value: object, allowed: Collection[str] | Any, label: str) -> str:
     """``value`` if it is one of the ``allowed`` strings of a block's option.
+
+    ``allowed`` is a collection of strings or the option's ``Literal[...]`` type
+    (one definition for the annotation and the check).
 
     Raises
     ------
     InputError
         Naming ``label``, the allowed values and the closest one.
     """
+    if get_origin(allowed) is Literal:
+        allowed = get_args(allowed)
     if not isinstance(value, str) or value not in allowed:
         options = ", ".join(repr(a) for a in sorted(allowed))
         hint = closest(value, sorted(allowed)) if isinstance(value, str) else ""

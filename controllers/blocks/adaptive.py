@@ -23,7 +23,8 @@ identical".
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Literal
 
 import numpy as np
 from numba import njit
@@ -32,6 +33,7 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from ..dynamics.compiled import CompiledSlotineLi
+from ..dynamics.gains import AdaptationGains, BaseGains, eq40_gains
 from ..dynamics.parameters import BaseParameters, rule_base
 from ..dynamics.physical import MirrorMap
 from ..dynamics.robot_files import find_robot, robot_file
@@ -226,36 +228,39 @@ def _reference(
         s_f[i] = signal - lam[i] * error
 
 
-def eq40_gains(
-    model: TreeModel, q_d, qd_d, qdd_d, times: np.ndarray, gamma: float, floor: float = 1e-14, friction_eps: float = 0.0
-) -> np.ndarray:
-    """Eq. 40: ``P = gamma diag[ int Y(q_d, qd_d, qd_d, qdd_d)^T Y dt ]^-1`` along a trajectory.
+def sinusoid_gains(model: TreeModel, trajectory: Mapping, gamma: float, friction_eps: float, where: str) -> np.ndarray:
+    """Eq. 40 along one cycle of ``centre + amplitude sin(2 pi t / cycle)`` per joint (200 samples).
 
-    Parameters
-    ----------
-    q_d, qd_d, qdd_d
-        Callables of time giving the desired trajectory.
-    times
-        Sample times covering the trajectory (uniform).
-    floor
-        Columns whose integral is below ``floor`` times the largest are not
-        excited by this trajectory (they do not enter the dynamics at all, like
-        the mass of a link turning about a vertical axis through it): their gain
-        is 0. The columns' scales differ by ten orders of magnitude (rotor
-        inertias enter through j2mp^2), so the floor is near round-off.
+    Raises
+    ------
+    InputError
+        Naming ``where`` for a key other than centre, amplitude and cycle.
     """
-    dt = float(times[1] - times[0]) if len(times) > 1 else 1.0
-    total = np.zeros(model.n * 13 + len(model.rotor_inertia))
-    for t in times:
-        Y = regressor(model, q_d(t), qd_d(t), qd_d(t), qdd_d(t), friction_eps)
-        total += np.sum(Y * Y, axis=0) * dt
-    excited = total > floor * total.max()
-    P = np.zeros_like(total)
-    P[excited] = gamma / total[excited]
-    return P
+    unknown = set(trajectory) - {"centre", "amplitude", "cycle"}
+    if unknown:
+        raise InputError(f"{where}: unknown keys {sorted(unknown)} (expected centre, amplitude, cycle)")
+    n = model.n
+    centre = vector_of(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
+    amplitude = vector_of(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
+    omega = 2 * np.pi / float(trajectory.get("cycle", 1.0))
+    times = np.linspace(0.0, 2 * np.pi / omega, 200, endpoint=False)
+    return eq40_gains(
+        model,
+        lambda t: centre + amplitude * np.sin(omega * t),
+        lambda t: amplitude * omega * np.cos(omega * t),
+        lambda t: -amplitude * omega**2 * np.sin(omega * t),
+        times,
+        gamma,
+        friction_eps=friction_eps,
+    )
 
 
 IMPLEMENTATIONS = {"compiled": CompiledSlotineLi, "numpy": SlotineLi}
+Implementation = Literal["compiled", "numpy"]
+RegressorOn = Literal["actual", "desired"]
+Projection = Literal["none", "nonnegative"]
+Initial = Literal["zero", "robot_file"]
+Parametrization = Literal["base", "full"]
 
 
 class AdaptiveFeedforward(Block):
@@ -282,8 +287,6 @@ class AdaptiveFeedforward(Block):
         law sees: ``sign(s_i) max(|s_i| - dead_zone, 0)``. Adaptation stops while
         every ``|s_i|`` is below it, and larger components are shrunk by it (no
         jump at the threshold). The torque's ``-K_D s`` (``SlidingPD``) is not affected.
-    parameter_bound
-        If set, every estimate is held within +-bound.
     projection
         ``"none"`` (the paper's law) or ``"nonnegative"``: the friction
         coefficients and the rotor inertias that are parameters of their own
@@ -321,8 +324,9 @@ class AdaptiveFeedforward(Block):
         of the full layout (``a_hat`` keeps the full layout; the other entries
         stay zero); ``"full"``: every parameter the trajectory excites.
     base_gains
-        The base parameters' gains from eq. 40 (see :meth:`_base_gains`):
-        ``"projected"`` (default), ``"diagonal"`` or ``"eq40"``.
+        The base parameters' gains from eq. 40 (see
+        :meth:`controllers.dynamics.gains.AdaptationGains.of`): ``"projected"``
+        (default), ``"diagonal"`` or ``"eq40"``.
     implementation
         ``"compiled"`` (default): the numba pass of :mod:`controllers.dynamics.compiled`;
         ``"numpy"``: the readable reference of :mod:`controllers.dynamics.slotine_li`.
@@ -351,27 +355,26 @@ class AdaptiveFeedforward(Block):
         gain_trajectory: dict | None = None,
         friction_eps: float = 0.05,
         dead_zone: float = 0.0,
-        parameter_bound: float | None = None,
-        initial: str = "zero",
-        parametrization: str = "base",
-        base_gains: str = "projected",
+        initial: Initial = "zero",
+        parametrization: Parametrization = "base",
+        base_gains: BaseGains = "projected",
         freeze_when_saturated: bool = False,
-        initial_friction: str = "robot_file",
-        implementation: str = "compiled",
-        regressor_on: str = "actual",
-        projection: str = "none",
+        initial_friction: Literal["robot_file", "zero"] = "robot_file",
+        implementation: Implementation = "compiled",
+        regressor_on: RegressorOn = "actual",
+        projection: Projection = "none",
         physically_consistent: bool = False,
         barrier: float = 1e-3,
         **kw,
     ):
         super().__init__(name, **kw)
-        choice(implementation, IMPLEMENTATIONS, f"{name}.implementation")
-        self.regressor_on = choice(regressor_on, ("actual", "desired"), f"{name}.regressor_on")
-        choice(projection, ("none", "nonnegative"), f"{name}.projection")
-        choice(initial, ("zero", "robot_file"), f"{name}.initial")
-        choice(parametrization, ("base", "full"), f"{name}.parametrization")
-        choice(base_gains, ("projected", "diagonal", "eq40"), f"{name}.base_gains")
-        choice(initial_friction, ("robot_file", "zero"), f"{name}.initial_friction")
+        choice(implementation, Implementation, f"{name}.implementation")
+        self.regressor_on = choice(regressor_on, RegressorOn, f"{name}.regressor_on")
+        choice(projection, Projection, f"{name}.projection")
+        choice(initial, Initial, f"{name}.initial")
+        choice(parametrization, Parametrization, f"{name}.parametrization")
+        choice(base_gains, BaseGains, f"{name}.base_gains")
+        choice(initial_friction, Literal["robot_file", "zero"], f"{name}.initial_friction")
         robot_model = find_robot(robot)
         self.robot = robot  # as given: the storage audit loads the same model from the log's metadata
         model = from_robot(robot_model)
@@ -388,14 +391,14 @@ class AdaptiveFeedforward(Block):
         n, p = model.n, self.controller.layout.size
         self.adapt = bool(adapt)
         self.dead_zone = float(dead_zone)
-        self.bound = None if parameter_bound is None else float(parameter_bound)
-        if gamma < 0 or self.dead_zone < 0 or (self.bound is not None and self.bound <= 0):
-            raise InputError(f"{name}: gamma and dead_zone must be >= 0, parameter_bound > 0")
-        self.P = self._gains(gain_trajectory or {}, gamma, friction_eps) if adapt else np.zeros(p)
-        self.P_matrix = None  # the gain matrix over the base parameters ("projected")
-        if self.base is not None:
-            self.P, self.P_matrix = self._base_gains(self.P, base_gains)
-            self._unit = (self.P > 0).astype(float)
+        if gamma < 0 or self.dead_zone < 0:
+            raise InputError(f"{name}: gamma and dead_zone must be >= 0")
+        P_full = (
+            sinusoid_gains(model, gain_trajectory or {}, gamma, friction_eps, f"{name}.gain_trajectory")
+            if adapt
+            else np.zeros(p)
+        )
+        self.gains = AdaptationGains.of(P_full, self.base, base_gains)
         self.nonnegative = self._nonnegative_indices() if projection == "nonnegative" else None
         self.mirror = None
         if physically_consistent:
@@ -424,14 +427,14 @@ class AdaptiveFeedforward(Block):
                 f"{name}.physically_consistent needs parametrization = 'full': consistency is a "
                 "property of each body's 10 parameters, not of their base combinations"
             )
-        if initial != "zero" or projection != "none" or regressor_on != "actual" or self.bound is not None:
+        if initial != "zero" or projection != "none" or regressor_on != "actual":
             raise InputError(
                 f"{name}.physically_consistent keeps the estimates consistent itself: it takes "
-                "initial = 'zero', projection = 'none', no parameter_bound and regressor_on = 'actual'"
+                "initial = 'zero', projection = 'none' and regressor_on = 'actual'"
             )
         if not barrier > 0:
             raise InputError(f"{name}.barrier must be > 0 (J), got {barrier!r}")
-        return MirrorMap(self.P, self.model.n, len(self.model.rotor_inertia), barrier)
+        return MirrorMap(self.gains.P, self.model.n, len(self.model.rotor_inertia), barrier)
 
     def _nonnegative_indices(self) -> np.ndarray:
         """Friction coefficients and rotor inertias, where each is a parameter of its own."""
@@ -444,54 +447,10 @@ class AdaptiveFeedforward(Block):
         alone = [i for i in own if i in independent and np.count_nonzero(mapping[independent.index(i)]) == 1]
         return np.array(alone, dtype=int)
 
-    def _base_gains(self, P_full: np.ndarray, rule: str) -> tuple[np.ndarray, np.ndarray | None]:
-        """Gains of the base parameters: the diagonal in their places (zero elsewhere), and a matrix.
-
-        With M the base mapping and P eq. 40's gains for the full set:
-
-        - ``"projected"``: ``M P M^T``, the rate at which the full set's law
-          moves each base combination. The closed loop is the full set's
-          (the full set only acts through ``M a``), with r states, not p.
-        - ``"diagonal"``: the diagonal of ``M P M^T``: a group of k
-          parameters adapts as fast as its k members did together.
-        - ``"eq40"``: eq. 40 on the base regressor itself (its columns are
-          the full one's at the base indices): a group adapts at the rate of
-          a single parameter, k times slower than its members together.
-        """
-        M, idx = self.base.mapping, self.base.independent
-        P = np.zeros_like(P_full)
-        if rule == "eq40":
-            P[idx] = P_full[idx]
-            return P, None
-        projected = (M * P_full) @ M.T
-        P[idx] = np.diag(projected)
-        return P, projected if rule == "projected" else None
-
-    def _gains(self, trajectory: dict, gamma: float, friction_eps: float) -> np.ndarray:
-        unknown = set(trajectory) - {"centre", "amplitude", "cycle"}
-        if unknown:
-            raise InputError(
-                f"{self.name}.gain_trajectory: unknown keys {sorted(unknown)} (expected centre, amplitude, cycle)"
-            )
-        n = self.model.n
-        centre = vector_of(trajectory.get("centre", 0.0), n, "gain_trajectory.centre")
-        amplitude = vector_of(trajectory.get("amplitude", np.pi / 4), n, "gain_trajectory.amplitude")
-        omega = 2 * np.pi / float(trajectory.get("cycle", 1.0))
-        times = np.linspace(0.0, 2 * np.pi / omega, 200, endpoint=False)
-        return eq40_gains(
-            self.model,
-            lambda t: centre + amplitude * np.sin(omega * t),
-            lambda t: amplitude * omega * np.cos(omega * t),
-            lambda t: -amplitude * omega**2 * np.sin(omega * t),
-            times,
-            gamma,
-            friction_eps=friction_eps,
-        )
-
     @property
     def adapted_count(self) -> int:
         """How many parameters have a non-zero adaptation gain."""
-        return int(np.count_nonzero(self.P))
+        return int(np.count_nonzero(self.gains.P))
 
     def reset(self, ctx: RunContext) -> None:
         self.dt = ctx.dt
@@ -509,22 +468,16 @@ class AdaptiveFeedforward(Block):
         s = u.s
         if self.dead_zone > 0:
             s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
-        if self.regressor_on == "desired":
+        if self.regressor_on == "desired":  # Y(q_d, qd_d, qd_d, qdd_d) formed, then the gains
             Y = regressor(self.model, u.q_d, u.qd_d, u.qd_d, u.qdd_d, self.controller.friction_eps)
-            tau, unit_rate = Y @ self.a_hat, -(Y.T @ s)
-            if self.P_matrix is None:
-                self.rate[:] = self.P * unit_rate
-            else:
-                self.rate[self.base.independent] = self.P_matrix @ unit_rate[self.base.independent]
+            tau = Y @ self.a_hat
+            self.gains.rate_of_unit(-(Y.T @ s), self.rate)
         elif self.mirror is not None:  # the unit-gain rate -Y^T s, the rate of theta
             tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._all)
             self.rate[:] = rate
-        elif self.P_matrix is None:
-            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.P)
-            self.rate[:] = rate
-        else:  # -Y_base^T s from the recursion, then the gain matrix
-            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self._unit)
-            self.rate[self.base.independent] = self.P_matrix @ rate[self.base.independent]
+        else:  # the recursion weighs -Y^T s by the gains (or by 1, the matrix applied after)
+            tau, rate = self.controller.tick(u.q, u.qd, u.qd_r, u.qdd_r, s, self.a_hat, self.gains.weights)
+            self.gains.rate(rate, self.rate)
         y.tau_ff[:] = tau
         y.a_hat[:] = self.a_hat
 
@@ -544,8 +497,6 @@ class AdaptiveFeedforward(Block):
             self.previous_rate[:] = self.rate
         if self.mirror is not None:
             self.a_hat[:] = self.mirror.estimates(self.theta)
-        if self.bound is not None:
-            np.clip(self.a_hat, -self.bound, self.bound, out=self.a_hat)
         if self.nonnegative is not None:
             self.a_hat[self.nonnegative] = np.maximum(self.a_hat[self.nonnegative], 0.0)
 
@@ -564,7 +515,7 @@ class AdaptiveFeedforward(Block):
             **super().metadata(),
             "parameters": self.controller.layout.names(),
             "adapted": self.adapted_count,
-            "P": self.P.tolist(),
+            "P": self.gains.P.tolist(),
             "friction_eps": self.controller.friction_eps,
             "parametrization": self.parametrization,
             "physically_consistent": self.mirror is not None,
@@ -575,9 +526,9 @@ class AdaptiveFeedforward(Block):
             meta["barrier"] = self.mirror.mu
         if self.base is not None:
             meta["base_parameters"] = dict(self.base.expressions())
-        if self.P_matrix is not None:
-            meta["P_matrix"] = self.P_matrix.tolist()
-            meta["base_indices"] = self.base.independent.tolist()
+        if self.gains.matrix is not None:
+            meta["P_matrix"] = self.gains.matrix.tolist()
+            meta["base_indices"] = self.gains.indices.tolist()
         return meta
 
 

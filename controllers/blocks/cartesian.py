@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.linalg
@@ -188,6 +189,10 @@ class CartesianFiring:
     q: np.ndarray
 
 
+Task = Literal["position", "pose"]
+Mode = Literal["filter", "exact"]
+Orientation = Literal["triplet", "quaternion"]
+FilterHold = Literal["zero", "first"]
 # ``(tip, xd_r, xdd_r) -> (xd_r, xdd_r)``: a change of the task references before the joint mapping.
 TaskConstraint = Callable[[TipState, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -245,29 +250,29 @@ class CartesianReference(Block):
         *,
         robot: str = "wam4",
         chain: Chain | None = None,
-        task: str = "position",
+        task: Task = "position",
         lambda_: float | Sequence[float] = 20.0,
         filter_lambda: float = 50.0,
         null_space_gain: float = 5.0,
         null_space_centre: Sequence[float] | None = None,
         gradient: str | None = None,
-        mode: str = "filter",
-        orientation: str = "triplet",
+        mode: Mode = "filter",
+        orientation: Orientation = "triplet",
         singular_threshold: float = 0.02,
         max_damping: float = 0.05,
         cartesian_kd: float | Sequence[float] | None = None,
         stop_at_joint_limits: bool = True,
-        filter_hold: str = "zero",
+        filter_hold: FilterHold = "zero",
         **kw,
     ):
         super().__init__(name, **kw)
         robot_model = None if chain is not None else find_robot(robot)
         self.chain: Chain = chain if chain is not None else chain_of(robot_model)
         n = self.chain.tree.n
-        choice(task, ("position", "pose"), f"{name}.task")
-        choice(mode, ("filter", "exact"), f"{name}.mode")
-        choice(orientation, ("triplet", "quaternion"), f"{name}.orientation")
-        choice(filter_hold, ("zero", "first"), f"{name}.filter_hold")
+        choice(task, Task, f"{name}.task")
+        choice(mode, Mode, f"{name}.mode")
+        choice(orientation, Orientation, f"{name}.orientation")
+        choice(filter_hold, FilterHold, f"{name}.filter_hold")
         self.filter_hold = filter_hold
         m = 3 if task == "position" else 6
         if m > n:

@@ -12,6 +12,8 @@ carries no lag.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from numba import njit
 
@@ -20,6 +22,8 @@ from cosim.errors import InputError
 
 from ..dynamics.robot_files import find_robot
 from ._checks import choice
+
+SensingMode = Literal["position", "error"]
 
 
 class JointSensing(Block):
@@ -38,10 +42,12 @@ class JointSensing(Block):
     plant_data = ("robot",)  # see Block.plant_data
     output_cache = ("_pending",)  # this firing's next rate and signal, committed by update (cosim.contract)
 
-    def __init__(self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: str = "position", **kw):
+    def __init__(
+        self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: SensingMode = "position", **kw
+    ):
         super().__init__(name, **kw)
         model = find_robot(robot)
-        choice(mode, ("position", "error"), f"{name}.mode")
+        choice(mode, SensingMode, f"{name}.mode")
         if not bandwidth > 0:
             raise InputError(f"{name}.bandwidth must be > 0, got {bandwidth!r}")
         n = model.dof
