@@ -37,7 +37,7 @@ from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
 
-BUILDER_VERSION = "2"  # 2: power-port annotations
+BUILDER_VERSION = "3"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -47,7 +47,8 @@ _MODEL_KEYS = {
     "identifier": key(str, required=True),
     "description": key(str),
     "states": key(int, str, required=True),  # a count, or a C expression over cm_data.h
-    "max_substep": key(float, required=True),
+    "max_substep": key(float),  # or a parameter named internal_step: one of the two
+    "constants": key(list),  # data-file keys the C sources use as compile-time constants
     "step_size": key(float),
     "stop_time": key(float),
     "sources": key(list, required=True),
@@ -98,7 +99,7 @@ class PlantSpec:
     identifier: str
     description: str
     states: int | str
-    max_substep: float
+    max_substep: float | None  # None: the internal_step parameter gives it, per run
     step_size: float
     stop_time: float
     sources: tuple[str, ...]
@@ -107,6 +108,7 @@ class PlantSpec:
     data_file: Path | None = None
     data: dict | None = None
     definition_files: tuple[Path, ...] = ()
+    constants: tuple[str, ...] = ()
 
     @property
     def sources_dir(self) -> Path:
@@ -178,8 +180,10 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
     values = _read_toml(data_file) if data_file else {}
     if data_file:
         files.append(data_file)
-    if model["max_substep"] <= 0 or (isinstance(model["states"], int) and model["states"] < 0):
-        raise BuildError(f"{path}: model.states must be >= 0 and model.max_substep > 0")
+    if isinstance(model["states"], int) and model["states"] < 0:
+        raise BuildError(f"{path}: model.states must be >= 0")
+    _check_substep(model, variables_raw, path)
+    constants = _constants(model.get("constants", []), values, variables_raw, path)
     sources_dir = source_folder or folder / "sources"
     for source in model["sources"]:
         if not isinstance(source, str) or not (sources_dir / source).is_file():
@@ -193,7 +197,7 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         identifier=model["identifier"],
         description=model.get("description", ""),
         states=model["states"],
-        max_substep=float(model["max_substep"]),
+        max_substep=float(model["max_substep"]) if "max_substep" in model else None,
         step_size=float(model.get("step_size", 1e-3)),
         stop_time=float(model.get("stop_time", 1.0)),
         sources=tuple(model["sources"]),
@@ -202,7 +206,59 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         data_file=data_file,
         data=values,
         definition_files=tuple(files),
+        constants=constants,
     )
+
+
+def _check_substep(model: dict, variables: list, path: Path) -> None:
+    """The RK4 sub-step is set once: ``[model] max_substep`` (fixed at build) or a parameter named
+    ``internal_step`` (set per run), not both and not neither."""
+    tunable = any(v.get("name") == "internal_step" and v.get("causality") == "parameter" for v in variables)
+    if tunable and "max_substep" in model:
+        raise BuildError(
+            f"{path}: model.max_substep: the sub-step is also the parameter internal_step; give it once "
+            "(remove max_substep, or the parameter)"
+        )
+    if not tunable and "max_substep" not in model:
+        raise BuildError(f"{path}: model.max_substep: required (s), unless a parameter internal_step sets it")
+    if "max_substep" in model and not model["max_substep"] > 0:
+        raise BuildError(f"{path}: model.max_substep must be > 0")
+
+
+def _constants(names: list, values: dict, variables: list, path: Path) -> tuple[str, ...]:
+    """``[model] constants``: the data-file keys emitted into ``cm_data.h`` as C constants.
+
+    Only these: a number the C code reads as a constant cannot be changed with
+    ``--set``, so a number that is also a parameter's start value stays a
+    parameter only.
+
+    Raises
+    ------
+    BuildError
+        Naming ``model.constants`` for a key the data file lacks, a key that
+        is not a number or an array of numbers, or one that a variable also
+        takes as its start value.
+    """
+    started = {
+        v["start"][1:]
+        for v in variables
+        if v.get("causality") == "parameter" and isinstance(v.get("start"), str) and v["start"].startswith("@")
+    }
+    for name in names:
+        if not isinstance(name, str):
+            raise BuildError(f"{path}: model.constants: expected data-file keys like 'robot.dof', got {name!r}")
+        try:
+            value = lookup(values, name)
+        except KeyError as exc:
+            raise BuildError(f"{path}: model.constants: '{name}': the data file has no {exc.args[0]}") from None
+        if _flat_numbers(value) is None:
+            raise BuildError(f"{path}: model.constants: '{name}' is not a number or an array of numbers")
+        if name in started:
+            raise BuildError(
+                f"{path}: model.constants: '{name}' is also a parameter's start value; a C constant would "
+                "shadow the parameter (--set would not reach the code that reads it): keep it a parameter"
+            )
+    return tuple(names)
 
 
 def lookup(data: dict, dotted: str) -> object:
@@ -326,11 +382,12 @@ def config_header(spec: PlantSpec, guid: str) -> str:
         f"#define CM_NUM_REALS {len(scalars) + 1}",
         f"#define CM_NUM_STATES {states}",
         f"#define CM_STATE_STORAGE ({states} > 0 ? {states} : 1)",
-        f"#define CM_MAX_SUBSTEP {spec.max_substep!r}",
         "#define VR_time 0",
     ]
-    if any(var.name == "internal_step" and var.causality == "parameter" for var in spec.variables):
+    if spec.max_substep is None:
         lines.append("#define CM_INTERNAL_STEP_VR VR_internal_step  /* the sub-step is a parameter */")
+    else:
+        lines.append(f"#define CM_MAX_SUBSTEP {spec.max_substep!r}")
     seen = set()
     for vr, _, var in scalars:
         if var.name not in seen:
@@ -363,44 +420,33 @@ def _flat_numbers(value: object) -> list[float] | None:
     return None
 
 
-def data_header(data: dict, source: Path) -> str:
-    """``cm_data.h``: every number of a data file as a C constant.
+def data_header(data: dict, source: Path, constants: tuple[str, ...] = ()) -> str:
+    """``cm_data.h``: the data file's numbers the plant lists in ``[model] constants``, as C constants.
 
-    ``[motor] ripple = 0.05`` becomes ``#define MOTOR_RIPPLE 0.05``; arrays
-    (nested ones row-major) become ``static const double NAME[]`` with
-    ``NAME_LEN``; an array of tables (``[[joint]]``) becomes one array per key
-    (``JOINT_MASS``, ``JOINT_COM`` ...). Strings are skipped.
+    ``robot.dof = 4`` becomes ``#define ROBOT_DOF 4``; an array (nested ones
+    row-major, or one key collected over an array of tables such as
+    ``joint.mass``) becomes ``static const double JOINT_MASS[]`` with
+    ``JOINT_MASS_LEN``. Nothing else of the data file reaches the C code: its
+    other numbers enter as parameters' start values, which ``--set`` changes.
     """
     lines = [
         f"/* Generated by cosim.fmubuild from {source.name}; do not edit. */",
         "#ifndef CM_DATA_H",
         "#define CM_DATA_H",
     ]
-
-    def emit(parts: list[str], value: object) -> None:
-        name = _c_name(parts)
-        if isinstance(value, dict):
-            for k, v in value.items():
-                emit(parts + [k], v)
-        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
-            shared = set.intersection(*(set(v) for v in value))
-            for k in value[0]:
-                if k in shared:
-                    emit(parts + [k], [v[k] for v in value])
-        elif isinstance(value, bool):
+    for dotted in constants:
+        name, value = _c_name(dotted.split(".")), lookup(data, dotted)
+        if isinstance(value, bool):
             lines.append(f"#define {name} {int(value)}")
         elif isinstance(value, int):
             lines.append(f"#define {name} {value}")
         elif isinstance(value, float):
             lines.append(f"#define {name} {value!r}")
-        elif isinstance(value, list):
+        else:
             numbers = _flat_numbers(value)
-            if numbers is not None:
-                body = ", ".join(repr(x) for x in numbers)
-                lines.append(f"static const double {name}[{len(numbers)}] = {{{body}}};")
-                lines.append(f"#define {name}_LEN {len(numbers)}")
-
-    emit([], data)
+            body = ", ".join(repr(x) for x in numbers)
+            lines.append(f"static const double {name}[{len(numbers)}] = {{{body}}};")
+            lines.append(f"#define {name}_LEN {len(numbers)}")
     lines += ["#endif", ""]
     return "\n".join(lines)
 
@@ -639,7 +685,7 @@ def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) ->
         for name in spec.sources_dir.glob("*.h"):  # the sources' own headers
             shutil.copyfile(name, sources / name.name)
         if spec.data_file:
-            (sources / "cm_data.h").write_text(data_header(spec.data or {}, spec.data_file))
+            (sources / "cm_data.h").write_text(data_header(spec.data or {}, spec.data_file, spec.constants))
             shutil.copyfile(spec.data_file, sources / spec.data_file.name)
         for name in (*COMMON_SOURCES, wrapper):
             shutil.copyfile(CSRC / name, sources / name)

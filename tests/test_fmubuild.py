@@ -126,3 +126,50 @@ def test_extends_errors_name_the_file_and_key(tmp_path):
     (folder / "fmu.toml").write_text('[model]\nextends = "."\nidentifier = "p"\n')
     with pytest.raises(BuildError, match=r"model.extends: the folder extends itself"):
         load_plant_spec(folder)
+
+
+def test_only_the_listed_constants_reach_the_c_code():
+    """cm_data.h holds the arm's compile-time constants (geometry, inertias, transmission) and none of
+    the numbers that are parameters: code cannot read a torque limit that --set would not change."""
+    from cosim.fmubuild import data_header
+
+    spec = load_plant_spec(ROOT / "fmus" / "wam4")
+    header = data_header(spec.data, spec.data_file, spec.constants)
+    assert "#define ROBOT_DOF 4" in header and "TRANSMISSION_J2MP[16]" in header and "JOINT_MASS[4]" in header
+    for shadow in ("MOTOR_TORQUE_LIMIT", "TRANSMISSION_CABLE_STIFFNESS", "FRICTION_VISCOUS", "SIMULATION_INTERNAL"):
+        assert shadow not in header
+    parameters = {v.name for v in spec.variables if v.causality == "parameter"}
+    assert {"torque_limit", "cable_stiffness", "internal_step"} <= parameters
+
+
+def _robot_folder(tmp_path, model_lines: str) -> object:
+    folder = tmp_path / "arm_copy"
+    folder.mkdir()
+    shutil.copyfile(ROOT / "fmus" / "wam4" / "robot.toml", folder / "robot.toml")
+    (folder / "fmu.toml").write_text(
+        f'[model]\nidentifier = "arm_copy"\nextends = "{ROOT / "fmus" / "arm"}"\ndata = "robot.toml"\n{model_lines}'
+    )
+    return folder
+
+
+@pytest.mark.parametrize(
+    "model_lines, message",
+    [
+        ('constants = ["robot.dof", "motor.torque_limit"]', r"'motor.torque_limit' is also a parameter's start value"),
+        ('constants = ["robot.dof", "joint.masss"]', r"model.constants: 'joint.masss': the data file has no"),
+        ('constants = ["robot.name"]', r"'robot.name' is not a number"),
+        ("max_substep = 5e-5", r"model.max_substep: the sub-step is also the parameter internal_step"),
+    ],
+)
+def test_a_shadow_constant_or_a_second_substep_is_refused(tmp_path, model_lines, message):
+    with pytest.raises(BuildError, match=message):
+        load_plant_spec(_robot_folder(tmp_path, model_lines))
+
+
+def test_a_plant_without_any_substep_is_refused(tmp_path):
+    plant = tmp_path / "p"
+    shutil.copytree(ROOT / "fmus" / "msd", plant)
+    text = (plant / "fmu.toml").read_text()
+    (plant / "fmu.toml").write_text("\n".join(line for line in text.splitlines() if "max_substep" not in line))
+    with pytest.raises(BuildError, match=r"model.max_substep: required \(s\), unless a parameter internal_step"):
+        load_plant_spec(plant)

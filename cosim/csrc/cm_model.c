@@ -80,9 +80,14 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
                "doStep at t=%.17g but the model is at t=%.17g", t, inst->time);
         return CM_ERROR;
     }
-    double max_substep = CM_MAX_SUBSTEP;
 #ifdef CM_INTERNAL_STEP_VR
-    if (inst->r[CM_INTERNAL_STEP_VR] > 0.0) max_substep = inst->r[CM_INTERNAL_STEP_VR];
+    double max_substep = inst->r[CM_INTERNAL_STEP_VR];  /* the plant's parameter internal_step */
+    if (!(max_substep > 0.0) || !isfinite(max_substep)) {
+        cm_log(inst, CM_ERROR, "logStatusError", "internal_step must be positive and finite, got %g", max_substep);
+        return CM_ERROR;
+    }
+#else
+    double max_substep = CM_MAX_SUBSTEP;  /* [model] max_substep */
 #endif
     n = (long)ceil(h / max_substep - 1e-9);
     if (n < 1) n = 1;

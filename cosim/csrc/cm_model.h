@@ -59,8 +59,9 @@ cm_status cm_model_outputs(cm_instance *inst);
 void cm_log(cm_instance *inst, cm_status status, const char *category,
             const char *format, ...);
 void cm_set_defaults(cm_instance *inst);
-/* Integrates from inst->time over h with RK4 sub-steps no longer than
- * CM_MAX_SUBSTEP, then refreshes the outputs. */
+/* Integrates from inst->time over h with RK4 sub-steps no longer than the
+ * plant's sub-step (CM_MAX_SUBSTEP, or its parameter internal_step), then
+ * refreshes the outputs. */
 cm_status cm_step(cm_instance *inst, double t, double h);
 /* Index of the first value reference not in [0, CM_NUM_REALS), or -1. */
 long cm_bad_reference(const unsigned int *vr, size_t nvr);

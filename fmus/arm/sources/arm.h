@@ -60,6 +60,7 @@ double cable_energy(double stiffness, double stretch);
 /* differential.c: joint <-> motor maps through j2mp ----------------------- */
 void diff_joint_to_motor(const double *joint, double *motor);     /* motor = j2mp joint */
 void diff_motor_to_joint_torque(const double *motor, double *joint); /* joint = j2mp^T motor */
+void diff_factor(void);                                           /* factors j2mp once (at initialisation) */
 int diff_motor_to_joint(const double *motor, double *joint);      /* joint = inv(j2mp) motor */
 int diff_joint_to_motor_torque(const double *joint, double *motor); /* motor = inv(j2mp)^T joint */
 

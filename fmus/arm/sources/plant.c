@@ -82,8 +82,13 @@ static double applied_torque(const cm_instance *inst, int i, const double *x, do
     return motor_ripple(torque, r[VR_ripple], r[VR_ripple_periods], x[TH + i]);
 }
 
-static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rates *out) {
+/* What a pass through the arm is for: the integrator's state derivatives (into dx), or the
+ * outputs (no dx; the pass also leaves the link inertia H and the tip for them). */
+typedef enum { ARM_DERIVATIVES, ARM_OUTPUTS } arm_pass;
+
+static void arm_rates_at(cm_instance *inst, const double *x, arm_pass pass, double *dx, arm_rates *out) {
     const double *r = inst->r;
+    const int for_outputs = pass == ARM_OUTPUTS;
     const double *q = &x[Q], *qd = &x[QD], *om = &x[OM];
     arm_inertia in;
     double H[NJ * NJ], tau_joint[NJ], motor_side[NJ], bias[NJ], lag[NJ];
@@ -92,7 +97,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     memset(out, 0, sizeof *out);
     arm_inertia_now(inst, &in);
     mb_mass_matrix_and_bias(&in, q, qd, H, bias);
-    if (!dx) memcpy(out->H_links, H, sizeof H);
+    if (for_outputs) memcpy(out->H_links, H, sizeof H);
     for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, &lag[i]);
     if (rigid(inst)) {
         diff_joint_to_motor(qd, motor_velocity);
@@ -117,14 +122,14 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
                                     stretch_rate[i]);
             motor_velocity[i] = om[i];
             out->p_cable += r[VR_cable_damping + i] * stretch_rate[i] * stretch_rate[i];
-            if (dx) {
+            if (!for_outputs) {
                 dx[OM + i] = rotor_acceleration(MOTOR_ROTOR_INERTIA[i], out->tau_applied[i],
                                                 r[VR_motor_viscous + i], om[i], cable[i]);
             }
         }
         diff_motor_to_joint_torque(cable, tau_joint);
     }
-    if (inst->r[VR_surface] != 0.0 || !dx)    /* the tip's Jacobian only when contact or outputs need it */
+    if (inst->r[VR_surface] != 0.0 || for_outputs)    /* the tip's Jacobian only when contact or outputs need it */
         contact_at(inst, q, qd, tau_joint, out);
     if (box_on(inst)) {
         box_params bp;
@@ -144,7 +149,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
     if (mb_cholesky_solve(H, out->qdd, NJ) != 0) {
         for (i = 0; i < NJ; i++) out->qdd[i] = NAN;  /* caught as a non-finite state */
     }
-    if (!dx) return;
+    if (for_outputs) return;
     for (i = 0; i < NJ; i++) {
         dx[Q + i] = qd[i];
         dx[QD + i] = out->qdd[i];
@@ -171,7 +176,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, double *dx, arm_rat
 void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *dx) {
     arm_rates rates;
     (void)t;
-    arm_rates_at(inst, x, dx, &rates);
+    arm_rates_at(inst, x, ARM_DERIVATIVES, dx, &rates);
 }
 
 static cm_status check_all(cm_instance *inst, int vr, int n, double low, int strict, const char *what) {
@@ -188,6 +193,7 @@ static cm_status check_all(cm_instance *inst, int vr, int n, double low, int str
 }
 
 cm_status cm_model_check(cm_instance *inst) {
+    diff_factor();  /* the differential's constant factors, once */
     struct { int vr, n; double low; int strict; const char *name; } rules[] = {
         {VR_payload_mass, 1, 0.0, 0, "payload_mass"},
         {VR_payload_inertia, 3, 0.0, 0, "payload_inertia (diagonal)"},
@@ -327,7 +333,7 @@ cm_status cm_model_outputs(cm_instance *inst) {
             return CM_ERROR;
         }
     }
-    arm_rates_at(inst, x, NULL, &rates);    /* with dx NULL it also leaves the tip and H */
+    arm_rates_at(inst, x, ARM_OUTPUTS, NULL, &rates);
     arm_inertia_now(inst, &in);
     memcpy(H, rates.H_links, sizeof H);
     for (i = 0; i < NJ; i++) {
