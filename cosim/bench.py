@@ -242,7 +242,7 @@ def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
 
     import pandas as pd
 
-    from .sweep import _SingleThreadedBlas, load_sweep, run_sweep
+    from .sweep import load_sweep, run_sweep, worker_environment
 
     best: dict[str, float] = {}
     tables = {}
@@ -253,10 +253,8 @@ def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
         # workers with OPENBLAS_NUM_THREADS=1 for the same reason).
         from distributed import LocalCluster
 
-        with (
-            _SingleThreadedBlas(),
-            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
-        ):
+        cluster_options = {"threads_per_worker": 1, "processes": True, "dashboard_address": None}
+        with LocalCluster(n_workers=workers, env=worker_environment(), **cluster_options) as cluster:
             for attempt in range(repeats):
                 for label, options in (
                     ("one", {}),

@@ -335,19 +335,18 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # Workers fork from a fresh, single-threaded server process that has imported the engine once
-    # ("forkserver"; "spawn" where there is none), never from this process with its threads and FMUs.
-    # One BLAS thread per worker: the runs' matrices are tiny, and idle BLAS threads spin on the
-    # cores the other workers need (the variables are read when the server imports numpy).
+    # Workers fork from a fresh, single-threaded server process ("forkserver"; "spawn" where there is
+    # none), never from this process with its threads and FMUs. Nothing is preloaded there: each
+    # worker sets its own BLAS threads before it first imports numpy (worker_start), and this
+    # process's environment is left as it is.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if context.get_start_method() == "forkserver":
-        from .registry import block_modules
-
-        context.set_forkserver_preload(
-            ["numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", *block_modules()]
-        )
-    with _SingleThreadedBlas(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        context.set_forkserver_preload([])
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=worker_start, initargs=(worker_environment(),)
+    )
+    with pool:
         futures = {pool.submit(run_one, *args(run)): run for run in pending}
         try:
             for future in as_completed(futures):
@@ -361,23 +360,29 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-class _SingleThreadedBlas:
-    """Set the BLAS thread counts to 1 (unless the user set them) while worker processes start."""
+def worker_environment() -> dict[str, str]:
+    """What a sweep worker's environment adds: one BLAS thread (unless the user chose a count).
 
-    def __enter__(self):
-        import os
+    The runs' matrices are tiny, and idle BLAS threads spin on the cores the
+    other workers need. For the pool's workers (:func:`worker_start`) and for
+    a Dask ``LocalCluster(env=worker_environment())``.
+    """
+    import os
 
-        self.added = [name for name in BLAS_THREAD_VARIABLES if name not in os.environ]
-        for name in self.added:
-            os.environ[name] = "1"
-        return self
+    return {name: "1" for name in BLAS_THREAD_VARIABLES if name not in os.environ}
 
-    def __exit__(self, *exc):
-        import os
 
-        for name in self.added:
-            os.environ.pop(name, None)
-        return False
+def worker_start(environment: dict[str, str]) -> None:
+    """A pool worker's first act: its environment set, then the engine imported (BLAS reads the
+    thread count when numpy loads, so the variables must come first)."""
+    import importlib
+    import os
+
+    os.environ.update(environment)
+    from .registry import block_modules
+
+    for module in ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", *block_modules()):
+        importlib.import_module(module)
 
 
 DASK_CONNECT_TIMEOUT_S = 20

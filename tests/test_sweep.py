@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cosim.block import Block, Port
 from cosim.errors import StudyError
 from cosim.sweep import load_sweep, run_sweep
 
@@ -207,3 +208,34 @@ def test_an_unreachable_dask_scheduler_is_named_and_nothing_is_lost(tmp_path, mo
         with pytest.raises(InputError, match=r"--scheduler .*: cannot reach a Dask scheduler there"):
             run_sweep(load_sweep(more), tmp_path / "out", scheduler=address)
     assert (tmp_path / "out" / "sweep.csv").read_text() == table
+
+
+class BlasProbe(Block):
+    """A block that records its process's BLAS thread setting in the log's metadata."""
+
+    outputs = (Port("y"),)
+
+    def metadata(self) -> dict:
+        import os
+
+        return {**super().metadata(), "blas": os.environ.get("OPENBLAS_NUM_THREADS"), "pid": os.getpid()}
+
+
+@pytest.mark.slow
+def test_pool_workers_run_with_one_blas_thread_and_the_parent_environment_is_left_alone(tmp_path, monkeypatch):
+    """The BLAS thread count is set in each worker before numpy loads, never in this process."""
+    import os
+
+    from cosim.recorder import load_log
+
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    probe = '[blocks.probe]\ntype = "tests.test_sweep:BlasProbe"\n'
+    path = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0, 2.0]', extra=probe)
+    before, during = dict(os.environ), []
+    result = run_sweep(
+        load_sweep(path), tmp_path / "pool", workers=2, progress=lambda *_: during.append(dict(os.environ))
+    )
+    assert result.failed == 0 and dict(os.environ) == before and all(env == before for env in during)
+    probes = [load_log(log).metadata["blocks"]["probe"] for log in (tmp_path / "pool" / "runs").glob("*/pd/log")]
+    assert len(probes) == 3 and all(p["blas"] == "1" and p["pid"] != os.getpid() for p in probes)
