@@ -21,6 +21,10 @@ def test_a_plant_name_and_its_robot_file_share_one_read_only_model():
     for array in (by_name.j2mp, by_name.gravity, by_name.rotor_inertia, by_name.links[0].com):
         with pytest.raises(ValueError, match="read-only"):
             array[0] = 0.0
+    with pytest.raises(TypeError):  # the robot file's tables too
+        by_name.data["motor"]["ripple"] = 0.0
+    with pytest.raises(TypeError):
+        by_name.data["postures"]["home"][0] = 1.0
 
 
 def test_an_edited_robot_file_is_read_again_in_the_same_process(tmp_path):

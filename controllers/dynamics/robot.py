@@ -13,8 +13,10 @@ figures the robot file's chosen cable stiffnesses are argued from.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -71,7 +73,7 @@ class RobotModel:
     gravity: np.ndarray
     j2mp: np.ndarray
     rotor_inertia: np.ndarray
-    data: dict = field(repr=False, compare=False, default_factory=dict)
+    data: Mapping = field(repr=False, compare=False, default_factory=dict)
     path: Path | None = None
 
     @property
@@ -182,16 +184,29 @@ def load_robot(path: Path | str) -> RobotModel:
 
 
 def read_only(model: RobotModel) -> RobotModel:
-    """``model`` with every array (its own and its links') made read-only, for sharing.
+    """``model`` with every array (its own and its links') and its robot-file tables made read-only,
+    for sharing.
 
     Returns
     -------
     RobotModel
-        The same object: the arrays' ``writeable`` flags are cleared in place.
+        The same object: the arrays' ``writeable`` flags are cleared in place,
+        and ``data`` (the robot file's tables) becomes mapping proxies and
+        tuples.
     """
     arrays = [model.gravity, model.j2mp, model.rotor_inertia]
     for link in model.links:
         arrays += [value for value in vars(link).values() if isinstance(value, np.ndarray)]
     for array in arrays:
         array.flags.writeable = False
+    object.__setattr__(model, "data", _frozen_tables(model.data))
     return model
+
+
+def _frozen_tables(value):
+    """A robot file's tables that refuse changes: dicts as mapping proxies, lists as tuples."""
+    if isinstance(value, dict):
+        return MappingProxyType({k: _frozen_tables(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return tuple(_frozen_tables(v) for v in value)
+    return value
