@@ -283,7 +283,7 @@ def test_orientation_converges_on_a_seven_joint_chain(kind):
     block = CartesianReference(
         "c", chain=chain, task="pose", lambda_=10.0, filter_lambda=100.0, orientation=kind, null_space_gain=1.0
     )
-    _kinematic_run(
+    q_end = _kinematic_run(
         block,
         lambda t: (goal, np.zeros(6), np.zeros(6)),
         q0,
@@ -294,7 +294,7 @@ def test_orientation_converges_on_a_seven_joint_chain(kind):
     assert errors[0] > 0.2
     assert errors[-1] < 1e-4 * errors[0]
     assert np.all(np.diff(errors[50:]) <= 1e-12)  # monotone after the start
-    R = tip_state(chain, block._q).rotation
+    R = tip_state(chain, q_end).rotation
     assert np.linalg.norm(triplet_error(R, R_d)) < 1e-4  # from 0.33 (40 degrees)
 
 
