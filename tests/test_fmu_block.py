@@ -158,6 +158,24 @@ def test_fmu_warning_is_logged_and_the_run_goes_on(faulty_fmu, version, caplog):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_each_fmu_instances_messages_reach_its_own_block(faulty_fmu, version):
+    """Two instances of one FMU, one warning from t = 0.9 s: its block's log holds the warnings, the
+    other's none (FMI 2 messages come back through each block's own callbacks)."""
+    d = Diagram()
+    noisy = d.add(FmuBlock("noisy", faulty_fmu[version], parameters={"warning_time": 0.9}, feedthrough=False))
+    quiet = d.add(FmuBlock("quiet", faulty_fmu[version], feedthrough=False))
+    d.add(Constant("u", value=1.0, unit="1"))
+    d.connect("u.y", "noisy.u")
+    d.connect("u.y", "quiet.u")
+    Master(d, 1e-3).run(1.0)
+    assert noisy.warnings == 101 and quiet.warnings == 0
+    assert any("injected warning" in line for line in noisy.fmu_log.lines)
+    assert not any("injected warning" in line for line in quiet.fmu_log.lines)
+    noisy.close()
+    quiet.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_non_finite_output_stops_the_run_naming_block_port_and_time(faulty_fmu, version):
     block, master = _faulty(faulty_fmu[version], nan_time=0.25)
     with pytest.raises(NonFiniteSignal, match=r"plant\.y became nan at t=0\.25 s \(tick 250\)"):

@@ -13,7 +13,7 @@ import numpy as np
 from ..block import Block, RunContext, Signals
 from ..errors import FmuInitError, FmuLoadError, FmuStatusError
 from .files import FmuFile, open_fmu
-from .messages import BLOCKS_BY_INSTANCE, MessageLog, fmi2_callbacks, status_name
+from .messages import Fmi2Callbacks, MessageLog, status_name
 from .ports import REAL_TYPES, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
 from .settings import resolve_settings
 
@@ -111,8 +111,8 @@ class FmuBlock(Block):
                 from fmpy.fmi2 import FMU2Slave
 
                 self._slave = FMU2Slave(**kwargs)
-                BLOCKS_BY_INSTANCE[instance_name] = self
-                self._slave.instantiate(callbacks=fmi2_callbacks(), loggingOn=self._logging)
+                self._fmi2_callbacks = Fmi2Callbacks(self.fmu_log)  # this block's, routed to its log
+                self._slave.instantiate(callbacks=self._fmi2_callbacks.functions, loggingOn=self._logging)
             else:
                 from fmpy.fmi3 import FMU3Slave
 

@@ -4,35 +4,37 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import weakref
 from collections import deque
-from typing import Any
 
 log = logging.getLogger("cosim.fmu")
 
 MAX_LOGGED_WARNINGS = 20  # per run; a warning on every tick must not flood the terminal
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-# FMI 2 loggers are variadic and go through FMPy's native formatting proxy,
-# which is installed once per callback struct; one dispatcher routes every
-# message to its block by instance name.
-BLOCKS_BY_INSTANCE: weakref.WeakValueDictionary[str, Any] = weakref.WeakValueDictionary()
-
 
 def _fmi2_dispatch(env, instance_name, status, category, message) -> None:
-    name = instance_name.decode("utf-8", "replace") if instance_name else ""
-    block = BLOCKS_BY_INSTANCE.get(name)
-    if block is not None:
-        block.fmu_log.receive(status, category, message)
+    """Every FMI 2 message, formatted by FMPy's native proxy: to the log its block's callbacks name."""
+    if env:
+        log = ctypes.cast(env, ctypes.POINTER(ctypes.py_object)).contents.value
+        log.receive(status, category, message)
 
 
-_FMI2_CALLBACKS = None
+_FMI2_LOGGER = None  # the one C function for FMPy's proxy, which keeps a single static logger per process
 
 
-def fmi2_callbacks():
-    """FMI 2 callbacks whose logger routes each message to its block (``BLOCKS_BY_INSTANCE``)."""
-    global _FMI2_CALLBACKS
-    if _FMI2_CALLBACKS is None:
+class Fmi2Callbacks:
+    """One FMI 2 block's callback functions, owned by the block for its instance's life.
+
+    FMI 2 loggers are variadic: FMPy's native proxy (``addLoggerProxy``)
+    formats each message and calls one Python function, the same for every
+    instance (the proxy keeps a single static logger). That function finds the
+    message's log from the ``componentEnvironment`` pointer the FMU passes
+    back, which here points at this block's :class:`MessageLog`: no registry
+    of instances anywhere.
+    """
+
+    def __init__(self, log: MessageLog):
+        global _FMI2_LOGGER
         from fmpy import calloc, free
         from fmpy.fmi2 import (
             fmi2CallbackAllocateMemoryTYPE,
@@ -42,13 +44,15 @@ def fmi2_callbacks():
         )
         from fmpy.logging import addLoggerProxy
 
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_fmi2_dispatch)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(callbacks))
-        _FMI2_CALLBACKS = callbacks
-    return _FMI2_CALLBACKS
+        if _FMI2_LOGGER is None:
+            _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_fmi2_dispatch)
+        self._log = ctypes.py_object(log)  # kept alive with the callbacks: the FMU holds its address
+        self.functions = fmi2CallbackFunctions()
+        self.functions.logger = _FMI2_LOGGER
+        self.functions.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.functions.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.functions.componentEnvironment = ctypes.addressof(self._log)
+        addLoggerProxy(ctypes.byref(self.functions))
 
 
 class MessageLog:
