@@ -456,3 +456,33 @@ def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
     assert np.allclose(y.x_d, [0.7, 0.3, -0.2]) and np.allclose(y.xd_d, 0.0)
     with pytest.raises(InputError, match="blend"):
         CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=0.3)
+
+
+@pytest.mark.parametrize("gain", [20.0, 60.0])
+def test_the_forearm_line_converges_onto_the_face_plane_at_the_rate_its_gain_sets(gain):
+    """Whole-arm pushing's line-keeping term (eq. 27 with f = 1/2 y^2, y the forearm's component along the
+    face normal), the tool held: with qd = qd_r = -lambda N grad f, dy/dt = -lambda |N grad y|^2 y, so y
+    decays at that rate, and to zero."""
+    from controllers.blocks.tasks import forearm_in_xz_plane, forearm_y
+
+    q0 = np.array([-0.6144, 1.369, 0.4301, 1.2998]) + np.array([0.0, 0.0, 0.08, 0.0])  # the box push's start, tilted
+    block = CartesianReference(
+        "c", lambda_=30.0, mode="exact", null_space_gain=gain, gradient="controllers.blocks.tasks:forearm_in_xz_plane"
+    )
+    tip = tip_state(block.chain, q0).position
+    ys, rates = [], []
+
+    def observe(t, q, qd, y):
+        J = tip_state(block.chain, q).jacobian[:3]
+        N = np.eye(4) - np.linalg.pinv(J) @ J
+        grad_y = forearm_in_xz_plane(q) / forearm_y(q)  # grad f = y grad y
+        ys.append(forearm_y(q))
+        rates.append(gain * grad_y @ N @ grad_y)
+
+    dt = 1e-3
+    _kinematic_run(block, lambda t: (tip, np.zeros(3), np.zeros(3)), q0, 0.5, dt=dt, observe=observe)
+    ys, rates = np.array(ys), np.array(rates)
+    assert abs(ys[0]) > 0.01  # a centimetre off the plane to start
+    measured = -np.diff(np.log(np.abs(ys[:100]))) / dt  # the first 0.1 s
+    assert np.allclose(measured, 0.5 * (rates[:99] + rates[1:100]), rtol=0.02), (measured[:3], rates[:3])
+    assert abs(ys[-1]) < np.exp(-0.8 * rates[0] * 0.5) * abs(ys[0])  # and on to the plane
