@@ -214,8 +214,9 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
 
 @pytest.mark.slow
 def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
-    """The box push through the real FMU (its line-contact target is not met: see the header):
-    the forearm touches the box along its length and moves it, energy audits passing."""
+    """The box push through the real FMU (its line-contact target is not met while braking: see the
+    header): the forearm stays on the box's face along its length through the cruise and moves it,
+    energy audits passing; the line-contact metric agrees with the log."""
     result = cosim_run(
         STUDIES / "box_push.toml",
         settings=[
@@ -228,7 +229,13 @@ def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
     )
     result.assert_ok()
     log = result.log("adaptive")
-    assert log["plant.box_contact_points_last"].max() >= 2  # line contact at times
+    points = log["plant.box_contact_points_last"].ravel()
+    line = points >= 2
+    first = np.argmax(line)
+    recomputed = np.mean(line[first:][log.t[first:] <= 1.6])  # the metric, from the log by hand
+    assert result.cases["adaptive"].metrics["line_contact_fraction"] == pytest.approx(recomputed, abs=0.01)
+    cruise = (log.t >= 1.2) & (log.t < 1.6)
+    assert np.mean(line[cruise]) > 0.95  # the aligned forearm keeps line contact at the 0.75 m/s cruise
     assert result.cases["adaptive"].metrics["box_travel_m"][1] > 0.2  # pushed along y
     assert abs(result.cases["adaptive"].metrics["box_travel_m"][2]) < 0.1  # hardly turned
     assert all(a.passed for case in result.audits.values() for a in case.values())

@@ -19,9 +19,11 @@ def _wam():
 
 
 def forearm_y(q: np.ndarray) -> float:
-    """The WAM forearm's (elbow to toolplate) component along the base y axis (m)."""
+    """The WAM forearm's component along the base y axis (m): its axis from frame 4's origin (on the
+    forearm's centre line, past the elbow's 4.5 cm offset) to the toolplate, the segment the plant's
+    link capsule samples for contact (fmus/arm/sources/box.c)."""
     frames = _wam().frames(np.asarray(q, dtype=float))
-    return float(frames[-1][1][1] - frames[2][1][1])
+    return float(frames[-1][1][1] - frames[-2][1][1])
 
 
 def forearm_in_xz_plane(q: np.ndarray) -> np.ndarray:
