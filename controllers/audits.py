@@ -143,8 +143,11 @@ def inertia_product(tree):
     return product
 
 
-def check_slotine_li_storage(name: str, spec: Mapping[str, Any], blocks: dict[str, dict], recorded) -> None:
-    """The audit's keys against the blocks' metadata and the recorded signals (before the run, and on a log).
+def check_slotine_li_storage(
+    name: str, spec: Mapping[str, Any], blocks: dict[str, dict], recorded
+) -> SlotineLiStorageOptions:
+    """The audit's keys against the blocks' metadata and the recorded signals (before the run, and on a log);
+    the options it found.
 
     Raises
     ------
@@ -172,6 +175,7 @@ def check_slotine_li_storage(name: str, spec: Mapping[str, Any], blocks: dict[st
     for signal in options.signals():
         if signal not in recorded:
             raise StudyError(f"audits.{name}: signal '{signal}' is not recorded" + closest(signal, list(recorded)))
+    return options
 
 
 def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
@@ -187,8 +191,7 @@ def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
             f"audits.{name}: this log is older than the blocks' recorded K_D (its audit carried a copy "
             "of kd); run the study again to audit it"
         )
-    check_slotine_li_storage(name, spec, blocks, log.signals)
-    options = SlotineLiStorageOptions.of(name, spec)
+    options = check_slotine_li_storage(name, spec, blocks, log.signals)
     adaptive, reference, plant, pd = options.adaptive, options.reference, options.plant, options.pd
     meta = blocks[adaptive]
     robot_model = find_robot(meta.get("robot_file", meta["robot"]))

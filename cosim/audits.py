@@ -125,9 +125,9 @@ class PassivityAudit(AuditSpec):
     sign: float = 1.0
 
     def __post_init__(self) -> None:
-        if (self.bond is not None) == (self.effort is not None or self.flow is not None) or (
-            self.bond is None and (self.effort is None or self.flow is None)
-        ):
+        by_bond = self.bond is not None and self.effort is None and self.flow is None
+        by_signals = self.bond is None and self.effort is not None and self.flow is not None
+        if not (by_bond or by_signals):
             raise StudyError('give either bond = "block.effort_port" (a declared power port) or both effort and flow')
 
 

@@ -8,8 +8,9 @@ changes belong in ``update``. The one exception is declared: a block lists in
 state itself), and the check ignores those.
 
 :func:`output_violations` checks one firing; ``Master.run(...,
-check_contract=True)`` (``cosim run --check-contract``) checks the first
-firings of every block of a run and stops it at the first violation.
+check_contract=N)`` checks the first N firings of every block of a run
+(``cosim run --check-contract``: all of them) and stops it at the first
+violation.
 """
 
 from __future__ import annotations

@@ -285,7 +285,7 @@ def _base_folder(folder: Path, extends: str, path: Path) -> Path:
     """The plant folder ``[model] extends`` names: a bare name is a plant on the search path
     (``extends = "arm"``, so a plant folder builds wherever it is written), anything else a
     path relative to ``folder``."""
-    if _NAME.match(extends):
+    if is_plant_name(extends):
         try:
             return find_plant(extends).resolve()
         except BuildError as exc:

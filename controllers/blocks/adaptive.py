@@ -170,7 +170,8 @@ class JointReference(Block):
 
     def update(self, t: float, u: Signals) -> None:
         if self.order:
-            self._stages[:] = self._next_stages
+            # the arrays trade places: output fills all of next_stages at every firing
+            self._stages, self._next_stages = self._next_stages, self._stages
         if self.window > 1:
             self._history[self._slot] = self._latest
             self._slot = (self._slot + 1) % self.window

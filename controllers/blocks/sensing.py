@@ -91,7 +91,8 @@ class JointSensing(Block):
         )
 
     def update(self, t: float, u: Signals) -> None:
-        self._state[:] = self._pending  # rate <- next rate, previous <- latest
+        # rate <- next rate, previous <- latest: the arrays trade places (output fills all of pending)
+        self._state, self._pending = self._pending, self._state
         self._started = True
 
 
