@@ -35,7 +35,12 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
     length (a last partial window is dropped) and the result is a list, one
     value per window, e.g. per lap of a cyclic task. ``fraction`` is the
     share of rows above ``above`` (from the first such row with
-    ``from_first``: e.g. contact kept after first touch).
+    ``from_first``: e.g. contact kept after first touch). ``elements``
+    keeps only those elements of a vector signal (before ``norm``).
+    ``steady_distance`` is the longest distance covered, in one stretch of
+    consecutive rows, with the speed (the signal: use ``norm`` for a
+    velocity vector) within ``band`` of ``target`` (e.g. a box pushed at
+    0.75 m/s, +-10 %).
 
     Raises
     ------
@@ -59,10 +64,14 @@ def compute_metric(spec: MetricSpec, log: Log) -> float | list[float]:
         mask &= log.t <= spec.stop + 1e-12
     if not mask.any():
         raise StudyError(f"metrics.{spec.name}: no recorded rows between start and stop")
+    if spec.elements is not None:
+        x = _elements(spec, x)
     if spec.norm:
         x = np.linalg.norm(x.reshape(len(x), -1), axis=1)
     if spec.kind == "fraction":
         return _fraction(spec, x, mask)
+    if spec.kind == "steady_distance":
+        return _steady_distance(spec, log.t[mask], x[mask])
     if spec.every is None:
         return _plain(spec.scale * _REDUCERS[spec.kind](x[mask]))
     return _windows(spec, log.t, x, mask)
@@ -103,6 +112,31 @@ def _fraction(spec: MetricSpec, x: np.ndarray, mask: np.ndarray) -> float | list
         hits = np.flatnonzero(column)
         out.append(float(np.mean(column[hits[0] :])) if hits.size else 0.0)
     return out[0] if x.ndim == 1 else out
+
+
+def _elements(spec: MetricSpec, x: np.ndarray) -> np.ndarray:
+    """The ``elements`` of a vector signal's rows (a 1-d result for one element)."""
+    width = 1 if x.ndim == 1 else int(np.prod(x.shape[1:]))
+    if max(spec.elements) >= width:
+        raise StudyError(
+            f"metrics.{spec.name}.elements: '{spec.signal}' has {width} element(s), asked for {max(spec.elements)}"
+        )
+    flat = x.reshape(len(x), width)[:, list(spec.elements)]
+    return flat[:, 0] if len(spec.elements) == 1 else flat
+
+
+def _steady_distance(spec: MetricSpec, t: np.ndarray, speed: np.ndarray) -> float:
+    """The longest distance (trapezoidal rule) over consecutive rows with ``|speed - target| <= band target``."""
+    if speed.ndim != 1:
+        raise StudyError(f"metrics.{spec.name}: steady_distance needs a scalar speed (use norm or one element)")
+    steady = np.abs(speed - spec.target) <= spec.band * spec.target
+    both = steady[1:] & steady[:-1]  # an interval counts when it starts and ends in the band
+    step = 0.5 * (speed[1:] + speed[:-1]) * np.diff(t) * both
+    best = run = 0.0
+    for covered, inside in zip(step, both, strict=True):
+        run = run + covered if inside else 0.0
+        best = max(best, run)
+    return spec.scale * best
 
 
 def _windows(spec: MetricSpec, t: np.ndarray, x: np.ndarray, mask: np.ndarray) -> list:

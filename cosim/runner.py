@@ -258,6 +258,12 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
                     f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
                     "a recorded signal" + closest(name, recorded)
                 )
+        width = built.slices[metric.signal].stop - built.slices[metric.signal].start
+        if metric.elements is not None and max(metric.elements) >= width:
+            raise StudyError(
+                f"{study.path}: metrics.{metric.name}.elements: '{metric.signal}' has {width} element(s), "
+                f"so {max(metric.elements)} is out of range"
+            )
         try:
             check_metric_window(metric, case.start_time, t_end)
         except StudyError as exc:

@@ -25,7 +25,7 @@ from .audits import AuditSpec, audit_spec
 from .errors import StudyError, closest
 from .schema import Key, check_table, key
 
-METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max", "fraction")
+METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max", "fraction", "steady_distance")
 DEFAULT_CASE = "default"
 
 _STUDY = {
@@ -65,6 +65,9 @@ _METRIC = {
     "every": key(float),
     "above": key(float),
     "from_first": key(bool),
+    "elements": key(list),
+    "target": key(float),
+    "band": key(float),
 }
 _REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
 # Display units the report can convert to: (recorded unit, shown unit) -> factor.
@@ -131,6 +134,9 @@ class MetricSpec:
     every: float | None = None  # windows of this length from start: one value per window (e.g. per lap)
     above: float = 0.0  # fraction: the share of rows with the value above this
     from_first: bool = False  # fraction: count from the first row above ``above`` (e.g. after first contact)
+    elements: tuple[int, ...] | None = None  # only these elements of a vector signal (0-based), before norm
+    target: float | None = None  # steady_distance: the speed to hold
+    band: float = 0.1  # steady_distance: within this fraction of the target
 
 
 @dataclass(frozen=True)
@@ -494,6 +500,10 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
     every = table.get("every")
     if every is not None and every <= 0:
         raise StudyError(f"{path}: metrics.{name}.every: must be > 0 (a window length in s), got {every}")
+    elements = table.get("elements")
+    if elements is not None and (not elements or not all(type(e) is int and e >= 0 for e in elements)):
+        raise StudyError(f"{path}: metrics.{name}.elements: a non-empty list of element indices (0, 1, ...)")
+    _check_steady(name, table, path)
     return MetricSpec(
         name,
         table["kind"],
@@ -507,7 +517,23 @@ def _metric(name: str, table: Any, path: Path) -> MetricSpec:
         None if every is None else float(every),
         float(table.get("above", 0.0)),
         bool(table.get("from_first", False)),
+        None if elements is None else tuple(elements),
+        table.get("target"),
+        float(table.get("band", 0.1)),
     )
+
+
+def _check_steady(name: str, table: Any, path: Path) -> None:
+    """``target`` and ``band`` belong to ``steady_distance``, which needs a positive target."""
+    if table["kind"] != "steady_distance":
+        for key_name in ("target", "band"):
+            if key_name in table:
+                raise StudyError(f"{path}: metrics.{name}.{key_name}: only a steady_distance metric takes it")
+        return
+    if table.get("target") is None or table["target"] <= 0:
+        raise StudyError(f"{path}: metrics.{name}.target: steady_distance needs the speed to hold (> 0)")
+    if not 0 < table.get("band", 0.1) < 1:
+        raise StudyError(f"{path}: metrics.{name}.band: a fraction of the target, between 0 and 1")
 
 
 def _audit(name: str, table: Any, path: Path) -> AuditSpec | None:

@@ -435,6 +435,32 @@ def test_fig6_end_to_end_short(cosim_run):
     assert "against trajectory.x_d[1]" in report and "tip.x_err" in report
 
 
+@pytest.mark.parametrize(("jerk_time", "brake"), [(0.0, None), (0.1, None), (0.25, None), (0.1, 0.8)])
+def test_trapezoid_profile_integrates_its_own_rates_and_jerk_corners_keep_the_cruise(jerk_time, brake):
+    """s, ds, dds of the profile are one another's integrals (checked by the trapezoidal rule), it
+    goes rest to rest from 0 to 1, cruises at 1 / (T - (blend + brake) / 2) whatever the corners,
+    and with a jerk time its acceleration is continuous, peaking at v / (blend - jerk_time)."""
+    from controllers.blocks.cartesian import trapezoid
+
+    T, blend = 1.5, 0.5
+    t = np.linspace(0.0, T, 30001)
+    s, ds, dds = np.array([trapezoid(x, T, blend, jerk_time, brake) for x in t]).T
+    dt = t[1] - t[0]
+    assert (
+        s[0] == 0.0
+        and s[-1] == pytest.approx(1.0, abs=1e-12)
+        and ds[0] == 0.0
+        and ds[-1] == pytest.approx(0.0, abs=1e-12)
+    )
+    assert np.allclose(np.cumsum(0.5 * (ds[1:] + ds[:-1])) * dt, s[1:], atol=1e-8)
+    assert np.allclose(np.cumsum(0.5 * (dds[1:] + dds[:-1])) * dt, ds[1:], atol=1e-4 if jerk_time == 0 else 1e-8)
+    v = 1.0 / (T - 0.5 * (blend + (brake or blend)))
+    assert ds.max() == pytest.approx(v) and dds.max() == pytest.approx(v / (blend - jerk_time))
+    assert -dds.min() == pytest.approx(v / ((brake or blend) - jerk_time))
+    steps = np.abs(np.diff(dds)).max()
+    assert steps > 0.5 * v / blend if jerk_time == 0 else steps < 2 * v / (blend - jerk_time) / jerk_time * dt
+
+
 def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
     from controllers.blocks.cartesian import CartesianWaypoints
 
@@ -456,6 +482,14 @@ def test_trapezoidal_waypoints_cruise_and_brake_at_the_set_rates():
     assert np.allclose(y.x_d, [0.7, 0.3, -0.2]) and np.allclose(y.xd_d, 0.0)
     with pytest.raises(InputError, match="blend"):
         CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=0.3)
+    with pytest.raises(InputError, match="jerk_time"):
+        CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=0.2, jerk_time=0.15)
+    with pytest.raises(InputError, match="jerk_time"):
+        CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], jerk_time=0.1)
+    with pytest.raises(InputError, match="blend"):
+        CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=[0.2, 0.4])
+    with pytest.raises(InputError, match="blend"):
+        CartesianWaypoints("bad", points=[[0.5, 0.0, 0.0]], durations=[0.5], blend=[0.1, 0.1, 0.1])
 
 
 @pytest.mark.parametrize("gain", [20.0, 60.0])

@@ -213,32 +213,32 @@ def test_box_slides_to_a_stop_as_coulomb_friction_says_and_the_arm_can_hit_it(co
 
 
 @pytest.mark.slow
-def test_box_push_study_runs_with_whole_arm_contact(cosim_run):
-    """The box push through the real FMU (its line-contact target is not met while braking: see the
-    header): the forearm stays on the box's face along its length through the cruise and moves it,
-    energy audits passing; the line-contact metric agrees with the log."""
-    result = cosim_run(
-        STUDIES / "box_push.toml",
-        settings=[
-            "study.duration=1.6",
-            "metrics.box_travel_m.stop=1.6",
-            "metrics.line_contact_fraction.stop=1.6",
-            "metrics.box_path_rms.stop=1.6",
-            "metrics.tip_rms_error_cm.stop=1.6",
-        ],
-    )
+def test_box_push_keeps_line_contact_through_the_whole_push_at_speed(cosim_run):
+    """The adaptive box push through the real FMU, first touch to rest: the forearm stays on the
+    box's face along its length (two balls or more) through acceleration, cruise and braking,
+    and pushes it 0.6 m or more at 0.75 m/s +-10 %; the line-contact and steady-push metrics
+    agree with the log, worked out here by other means, and every audit passes."""
+    result = cosim_run(STUDIES / "box_push.toml", case="adaptive")
     result.assert_ok()
     log = result.log("adaptive")
-    points = log["plant.box_contact_points_last"].ravel()
-    line = points >= 2
-    first = np.argmax(line)
-    recomputed = np.mean(line[first:][log.t[first:] <= 1.6])  # the metric, from the log by hand
-    assert result.cases["adaptive"].metrics["line_contact_fraction"] == pytest.approx(recomputed, abs=0.01)
-    cruise = (log.t >= 1.2) & (log.t < 1.6)
-    assert np.mean(line[cruise]) > 0.95  # the aligned forearm keeps line contact at the 0.75 m/s cruise
-    assert result.cases["adaptive"].metrics["box_travel_m"][1] > 0.2  # pushed along y
-    assert abs(result.cases["adaptive"].metrics["box_travel_m"][2]) < 0.1  # hardly turned
-    assert all(a.passed for case in result.audits.values() for a in case.values())
+    metrics = result.cases["adaptive"].metrics
+    line = log["plant.box_contact_points_last"].ravel() >= 2
+    first = int(np.argmax(line))
+    push = log.t[first:] <= 3.2433 + 1e-9  # the study's end of the push
+    recomputed = float(np.mean(line[first:][push]))
+    assert metrics["line_contact_fraction"] == pytest.approx(recomputed, abs=1e-9)
+    assert recomputed >= 0.95
+    # steady push: the box's travel (from its pose, not its speed) over the longest run of rows at speed
+    speed = np.hypot(log["plant.box_velocity"][:, 0], log["plant.box_velocity"][:, 1])
+    steady = np.abs(speed - 0.75) <= 0.075
+    runs = np.split(np.arange(len(steady)), np.flatnonzero(np.diff(steady.astype(int))) + 1)
+    longest = max((r for r in runs if steady[r[0]]), key=len)
+    path = log["plant.box_pose"][longest, :2]
+    travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))  # the path's length
+    assert metrics["box_steady_push_m"] == pytest.approx(travelled, rel=1e-3)
+    assert travelled >= 0.6
+    assert abs(metrics["box_travel_m"][2]) < 0.05  # hardly turned
+    assert all(a.passed for a in result.audits["adaptive"].values())
 
 
 def test_in_contact_the_joint_references_have_no_normal_component_with_the_filter_too():

@@ -284,6 +284,50 @@ from_first = true
     assert run.cases["default"].metrics["positive_share"] == pytest.approx(expected)
 
 
+def test_steady_distance_is_the_longest_stretch_within_the_band(tmp_path):
+    """A "speed" of 0.1 sin(2 pi t) is within 10 % of 0.1 while sin >= 0.9, a stretch that covers
+    (0.1 / 2 pi) 2 cos(asin 0.9) of distance; of the 1.5 s run's two peaks, the second is whole."""
+    text = (
+        BASE.replace("duration = 0.2", "duration = 1.5")
+        + """
+[metrics.steady]
+kind = "steady_distance"
+signal = "ref.y"
+target = 0.1
+band = 0.1
+[metrics.first_element]
+kind = "max"
+signal = "ref.y"
+elements = [0]
+"""
+    )
+    run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
+    assert run.error is None
+    expected = 0.1 / (2 * np.pi) * 2 * np.cos(np.arcsin(0.9))
+    assert run.cases["default"].metrics["steady"] == pytest.approx(expected, rel=2e-2)  # 1 ms rows at the edges
+    assert run.cases["default"].metrics["first_element"] == pytest.approx(0.1, rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ('kind = "steady_distance"\nsignal = "ref.y"\n', "target"),
+        ('kind = "steady_distance"\nsignal = "ref.y"\ntarget = 1.0\nband = 1.5\n', "band"),
+        ('kind = "rms"\nsignal = "ref.y"\ntarget = 1.0\n', "only a steady_distance"),
+        ('kind = "rms"\nsignal = "ref.y"\nelements = [3]\n', "elements"),
+        ('kind = "rms"\nsignal = "ref.y"\nelements = []\n', "elements"),
+    ],
+)
+def test_bad_steady_distance_and_elements_keys_are_refused_before_running(tmp_path, extra, message):
+    from cosim.runner import FmuFiles, build_case
+
+    study_path = _study(tmp_path, BASE + "[metrics.bad]\n" + extra)
+    with pytest.raises(StudyError, match=message) as caught:
+        study = load_study(study_path)
+        build_case(study, study.case("default"), FmuFiles(study))
+    assert "metrics.bad" in str(caught.value)
+
+
 def test_a_study_extends_another_and_its_identity_covers_both(tmp_path):
     from cosim.study import load_study
 

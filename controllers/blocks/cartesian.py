@@ -467,20 +467,56 @@ def min_jerk(tau: np.ndarray | float) -> tuple:
     )
 
 
-def trapezoid(t: float, T: float, blend: float) -> tuple[float, float, float]:
+def _ramp(u: float, blend: float, jerk_time: float, v: float) -> tuple[float, float, float]:
+    """``s, ds, dds`` of a ramp from rest to speed v over ``blend`` seconds, u seconds in.
+
+    The acceleration rises linearly to its plateau ``v / (blend - jerk_time)``
+    over ``jerk_time``, holds, and falls back to zero over ``jerk_time`` (an
+    S-curve; ``jerk_time = 0`` is a constant acceleration). The profile is
+    symmetric about ``blend / 2``, so the ramp covers ``v blend / 2`` whatever
+    ``jerk_time`` is.
+    """
+    a = v / (blend - jerk_time)
+    if jerk_time > 0.0 and u < jerk_time:
+        jerk = a / jerk_time
+        return jerk * u**3 / 6.0, 0.5 * jerk * u * u, jerk * u
+    if u <= blend - jerk_time:
+        w = u - jerk_time
+        return a * jerk_time**2 / 6.0 + 0.5 * a * jerk_time * w + 0.5 * a * w * w, a * (0.5 * jerk_time + w), a
+    w, jerk = blend - u, a / jerk_time
+    return 0.5 * v * blend - v * w + jerk * w**3 / 6.0, v - 0.5 * jerk * w * w, jerk * w
+
+
+def trapezoid(
+    t: float, T: float, blend: float, jerk_time: float = 0.0, brake: float | None = None
+) -> tuple[float, float, float]:
     """``s, ds/dt, d2s/dt2`` of a rest-to-rest trapezoidal profile from 0 to 1 over T (s).
 
-    Constant acceleration for ``blend`` seconds, cruise, constant deceleration
-    for ``blend`` seconds: the cruise speed is ``1 / (T - blend)``.
+    Accelerate for ``blend`` seconds, cruise, decelerate for ``brake``
+    seconds (``blend`` if not given): the cruise speed is
+    ``1 / (T - (blend + brake) / 2)``. With ``jerk_time``, the acceleration's
+    steps are ramps of that length (jerk-limited corners), so a load held by
+    a stiff, lightly damped contact is not rung by them.
     """
-    v, t = 1.0 / (T - blend), min(max(t, 0.0), T)
-    a = v / blend
+    brake = blend if brake is None else brake
+    v, t = 1.0 / (T - 0.5 * (blend + brake)), min(max(t, 0.0), T)
     if t < blend:
-        return 0.5 * a * t * t, a * t, a
-    if t <= T - blend:
-        return 0.5 * a * blend**2 + v * (t - blend), v, 0.0
-    r = T - t
-    return 1.0 - 0.5 * a * r * r, a * r, -a
+        return _ramp(t, blend, jerk_time, v)
+    if t <= T - brake:
+        return 0.5 * v * blend + v * (t - blend), v, 0.0
+    s, ds, dds = _ramp(T - t, brake, jerk_time, v)
+    return 1.0 - s, ds, -dds
+
+
+def _blend_pair(blend: float | Sequence[float], times: np.ndarray, name: str) -> tuple[float, float]:
+    """``(accelerate, brake)`` times of a trapezoidal segment, checked to fit the shortest segment."""
+    pair = np.atleast_1d(np.asarray(blend, dtype=float))
+    if pair.shape not in ((1,), (2,)):
+        raise InputError(f"{name}.blend: one time or [accelerate, brake], got {blend!r}")
+    accelerate, brake = float(pair[0]), float(pair[-1])
+    if min(accelerate, brake) <= 0 or accelerate + brake > times.min() + 1e-12:
+        raise InputError(f"{name}.blend must be > 0, the two ramps together at most the shortest segment")
+    return accelerate, brake
 
 
 class CartesianSquare(Block):
@@ -609,6 +645,12 @@ class CartesianWaypoints(Block):
         If set (s), segments are trapezoidal: constant acceleration for this
         long, cruise, constant deceleration (a pushed box slides off a
         minimum-jerk stop faster than friction brakes it); else minimum jerk.
+        A pair ``[accelerate, brake]`` gives the two ramps their own times.
+    jerk_time
+        With ``blend``: the acceleration's rise and fall time (s, at most half
+        of ``blend``): each step of acceleration becomes a linear ramp. A
+        pushed box rests on a contact that rings at about 10 Hz with 8 %
+        damping: a step of acceleration lets it overshoot and part.
     """
 
     plant_data = ("robot",)  # see Block.plant_data
@@ -621,7 +663,8 @@ class CartesianWaypoints(Block):
         q0: Sequence[float] | None = None,
         points: Sequence[Sequence[float]] = (),
         durations: Sequence[float] = (),
-        blend: float | None = None,
+        blend: float | Sequence[float] | None = None,
+        jerk_time: float = 0.0,
         **kw,
     ):
         super().__init__(name, **kw)
@@ -633,9 +676,10 @@ class CartesianWaypoints(Block):
             raise InputError(f"{name}.points must be a non-empty list of [x, y, z] points")
         if times.shape != (len(pts),) or np.any(times <= 0):
             raise InputError(f"{name}.durations must give one positive time per point ({len(pts)})")
-        if blend is not None and not 0 < blend <= 0.5 * times.min():
-            raise InputError(f"{name}.blend must be > 0 and at most half the shortest segment")
-        self.blend = blend
+        self.blend = None if blend is None else _blend_pair(blend, times, name)
+        if jerk_time and (self.blend is None or not 0 < jerk_time <= 0.5 * min(self.blend)):
+            raise InputError(f"{name}.jerk_time needs blend and must be > 0 and at most half of it")
+        self.jerk_time = float(jerk_time)
         start = tip_pose(chain, np.zeros(n) if q0 is None else vector_of(q0, n, f"{name}.q0"))[0]
         self.points = np.vstack([start, pts])
         self.durations = times
@@ -657,7 +701,7 @@ class CartesianWaypoints(Block):
             s, ds, dds = min_jerk((t - self.starts[k]) / T)
             ds, dds = ds / T, dds / T**2
         else:
-            s, ds, dds = trapezoid(t - self.starts[k], T, self.blend)
+            s, ds, dds = trapezoid(t - self.starts[k], T, self.blend[0], self.jerk_time, self.blend[1])
         y.x_d[:] = a + s * (b - a)
         y.xd_d[:] = ds * (b - a)
         y.xdd_d[:] = dds * (b - a)
