@@ -8,6 +8,11 @@
 - ``fmpy_step_us``: ``fmpy.simulate_fmu`` on the same FMU file with the same
   communication step, recording every output, per step;
 - ``ratio_vs_fmpy``: their ratio;
+- ``libcosim_step_us``, ``master_fmi2_tick_us`` and ``ratio_vs_libcosim``: the
+  same against libcosim (the Open Simulation Platform's C++ master, FMI 2.0
+  only, so both run the plant's FMI 2.0 build), pinned to one core (its
+  worker thread otherwise costs about a context switch per step here), its
+  time-series observer on every output; skipped if libcosimpy is absent;
 - ``fig5_real_time_factor``: simulated over wall time of the Figure-5
   study's two cases (P.D. and adaptive, the full plant at 4 kHz I/O), each
   case's master run with its recorder; ``fig5_study_wall_s`` is the whole
@@ -171,25 +176,71 @@ def wam_fmpy_run(fmu: Path, ticks: int):
     return run, lambda: shutil.rmtree(unzipped, ignore_errors=True)
 
 
-def bench_wam(fmu: Path, ticks: int, repeats: int = 7) -> tuple[float, float]:
-    """Best per-step seconds of the master and of simulate_fmu, timed in alternation.
+def wam_libcosim_run(fmu: Path, ticks: int):
+    """A callable running libcosim over the same WAM steps, every output observed, pinned to one core."""
+    import os
 
-    Alternating the two puts both through the same slow and fast spells of a
-    shared machine, so their ratio is steadier than either time.
+    from fmpy import read_model_description
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    outputs = [v.valueReference for v in read_model_description(str(fmu)).modelVariables if v.causality == "output"]
+
+    def run():
+        cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {min(cores)})  # libcosim's threads start below and inherit it
+        try:
+            execution = CosimExecution.from_step_size(step_size=int(round(WAM_STEP * 1e9)))
+            index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="plant"))
+            observer = CosimObserver.create_time_series(buffer_size=ticks + 1)
+            execution.add_observer(observer=observer)
+            for reference in outputs:
+                observer.start_time_series(index, reference, CosimVariableType.REAL)
+            execution.simulate_until(target_time=int(round(ticks * WAM_STEP * 1e9)))
+        finally:
+            os.sched_setaffinity(0, cores)
+
+    return run, lambda: None
+
+
+def _alternate(pairs, ticks: int, repeats: int) -> list[float]:
+    """Best per-step seconds of each ``(run, close)``, timed in alternation.
+
+    Alternating puts every peer through the same slow and fast spells of a
+    shared machine, so their ratios are steadier than any one time.
     """
-    master, close_master = wam_master_run(fmu, ticks)
-    fmpy_run, close_fmpy = wam_fmpy_run(fmu, ticks)
-    best = [np.inf, np.inf]
+    best = [np.inf] * len(pairs)
     try:
         for _ in range(repeats):
-            for i, fn in enumerate((master, fmpy_run)):
+            for i, (fn, _) in enumerate(pairs):
                 start = time.perf_counter()
                 fn()
                 best[i] = min(best[i], time.perf_counter() - start)
     finally:
-        close_master()
-        close_fmpy()
-    return best[0] / ticks, best[1] / ticks
+        for _, close in pairs:
+            close()
+    return [b / ticks for b in best]
+
+
+def bench_wam(fmu: Path, ticks: int, repeats: int = 7) -> tuple[float, float]:
+    """Best per-step seconds of the master and of simulate_fmu, timed in alternation."""
+    master, fmpy_step = _alternate([wam_master_run(fmu, ticks), wam_fmpy_run(fmu, ticks)], ticks, repeats)
+    return master, fmpy_step
+
+
+def bench_wam_libcosim(ticks: int, repeats: int = 5) -> dict | None:
+    """The master and libcosim on the WAM's FMI 2.0 build, in alternation; None without libcosimpy."""
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError:
+        return None
+    fmu = build_fmu(shipped_plants() / "wam4", 2)
+    master, peer = _alternate([wam_master_run(fmu, ticks), wam_libcosim_run(fmu, ticks)], ticks, repeats)
+    return {"master_fmi2_tick_us": master * 1e6, "libcosim_step_us": peer * 1e6, "ratio_vs_libcosim": master / peer}
 
 
 def bench_fig5() -> dict:
@@ -319,6 +370,15 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  master tick          {results['master_tick_us']:8.2f} us")
     print(f"  fmpy.simulate_fmu    {results['fmpy_step_us']:8.2f} us")
     print(f"  ratio_vs_fmpy        {results['ratio_vs_fmpy']:8.3f}")
+    versus_libcosim = bench_wam_libcosim(args.ticks)
+    if versus_libcosim is None:
+        print("  libcosim             not installed (pip install libcosimpy): no peer row")
+    else:
+        results.update(versus_libcosim)
+        print("The same on the FMI 2.0 build against libcosim (pinned to one core; every output observed):")
+        print(f"  master tick          {results['master_fmi2_tick_us']:8.2f} us")
+        print(f"  libcosim             {results['libcosim_step_us']:8.2f} us")
+        print(f"  ratio_vs_libcosim    {results['ratio_vs_libcosim']:8.3f}")
     print(
         f"Figure 5 (pd + adaptive, {results['fig5_simulated_s']:g} s simulated): master runs "
         f"{results['fig5_master_wall_s']:.2f} s, whole study {results['fig5_study_wall_s']:.2f} s; "

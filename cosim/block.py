@@ -17,6 +17,7 @@ its class names in ``output_cache``, values it computed for this firing's
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -90,12 +91,19 @@ class RunContext:
         This block's firing interval, ``period * h`` (s).
     rng
         A random generator seeded from the study seed and the block's name.
+    end_run
+        ``end_run(reason, reached)`` asks the master to end the run cleanly
+        after this tick's updates, e.g. an FMU that ends the simulation on
+        purpose. ``reached``: the block's step reached the next tick, so its
+        outputs there are valid and the master records them as the last row.
+        None outside a master run (a block then raises instead).
     """
 
     t0: float
     h: float
     dt: float
     rng: np.random.Generator
+    end_run: Callable[[str, bool], None] | None = None
 
 
 class Signals:

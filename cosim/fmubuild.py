@@ -37,7 +37,8 @@ from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
 
-BUILDER_VERSION = "3"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting
+BUILDER_VERSION = "4"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
+# 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation)
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -660,9 +661,15 @@ def build_fmu(
         return cached
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    target = out / f"{spec.identifier}.fmu"
+    target = out / copy_name(spec.identifier, fmi_version)
     shutil.copyfile(cached, target)
     return target
+
+
+def copy_name(identifier: str, fmi_version: int) -> str:
+    """The file name of a build copied out (``--out``): ``wam4.fmu`` for FMI 3.0 (the default),
+    ``wam4_fmi2.fmu`` for FMI 2.0, so the two builds of a plant never overwrite each other."""
+    return f"{identifier}.fmu" if fmi_version == 3 else f"{identifier}_fmi{fmi_version}.fmu"
 
 
 def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) -> None:
@@ -698,15 +705,23 @@ def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) ->
         _cmake(["-S", str(Path(__import__("fmpy").__file__).parent / "c-code"), "-B", str(build_dir)], spec)
         _cmake(["--build", str(build_dir), "--target", "install", "--config", "Release"], spec)
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(unzipdir.rglob("*")):
-                if path.is_file():
-                    zf.write(path, path.relative_to(unzipdir).as_posix())
+        _zip_reproducibly(unzipdir, partial)
         problems = validate_fmu(str(partial))
         if problems:
             partial.unlink()
             raise BuildError(f"built FMU of {spec.identifier} failed validation:\n  " + "\n  ".join(problems))
         os.replace(partial, target)  # atomic: concurrent builders never see half a file
+
+
+def _zip_reproducibly(folder: Path, target: Path) -> None:
+    """Zip ``folder`` so that the same files give the same bytes: sorted entries, a fixed
+    timestamp (1980-01-01, zip's epoch) and fixed permissions, whatever the build's clock."""
+    with zipfile.ZipFile(target, "w") as zf:
+        for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if os.access(path, os.X_OK) else 0o644) << 16
+            zf.writestr(info, path.read_bytes())
 
 
 def _cmake(args: list[str], spec: PlantSpec) -> None:

@@ -48,10 +48,16 @@ def ticks_for(duration: float, h: float) -> int:
 
 @dataclass
 class RunEnd:
-    """What a finished (or stopped) run reached."""
+    """What a finished run reached: its last tick and time, and why it ended early if it did.
+
+    ``ended_by`` is set when a block ended the run on purpose
+    (:attr:`RunContext.end_run`, e.g. an FMU's own stop condition): the
+    run is complete up to ``t_end``, its last row recorded.
+    """
 
     ticks: int
     t_end: float
+    ended_by: str | None = None
 
 
 class TickProfile:
@@ -222,7 +228,7 @@ class Master:
         """Time of tick ``k``."""
         return self.t0 + k * self.h
 
-    def _contexts(self) -> list[RunContext]:
+    def _contexts(self, end_run: Callable[[str, bool], None]) -> list[RunContext]:
         # Each block's stream depends on the seed and its name only, so adding
         # a block does not change the others' random numbers.
         return [
@@ -231,6 +237,7 @@ class Master:
                 self.h,
                 block.period * self.h,
                 np.random.default_rng([self.seed, zlib.crc32(block.name.encode())]),
+                end_run,
             )
             for block in self.built.blocks
         ]
@@ -275,8 +282,11 @@ class Master:
         schedule = Schedule(built, profile, check_contract)
         k = -1
         start = time.perf_counter()
+        ends: list[tuple[str, bool]] = []  # end_run requests, looked at once per tick
+        ended_by = None
         try:
-            for block, ctx in zip(built.blocks, self._contexts(), strict=True):
+            contexts = self._contexts(lambda reason, reached: ends.append((reason, reached)))
+            for block, ctx in zip(built.blocks, contexts, strict=True):
                 block.reset(ctx)
             decimation = recorder.decimation if recorder is not None else 0
             sample = recorder.sample if recorder is not None else None
@@ -305,6 +315,9 @@ class Master:
                     break
                 for update, u in updates:
                     update(t, u)
+                if ends:
+                    k, ended_by = self._end_early(k, ends, schedule, sample)
+                    break
         except KeyboardInterrupt as exc:
             raise Interrupted(
                 f"interrupted by the user at t={self.time(max(k, 0)):.6g} s (tick {k})", k, self.time(max(k, 0))
@@ -328,7 +341,30 @@ class Master:
                     block.finish()
                 except Exception as exc:  # noqa: BLE001 - logged: finishing must not hide the run's own error
                     logger.warning("block %s: finish failed: %s: %s", block.name, type(exc).__name__, exc)
+        if ended_by is not None:
+            return RunEnd(ticks=k, t_end=self.time(k), ended_by=ended_by)
         return RunEnd(ticks=n, t_end=self.time(n))
+
+    def _end_early(self, k: int, ends: list[tuple[str, bool]], schedule, sample) -> tuple[int, str]:
+        """A block ended the run after tick ``k``'s updates: the last tick and the reason.
+
+        If every block that asked reached the next tick, that tick's outputs
+        are computed and recorded as the last row (whatever the decimation,
+        as FMPy records an FMU's last step); else the run ends at tick ``k``.
+        """
+        reason = "; ".join(r for r, _ in ends)
+        if not all(reached for _, reached in ends):
+            return k, reason
+        k += 1
+        t = self.time(k)
+        outputs, _ = schedule.due(k)
+        for output, u, y in outputs:
+            output(t, u, y)
+        if not np.all(np.isfinite(self.built.memory)):
+            self._non_finite(k, t)
+        if sample is not None:
+            sample(k, t)
+        return k, reason
 
     def _non_finite(self, k: int, t: float) -> None:
         bad = int(np.flatnonzero(~np.isfinite(self.built.memory))[0])

@@ -251,6 +251,10 @@ def write_report(study: Study, result: StudyResult) -> Path:
         metrics = case.metrics or {"": None}
         for metric, value in metrics.items():
             lines.append(f"| {name} | {case.status} | {metric} | {_fmt(value)} |")
+    ended = [(name, case) for name, case in result.cases.items() if case.ended_by is not None]
+    if ended:
+        lines.append("")
+        lines += [f"- case {name} ended at t = {case.stopped_at_s:g} s: {case.ended_by}" for name, case in ended]
     if result.comparisons:
         lines += ["", "## Comparisons", "", "| comparison | definition | value |", "|---|---|---|"]
         for comp in study.comparisons:

@@ -3,7 +3,9 @@
 Each has one ``to_json`` that writes its documented file (``summary.json``
 for a study, ``sweep_run.json`` for a sweep's run) and a ``from_json`` that
 reads it back. The ``summary.json`` contract (other tools rely on it):
-``status`` ("ok" or "failed"), ``study`` (path), ``error`` (null or the
+``status`` ("ok" or "failed"; a case's may also be "terminated": a block,
+such as an FMU with its own stop condition, ended it cleanly, ``ended_by``
+saying why), ``study`` (path), ``error`` (null or the
 reason), ``sim_time_s``, ``wall_time_s``, ``cases`` (name ->
 :meth:`CaseResult.to_json`), ``metrics`` (the comparisons across cases),
 ``audits`` (case -> audit -> verdict; may be empty), ``settings``,
@@ -23,6 +25,7 @@ from .errors import CosimError
 from .recorder import Log, load_log
 
 Status = Literal["ok", "failed"]
+CaseStatus = Literal["ok", "failed", "terminated"]
 
 
 class FrozenDict(dict):
@@ -58,11 +61,13 @@ class CaseResult:
 
     ``error`` and ``stopped_at_s`` are set when the case failed (a run
     stopped at ``stopped_at_s``, or its metrics or audits could not be
-    computed); ``audits_passed`` when the case has audits; ``profile`` with
-    ``cosim run --profile``.
+    computed); ``ended_by`` and ``stopped_at_s`` when a block ended it cleanly
+    (status "terminated": every row up to ``stopped_at_s`` recorded, metrics
+    and audits computed on them); ``audits_passed`` when the case has audits;
+    ``profile`` with ``cosim run --profile``.
     """
 
-    status: Status
+    status: CaseStatus
     description: str
     log: str  # the log folder, relative to the result folder
     metrics: Mapping[str, Any] = field(default_factory=dict)
@@ -73,6 +78,7 @@ class CaseResult:
     stopped_at_s: float | None = None
     audits_passed: bool | None = None
     profile: Mapping[str, Any] | None = None
+    ended_by: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "metrics", _frozen(self.metrics))
@@ -87,6 +93,8 @@ class CaseResult:
         }
         if self.error is not None:
             out["error"] = self.error
+        if self.ended_by is not None:
+            out["ended_by"] = self.ended_by
         if self.stopped_at_s is not None:
             out["stopped_at_s"] = self.stopped_at_s
         out["sim_time_s"] = self.sim_time_s

@@ -418,6 +418,8 @@ def _run_case(
                 every_firing = n + 1 if check_contract else 0
                 end = master.run(case.duration, recorder, bar, max(1, n // 500), timings, every_firing)
                 fields["sim_time_s"] = end.t_end - case.start_time
+                if end.ended_by is not None:
+                    fields.update(status="terminated", ended_by=end.ended_by, stopped_at_s=end.t_end)
             except RunError as exc:
                 fields.update(status="failed", error=str(exc), stopped_at_s=exc.time)
                 fields["sim_time_s"] = (exc.time or case.start_time) - case.start_time
@@ -429,7 +431,7 @@ def _run_case(
         if timings is not None:
             fields["profile"] = timings.as_dict()
         fields["rows"] = recorder.rows_written
-        if fields["status"] == "ok":
+        if fields["status"] in ("ok", "terminated"):
             try:
                 log = load_log(folder)
                 fields["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}

@@ -209,8 +209,13 @@ def test_fmu_info_build_and_validate(tmp_path, msd_fmu):
     assert info["fmi_version"] == "2.0"
     assert [(p["name"], p["unit"]) for p in info["inputs"]] == [("F", "N")]
     assert {p["name"] for p in info["parameters"]} == {"m", "k", "c", "x0", "v0"}
-    assert "F                size 1   [N]" in cosim("fmu", "info", msd_fmu[3]).stdout
+    assert info["feedthrough"] is False and info["feedthrough_rule"] == (
+        "every output lists its dependencies, and none is an input"
+    )
+    text = cosim("fmu", "info", msd_fmu[3]).stdout
+    assert "F                size 1   [N]" in text
+    assert "direct feedthrough: no (every output lists its dependencies, and none is an input)" in text
     done = cosim("fmu", "build", "msd", "--out", tmp_path, "--fmi-version", "2")
     assert done.returncode == 0, done.stderr
-    built = tmp_path / "msd.fmu"
+    built = tmp_path / "msd_fmi2.fmu"
     assert cosim("fmu", "validate", built).stdout.strip().endswith("valid")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,6 +147,72 @@ def test_fmu_error_mid_run_raises_with_the_fmus_own_message(faulty_fmu, version)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_an_fmu_that_ends_the_simulation_ends_the_run_cleanly_as_fmpy_does(faulty_fmu, version):
+    """FMI 2's fmi2Discard with fmi2Terminated and FMI 3's terminateSimulation: the run ends
+    cleanly with the FMU's reason, and its rows are FMPy's, the last one (t = 0.05) included."""
+    from fmpy import simulate_fmu
+
+    block, master = _faulty(faulty_fmu[version], terminate_time=0.05, gain=2.0)
+    rows = []
+
+    class Rows:
+        decimation = 10
+
+        def sample(self, k, t):
+            rows.append((t, float(master.built.outputs["plant"].y[0])))
+
+    end = master.run(1.0, recorder=Rows())
+    block.close()
+    assert end.ended_by is not None and "the model ends the simulation at t=0.05" in end.ended_by
+    assert end.t_end == pytest.approx(0.05) and end.ticks == 50
+    reference = simulate_fmu(
+        str(faulty_fmu[version]),
+        start_values={"terminate_time": 0.05, "gain": 2.0, "u": 1.0},
+        stop_time=1.0,
+        step_size=1e-3,
+        output_interval=1e-2,
+        output=["y"],
+    )
+    assert [t for t, _ in rows] == pytest.approx(list(reference["time"]), abs=1e-12)
+    assert np.array_equal([y for _, y in rows], reference["y"])  # y = 2 t, row by row
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_terminated_case_keeps_its_rows_and_metrics_and_says_why(faulty_fmu, version, tmp_path):
+    from cosim.results import StudyResult
+    from cosim.runner import run_study
+    from cosim.study import load_study
+
+    study = tmp_path / "ends.toml"
+    study.write_text(
+        f"""[study]
+duration = 1.0
+step = 0.001
+[plant]
+fmu = "{(Path(__file__).parent / "fmus" / "faulty").as_posix()}"
+fmi_version = {version}
+feedthrough = false
+parameters = {{ terminate_time = 0.25, gain = 2.0 }}
+[blocks.u]
+type = "Constant"
+parameters = {{ value = 1.0, unit = "1" }}
+[wires]
+"plant.u" = "u.y"
+[metrics.y_final]
+kind = "final"
+signal = "plant.y"
+"""
+    )
+    result = run_study(load_study(study), tmp_path / "out", progress=False)
+    case = result.cases["default"]
+    assert result.status == "ok" and case.status == "terminated" and case.stopped_at_s == pytest.approx(0.25)
+    assert "terminate_time" in case.ended_by
+    assert case.metrics["y_final"] == pytest.approx(0.5, abs=1e-12)  # y = 2 t at the FMU's last step
+    again = StudyResult.read(tmp_path / "out").cases["default"]
+    assert again.status == "terminated" and again.ended_by == case.ended_by
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_warning_is_logged_and_the_run_goes_on(faulty_fmu, version, caplog):
     block, master = _faulty(faulty_fmu[version], warning_time=0.9)
     with caplog.at_level(logging.WARNING, logger="cosim.fmu"):
@@ -224,6 +291,122 @@ def test_direct_feedthrough_output_sees_the_input_of_the_same_tick(faulty_fmu, v
     t = np.arange(100) * 1e-3
     assert out.y[0] == pytest.approx(3.0 * np.sum(np.sin(2 * np.pi * 2.0 * t)) * 1e-3, abs=1e-12)
     plant.close()
+
+
+def _edited(fmu: Path, out: Path, edit) -> Path:
+    """A copy of ``fmu`` whose modelDescription.xml is ``edit(text)``: another exporter's FMU."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            target.writestr(item, data)
+    return out
+
+
+def _set_attribute(xml: str, element: str, name: str, value: str) -> str:
+    """``element``'s attribute ``name`` set to ``value`` (replaced or added), in the first such element."""
+    import re
+
+    opening = re.search(rf"<{element}\b[^>]*", xml)
+    tag = opening.group(0)
+    closing = "/" if tag.endswith("/") else ""  # <CoSimulation ... /> in FMI 3
+    tag = re.sub(rf'\s{name}="[^"]*"', "", tag.removesuffix("/")).rstrip() + f' {name}="{value}"' + closing
+    return xml[: opening.start()] + tag + xml[opening.end() :]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_outputs_without_dependencies_depend_on_every_input_as_fmi_says(faulty_fmu, version, tmp_path):
+    """An exporter that leaves out ``dependencies`` (FMI 2.0 2.2.8, FMI 3.0 2.4.8: then the output
+    depends on every input): the direct output sees the input of its own tick, where FMPy, which
+    samples after each step before the next input, shows the same value one row later."""
+    import re
+
+    from fmpy import simulate_fmu
+
+    fmu = _edited(faulty_fmu[version], tmp_path / "nodeps.fmu", lambda xml: re.sub(r' dependencies="[^"]*"', "", xml))
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", fmu, parameters={"gain": 3.0}))
+    d.add(Sine("u", amplitude=1.0, frequency=2.0, unit="1"))
+    d.connect("u.y", "plant.u")
+    assert plant.feedthrough is True
+    assert "without 'dependencies' depend on every input (the FMI default)" in plant.feedthrough_rule.rule
+    master = Master(d, 1e-3)
+    rows = []
+
+    class Rows:
+        decimation = 1
+
+        def sample(self, k, t):
+            out = master.built.outputs["plant"]
+            rows.append((t, float(out.direct[0]), float(out.y[0])))
+
+    master.run(0.2, recorder=Rows())
+    plant.close()
+    t, direct, y = np.array(rows).T
+    assert np.allclose(direct, 3.0 * np.sin(2 * np.pi * 2.0 * t), rtol=0, atol=1e-14)  # the same tick's input
+    table = np.array([(x, np.sin(2 * np.pi * 2.0 * x)) for x in t], dtype=[("time", float), ("u", float)])
+    reference = simulate_fmu(
+        str(fmu), start_values={"gain": 3.0}, input=table, stop_time=0.2, step_size=1e-3, output=["direct", "y"]
+    )
+    assert np.allclose(direct[:-1], reference["direct"][1:], rtol=0, atol=1e-14)
+    assert np.allclose(y, reference["y"], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_an_empty_dependencies_list_means_no_feedthrough(faulty_fmu, version, tmp_path):
+    import re
+
+    emptied = _edited(
+        faulty_fmu[version],
+        tmp_path / "empty.fmu",
+        lambda xml: re.sub(r' dependencies="[^"]*"', ' dependencies=""', xml),
+    )
+    fmu = emptied
+    block = FmuBlock("plant", fmu)
+    assert block.feedthrough is False and "none is an input" in block.feedthrough_rule.rule
+    block.close()
+    forced = FmuBlock("plant", faulty_fmu[version], feedthrough=False)
+    assert forced.feedthrough is False and forced.feedthrough_rule.rule.startswith("set by the study")
+    forced.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_an_fmu_instantiable_once_per_process_gets_one_instance_at_a_time(faulty_fmu, version, tmp_path):
+    from cosim.block import RunContext
+    from cosim.errors import FmuLoadError
+
+    fmu = _edited(
+        faulty_fmu[version],
+        tmp_path / "once.fmu",
+        lambda xml: _set_attribute(xml, "CoSimulation", "canBeInstantiatedOnlyOncePerProcess", "true"),
+    )
+    ctx = RunContext(0.0, 1e-3, 1e-3, np.random.default_rng(0))
+    first, second = FmuBlock("first", fmu), FmuBlock("second", fmu)
+    first.reset(ctx)
+    with pytest.raises(FmuLoadError, match="only once per process.*'first' holds its instance.*'second'"):
+        second.reset(ctx)
+    first.close()
+    second.reset(ctx)  # the first instance is freed: now the second may have one
+    second.close()
+
+
+def test_an_instantiation_failure_of_a_tool_coupling_fmu_says_the_tool_is_needed(faulty_fmu, tmp_path):
+    import re
+
+    from cosim.block import RunContext
+    from cosim.errors import FmuLoadError
+
+    def edit(xml: str) -> str:  # a GUID the binary does not know makes fmi2Instantiate fail
+        xml = re.sub(r'guid="[^"]*"', 'guid="{00000000-0000-0000-0000-000000000000}"', xml, count=1)
+        return _set_attribute(xml, "CoSimulation", "needsExecutionTool", "true")
+
+    block = FmuBlock("plant", _edited(faulty_fmu[2], tmp_path / "tool.fmu", edit))
+    with pytest.raises(FmuLoadError, match="needsExecutionTool"):
+        block.reset(RunContext(0.0, 1e-3, 1e-3, np.random.default_rng(0)))
+    block.close()
 
 
 def test_loop_through_a_feedthrough_fmu_is_an_algebraic_loop(faulty_fmu):

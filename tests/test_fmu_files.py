@@ -32,6 +32,13 @@ def _break_xml(data: bytes) -> bytes:
     return data.replace(b"<ModelVariables>", b"<ModelVars>")
 
 
+def _scheduled_only(data: bytes) -> bytes:
+    """FMI 3 with Scheduled Execution as its only interface."""
+    import re
+
+    return re.sub(rb"<CoSimulation\b[^>]*/>", b'<ScheduledExecution modelIdentifier="msd"/>', data, count=1)
+
+
 def _other_platform(src, dst):
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.infolist():
@@ -60,6 +67,10 @@ CASES = {
     "zip slip": (
         lambda src, tmp: _rewrite(src, tmp / "slip.fmu", extra=[("../../evil.txt", b"x")]),
         "zip entry '../../evil.txt' would be extracted outside the extraction folder",
+    ),
+    "scheduled execution only": (
+        lambda src, tmp: _rewrite(src, tmp / "se.fmu", replace={"modelDescription.xml": _scheduled_only}),
+        r"not a co-simulation FMU \(scheduled execution only\)",
     ),
     "absolute entry": (
         lambda src, tmp: _rewrite(src, tmp / "abs.fmu", extra=[("/etc/evil.txt", b"x")]),
@@ -114,3 +125,20 @@ def test_fmi3_array_variables_are_refused_clearly(msd_fmu, tmp_path):
     path = _rewrite(msd_fmu[3], tmp_path / "arr.fmu", replace={"modelDescription.xml": arrayed})
     with pytest.raises(FmuLoadError, match="output 'x' is an FMI 3 array variable"):
         FmuBlock("plant", path)
+
+
+def test_an_fmu_that_would_extract_past_the_cap_is_refused_before_extracting(msd_fmu, tmp_path, monkeypatch):
+    """A small archive that inflates far beyond itself (here 8 MiB of zeros in about 8 kB) against
+    a 4 MiB cap: refused, naming the sizes and the setting, nothing extracted."""
+    bomb = _rewrite(msd_fmu[3], tmp_path / "bomb.fmu")
+    with zipfile.ZipFile(bomb, "a", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("resources/zeros.bin", bytes(8 << 20))
+    assert bomb.stat().st_size < 1 << 20
+    monkeypatch.setenv("COSIM_FMU_MAX_BYTES", str(4 << 20))
+    with pytest.raises(FmuLoadError, match=r"would extract to 8\.\d MiB, over the 4 MiB cap.*COSIM_FMU_MAX_BYTES"):
+        open_fmu(bomb)
+    monkeypatch.setenv("COSIM_FMU_MAX_BYTES", str(16 << 20))
+    open_fmu(bomb).close()  # under a larger cap it opens
+    monkeypatch.setenv("COSIM_FMU_MAX_BYTES", "lots")
+    with pytest.raises(FmuLoadError, match="COSIM_FMU_MAX_BYTES must be a whole number"):
+        open_fmu(bomb)

@@ -47,6 +47,21 @@ def test_changed_source_changes_the_build(tmp_path, msd_fmu):
     assert rebuilt.read_bytes() != msd_fmu[3].read_bytes()
 
 
+def test_builds_are_byte_reproducible_and_copies_keep_the_versions_apart(tmp_path, monkeypatch):
+    """Two builds of the same sources in two empty caches, minutes apart or not, give the same
+    bytes (fixed zip timestamps and order); --out holds the FMI 2.0 and 3.0 builds side by side."""
+    import hashlib
+
+    digests = {}
+    for cache in ("first", "second"):
+        monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / cache))
+        for version in (2, 3):
+            built = build_fmu(ROOT / "fmus" / "msd", version, out_dir=tmp_path / cache / "out")
+            digests.setdefault(version, set()).add(hashlib.sha256(built.read_bytes()).hexdigest())
+    assert all(len(d) == 1 for d in digests.values()) and digests[2] != digests[3]
+    assert sorted(p.name for p in (tmp_path / "second" / "out").iterdir()) == ["msd.fmu", "msd_fmi2.fmu"]
+
+
 def test_compiler_error_is_reported_with_its_output(tmp_path):
     plant = tmp_path / "broken"
     shutil.copytree(ROOT / "fmus" / "msd", plant)

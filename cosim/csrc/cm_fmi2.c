@@ -161,13 +161,20 @@ NO_VARIABLES_OF_TYPE(fmi2SetString, const fmi2String)
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    cm_status status;
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     CHECK_INSTANCE(c);
     if (!INST->initialized) {
         cm_log(INST, CM_ERROR, "logStatusError", "fmi2DoStep called before initialization");
         return fmi2Error;
     }
-    return (fmi2Status)cm_step(INST, currentCommunicationPoint, communicationStepSize);
+    status = cm_step(INST, currentCommunicationPoint, communicationStepSize);
+    /* FMI 2.0 section 4.2.2: a step that ends the simulation returns fmi2Discard, and
+     * fmi2GetBooleanStatus(fmi2Terminated) then says so. */
+    if (INST->terminate_requested && status <= CM_WARNING) {
+        return fmi2Discard;
+    }
+    return (fmi2Status)status;
 }
 
 /* Not offered (the model description says so); each call is an error. */
@@ -217,13 +224,19 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetStatus");
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetRealStatus");
+    CHECK_INSTANCE(c);
+    if (s != fmi2LastSuccessfulTime || !value) { NOT_OFFERED("fmi2GetRealStatus of this kind"); }
+    *value = INST->time;
+    return fmi2OK;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetIntegerStatus");
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetBooleanStatus");
+    CHECK_INSTANCE(c);
+    if (s != fmi2Terminated || !value) { NOT_OFFERED("fmi2GetBooleanStatus of this kind"); }
+    *value = INST->terminate_requested ? fmi2True : fmi2False;
+    return fmi2OK;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetStringStatus");

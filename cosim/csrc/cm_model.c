@@ -29,6 +29,21 @@ void cm_set_defaults(cm_instance *inst) {
     inst->time = 0.0;
     inst->initialized = 0;
     inst->inputs_changed = 0;
+    inst->terminate_requested = 0;
+}
+
+void cm_request_termination(cm_instance *inst, const char *format, ...) {
+    char message[1024];
+    va_list args;
+    inst->terminate_requested = 1;
+    if (!inst->log) {
+        return;
+    }
+    /* Logged whatever the importer asked: it is the only place the reason can go. */
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    inst->log(inst, CM_OK, "logEvents", message);
 }
 
 long cm_bad_reference(const unsigned int *vr, size_t nvr) {
@@ -72,6 +87,10 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     if (!(h > 0.0) || !isfinite(h)) {
         cm_log(inst, CM_ERROR, "logStatusError",
                "communication step size must be positive and finite, got %g", h);
+        return CM_ERROR;
+    }
+    if (inst->terminate_requested) {
+        cm_log(inst, CM_ERROR, "logStatusError", "doStep after the model ended the simulation at t=%g", inst->time);
         return CM_ERROR;
     }
     /* The importer's time is authoritative: no drift from summing steps. */

@@ -34,6 +34,7 @@ struct cm_instance {
     double time;                     /* model time (s) */
     int initialized;                 /* exitInitializationMode has run */
     int inputs_changed;              /* outputs must be recomputed before a get */
+    int terminate_requested;         /* the model asked to end the simulation (cm_request_termination) */
     int logging_on;
     char name[128];
     void *env;                       /* the importer's environment pointer */
@@ -59,6 +60,11 @@ cm_status cm_model_outputs(cm_instance *inst);
 void cm_log(cm_instance *inst, cm_status status, const char *category,
             const char *format, ...);
 void cm_set_defaults(cm_instance *inst);
+/* Ends the simulation at the current step, on purpose (a model's own stop
+ * condition): the reason is always logged, and the wrappers report it as FMI
+ * defines (FMI 2: doStep returns fmi2Discard and fmi2Terminated is true; FMI 3:
+ * terminateSimulation). Further steps are refused. */
+void cm_request_termination(cm_instance *inst, const char *format, ...);
 /* Integrates from inst->time over h with RK4 sub-steps no longer than the
  * plant's sub-step (CM_MAX_SUBSTEP, or its parameter internal_step), then
  * refreshes the outputs. */

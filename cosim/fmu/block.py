@@ -14,12 +14,18 @@ from ..block import Block, RunContext, Signals
 from ..errors import FmuInitError, FmuLoadError, FmuStatusError
 from .files import FmuFile, open_fmu
 from .messages import Fmi2Callbacks, MessageLog, status_name
-from .ports import REAL_TYPES, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
+from .ports import REAL_TYPES, Feedthrough, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
 from .settings import resolve_settings
 
 logger = logging.getLogger("cosim.fmu")
 
+# fmi2StatusKind values (fmi2FunctionTypes.h)
+_FMI2_LAST_SUCCESSFUL_TIME = 2
+_FMI2_TERMINATED = 3
+
 _instance_counter = 0
+# FMUs that declare canBeInstantiatedOnlyOncePerProcess, by identifier: the block holding the instance.
+_ONLY_INSTANCE: dict[str, tuple[str, int]] = {}  # identifier -> (block name, id(block))
 
 
 class FmuBlock(Block):
@@ -42,8 +48,9 @@ class FmuBlock(Block):
         Ask the FMU for debug messages (errors and warnings always arrive).
     feedthrough
         Override the model structure's answer to whether an output depends on
-        an input at the same instant. Without dependency information
-        co-simulation outputs are taken to depend on the state only.
+        an input at the same instant. Without it, the model structure is read
+        as FMI defines it: an output without ``dependencies`` depends on
+        every input (see :func:`~cosim.fmu.ports.model_feedthrough`).
 
     Raises
     ------
@@ -87,7 +94,11 @@ class FmuBlock(Block):
         ]  # only Float64 signals become ports
         self._in_vars = [v for group in in_members for v in group]
         self._out_vars = [v for group in out_members for v in group]
-        self.feedthrough = model_feedthrough(md, self._in_vars) if feedthrough is None else bool(feedthrough)
+        structure = model_feedthrough(md, self._in_vars)
+        if feedthrough is not None:
+            structure = Feedthrough(bool(feedthrough), f"set by the study (the model structure says: {structure.rule})")
+        self.feedthrough_rule = structure
+        self.feedthrough = structure.direct
         self._settings = resolve_settings(self.file.variables, parameters or {}, start or {}, self.file.path.name)
         self._slave = None
         self._initialized = False
@@ -98,6 +109,14 @@ class FmuBlock(Block):
     def _instantiate(self) -> None:
         global _instance_counter
         md, file = self.file.model_description, self.file
+        once = bool(md.coSimulation.canBeInstantiatedOnlyOncePerProcess)
+        if once and file.identifier in _ONLY_INSTANCE:
+            raise FmuLoadError(
+                f"FMU {file.path.name} can be instantiated only once per process "
+                f"(canBeInstantiatedOnlyOncePerProcess), and block '{_ONLY_INSTANCE[file.identifier][0]}' "
+                f"holds its instance: block '{self.name}' cannot have a second one (run it in another "
+                "process, e.g. a sweep worker)"
+            )
         _instance_counter += 1
         instance_name = f"{self.name}#{_instance_counter}"
         kwargs = dict(
@@ -119,7 +138,16 @@ class FmuBlock(Block):
                 self._slave = FMU3Slave(**kwargs)
                 self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
         except Exception as exc:
-            raise FmuLoadError(f"FMU {file.path.name}: could not instantiate: {exc}" + self.fmu_log.tail()) from exc
+            hint = (
+                " (the FMU declares needsExecutionTool: the tool it was exported from must be installed here)"
+                if md.coSimulation.needsExecutionTool
+                else ""
+            )
+            raise FmuLoadError(
+                f"FMU {file.path.name}: could not instantiate: {exc}{hint}" + self.fmu_log.tail()
+            ) from exc
+        if once:
+            _ONLY_INSTANCE[file.identifier] = (self.name, id(self))
         self._bind_calls()
 
     def _fmi3_log(self, env, status, category, message) -> None:
@@ -205,6 +233,7 @@ class FmuBlock(Block):
         self._initialized = self._terminated = False
         self._dt = ctypes.c_double(ctx.dt)
         self._t = ctypes.c_double(ctx.t0)
+        self._end_run = ctx.end_run
         self.fmu_log.clear()
         self.warnings = 0
         for var, value in self._settings:
@@ -275,10 +304,36 @@ class FmuBlock(Block):
             self._set_inputs(t)
         self._t.value = t  # one ctypes double, reused: no allocation per step
         status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
-        if status:
+        if status == 2 and self.file.fmi_version == 2 and self._fmi2_terminated():
+            self._ended(t, self._slave.getRealStatus(_FMI2_LAST_SUCCESSFUL_TIME))
+        elif status:
             self._status(status, "doStep", t)
-        if self._terminate_flag is not None and self._terminate_flag.value:
-            raise FmuStatusError(f"FMU {self.name} requested termination at t={t:.6g} s" + self.fmu_log.tail(), time=t)
+        elif self._terminate_flag is not None and self._terminate_flag.value:
+            self._ended(t, self._last_time.value)
+
+    def _fmi2_terminated(self) -> bool:
+        """After fmi2Discard from doStep: whether the FMU ended the simulation (fmi2Terminated)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return bool(self._slave.getBooleanStatus(_FMI2_TERMINATED))
+        except FMICallException:
+            return False  # the FMU does not say: a plain discard, an error below
+
+    def _ended(self, t: float, reached_time: float) -> None:
+        """The FMU ended the simulation on purpose in its step from ``t``: end the run cleanly.
+
+        FMI 2.0 section 4.2.2 (doStep's fmi2Discard with fmi2Terminated) and FMI 3.0
+        section 4.2.4 (terminateSimulation): the FMU is valid up to its last
+        successful time; it must not be stepped again.
+        """
+        step_end = t + self._dt.value
+        reached = abs(reached_time - step_end) <= 1e-9 * (1.0 + abs(step_end))
+        said = self.fmu_log.lines[-1] if self.fmu_log.lines else "no reason given"
+        reason = f"FMU {self.name} ended the simulation at t={reached_time:.6g} s ({said})"
+        if self._end_run is None:
+            raise FmuStatusError(reason + self.fmu_log.tail(), time=t)
+        self._end_run(reason, reached)
 
     def _status(self, status: int, what: str, t: float) -> None:
         if status == 1:
@@ -305,6 +360,8 @@ class FmuBlock(Block):
         if slave is not None:
             from fmpy import freeLibrary
 
+            if _ONLY_INSTANCE.get(self.file.identifier, (None, None))[1] == id(self):
+                del _ONLY_INSTANCE[self.file.identifier]
             try:
                 if getattr(slave, "component", None):
                     slave.freeInstance()  # frees the instance and FMPy's library handle

@@ -4,6 +4,7 @@ description, co-simulation, a binary for this platform; extracted to a private f
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import tempfile
 import zipfile
@@ -69,8 +70,28 @@ def binary_platform(fmi_version: int) -> str:
     return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
 
 
+# The most an FMU may extract to (bytes; COSIM_FMU_MAX_BYTES overrides): a plant with large
+# resources stays well under it, a zip bomb (a small archive that inflates to gigabytes) does not.
+DEFAULT_MAX_EXTRACTED = 1 << 30
+
+
+def max_extracted_bytes() -> int:
+    """The extraction cap in bytes: ``$COSIM_FMU_MAX_BYTES`` or :data:`DEFAULT_MAX_EXTRACTED`."""
+    text = os.environ.get("COSIM_FMU_MAX_BYTES", "")
+    try:
+        return int(text) if text else DEFAULT_MAX_EXTRACTED
+    except ValueError:
+        raise FmuLoadError(f"COSIM_FMU_MAX_BYTES must be a whole number of bytes, got {text!r}") from None
+
+
 def _safe_members(zf: zipfile.ZipFile, path: Path) -> list[zipfile.ZipInfo]:
     members = zf.infolist()
+    total, cap = sum(info.file_size for info in members), max_extracted_bytes()
+    if total > cap:
+        raise FmuLoadError(
+            f"{path}: the archive would extract to {total / 2**20:.1f} MiB, over the {cap / 2**20:.0f} MiB "
+            "cap; refusing to extract it (set COSIM_FMU_MAX_BYTES to allow a larger FMU)"
+        )
     for info in members:
         name = info.filename
         parts = PurePosixPath(name).parts
@@ -123,12 +144,21 @@ def open_fmu(path: Path | str) -> FmuFile:
         if not version:
             raise FmuLoadError(f"{path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
         if md.coSimulation is None:
-            raise FmuLoadError(f"{path}: not a co-simulation FMU (model exchange only)")
+            raise FmuLoadError(
+                f"{path}: not a co-simulation FMU ({_interfaces(md)}); the master steps co-simulation FMUs"
+            )
         _check_binary(path, unzip_dir, version, md.coSimulation.modelIdentifier)
         return FmuFile(path, sha256_file(path), md, unzip_dir, version)
     except BaseException:
         shutil.rmtree(unzip_dir, ignore_errors=True)
         raise
+
+
+def _interfaces(md) -> str:
+    """The interfaces an FMU offers, for a message."""
+    parts = (("model exchange", md.modelExchange), ("scheduled execution", getattr(md, "scheduledExecution", None)))
+    offered = [name for name, part in parts if part is not None]
+    return " and ".join(offered) + " only" if offered else "no interface declared"
 
 
 def _check_binary(path: Path, unzip_dir: Path, version: int, identifier: str) -> None:

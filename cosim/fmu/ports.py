@@ -215,7 +215,45 @@ def map_ports(
     return [rename(p) for p in in_ports], [rename(p) for p in out_ports], port_maps
 
 
-def model_feedthrough(md: Any, in_vars: list[Any]) -> bool:
-    """Whether the model structure says an output depends on an input at the same instant."""
+@dataclass(frozen=True)
+class Feedthrough:
+    """Whether an FMU's outputs depend on its inputs at the same instant, and by which rule.
+
+    ``rule`` says how the model structure was read: FMI's default (an output
+    without ``dependencies`` depends on every input), the listed
+    dependencies (with their ``dependenciesKind``), or the study's override.
+    """
+
+    direct: bool
+    rule: str
+    outputs: tuple[str, ...] = ()  # the outputs that depend on an input, by variable name
+
+
+def model_feedthrough(md: Any, in_vars: list[Any]) -> Feedthrough:
+    """Read the model structure's output dependencies as the FMI standard defines them.
+
+    FMI 2.0 (section 2.2.8) and FMI 3.0 (section 2.4.8): an output whose
+    ``dependencies`` attribute is absent depends on every known, the inputs
+    included; an empty list means none; otherwise the listed knowns. Every
+    ``dependenciesKind`` (``dependent``, ``constant``, ``fixed``, ``tunable``,
+    ``discrete``) says how a listed input enters the output, and each one
+    enters it at the same instant, so each is a direct feedthrough.
+    """
     inputs = {id(v) for v in in_vars}
-    return any(any(id(d) in inputs for d in (u.dependencies or [])) for u in md.outputs)
+    if not inputs:
+        return Feedthrough(False, "the FMU has no inputs")
+    by_default, listed = [], []
+    for unknown in md.outputs:
+        if unknown.dependencies is None:
+            by_default.append(unknown.variable.name)
+            continue
+        if any(id(d) in inputs for d in unknown.dependencies):
+            listed.append(unknown.variable.name)
+    if by_default:
+        rule = f"{len(by_default)} output(s) without 'dependencies' depend on every input (the FMI default)"
+        if listed:
+            rule += f"; {len(listed)} list an input among their dependencies"
+        return Feedthrough(True, rule, tuple(by_default + listed))
+    if listed:
+        return Feedthrough(True, f"{len(listed)} output(s) list an input among their dependencies", tuple(listed))
+    return Feedthrough(False, "every output lists its dependencies, and none is an input")

@@ -30,6 +30,9 @@ cm_status cm_model_outputs(cm_instance *inst) {
         cm_log(inst, CM_ERROR, "logStatusError", "injected fault at t=%g", inst->time);
         return CM_ERROR;
     }
+    if (inst->initialized && !inst->terminate_requested && reached(inst, inst->r[VR_terminate_time])) {
+        cm_request_termination(inst, "the model ends the simulation at t=%g (terminate_time)", inst->time);
+    }
     if (reached(inst, inst->r[VR_warning_time])) {
         cm_log(inst, CM_WARNING, "logStatusWarning", "injected warning at t=%g", inst->time);
         return CM_WARNING;
