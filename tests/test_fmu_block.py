@@ -409,6 +409,47 @@ def test_an_instantiation_failure_of_a_tool_coupling_fmu_says_the_tool_is_needed
     block.close()
 
 
+def _typed_parameters(xml: str) -> str:
+    """FMI 3: an enumeration type and parameters of other types, as a Modelica tool exports them,
+    and a declared range on ``gain``."""
+    types = (
+        "<TypeDefinitions>"
+        '<EnumerationType name="Mode"><Item name="off" value="0"/><Item name="on" value="1"/>'
+        '<Item name="hold" value="3"/></EnumerationType></TypeDefinitions>'
+    )
+    variables = (
+        '<UInt8 name="level" valueReference="101" causality="parameter" variability="fixed" start="1"/>'
+        '<Int16 name="offset" valueReference="102" causality="parameter" variability="fixed" start="0"/>'
+        '<Enumeration name="mode" valueReference="103" declaredType="Mode" causality="parameter" '
+        'variability="fixed" start="1"/>'
+        '<Float32 name="scale" valueReference="104" causality="parameter" variability="fixed" start="1"/>'
+    )
+    xml = xml.replace("</UnitDefinitions>", "</UnitDefinitions>" + types, 1).replace(
+        "</ModelVariables>", variables + "</ModelVariables>", 1
+    )
+    return xml.replace('name="gain" ', 'name="gain" min="0" max="10" ', 1)
+
+
+@pytest.mark.parametrize(
+    ("parameters", "message"),
+    [
+        ({"level": 300}, r"'level' .* is UInt8, which holds 0\.\.255; got 300"),
+        ({"level": -1}, r"is UInt8, which holds 0\.\.255; got -1"),
+        ({"offset": 40000}, r"is Int16, which holds -32768\.\.32767; got 40000"),
+        ({"mode": 2}, r"'mode' .* is an enumeration of 0 \(off\), 1 \(on\), 3 \(hold\); got 2"),
+        ({"scale": 1e39}, r"is Float32, which holds magnitudes up to 3\.403e\+38"),
+        ({"gain": 20.0}, r"'gain' .* must lie in its declared range 0\.\.10 \(min\.\.max\); got 20\.0"),
+        ({"level": 2.5}, r"'level' .* is UInt8; got float 2\.5"),
+    ],
+)
+def test_start_values_out_of_their_types_range_are_refused_before_running(faulty_fmu, tmp_path, parameters, message):
+    """A UInt8 set to 300 would wrap to 44 in the FMU; each out-of-range value is refused at load."""
+    fmu = _edited(faulty_fmu[3], tmp_path / "typed.fmu", _typed_parameters)
+    with pytest.raises(InputError, match=message):
+        FmuBlock("plant", fmu, parameters=parameters)
+    FmuBlock("plant", fmu, parameters={"level": 255, "offset": -32768, "mode": 3, "gain": 10.0}).close()
+
+
 def test_loop_through_a_feedthrough_fmu_is_an_algebraic_loop(faulty_fmu):
     from cosim.errors import DiagramError
     from cosim.library import Gain

@@ -52,8 +52,25 @@ def resolve_settings(variables: dict[str, Any], parameters: dict, start: dict, f
     return settings
 
 
+# The values each FMI integer type holds (FMI 2.0's Integer is a 32-bit int).
+INTEGER_RANGES = {
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "Int32": (-(2**31), 2**31 - 1),
+    "Integer": (-(2**31), 2**31 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+FLOAT32_MAX = 3.4028234663852886e38
+
+
 def checked_value(var: Any, value: Any, fmu: str) -> Any:
-    """``value`` if it suits the variable's type (a Float64 as float), else an InputError naming it."""
+    """``value`` if it suits the variable: its type (a Float64 as float), its type's range (UInt8
+    0..255, ...), an enumeration's items, and the variable's own ``min`` and ``max``; else an
+    InputError naming the variable, the value and what it allows."""
     kind = var.type
     ok = {
         "Boolean": isinstance(value, bool),
@@ -67,4 +84,29 @@ def checked_value(var: Any, value: Any, fmu: str) -> Any:
             ok = isinstance(value, int) and not isinstance(value, bool)
     if not ok:
         raise InputError(f"'{var.name}' of FMU {fmu} is {kind}; got {type(value).__name__} {value!r}")
+    _check_range(var, value, fmu)
     return value
+
+
+def _check_range(var: Any, value: Any, fmu: str) -> None:
+    """The type's range, an enumeration's items and the declared ``min`` / ``max`` (FMI: min <= start <= max)."""
+    kind, where = var.type, f"'{var.name}' of FMU {fmu}"
+    if kind in INTEGER_RANGES:
+        low, high = INTEGER_RANGES[kind]
+        if not low <= value <= high:
+            raise InputError(f"{where} is {kind}, which holds {low}..{high}; got {value}")
+    if kind == "Float32" and abs(value) > FLOAT32_MAX:
+        raise InputError(f"{where} is Float32, which holds magnitudes up to {FLOAT32_MAX:.4g}; got {value!r}")
+    if kind == "Enumeration":
+        items = {int(item.value): item.name for item in getattr(var.declaredType, "items", None) or []}
+        if items and value not in items:
+            listed = ", ".join(f"{v} ({n})" for v, n in sorted(items.items()))
+            raise InputError(f"{where} is an enumeration of {listed}; got {value}")
+    if kind in ("Boolean", "String"):
+        return
+    declared = var.declaredType
+    low = var.min if var.min is not None else getattr(declared, "min", None)
+    high = var.max if var.max is not None else getattr(declared, "max", None)
+    if low is not None and value < float(low) or high is not None and value > float(high):
+        bounds = f"{low if low is not None else '-inf'}..{high if high is not None else 'inf'}"
+        raise InputError(f"{where} must lie in its declared range {bounds} (min..max); got {value!r}")
