@@ -55,6 +55,12 @@ class Port:
     feedthrough
         For an input of a feedthrough block: False when ``output`` never reads
         it (only ``update`` does), so a wire into it closes no algebraic loop.
+    kind
+        The value's type: ``"Float64"`` (every block port), or for an FMU's
+        port its FMI type (``"Int32"``, ``"UInt8"``, ``"Boolean"``,
+        ``"Enumeration"``, ``"Float32"``, ...). The signal memory holds every
+        value as a float64 (integers exactly up to 2^53); the FMU block
+        converts, checking each value fits, and the log records the type.
     """
 
     name: str
@@ -65,6 +71,7 @@ class Port:
     initial: float | tuple[float, ...] = 0.0
     description: str = field(default="", compare=False)
     feedthrough: bool = True
+    kind: str = "Float64"
 
     def __post_init__(self) -> None:
         if not self.name or self.name.startswith("_"):

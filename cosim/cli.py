@@ -222,9 +222,10 @@ def _fmu_info(args: argparse.Namespace) -> int:
     for kind in ("inputs", "outputs"):
         print(f"  {kind}:")
         for p in info[kind]:
-            print(f"    {p['name']:<16} size {p['size']:<3} [{p['unit']}]  {p['description']}")
+            kind = "" if p["kind"] == "Float64" else f" {p['kind']}"
+            print(f"    {p['name']:<16} size {p['size']:<3} [{p['unit']}]{kind}  {p['description']}")
     if info["not_ports"]:
-        print("  inputs/outputs not exposed as ports (not Float64): " + ", ".join(info["not_ports"]))
+        print("  inputs/outputs not exposed as ports (strings, binaries, clocks): " + ", ".join(info["not_ports"]))
     print("  parameters:")
     for p in info["parameters"]:
         print(f"    {p['name']:<16} = {p['start']:<10} [{p['unit']}]  {p['description']}")
@@ -232,7 +233,7 @@ def _fmu_info(args: argparse.Namespace) -> int:
 
 
 def _port(port) -> dict:
-    return {"name": port.name, "size": port.size, "unit": port.unit, "description": port.description}
+    return {"name": port.name, "size": port.size, "unit": port.unit, "kind": port.kind, "description": port.description}
 
 
 def _fmu_validate(args: argparse.Namespace) -> int:

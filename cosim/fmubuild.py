@@ -37,8 +37,9 @@ from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
 
-BUILDER_VERSION = "4"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
-# 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation)
+BUILDER_VERSION = "5"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
+# 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation);
+# 5: variables of every FMI numeric type and Boolean (`type`), each value reference type-checked
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -66,14 +67,19 @@ _VARIABLE_KEYS = {
     "feedthrough": key(bool),
     "role": key(str),
     "pair": key(str),
+    "type": key(str),
 }
+# The variable types a plant may declare (each held as a double in the C model: the integer
+# types exactly up to 2^53), in cm_type's order; FMI 2.0 has three of them.
+TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean")
+FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
 _CAUSALITIES = ("input", "output", "parameter")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
 @dataclass(frozen=True)
 class VariableSpec:
-    """A Float64 variable (or array of them) of a plant."""
+    """A variable (or array of them) of a plant: Float64 unless ``type`` says otherwise."""
 
     name: str
     causality: str
@@ -84,6 +90,7 @@ class VariableSpec:
     feedthrough: bool = False  # an output that depends on the inputs at the same instant
     role: str | None = None  # "effort" or "flow": a power port
     pair: str | None = None  # for an effort: the flow variable (port) of its bond
+    type: str = "Float64"  # one of TYPES
 
     def scalar_names(self) -> list[str]:
         """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
@@ -349,6 +356,15 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
     role, pair = table.get("role"), table.get("pair")
     if role not in (None, "effort", "flow") or (pair is not None and role != "effort"):
         raise BuildError(f"{path}: {where}: role must be 'effort' or 'flow', and only an effort has a pair")
+    kind = table.get("type", "Float64")
+    if kind not in TYPES:
+        raise BuildError(f"{path}: {where}.type: '{kind}'{closest(kind, TYPES)}")
+    if kind not in ("Float64", "Float32") and (table.get("unit") or role):
+        raise BuildError(f"{path}: {where}: a {kind} variable has no unit and no power-port role")
+    if kind == "Boolean" and any(v not in (0.0, 1.0) for v in starts):
+        raise BuildError(f"{path}: {where}.start: a Boolean starts at 0 or 1 (false or true), got {start!r}")
+    if kind not in ("Float64", "Float32", "Boolean") and any(v != int(v) for v in starts):
+        raise BuildError(f"{path}: {where}.start: a {kind} starts at a whole number, got {start!r}")
     return VariableSpec(
         name,
         causality,
@@ -359,6 +375,7 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         table.get("feedthrough", False),
         role,
         pair,
+        kind,
     )
 
 
@@ -396,7 +413,13 @@ def config_header(spec: PlantSpec, guid: str) -> str:
             lines.append(f"#define VR_{var.name} {vr}")
             if var.size > 1:
                 lines.append(f"#define SIZE_{var.name} {var.size}")
-    lines += [f"#define CM_START_VALUES {{{', '.join(starts)}}}", "#endif", ""]
+    types = ["0"] + [str(TYPES.index(var.type)) for _, _, var in scalars]  # time is Float64
+    lines += [
+        f"#define CM_START_VALUES {{{', '.join(starts)}}}",
+        f"#define CM_VR_TYPES {{{', '.join(types)}}}",
+        "#endif",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -467,6 +490,12 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     scalars = spec.scalars()
     units = sorted({var.unit for _, _, var in scalars if var.unit})
     if fmi_version == 2:
+        for var in spec.variables:
+            if var.type not in FMI2_TYPES:
+                raise BuildError(
+                    f"{spec.identifier}: variable '{var.name}' is {var.type}, which FMI 2.0 does not have "
+                    f"({', '.join(FMI2_TYPES)} only): build it for FMI 3.0"
+                )
         root = ET.Element(
             "fmiModelDescription",
             fmiVersion="2.0",
@@ -525,7 +554,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     inputs = [vr for vr, _, var in scalars if var.causality == "input"]
     for i, (vr, name, var) in _indexed(scalars):
         start = None if var.causality == "output" else var.start[i]
-        _add_variable(variables, fmi_version, vr, name, var.causality, var.unit, start, var.description)
+        _add_variable(variables, fmi_version, vr, name, var.causality, var.unit, start, var.description, var.type)
         if var.causality == "output":
             outputs.append((vr, var.feedthrough))
     structure = ET.SubElement(root, "ModelStructure")
@@ -551,25 +580,29 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description):
-    variability = "fixed" if causality == "parameter" else "continuous"
+def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description, kind="Float64"):
+    continuous = kind in ("Float64", "Float32")  # FMI: integers and booleans change only at events
+    variability = "fixed" if causality == "parameter" else "continuous" if continuous else "discrete"
     attrs = {"name": name, "valueReference": str(vr), "causality": causality, "variability": variability}
     if description:
         attrs["description"] = description
     if causality == "output":
         attrs["initial"] = "calculated"
+    text = None
+    if start is not None:
+        text = ("true" if start else "false") if kind == "Boolean" else repr(start) if continuous else str(int(start))
     if fmi_version == 2:
         sv = ET.SubElement(parent, "ScalarVariable", attrs)
-        real = {"unit": unit} if unit else {}
-        if start is not None:
-            real["start"] = repr(start)
-        ET.SubElement(sv, "Real", real)
+        typed = {"unit": unit} if unit else {}
+        if text is not None:
+            typed["start"] = text
+        ET.SubElement(sv, FMI2_TYPES[kind], typed)
     else:
         if unit:
             attrs["unit"] = unit
-        if start is not None:
-            attrs["start"] = repr(start)
-        ET.SubElement(parent, "Float64", attrs)
+        if text is not None:
+            attrs["start"] = text
+        ET.SubElement(parent, kind, attrs)
 
 
 POWER_PORTS_TOOL = "adaptive-cosim"

@@ -37,6 +37,24 @@ class Column:
     signal: str
     index: int
     unit: str
+    kind: str = "Float64"  # the port's type: the column's type in the log
+
+
+# A port kind's numpy type in a log (Boolean as bool; FMI enumerations as their Int64 values).
+KIND_DTYPES = {
+    "Float64": np.float64,
+    "Float32": np.float32,
+    "Int8": np.int8,
+    "UInt8": np.uint8,
+    "Int16": np.int16,
+    "UInt16": np.uint16,
+    "Int32": np.int32,
+    "UInt32": np.uint32,
+    "Int64": np.int64,
+    "UInt64": np.uint64,
+    "Enumeration": np.int64,
+    "Boolean": np.bool_,
+}
 
 
 def select_signals(built: BuiltDiagram, patterns: list[str] | None) -> list[str]:
@@ -125,8 +143,10 @@ class Recorder:
             size = sl.stop - sl.start
             names = [signal] if size == 1 else [f"{signal}[{i}]" for i in range(size)]
             layout[signal] = {"unit": port.unit, "size": size, "columns": names, "role": port.role}
+            if port.kind != "Float64":
+                layout[signal]["kind"] = port.kind
             for i, name in enumerate(names):
-                self.columns.append(Column(name, signal, i, port.unit))
+                self.columns.append(Column(name, signal, i, port.unit, port.kind))
                 index.append(sl.start + i)
         self._index = np.asarray(index, dtype=np.intp)
         self._values = np.empty((chunk_rows, len(index)))
@@ -145,7 +165,14 @@ class Recorder:
         self.closed = False
         meta = {"signals": layout, "bonds": declared_bonds(built), **(metadata or {})}
         fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
-        fields += [pa.field(c.name, pa.float64(), metadata={"unit": c.unit, "signal": c.signal}) for c in self.columns]
+        fields += [
+            pa.field(
+                c.name,
+                pa.from_numpy_dtype(np.dtype(KIND_DTYPES[c.kind])),
+                metadata={"unit": c.unit, "signal": c.signal},
+            )
+            for c in self.columns
+        ]
         self._schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, default=str)})
 
     def sample(self, k: int, t: float) -> None:
@@ -194,7 +221,7 @@ class Recorder:
 
         ticks, times, values = chunk
         arrays = [_arrow_column(ticks[:n], np.int64), _arrow_column(times[:n], np.float64)]
-        arrays += [_arrow_column(values[:n, j], np.float64) for j in range(len(self.columns))]
+        arrays += [_arrow_column(values[:n, j], KIND_DTYPES[c.kind]) for j, c in enumerate(self.columns)]
         table = pa.Table.from_arrays(arrays, schema=self._schema)
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
         pq.write_table(table, partial)
@@ -279,9 +306,17 @@ class Log:
 
     def _column(self, name: str) -> np.ndarray:
         """One column as numpy, read from its buffer: Arrow's to_numpy imports pandas (0.2 s) first."""
+        import pyarrow as pa
+
         column = self._table.column(name).combine_chunks()
         if column.null_count:  # never written by the recorder; Arrow knows what to do
             return column.to_numpy(zero_copy_only=False)
+        if column.type == pa.bool_():  # bit-packed
+            bits = np.frombuffer(column.buffers()[1], dtype=np.uint8)
+            values = np.unpackbits(bits, bitorder="little", count=column.offset + len(column))[column.offset :]
+            values = values.astype(bool)
+            values.flags.writeable = False
+            return values
         dtype = np.dtype(column.type.to_pandas_dtype())
         values = np.frombuffer(
             column.buffers()[1], dtype=dtype, count=len(column), offset=column.offset * dtype.itemsize
@@ -316,6 +351,9 @@ def _arrow_column(values: np.ndarray, dtype: type):
     """An Arrow array of a numpy column, from its buffer (pa.array would import pandas, 0.2 s)."""
     import pyarrow as pa
 
+    if dtype is np.bool_:  # Arrow packs booleans into bits, least significant first
+        bits = np.packbits(np.asarray(values) != 0, bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), len(values), [None, pa.py_buffer(bits)])
     values = np.ascontiguousarray(values, dtype=dtype)
     return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
 

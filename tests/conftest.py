@@ -53,3 +53,19 @@ def faulty_fmu(_private_fmu_cache):
     from cosim.fmubuild import build_fmu
 
     return {v: build_fmu(TEST_FMUS / "faulty", v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def typed_fmu(_private_fmu_cache):
+    """Integer and Boolean ports beside Float64 ones, by FMI version."""
+    from cosim.fmubuild import build_fmu
+
+    return {v: build_fmu(TEST_FMUS / "typed", v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def widths_fmu(_private_fmu_cache):
+    """An input and an output of every FMI 3.0 numeric type and Boolean (FMI 3.0 only)."""
+    from cosim.fmubuild import build_fmu
+
+    return build_fmu(TEST_FMUS / "widths", 3)

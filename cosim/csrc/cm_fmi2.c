@@ -1,7 +1,8 @@
 /* FMI 2.0 Co-Simulation wrapper around the cm_model interface.
  *
- * Only Real variables exist (indexed by value reference); Integer, Boolean
- * and String accessors accept empty requests and reject the rest. FMU state
+ * Real, Integer and Boolean variables, each held as a double and indexed by
+ * value reference (cm_vr_types gives its type); String accessors accept
+ * empty requests and reject the rest. FMU state
  * serialization is not offered (canGetAndSetFMUstate="false").
  */
 #include <stdlib.h>
@@ -112,9 +113,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     cm_status status;
     long bad;
     CHECK_INSTANCE(c);
-    bad = cm_bad_reference(vr, nvr);
+    bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
     if (bad >= 0) {
-        cm_log(INST, CM_ERROR, "logStatusError", "fmi2GetReal: unknown value reference %u",
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi2GetReal: %u is not a Real variable's value reference",
                vr[bad]);
         return fmi2Error;
     }
@@ -129,9 +130,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     size_t i;
     long bad;
     CHECK_INSTANCE(c);
-    bad = cm_bad_reference(vr, nvr);
+    bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
     if (bad >= 0) {
-        cm_log(INST, CM_ERROR, "logStatusError", "fmi2SetReal: unknown value reference %u",
+        cm_log(INST, CM_ERROR, "logStatusError", "fmi2SetReal: %u is not a Real variable's value reference",
                vr[bad]);
         return fmi2Error;
     }
@@ -151,11 +152,47 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         return fmi2Error;                                                           \
     }
 
-NO_VARIABLES_OF_TYPE(fmi2GetInteger, fmi2Integer)
-NO_VARIABLES_OF_TYPE(fmi2GetBoolean, fmi2Boolean)
+/* Integer and Boolean variables: held as doubles, each value reference checked for its type. */
+#define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                          \
+    fmi2Status fmi2Get##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
+                             CTYPE value[]) {                                                  \
+        size_t i;                                                                              \
+        cm_status status;                                                                      \
+        long bad;                                                                              \
+        CHECK_INSTANCE(c);                                                                     \
+        bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
+        if (bad >= 0) {                                                                        \
+            cm_log(INST, CM_ERROR, "logStatusError",                                           \
+                   "fmi2Get" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \
+            return fmi2Error;                                                                  \
+        }                                                                                      \
+        status = cm_refresh_outputs(INST);                                                     \
+        if (status > CM_WARNING) return (fmi2Status)status;                                    \
+        for (i = 0; i < nvr; i++) value[i] = FROM_DOUBLE(INST->r[vr[i]]);                      \
+        return (fmi2Status)status;                                                             \
+    }                                                                                          \
+    fmi2Status fmi2Set##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
+                             const CTYPE value[]) {                                            \
+        size_t i;                                                                              \
+        long bad;                                                                              \
+        CHECK_INSTANCE(c);                                                                     \
+        bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
+        if (bad >= 0) {                                                                        \
+            cm_log(INST, CM_ERROR, "logStatusError",                                           \
+                   "fmi2Set" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \
+            return fmi2Error;                                                                  \
+        }                                                                                      \
+        for (i = 0; i < nvr; i++) INST->r[vr[i]] = (double)value[i];                           \
+        INST->inputs_changed = 1;                                                              \
+        return fmi2OK;                                                                         \
+    }
+
+#define AS_INTEGER(x) ((fmi2Integer)(x))
+#define AS_BOOLEAN(x) ((x) != 0.0 ? fmi2True : fmi2False)
+TYPED_ACCESSORS(Integer, fmi2Integer, CM_INT32, AS_INTEGER)
+TYPED_ACCESSORS(Boolean, fmi2Boolean, CM_BOOLEAN, AS_BOOLEAN)
+
 NO_VARIABLES_OF_TYPE(fmi2GetString, fmi2String)
-NO_VARIABLES_OF_TYPE(fmi2SetInteger, const fmi2Integer)
-NO_VARIABLES_OF_TYPE(fmi2SetBoolean, const fmi2Boolean)
 NO_VARIABLES_OF_TYPE(fmi2SetString, const fmi2String)
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,

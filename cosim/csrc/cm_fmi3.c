@@ -1,8 +1,9 @@
 /* FMI 3.0 Co-Simulation wrapper around the cm_model interface.
  *
- * Float64 scalars are the only variables (the independent variable `time`
- * included); every other type accessor accepts empty requests and rejects
- * the rest. Model Exchange, Scheduled Execution, clocks and FMU state are
+ * Variables are Float64 (the independent variable `time` included), Float32,
+ * the integer types and Boolean, each value held as a double (cm_vr_types
+ * gives each value reference's type); String and Binary accessors accept
+ * empty requests and reject the rest. Model Exchange, Scheduled Execution, clocks and FMU state are
  * not offered; their entry points exist because importers resolve them all,
  * and each one reports an error through the logger.
  */
@@ -126,39 +127,54 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return fmi3OK;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Float64 values[], size_t nValues) {
-    size_t i;
-    cm_status status;
-    long bad;
-    CHECK_INSTANCE();
-    bad = cm_bad_reference(vr, nvr);
-    if (bad >= 0 || nValues != nvr) {
-        cm_log(INST, CM_ERROR, "logStatusError",
-               "fmi3GetFloat64: unknown value reference or nValues != nValueReferences");
-        return fmi3Error;
+/* Get and Set for one FMI type: each value reference must be of that type. */
+#define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                           \
+    fmi3Status fmi3Get##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
+                             CTYPE values[], size_t nValues) {                                  \
+        size_t i;                                                                               \
+        cm_status status;                                                                       \
+        long bad;                                                                               \
+        CHECK_INSTANCE();                                                                       \
+        bad = cm_bad_typed_reference(vr, nvr, CODE);                                            \
+        if (bad >= 0 || nValues != nvr) {                                                       \
+            cm_log(INST, CM_ERROR, "logStatusError", "fmi3Get" #NAME ": value reference %u is not " \
+                   "a " #NAME " variable, or nValues != nValueReferences", bad >= 0 ? vr[bad] : 0u); \
+            return fmi3Error;                                                                   \
+        }                                                                                       \
+        status = cm_refresh_outputs(INST);                                                      \
+        if (status > CM_WARNING) return (fmi3Status)status;                                     \
+        for (i = 0; i < nvr; i++) values[i] = FROM_DOUBLE(INST->r[vr[i]]);                      \
+        return (fmi3Status)status;                                                              \
+    }                                                                                           \
+    fmi3Status fmi3Set##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
+                             const CTYPE values[], size_t nValues) {                            \
+        size_t i;                                                                               \
+        long bad;                                                                               \
+        CHECK_INSTANCE();                                                                       \
+        bad = cm_bad_typed_reference(vr, nvr, CODE);                                            \
+        if (bad >= 0 || nValues != nvr) {                                                       \
+            cm_log(INST, CM_ERROR, "logStatusError", "fmi3Set" #NAME ": value reference %u is not " \
+                   "a " #NAME " variable, or nValues != nValueReferences", bad >= 0 ? vr[bad] : 0u); \
+            return fmi3Error;                                                                   \
+        }                                                                                       \
+        for (i = 0; i < nvr; i++) INST->r[vr[i]] = (double)values[i];                           \
+        INST->inputs_changed = 1;                                                               \
+        return fmi3OK;                                                                          \
     }
-    status = cm_refresh_outputs(INST);
-    if (status > CM_WARNING) return (fmi3Status)status;
-    for (i = 0; i < nvr; i++) values[i] = INST->r[vr[i]];
-    return (fmi3Status)status;
-}
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues) {
-    size_t i;
-    long bad;
-    CHECK_INSTANCE();
-    bad = cm_bad_reference(vr, nvr);
-    if (bad >= 0 || nValues != nvr) {
-        cm_log(INST, CM_ERROR, "logStatusError",
-               "fmi3SetFloat64: unknown value reference or nValues != nValueReferences");
-        return fmi3Error;
-    }
-    for (i = 0; i < nvr; i++) INST->r[vr[i]] = values[i];
-    INST->inputs_changed = 1;
-    return fmi3OK;
-}
+#define AS_IS(x) (x)
+#define AS_BOOLEAN(x) ((x) != 0.0 ? fmi3True : fmi3False)
+TYPED_ACCESSORS(Float64, fmi3Float64, CM_FLOAT64, AS_IS)
+TYPED_ACCESSORS(Float32, fmi3Float32, CM_FLOAT32, (fmi3Float32))
+TYPED_ACCESSORS(Int8, fmi3Int8, CM_INT8, (fmi3Int8))
+TYPED_ACCESSORS(UInt8, fmi3UInt8, CM_UINT8, (fmi3UInt8))
+TYPED_ACCESSORS(Int16, fmi3Int16, CM_INT16, (fmi3Int16))
+TYPED_ACCESSORS(UInt16, fmi3UInt16, CM_UINT16, (fmi3UInt16))
+TYPED_ACCESSORS(Int32, fmi3Int32, CM_INT32, (fmi3Int32))
+TYPED_ACCESSORS(UInt32, fmi3UInt32, CM_UINT32, (fmi3UInt32))
+TYPED_ACCESSORS(Int64, fmi3Int64, CM_INT64, (fmi3Int64))
+TYPED_ACCESSORS(UInt64, fmi3UInt64, CM_UINT64, (fmi3UInt64))
+TYPED_ACCESSORS(Boolean, fmi3Boolean, CM_BOOLEAN, AS_BOOLEAN)
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
                       fmi3Float64 communicationStepSize,
@@ -189,27 +205,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return fmi3Error;                                                               \
     }
 
-NO_VARIABLES_OF_TYPE(fmi3GetFloat32, fmi3Float32)
-NO_VARIABLES_OF_TYPE(fmi3GetInt8, fmi3Int8)
-NO_VARIABLES_OF_TYPE(fmi3GetUInt8, fmi3UInt8)
-NO_VARIABLES_OF_TYPE(fmi3GetInt16, fmi3Int16)
-NO_VARIABLES_OF_TYPE(fmi3GetUInt16, fmi3UInt16)
-NO_VARIABLES_OF_TYPE(fmi3GetInt32, fmi3Int32)
-NO_VARIABLES_OF_TYPE(fmi3GetUInt32, fmi3UInt32)
-NO_VARIABLES_OF_TYPE(fmi3GetInt64, fmi3Int64)
-NO_VARIABLES_OF_TYPE(fmi3GetUInt64, fmi3UInt64)
-NO_VARIABLES_OF_TYPE(fmi3GetBoolean, fmi3Boolean)
 NO_VARIABLES_OF_TYPE(fmi3GetString, fmi3String)
-NO_VARIABLES_OF_TYPE(fmi3SetFloat32, const fmi3Float32)
-NO_VARIABLES_OF_TYPE(fmi3SetInt8, const fmi3Int8)
-NO_VARIABLES_OF_TYPE(fmi3SetUInt8, const fmi3UInt8)
-NO_VARIABLES_OF_TYPE(fmi3SetInt16, const fmi3Int16)
-NO_VARIABLES_OF_TYPE(fmi3SetUInt16, const fmi3UInt16)
-NO_VARIABLES_OF_TYPE(fmi3SetInt32, const fmi3Int32)
-NO_VARIABLES_OF_TYPE(fmi3SetUInt32, const fmi3UInt32)
-NO_VARIABLES_OF_TYPE(fmi3SetInt64, const fmi3Int64)
-NO_VARIABLES_OF_TYPE(fmi3SetUInt64, const fmi3UInt64)
-NO_VARIABLES_OF_TYPE(fmi3SetBoolean, const fmi3Boolean)
 NO_VARIABLES_OF_TYPE(fmi3SetString, const fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,

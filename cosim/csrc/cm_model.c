@@ -8,6 +8,7 @@
 #include "cm_model.h"
 
 static const double cm_start_values[CM_NUM_REALS] = CM_START_VALUES;
+const unsigned char cm_vr_types[CM_NUM_REALS] = CM_VR_TYPES;
 
 void cm_log(cm_instance *inst, cm_status status, const char *category,
             const char *format, ...) {
@@ -50,6 +51,16 @@ long cm_bad_reference(const unsigned int *vr, size_t nvr) {
     size_t i;
     for (i = 0; i < nvr; i++) {
         if (vr[i] >= CM_NUM_REALS) {
+            return (long)i;
+        }
+    }
+    return -1;
+}
+
+long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type) {
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= CM_NUM_REALS || cm_vr_types[vr[i]] != type) {
             return (long)i;
         }
     }

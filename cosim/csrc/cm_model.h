@@ -22,6 +22,16 @@ typedef enum {
     CM_FATAL = 4
 } cm_status;
 
+/* The FMI type of each value reference (cm_vr_types, from fmu.toml's `type`).
+ * Every value is held as a double in inst->r: the integer types exactly up to
+ * 2^53, booleans as 0 or 1. */
+typedef enum {
+    CM_FLOAT64 = 0, CM_FLOAT32, CM_INT8, CM_UINT8, CM_INT16, CM_UINT16,
+    CM_INT32, CM_UINT32, CM_INT64, CM_UINT64, CM_BOOLEAN
+} cm_type;
+
+extern const unsigned char cm_vr_types[CM_NUM_REALS];
+
 typedef struct cm_instance cm_instance;
 
 /* Forwards one formatted message to the importer's logger. */
@@ -71,6 +81,8 @@ void cm_request_termination(cm_instance *inst, const char *format, ...);
 cm_status cm_step(cm_instance *inst, double t, double h);
 /* Index of the first value reference not in [0, CM_NUM_REALS), or -1. */
 long cm_bad_reference(const unsigned int *vr, size_t nvr);
+/* Index of the first value reference that is unknown or not of `type`, or -1. */
+long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type);
 /* Recomputes the outputs if inputs were set since they were last computed,
  * so that direct-feedthrough outputs see the current inputs. */
 cm_status cm_refresh_outputs(cm_instance *inst);

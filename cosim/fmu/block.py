@@ -5,16 +5,17 @@ from __future__ import annotations
 import ctypes
 import logging
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..block import Block, RunContext, Signals
-from ..errors import FmuInitError, FmuLoadError, FmuStatusError
+from ..errors import FmuInitError, FmuLoadError, FmuStatusError, RunError
 from .files import FmuFile, open_fmu
 from .messages import Fmi2Callbacks, MessageLog, status_name
-from .ports import REAL_TYPES, Feedthrough, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
+from .ports import PORT_KINDS, Feedthrough, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
 from .settings import resolve_settings
 
 logger = logging.getLogger("cosim.fmu")
@@ -26,6 +27,82 @@ _FMI2_TERMINATED = 3
 _instance_counter = 0
 # FMUs that declare canBeInstantiatedOnlyOncePerProcess, by identifier: the block holding the instance.
 _ONLY_INSTANCE: dict[str, tuple[str, int]] = {}  # identifier -> (block name, id(block))
+
+
+# Each port kind's C function suffix and ctypes type, by FMI version (FMI 2.0 enumerations are Integers,
+# FMI 3.0's Int64; fmi2Boolean is an int, fmi3Boolean a bool).
+_FMI2_CALLS = {
+    "Int32": ("Integer", ctypes.c_int),
+    "Enumeration": ("Integer", ctypes.c_int),
+    "Boolean": ("Boolean", ctypes.c_int),
+}
+_FMI3_CTYPES = {
+    "Float32": ctypes.c_float,
+    "Int8": ctypes.c_int8,
+    "UInt8": ctypes.c_uint8,
+    "Int16": ctypes.c_int16,
+    "UInt16": ctypes.c_uint16,
+    "Int32": ctypes.c_int32,
+    "UInt32": ctypes.c_uint32,
+    "Int64": ctypes.c_int64,
+    "UInt64": ctypes.c_uint64,
+    "Boolean": ctypes.c_bool,
+}
+EXACT = 2.0**53  # the largest magnitude the float64 signal memory holds every integer up to
+
+
+def typed_function(version: int, kind: str) -> tuple[str, type]:
+    """``(suffix, ctypes type)`` of the FMI call for a port kind: ``("Integer", c_int)``, ``("UInt8", c_uint8)``."""
+    if version == 2:
+        return _FMI2_CALLS[kind]
+    if kind == "Enumeration":
+        return "Int64", ctypes.c_int64
+    return kind, _FMI3_CTYPES[kind]
+
+
+@dataclass(frozen=True)
+class TypedCall:
+    """A non-Float64 port's bound C call: its typed buffer (``values``) and its signal-memory view."""
+
+    port: str
+    kind: str
+    fn: Any
+    args: tuple
+    values: np.ndarray
+    view: np.ndarray
+
+
+def typed_input(call: TypedCall, block: str, t: float) -> np.ndarray:
+    """The memory's float64 values for an integer, boolean or Float32 input, checked to fit its type."""
+    values = call.view
+    if call.kind == "Float32":
+        return values
+    low, high = (0, 1) if call.kind == "Boolean" else _integer_range(call.kind)
+    if np.all(values == np.floor(values)) and np.all(values >= low) and np.all(values <= high):
+        return values
+    raise RunError(
+        f"input '{call.port}' of FMU block {block} is {call.kind} ({low}..{high}, whole numbers), "
+        f"got {values.tolist()} at t={t:.6g} s",
+        time=t,
+    )
+
+
+def typed_output(call: TypedCall, block: str, t: float) -> np.ndarray:
+    """A typed output's values as float64, refused where a 64-bit integer is past 2^53 (float64's exact range)."""
+    values = call.values
+    if call.kind in ("Int64", "UInt64", "Enumeration") and np.any(np.abs(values.astype(float)) > EXACT):
+        raise RunError(
+            f"output '{call.port}' of FMU block {block} ({call.kind}) is {values.tolist()} at t={t:.6g} s, past "
+            "2^53: the signal memory (float64) cannot hold it exactly",
+            time=t,
+        )
+    return values
+
+
+def _integer_range(kind: str) -> tuple[int, int]:
+    from .settings import INTEGER_RANGES
+
+    return INTEGER_RANGES.get(kind, INTEGER_RANGES["Int64"])
 
 
 class FmuBlock(Block):
@@ -90,11 +167,15 @@ class FmuBlock(Block):
         self.inputs = tuple(in_ports)
         self.outputs = tuple(out_ports)
         self.ignored = [
-            v.name for v in variables if v.causality in ("input", "output") and v.type not in REAL_TYPES
-        ]  # only Float64 signals become ports
-        self._in_vars = [v for group in in_members for v in group]
-        self._out_vars = [v for group in out_members for v in group]
-        structure = model_feedthrough(md, self._in_vars)
+            v.name for v in variables if v.causality in ("input", "output") and v.type not in PORT_KINDS
+        ]  # strings, binaries and clocks do not become ports
+        self._in_vars = [v for p, group in zip(in_ports, in_members, strict=True) if p.kind == "Float64" for v in group]
+        self._out_vars = [
+            v for p, group in zip(out_ports, out_members, strict=True) if p.kind == "Float64" for v in group
+        ]
+        self._typed_in = [(p, g) for p, g in zip(self.inputs, in_members, strict=True) if p.kind != "Float64"]
+        self._typed_out = [(p, g) for p, g in zip(self.outputs, out_members, strict=True) if p.kind != "Float64"]
+        structure = model_feedthrough(md, [v for group in in_members for v in group])  # every input, typed too
         if feedthrough is not None:
             structure = Feedthrough(bool(feedthrough), f"set by the study (the model structure says: {structure.rule})")
         self.feedthrough_rule = structure
@@ -196,9 +277,10 @@ class FmuBlock(Block):
     def _bind_buffers(self) -> None:
         u, y = self._bound
         version = self.file.fmi_version
-        views = [u[p.name] for p in self.inputs]
+        floats = [p for p in self.inputs if p.kind == "Float64"]  # the typed ones have their own calls
+        views = [u[p.name] for p in floats]
         # A mapped port's FMU value is the study's value over its scale (study = scale * FMU).
-        inverse = [1.0 / self.port_maps[p.name].scale if p.name in self.port_maps else None for p in self.inputs]
+        inverse = [1.0 / self.port_maps[p.name].scale if p.name in self.port_maps else None for p in floats]
         contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:], strict=False))
         if views and contiguous and all(i is None or i == 1.0 for i in inverse):
             self._in_copies = []  # the sources already lie in FMU order
@@ -206,7 +288,7 @@ class FmuBlock(Block):
         else:
             self._in_buffer = np.zeros(len(self._in_vars))
             in_address = self._in_buffer.ctypes.data
-            offsets = np.cumsum([0] + [p.size for p in self.inputs])
+            offsets = np.cumsum([0] + [p.size for p in floats])
             self._in_copies = [
                 (self._in_buffer[a:b], v, i if i != 1.0 else None)
                 for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)
@@ -220,7 +302,21 @@ class FmuBlock(Block):
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
         self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
         self._get_args = (self._comp, self._vr_out, self._n_out, out_ptr) + ((self._n_out,) if version == 3 else ())
-        self._has_inputs = bool(self._in_vars)
+        self._typed_gets = [self._typed_call(port, members, "Get", y[port.name]) for port, members in self._typed_out]
+        self._typed_sets = [self._typed_call(port, members, "Set", u[port.name]) for port, members in self._typed_in]
+        self._has_inputs = bool(self._in_vars) or bool(self._typed_in)
+
+    def _typed_call(self, port, members: list, direction: str, view: np.ndarray) -> TypedCall:
+        """One non-Float64 port's C call (fmi2GetInteger, fmi3SetUInt8, ...) over its own typed buffer."""
+        version = self.file.fmi_version
+        name, ctype = typed_function(version, port.kind)
+        fn = getattr(self._dll, f"fmi{version}{direction}{name}")
+        fn.restype = ctypes.c_int
+        n = len(members)
+        buffer = (ctype * n)()
+        vrs = (ctypes.c_uint * n)(*[v.valueReference for v in members])
+        args = (self._comp, vrs, ctypes.c_size_t(n), buffer) + ((ctypes.c_size_t(n),) if version == 3 else ())
+        return TypedCall(port.name, port.kind, fn, args, np.ctypeslib.as_array(buffer), view)
 
     def reset(self, ctx: RunContext) -> None:
         """Instantiate (first run) or reset the FMU, apply settings, initialize."""
@@ -280,9 +376,15 @@ class FmuBlock(Block):
                 dst[:] = src
             else:
                 np.multiply(src, inverse, out=dst)
-        status = self._set_fn(*self._set_args)
-        if status:
-            self._status(status, "set inputs", t)
+        if self._in_vars:
+            status = self._set_fn(*self._set_args)
+            if status:
+                self._status(status, "set inputs", t)
+        for call in self._typed_sets:
+            call.values[:] = typed_input(call, self.name, t)
+            status = call.fn(*call.args)
+            if status:
+                self._status(status, f"set {call.kind} input '{call.port}'", t)
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         """Read the FMU's outputs at ``t`` straight into the signal memory.
@@ -292,11 +394,17 @@ class FmuBlock(Block):
         """
         if self.feedthrough and self._has_inputs:
             self._set_inputs(t)
-        status = self._get_fn(*self._get_args)
-        if status:
-            self._status(status, "get outputs", t)
+        if self._out_vars:
+            status = self._get_fn(*self._get_args)
+            if status:
+                self._status(status, "get outputs", t)
         for values, scale in self._out_scaled:
             values *= scale
+        for call in self._typed_gets:
+            status = call.fn(*call.args)
+            if status:
+                self._status(status, f"get {call.kind} output '{call.port}'", t)
+            call.view[:] = typed_output(call, self.name, t)
 
     def update(self, t: float, u: Signals) -> None:
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""

@@ -15,6 +15,16 @@ from ..errors import FmuLoadError, InputError, closest
 
 ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 REAL_TYPES = ("Real", "Float64")
+# An FMI variable's type as a port's kind: FMI 2.0's names in FMI 3.0's terms.
+PORT_KINDS = {
+    "Real": "Float64",
+    "Float64": "Float64",
+    "Float32": "Float32",
+    "Integer": "Int32",
+    **{t: t for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")},
+    "Boolean": "Boolean",
+    "Enumeration": "Enumeration",
+}
 
 
 def _unit(var: Any) -> str:
@@ -25,10 +35,13 @@ def _unit(var: Any) -> str:
 
 
 def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[list[Any]]]:
-    """Group an FMU's Float64 variables of one causality into ports.
+    """Group an FMU's variables of one causality into ports.
 
     ``q[1]``...``q[n]`` become one port ``q`` of size n; other names stay
-    scalar ports.
+    scalar ports. Every numeric type, Boolean and Enumeration becomes a port
+    of that ``kind``; the Float64 ports come first (the block reads them in
+    one call straight into the signal memory), then the others. Strings and
+    binaries do not become ports.
 
     Returns
     -------
@@ -38,11 +51,11 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
     Raises
     ------
     FmuLoadError
-        If array elements are not numbered 1..n or differ in unit.
+        If array elements are not numbered 1..n, differ in unit or in type.
     """
     groups: dict[str, list[tuple[int, Any]]] = {}
     for var in variables:
-        if var.causality != causality or var.type not in REAL_TYPES:
+        if var.causality != causality or var.type not in PORT_KINDS:
             continue
         if getattr(var, "dimensions", None):
             raise FmuLoadError(
@@ -61,9 +74,16 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
         units = {_unit(v) for _, v in items}
         if len(units) > 1:
             raise FmuLoadError(f"elements of port '{base}' have different units: {sorted(units)}")
-        ports.append(Port(base, size=len(items), unit=units.pop(), description=items[0][1].description or ""))
+        kinds = {PORT_KINDS[v.type] for _, v in items}
+        if len(kinds) > 1:
+            raise FmuLoadError(f"elements of port '{base}' have different types: {sorted(kinds)}")
+        port = Port(
+            base, size=len(items), unit=units.pop(), description=items[0][1].description or "", kind=kinds.pop()
+        )
+        ports.append(port)
         members.append([v for _, v in items])
-    return ports, members
+    order = sorted(range(len(ports)), key=lambda i: ports[i].kind != "Float64")  # stable: Float64 first
+    return [ports[i] for i in order], [members[i] for i in order]
 
 
 def power_ports(model_description: Path) -> dict[str, tuple[str, str | None]]:
@@ -191,6 +211,10 @@ def map_ports(
             raise InputError(
                 f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
                 f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})"
+            )
+        if port.kind not in ("Float64", "Float32") and gain * (factor or 1.0) != 1.0:
+            raise InputError(
+                f"ports.{name}: FMU {fmu_name}'s '{variable}' is {port.kind}: it takes no gain or unit change"
             )
         renamed[name] = variable
         port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit)

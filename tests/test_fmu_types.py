@@ -1,0 +1,186 @@
+"""Ports of every FMI variable type: integers, booleans, enumerations and Float32 beside Float64,
+checked against FMPy's simulate_fmu on FMUs built for it (tests/fmus/typed, tests/fmus/widths)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from cosim import Diagram, FmuBlock, Master
+from cosim.errors import RunError
+from cosim.library import Constant, Sine
+
+VERSIONS = [2, 3]
+WIDTHS = ["Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Float32", "Boolean"]
+
+
+def _run(diagram: Diagram, block: str, duration: float, h: float = 1e-3) -> dict[str, np.ndarray]:
+    master = Master(diagram, h)
+    rows: dict[str, list] = {"time": []}
+
+    class Rows:
+        decimation = 1
+
+        def sample(self, k, t):
+            rows["time"].append(t)
+            for port in master.built.outputs[block].__dict__:
+                if not port.startswith("_"):
+                    rows.setdefault(port, []).append(master.built.outputs[block][port].copy())
+
+    try:
+        master.run(duration, recorder=Rows())
+    finally:
+        for b in master.built.blocks:
+            b.close()
+    return {k: np.squeeze(np.array(v)) for k, v in rows.items()}
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_integer_and_boolean_ports_have_their_types_and_match_fmpy(typed_fmu, version):
+    """level = floor(1.7 t) + 2 while enabled (an Int32 output fed through from Int32 and Boolean
+    inputs), above = 1.7 t > 3 (a Boolean): row by row as simulate_fmu has them. (FMPy's step is a
+    difference of two times, ours a product, so x differs in its last bits; 1.7 t never reaches a
+    whole number on the 1 ms grid, so the integer and boolean outputs agree exactly.)"""
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", typed_fmu[version], parameters={"gain": 1.7, "limit": 3}))
+    assert [(p.name, p.kind) for p in plant.inputs] == [("u", "Float64"), ("enable", "Boolean"), ("increment", "Int32")]
+    assert [(p.name, p.kind) for p in plant.outputs] == [("x", "Float64"), ("level", "Int32"), ("above", "Boolean")]
+    assert plant.ignored == []
+    for name, value in (("u", 1.0), ("enable", 1.0), ("increment", 2.0)):
+        d.add(Constant(name, value=value, unit="1" if name == "u" else ""))
+        d.connect(f"{name}.y", f"plant.{name}")
+    ours = _run(d, "plant", 2.0)
+    theirs = simulate_fmu(
+        str(typed_fmu[version]),
+        start_values={"u": 1.0, "enable": True, "increment": 2, "gain": 1.7, "limit": 3},
+        stop_time=2.0,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=["x", "level", "above"],
+    )
+    assert np.allclose(ours["time"], theirs["time"], rtol=0, atol=1e-12)
+    assert np.allclose(ours["x"], theirs["x"], rtol=1e-12, atol=0)
+    assert np.array_equal(ours["level"], theirs["level"].astype(float))
+    assert np.array_equal(ours["above"], theirs["above"].astype(float))
+    assert (
+        ours["level"][-1] == 5.0 and ours["above"][-1] == 1.0 and ours["above"][1700] == 0.0
+    )  # 1.7 t > 3 after 1.76 s
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize(
+    ("port", "source", "message"),
+    [
+        (
+            "increment",
+            Sine("bad", amplitude=1.0, frequency=1.0, unit=""),
+            r"'increment' .* is Int32 .*whole numbers\), got \[0\.0062",
+        ),
+        (
+            "enable",
+            Constant("bad", value=0.5, unit=""),
+            r"'enable' .* is Boolean \(0\.\.1, whole numbers\), got \[0\.5\]",
+        ),
+    ],
+)
+def test_a_value_a_typed_input_cannot_hold_stops_the_run_naming_port_and_time(
+    typed_fmu, version, port, source, message
+):
+    d = Diagram()
+    d.add(FmuBlock("plant", typed_fmu[version]))
+    d.add(source)
+    d.connect("bad.y", f"plant.{port}")
+    for name in {"u", "enable", "increment"} - {port}:
+        d.add(Constant(name, value=1.0, unit="1" if name == "u" else ""))
+        d.connect(f"{name}.y", f"plant.{name}")
+    with pytest.raises(RunError, match=message):
+        _run(d, "plant", 0.1)
+
+
+def test_every_fmi3_type_round_trips_at_its_limits_as_fmpy_has_it(widths_fmu):
+    """Each output is its input plus one (a Boolean negated), inputs at the edge of their ranges
+    (an Int64 up to 2^52, where float64 still counts in ones): the same values FMPy reads."""
+    inputs = {
+        "Int8": -128,
+        "UInt8": 254,
+        "Int16": -32768,
+        "UInt16": 65534,
+        "Int32": -(2**31),
+        "UInt32": 2**32 - 2,
+        "Int64": -(2**52),
+        "UInt64": 2**52,
+        "Float32": 0.1,
+        "Boolean": 1,
+    }
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", widths_fmu))
+    assert [p.kind for p in plant.outputs] == WIDTHS
+    for kind, value in inputs.items():
+        d.add(Constant(f"c_{kind.lower()}", value=float(value), unit=""))
+        d.connect(f"c_{kind.lower()}.y", f"plant.in_{kind.lower()}")
+    ours = _run(d, "plant", 0.01)
+    theirs = simulate_fmu(
+        str(widths_fmu),
+        start_values={f"in_{k.lower()}": (bool(v) if k == "Boolean" else v) for k, v in inputs.items()},
+        stop_time=0.01,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=[f"out_{k.lower()}" for k in WIDTHS],
+    )
+    for kind in WIDTHS:
+        name = f"out_{kind.lower()}"
+        assert np.array_equal(ours[name], theirs[name].astype(float)), kind
+    assert ours["out_uint8"][-1] == 255 and ours["out_int8"][-1] == -127 and ours["out_boolean"][-1] == 0.0
+    assert ours["out_float32"][-1] == float(np.float32(0.1 + 1.0))  # computed in double, read as Float32
+
+
+def test_an_input_outside_its_integer_range_is_refused(widths_fmu):
+    d = Diagram()
+    d.add(FmuBlock("plant", widths_fmu))
+    d.add(Constant("big", value=256.0, unit=""))
+    d.connect("big.y", "plant.in_uint8")
+    d.add(Constant("zero", value=0.0, unit=""))
+    for kind in WIDTHS:
+        if kind != "UInt8":
+            d.connect("zero.y", f"plant.in_{kind.lower()}")
+    with pytest.raises(RunError, match=r"'in_uint8' .* is UInt8 \(0\.\.255, whole numbers\), got \[256\.0\]"):
+        _run(d, "plant", 0.01)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_typed_outputs_are_recorded_with_their_types(typed_fmu, version, tmp_path):
+    from cosim.recorder import load_log
+    from cosim.runner import run_study
+    from cosim.study import load_study
+
+    study = tmp_path / "typed.toml"
+    study.write_text(
+        f"""[study]
+duration = 2.0
+step = 0.001
+[plant]
+fmu = "{typed_fmu[version].as_posix()}"
+parameters = {{ gain = 1.7, limit = 3 }}
+[blocks.one]
+type = "Constant"
+parameters = {{ value = 1.0, unit = "1" }}
+[blocks.on]
+type = "Constant"
+parameters = {{ value = 1.0 }}
+[wires]
+"plant.u" = "one.y"
+"plant.enable" = "on.y"
+"plant.increment" = "on.y"
+[metrics.above_share]
+kind = "mean"
+signal = "plant.above"
+"""
+    )
+    result = run_study(load_study(study), tmp_path / "out", progress=False)
+    result.assert_ok()
+    log = load_log(result.logs["default"])
+    assert log["plant.level"].dtype == np.int32 and log["plant.above"].dtype == np.bool_
+    assert log["plant.level"][-1] == 4 and log["plant.above"].sum() == np.sum(log["plant.x"] > 3.0)
+    assert log.layout["plant.level"]["kind"] == "Int32" and "kind" not in log.layout["plant.x"]
+    assert result.cases["default"].metrics["above_share"] == pytest.approx(np.mean(log["plant.x"] > 3.0))
