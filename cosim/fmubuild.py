@@ -68,12 +68,14 @@ _VARIABLE_KEYS = {
     "role": key(str),
     "pair": key(str),
     "type": key(str),
+    "fmi3_array": key(bool),
+    "dimension": key(str),
 }
 # The variable types a plant may declare (each held as a double in the C model: the integer
 # types exactly up to 2^53), in cm_type's order; FMI 2.0 has three of them.
 TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean")
 FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-_CAUSALITIES = ("input", "output", "parameter")
+_CAUSALITIES = ("input", "output", "parameter", "structuralParameter")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -91,6 +93,10 @@ class VariableSpec:
     role: str | None = None  # "effort" or "flow": a power port
     pair: str | None = None  # for an effort: the flow variable (port) of its bond
     type: str = "Float64"  # one of TYPES
+    # FMI 3.0: one array variable (a Dimension of ``size``, or of the structural parameter named by a
+    # string size) instead of scalars name[1]..name[n]; FMI 2.0 builds keep the scalars.
+    fmi3_array: bool = False
+    size_parameter: str | None = None
 
     def scalar_names(self) -> list[str]:
         """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
@@ -200,6 +206,7 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
     names = [v.name for v in variables]
     if len(set(names)) != len(names) or "time" in names:
         raise BuildError(f"{path}: variable names must be unique and not 'time'")
+    _check_dimensions(variables, path)
     return PlantSpec(
         folder=folder,
         identifier=model["identifier"],
@@ -216,6 +223,26 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         definition_files=tuple(files),
         constants=constants,
     )
+
+
+def _check_dimensions(variables: list[VariableSpec], path: Path) -> None:
+    """A ``dimension`` names a UInt64 structural parameter whose start is the array's size."""
+    by_name = {v.name: v for v in variables}
+    for var in variables:
+        if var.causality == "structuralParameter" and (var.type != "UInt64" or var.size != 1):
+            raise BuildError(f"{path}: variable '{var.name}': a structural parameter is one UInt64")
+        if var.size_parameter is None:
+            continue
+        sizer = by_name.get(var.size_parameter)
+        if sizer is None or sizer.causality != "structuralParameter":
+            raise BuildError(
+                f"{path}: variable '{var.name}'.dimension: '{var.size_parameter}' is not a structural parameter"
+            )
+        if sizer.start[0] != var.size:
+            raise BuildError(
+                f"{path}: variable '{var.name}' has size {var.size}, but its dimension '{sizer.name}' starts at "
+                f"{sizer.start[0]:g}: the C model's sizes are fixed at build time"
+            )
 
 
 def _check_substep(model: dict, variables: list, path: Path) -> None:
@@ -357,6 +384,9 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
     if role not in (None, "effort", "flow") or (pair is not None and role != "effort"):
         raise BuildError(f"{path}: {where}: role must be 'effort' or 'flow', and only an effort has a pair")
     kind = table.get("type", "Float64")
+    array, dimension = bool(table.get("fmi3_array", False)), table.get("dimension")
+    if dimension is not None and not array:
+        raise BuildError(f"{path}: {where}.dimension: only an fmi3_array variable has one")
     if kind not in TYPES:
         raise BuildError(f"{path}: {where}.type: '{kind}'{closest(kind, TYPES)}")
     if kind not in ("Float64", "Float32") and (table.get("unit") or role):
@@ -376,6 +406,8 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         role,
         pair,
         kind,
+        array,
+        dimension,
     )
 
 
@@ -386,8 +418,23 @@ def _guid(digest: str) -> str:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "adaptive-cosim:" + digest)) + "}"
 
 
-def config_header(spec: PlantSpec, guid: str) -> str:
-    """``cm_config.h``: value references, sizes, start values, the GUID."""
+def value_counts(spec: PlantSpec, fmi_version: int) -> list[int]:
+    """How many values each value reference addresses (time's first): 1 for a scalar; for an
+    FMI 3.0 array its first element's reference addresses all n, the others none; 0 also for a
+    structural parameter in FMI 2.0, which has none."""
+    counts = [1]
+    for i, (_, _, var) in _indexed(spec.scalars()):
+        if fmi_version == 2 and var.causality == "structuralParameter":
+            counts.append(0)
+        elif fmi_version == 3 and var.fmi3_array:
+            counts.append(var.size if i == 0 else 0)
+        else:
+            counts.append(1)
+    return counts
+
+
+def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
+    """``cm_config.h``: value references, sizes, start values, types, value counts, the GUID."""
     scalars = spec.scalars()
     starts = ["0.0"] + [repr(var.start[i % var.size]) for i, (_, _, var) in _indexed(scalars)]
     states = f"({spec.states})"
@@ -414,9 +461,11 @@ def config_header(spec: PlantSpec, guid: str) -> str:
             if var.size > 1:
                 lines.append(f"#define SIZE_{var.name} {var.size}")
     types = ["0"] + [str(TYPES.index(var.type)) for _, _, var in scalars]  # time is Float64
+    counts = [str(c) for c in value_counts(spec, fmi_version)]
     lines += [
         f"#define CM_START_VALUES {{{', '.join(starts)}}}",
         f"#define CM_VR_TYPES {{{', '.join(types)}}}",
+        f"#define CM_VR_COUNTS {{{', '.join(counts)}}}",
         "#endif",
         "",
     ]
@@ -491,7 +540,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     units = sorted({var.unit for _, _, var in scalars if var.unit})
     if fmi_version == 2:
         for var in spec.variables:
-            if var.type not in FMI2_TYPES:
+            if var.type not in FMI2_TYPES and var.causality != "structuralParameter":  # the latter: not in FMI 2
                 raise BuildError(
                     f"{spec.identifier}: variable '{var.name}' is {var.type}, which FMI 2.0 does not have "
                     f"({', '.join(FMI2_TYPES)} only): build it for FMI 3.0"
@@ -551,23 +600,48 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     variables = ET.SubElement(root, "ModelVariables")
     _add_variable(variables, fmi_version, 0, "time", "independent", "", None, "simulation time")
     outputs = []
-    inputs = [vr for vr, _, var in scalars if var.causality == "input"]
+    emitted = [0]  # value references in the order of their elements: FMI 2 refers to positions
+    counts = value_counts(spec, fmi_version)
+    inputs = [vr for vr, _, var in scalars if var.causality == "input" and counts[vr]]
+    first = {var.name: vr for vr, _, var in reversed(scalars)}
     for i, (vr, name, var) in _indexed(scalars):
-        start = None if var.causality == "output" else var.start[i]
-        _add_variable(variables, fmi_version, vr, name, var.causality, var.unit, start, var.description, var.type)
+        if not counts[vr]:
+            continue  # an FMI 3 array's later elements, or a structural parameter in FMI 2
+        emitted.append(vr)
+        array = counts[vr] > 1 or (fmi_version == 3 and var.fmi3_array)
+        start = None if var.causality == "output" else (list(var.start) if array else var.start[i])
+        element = _add_variable(
+            variables,
+            fmi_version,
+            vr,
+            var.name if array else name,
+            var.causality,
+            var.unit,
+            start,
+            var.description,
+            var.type,
+        )
+        if array:
+            dimension = (
+                {"start": str(var.size)}
+                if var.size_parameter is None
+                else {"valueReference": str(first[var.size_parameter])}
+            )
+            ET.SubElement(element, "Dimension", dimension)
         if var.causality == "output":
             outputs.append((vr, var.feedthrough))
     structure = ET.SubElement(root, "ModelStructure")
     if fmi_version == 2:
         # FMI 2 refers to variables by 1-based position; time is position 1.
+        position = {vr: i + 1 for i, vr in enumerate(emitted)}
         if outputs:
             out = ET.SubElement(structure, "Outputs")
-            direct = " ".join(str(vr + 1) for vr in inputs)
+            direct = " ".join(str(position[vr]) for vr in inputs)
             for vr, feedthrough in outputs:
-                ET.SubElement(out, "Unknown", index=str(vr + 1), dependencies=direct if feedthrough else "")
+                ET.SubElement(out, "Unknown", index=str(position[vr]), dependencies=direct if feedthrough else "")
             init = ET.SubElement(structure, "InitialUnknowns")
             for vr, _ in outputs:
-                ET.SubElement(init, "Unknown", index=str(vr + 1))
+                ET.SubElement(init, "Unknown", index=str(position[vr]))
     else:
         direct = " ".join(str(vr) for vr in inputs)
         for vr, feedthrough in outputs:
@@ -581,28 +655,32 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
 
 
 def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description, kind="Float64"):
+    """One variable's element (FMI 2.0 ScalarVariable, FMI 3.0 typed element); ``start`` a list for an array."""
     continuous = kind in ("Float64", "Float32")  # FMI: integers and booleans change only at events
-    variability = "fixed" if causality == "parameter" else "continuous" if continuous else "discrete"
+    fixed = causality in ("parameter", "structuralParameter")
+    variability = "fixed" if fixed else "continuous" if continuous else "discrete"
     attrs = {"name": name, "valueReference": str(vr), "causality": causality, "variability": variability}
     if description:
         attrs["description"] = description
     if causality == "output":
         attrs["initial"] = "calculated"
-    text = None
-    if start is not None:
-        text = ("true" if start else "false") if kind == "Boolean" else repr(start) if continuous else str(int(start))
+
+    def text(value):
+        return ("true" if value else "false") if kind == "Boolean" else repr(value) if continuous else str(int(value))
+
+    start_text = None if start is None else " ".join(map(text, start)) if isinstance(start, list) else text(start)
     if fmi_version == 2:
         sv = ET.SubElement(parent, "ScalarVariable", attrs)
         typed = {"unit": unit} if unit else {}
-        if text is not None:
-            typed["start"] = text
+        if start_text is not None:
+            typed["start"] = start_text
         ET.SubElement(sv, FMI2_TYPES[kind], typed)
-    else:
-        if unit:
-            attrs["unit"] = unit
-        if text is not None:
-            attrs["start"] = text
-        ET.SubElement(parent, kind, attrs)
+        return sv
+    if unit:
+        attrs["unit"] = unit
+    if start_text is not None:
+        attrs["start"] = start_text
+    return ET.SubElement(parent, kind, attrs)
 
 
 POWER_PORTS_TOOL = "adaptive-cosim"
@@ -729,7 +807,7 @@ def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) ->
             shutil.copyfile(spec.data_file, sources / spec.data_file.name)
         for name in (*COMMON_SOURCES, wrapper):
             shutil.copyfile(CSRC / name, sources / name)
-        (sources / "cm_config.h").write_text(config_header(spec, guid))
+        (sources / "cm_config.h").write_text(config_header(spec, guid, fmi_version))
         (unzipdir / "modelDescription.xml").write_text(model_description(spec, fmi_version, guid, source_files))
         if fmi_version == 3:
             (sources / "buildDescription.xml").write_text(build_description(spec, source_files))

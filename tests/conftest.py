@@ -69,3 +69,11 @@ def widths_fmu(_private_fmu_cache):
     from cosim.fmubuild import build_fmu
 
     return build_fmu(TEST_FMUS / "widths", 3)
+
+
+@pytest.fixture(scope="session")
+def arrays_fmu(_private_fmu_cache):
+    """FMI 3.0 arrays sized by a structural parameter (``arrays_fmu[3]``), the same as scalars in FMI 2.0."""
+    from cosim.fmubuild import build_fmu
+
+    return {v: build_fmu(TEST_FMUS / "arrays", v) for v in (2, 3)}

@@ -113,17 +113,18 @@ def test_bad_fmu_gives_exit_code_2_from_run_and_validate(case, msd_fmu, tmp_path
     assert not (tmp_path / "out" / "default").exists()  # nothing ran
 
 
-def test_fmi3_array_variables_are_refused_clearly(msd_fmu, tmp_path):
+def test_an_fmi3_array_of_no_elements_is_refused_clearly(msd_fmu, tmp_path):
+    """FMI 3 arrays are ports of their size (tests/test_fmu_types.py); one of zero elements cannot be."""
     from cosim import FmuBlock
 
     def arrayed(data: bytes) -> bytes:
         text = data.decode()
         start = text.index('<Float64 name="x"')
         end = text.index("/>", start)
-        return (text[:end] + '>\n      <Dimension start="1"/>\n    </Float64>' + text[end + 2 :]).encode()
+        return (text[:end] + '>\n      <Dimension start="0"/>\n    </Float64>' + text[end + 2 :]).encode()
 
     path = _rewrite(msd_fmu[3], tmp_path / "arr.fmu", replace={"modelDescription.xml": arrayed})
-    with pytest.raises(FmuLoadError, match="output 'x' is an FMI 3 array variable"):
+    with pytest.raises(FmuLoadError, match="'x': an array with a dimension of 0 elements"):
         FmuBlock("plant", path)
 
 

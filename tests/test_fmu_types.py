@@ -8,7 +8,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from cosim import Diagram, FmuBlock, Master
-from cosim.errors import RunError
+from cosim.errors import InputError, RunError
 from cosim.library import Constant, Sine
 
 VERSIONS = [2, 3]
@@ -184,3 +184,69 @@ signal = "plant.above"
     assert log["plant.level"][-1] == 4 and log["plant.above"].sum() == np.sum(log["plant.x"] > 3.0)
     assert log.layout["plant.level"]["kind"] == "Int32" and "kind" not in log.layout["plant.x"]
     assert result.cases["default"].metrics["above_share"] == pytest.approx(np.mean(log["plant.x"] > 3.0))
+
+
+def _arrays_run(fmu, parameters=None) -> dict[str, np.ndarray]:
+    d = Diagram()
+    d.add(FmuBlock("plant", fmu, parameters=parameters or {}))
+    d.add(Sine("u", amplitude=[1.0, 2.0, 0.5], frequency=[1.0, 2.0, 3.0], mean=[1.0, 0.0, 2.0], unit="1"))
+    d.connect("u.y", "plant.u")
+    return _run(d, "plant", 1.0)
+
+
+def test_fmi3_arrays_sized_by_a_structural_parameter_are_sized_ports(arrays_fmu):
+    """u and y are FMI 3 arrays of n = 3 (a structural parameter), count an Int32 array of 2: they
+    are ports of those sizes, and every value equals the FMI 2.0 build's scalars u[1]..u[3]."""
+    three, two = FmuBlock("plant", arrays_fmu[3]), FmuBlock("plant", arrays_fmu[2])
+    for block in (three, two):
+        assert [(p.name, p.size, p.kind) for p in block.outputs] == [
+            ("y", 3, "Float64"),
+            ("total", 1, "Float64"),
+            ("count", 2, "Int32"),
+        ]
+        assert [(p.name, p.size) for p in block.inputs] == [("u", 3)]
+        block.close()
+    gains = {"gains": [0.5, 1.5, 4.0]}
+    arrays, scalars = _arrays_run(arrays_fmu[3], gains), _arrays_run(arrays_fmu[2], gains)
+    for port in ("y", "total", "count"):
+        assert np.array_equal(arrays[port], scalars[port]), port
+    t = arrays["time"]
+    assert np.allclose(arrays["y"][:, 0], 0.5 * (t + (1 - np.cos(2 * np.pi * t)) / (2 * np.pi)), atol=1e-3)  # ZOH of u
+    assert arrays["count"][-1, 0] == np.floor(arrays["y"][-1, 0]) and arrays["count"][-1, 1] == np.floor(
+        arrays["y"][-1, 2]
+    )
+
+
+def test_fmi3_arrays_agree_with_fmpy(arrays_fmu):
+    """Array parameters and outputs through FMPy's simulate_fmu, the input held at its start value."""
+    d = Diagram()
+    d.add(FmuBlock("plant", arrays_fmu[3], parameters={"gains": [0.5, 1.5, 4.0]}))
+    d.add(Constant("u", value=[1.0, -2.0, 0.25], unit="1"))
+    d.connect("u.y", "plant.u")
+    ours = _run(d, "plant", 0.5)
+    theirs = simulate_fmu(
+        str(arrays_fmu[3]),
+        start_values={"gains": [0.5, 1.5, 4.0], "u": [1.0, -2.0, 0.25]},
+        stop_time=0.5,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=["y", "total", "count"],
+    )
+    assert np.allclose(ours["y"], np.asarray(theirs["y"]).reshape(ours["y"].shape), rtol=1e-12, atol=0)
+    assert np.allclose(ours["total"], theirs["total"], rtol=1e-12, atol=0)
+    assert np.array_equal(ours["count"], np.asarray(theirs["count"]).reshape(ours["count"].shape).astype(float))
+
+
+@pytest.mark.parametrize(
+    ("parameters", "message"),
+    [
+        ({"gains": [1.0, 2.0]}, r"parameter 'gains' of FMU arrays.fmu is an array of 3: give a list of 3 values"),
+        ({"n": 4}, r"'n' of FMU arrays.fmu is a variable of causality structuralParameter"),
+    ],
+)
+def test_a_wrong_array_or_a_structural_parameter_setting_is_refused(arrays_fmu, parameters, message, tmp_path):
+    import shutil
+
+    fmu = shutil.copy(arrays_fmu[3], tmp_path / "arrays.fmu")
+    with pytest.raises(InputError, match=message):
+        FmuBlock("plant", fmu, parameters=parameters)

@@ -109,11 +109,12 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    size_t i;
+    size_t i, skip = 0;
     cm_status status;
     long bad;
     CHECK_INSTANCE(c);
     bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
+    if (bad < 0 && cm_count_values(vr, nvr, CM_FLOAT64, &skip) < 0) bad = (long)skip;
     if (bad >= 0) {
         cm_log(INST, CM_ERROR, "logStatusError", "fmi2GetReal: %u is not a Real variable's value reference",
                vr[bad]);
@@ -127,10 +128,11 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    size_t i;
+    size_t i, skip = 0;
     long bad;
     CHECK_INSTANCE(c);
     bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
+    if (bad < 0 && cm_count_values(vr, nvr, CM_FLOAT64, &skip) < 0) bad = (long)skip;
     if (bad >= 0) {
         cm_log(INST, CM_ERROR, "logStatusError", "fmi2SetReal: %u is not a Real variable's value reference",
                vr[bad]);
@@ -159,8 +161,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         size_t i;                                                                              \
         cm_status status;                                                                      \
         long bad;                                                                              \
+        size_t skip = 0;                                                                       \
         CHECK_INSTANCE(c);                                                                     \
         bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
+        if (bad < 0 && cm_count_values(vr, nvr, CODE, &skip) < 0) bad = (long)skip;            \
         if (bad >= 0) {                                                                        \
             cm_log(INST, CM_ERROR, "logStatusError",                                           \
                    "fmi2Get" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \
@@ -175,8 +179,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                              const CTYPE value[]) {                                            \
         size_t i;                                                                              \
         long bad;                                                                              \
+        size_t skip = 0;                                                                       \
         CHECK_INSTANCE(c);                                                                     \
         bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
+        if (bad < 0 && cm_count_values(vr, nvr, CODE, &skip) < 0) bad = (long)skip;            \
         if (bad >= 0) {                                                                        \
             cm_log(INST, CM_ERROR, "logStatusError",                                           \
                    "fmi2Set" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \

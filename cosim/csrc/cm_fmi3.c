@@ -127,37 +127,42 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return fmi3OK;
 }
 
-/* Get and Set for one FMI type: each value reference must be of that type. */
+/* Get and Set for one FMI type: each value reference must be of that type; an array's
+ * reference addresses all its elements (cm_vr_counts), so nValues counts values. */
 #define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                           \
     fmi3Status fmi3Get##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
                              CTYPE values[], size_t nValues) {                                  \
-        size_t i;                                                                               \
+        size_t i, j, k = 0, bad = 0;                                                            \
         cm_status status;                                                                       \
-        long bad;                                                                               \
+        long total;                                                                             \
         CHECK_INSTANCE();                                                                       \
-        bad = cm_bad_typed_reference(vr, nvr, CODE);                                            \
-        if (bad >= 0 || nValues != nvr) {                                                       \
+        total = cm_count_values(vr, nvr, CODE, &bad);                                           \
+        if (total < 0 || (size_t)total != nValues) {                                            \
             cm_log(INST, CM_ERROR, "logStatusError", "fmi3Get" #NAME ": value reference %u is not " \
-                   "a " #NAME " variable, or nValues != nValueReferences", bad >= 0 ? vr[bad] : 0u); \
+                   "a " #NAME " variable, or nValues is not the number of values they hold",    \
+                   total < 0 ? vr[bad] : 0u);                                                   \
             return fmi3Error;                                                                   \
         }                                                                                       \
         status = cm_refresh_outputs(INST);                                                      \
         if (status > CM_WARNING) return (fmi3Status)status;                                     \
-        for (i = 0; i < nvr; i++) values[i] = FROM_DOUBLE(INST->r[vr[i]]);                      \
+        for (i = 0; i < nvr; i++)                                                               \
+            for (j = 0; j < cm_vr_counts[vr[i]]; j++) values[k++] = FROM_DOUBLE(INST->r[vr[i] + j]); \
         return (fmi3Status)status;                                                              \
     }                                                                                           \
     fmi3Status fmi3Set##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
                              const CTYPE values[], size_t nValues) {                            \
-        size_t i;                                                                               \
-        long bad;                                                                               \
+        size_t i, j, k = 0, bad = 0;                                                            \
+        long total;                                                                             \
         CHECK_INSTANCE();                                                                       \
-        bad = cm_bad_typed_reference(vr, nvr, CODE);                                            \
-        if (bad >= 0 || nValues != nvr) {                                                       \
+        total = cm_count_values(vr, nvr, CODE, &bad);                                           \
+        if (total < 0 || (size_t)total != nValues) {                                            \
             cm_log(INST, CM_ERROR, "logStatusError", "fmi3Set" #NAME ": value reference %u is not " \
-                   "a " #NAME " variable, or nValues != nValueReferences", bad >= 0 ? vr[bad] : 0u); \
+                   "a " #NAME " variable, or nValues is not the number of values they hold",    \
+                   total < 0 ? vr[bad] : 0u);                                                   \
             return fmi3Error;                                                                   \
         }                                                                                       \
-        for (i = 0; i < nvr; i++) INST->r[vr[i]] = (double)values[i];                           \
+        for (i = 0; i < nvr; i++)                                                               \
+            for (j = 0; j < cm_vr_counts[vr[i]]; j++) INST->r[vr[i] + j] = (double)values[k++]; \
         INST->inputs_changed = 1;                                                               \
         return fmi3OK;                                                                          \
     }

@@ -9,6 +9,7 @@
 
 static const double cm_start_values[CM_NUM_REALS] = CM_START_VALUES;
 const unsigned char cm_vr_types[CM_NUM_REALS] = CM_VR_TYPES;
+const unsigned short cm_vr_counts[CM_NUM_REALS] = CM_VR_COUNTS;
 
 void cm_log(cm_instance *inst, cm_status status, const char *category,
             const char *format, ...) {
@@ -65,6 +66,19 @@ long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type) {
         }
     }
     return -1;
+}
+
+long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *bad) {
+    size_t i;
+    long total = 0;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= CM_NUM_REALS || cm_vr_types[vr[i]] != type || cm_vr_counts[vr[i]] == 0) {
+            *bad = i;
+            return -1;
+        }
+        total += cm_vr_counts[vr[i]];
+    }
+    return total;
 }
 
 static void rk4_substep(cm_instance *inst, double t, double dt) {

@@ -31,6 +31,10 @@ typedef enum {
 } cm_type;
 
 extern const unsigned char cm_vr_types[CM_NUM_REALS];
+/* How many values each value reference addresses: 1 for a scalar, n for an FMI 3
+ * array (its elements lie at r[vr]..r[vr + n - 1]), 0 where none (an array's
+ * later elements, a structural parameter in FMI 2). */
+extern const unsigned short cm_vr_counts[CM_NUM_REALS];
 
 typedef struct cm_instance cm_instance;
 
@@ -83,6 +87,9 @@ cm_status cm_step(cm_instance *inst, double t, double h);
 long cm_bad_reference(const unsigned int *vr, size_t nvr);
 /* Index of the first value reference that is unknown or not of `type`, or -1. */
 long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type);
+/* The number of values `vr` addresses, or -1 with *bad the index of the first
+ * reference that is unknown, not of `type` or addresses nothing. */
+long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *bad);
 /* Recomputes the outputs if inputs were set since they were last computed,
  * so that direct-feedthrough outputs see the current inputs. */
 cm_status cm_refresh_outputs(cm_instance *inst);

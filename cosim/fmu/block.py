@@ -15,7 +15,17 @@ from ..block import Block, RunContext, Signals
 from ..errors import FmuInitError, FmuLoadError, FmuStatusError, RunError
 from .files import FmuFile, open_fmu
 from .messages import Fmi2Callbacks, MessageLog, status_name
-from .ports import PORT_KINDS, Feedthrough, PortMap, group_ports, map_ports, model_feedthrough, power_ports, with_role
+from .ports import (
+    PORT_KINDS,
+    Feedthrough,
+    PortMap,
+    group_ports,
+    map_ports,
+    model_feedthrough,
+    power_ports,
+    value_count,
+    with_role,
+)
 from .settings import resolve_settings
 
 logger = logging.getLogger("cosim.fmu")
@@ -259,6 +269,9 @@ class FmuBlock(Block):
         self._vr_out = (ctypes.c_uint * len(self._out_vars))(*[v.valueReference for v in self._out_vars])
         self._n_in = ctypes.c_size_t(len(self._in_vars))
         self._n_out = ctypes.c_size_t(len(self._out_vars))
+        # FMI 3 counts values apart from references: an array's one reference holds all its elements.
+        self._values_in = ctypes.c_size_t(sum(value_count(v) for v in self._in_vars))
+        self._values_out = ctypes.c_size_t(sum(value_count(v) for v in self._out_vars))
         if version == 2:
             self._terminate_flag = None
             self._step_tail = (ctypes.c_int(1),)
@@ -286,7 +299,7 @@ class FmuBlock(Block):
             self._in_copies = []  # the sources already lie in FMU order
             in_address = views[0].ctypes.data
         else:
-            self._in_buffer = np.zeros(len(self._in_vars))
+            self._in_buffer = np.zeros(self._values_in.value)
             in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in floats])
             self._in_copies = [
@@ -300,8 +313,10 @@ class FmuBlock(Block):
         ]
         # Whole argument lists, built once; FMI 3 repeats the value count.
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
-        self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._n_in,) if version == 3 else ())
-        self._get_args = (self._comp, self._vr_out, self._n_out, out_ptr) + ((self._n_out,) if version == 3 else ())
+        self._set_args = (self._comp, self._vr_in, self._n_in, in_ptr) + ((self._values_in,) if version == 3 else ())
+        self._get_args = (self._comp, self._vr_out, self._n_out, out_ptr) + (
+            (self._values_out,) if version == 3 else ()
+        )
         self._typed_gets = [self._typed_call(port, members, "Get", y[port.name]) for port, members in self._typed_out]
         self._typed_sets = [self._typed_call(port, members, "Set", u[port.name]) for port, members in self._typed_in]
         self._has_inputs = bool(self._in_vars) or bool(self._typed_in)
@@ -312,10 +327,10 @@ class FmuBlock(Block):
         name, ctype = typed_function(version, port.kind)
         fn = getattr(self._dll, f"fmi{version}{direction}{name}")
         fn.restype = ctypes.c_int
-        n = len(members)
-        buffer = (ctype * n)()
+        n, values = len(members), sum(value_count(v) for v in members)
+        buffer = (ctype * values)()
         vrs = (ctypes.c_uint * n)(*[v.valueReference for v in members])
-        args = (self._comp, vrs, ctypes.c_size_t(n), buffer) + ((ctypes.c_size_t(n),) if version == 3 else ())
+        args = (self._comp, vrs, ctypes.c_size_t(n), buffer) + ((ctypes.c_size_t(values),) if version == 3 else ())
         return TypedCall(port.name, port.kind, fn, args, np.ctypeslib.as_array(buffer), view)
 
     def reset(self, ctx: RunContext) -> None:
@@ -334,7 +349,10 @@ class FmuBlock(Block):
         self.warnings = 0
         for var, value in self._settings:
             self._call_setup(
-                lambda var=var, value=value: self._setter(var)([var.valueReference], [value]), f"setting '{var.name}'"
+                lambda var=var, value=value: self._setter(var)(
+                    [var.valueReference], list(value) if isinstance(value, tuple) else [value]
+                ),
+                f"setting '{var.name}'",
             )
         if self.file.fmi_version == 2:
             self._call_setup(lambda: self._slave.setupExperiment(startTime=ctx.t0), "setupExperiment")

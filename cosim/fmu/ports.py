@@ -34,11 +34,25 @@ def _unit(var: Any) -> str:
     return getattr(declared, "unit", None) or ""
 
 
+def value_count(var: Any) -> int:
+    """How many values a variable holds: 1, or an FMI 3 array's elements (its dimensions' product,
+    a structural parameter's start value where a dimension names one)."""
+    shape = getattr(var, "shape", None) or ()
+    if getattr(var, "dimensions", None) and not shape:
+        raise FmuLoadError(f"'{var.name}': an array variable whose dimensions cannot be resolved")
+    if any(n < 1 for n in shape):
+        raise FmuLoadError(
+            f"'{var.name}': an array with a dimension of {min(shape)} elements (a port needs at least one)"
+        )
+    return int(math.prod(shape)) if shape else 1
+
+
 def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[list[Any]]]:
     """Group an FMU's variables of one causality into ports.
 
-    ``q[1]``...``q[n]`` become one port ``q`` of size n; other names stay
-    scalar ports. Every numeric type, Boolean and Enumeration becomes a port
+    ``q[1]``...``q[n]`` become one port ``q`` of size n, and so does an
+    FMI 3 array ``q`` of n elements (its dimensions fixed or given by
+    structural parameters); other names stay scalar ports. Every numeric type, Boolean and Enumeration becomes a port
     of that ``kind``; the Float64 ports come first (the block reads them in
     one call straight into the signal memory), then the others. Strings and
     binaries do not become ports.
@@ -57,11 +71,9 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
     for var in variables:
         if var.causality != causality or var.type not in PORT_KINDS:
             continue
-        if getattr(var, "dimensions", None):
-            raise FmuLoadError(
-                f"{causality} '{var.name}' is an FMI 3 array variable; array variables "
-                f"are not supported yet (scalars named '{var.name}[1]', ... are)"
-            )
+        if getattr(var, "dimensions", None):  # an FMI 3 array: a port of its own, sized by its shape
+            groups[var.name] = [(-1, var)]
+            continue
         match = ELEMENT.match(var.name)
         base, index = (match["base"], int(match["index"])) if match else (var.name, 0)
         groups.setdefault(base, []).append((index, var))
@@ -69,6 +81,19 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
     for base, items in groups.items():
         items.sort(key=lambda item: item[0])
         indices = [i for i, _ in items]
+        if indices == [-1]:
+            var = items[0][1]
+            ports.append(
+                Port(
+                    base,
+                    size=value_count(var),
+                    unit=_unit(var),
+                    description=var.description or "",
+                    kind=PORT_KINDS[var.type],
+                )
+            )
+            members.append([var])
+            continue
         if indices != [0] and indices != list(range(1, len(items) + 1)):
             raise FmuLoadError(f"variables of port '{base}' are not numbered 1..{len(items)}: {indices}")
         units = {_unit(v) for _, v in items}

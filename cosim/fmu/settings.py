@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..errors import InputError, closest
-from .ports import ELEMENT, REAL_TYPES
+from .ports import ELEMENT, REAL_TYPES, value_count
 
 
 def resolve_settings(variables: dict[str, Any], parameters: dict, start: dict, fmu: str) -> list[tuple[Any, Any]]:
@@ -41,6 +41,12 @@ def resolve_settings(variables: dict[str, Any], parameters: dict, start: dict, f
                 raise InputError(f"FMU {fmu} has no variable '{key}'" + closest(key, [*variables, *arrays]))
             for vname, v in zip(names, values, strict=True):
                 var = variables[vname]
+                if getattr(var, "dimensions", None):  # an FMI 3 array: a list of all its values
+                    count = value_count(var)
+                    if not isinstance(v, (list, tuple)) or len(v) != count:
+                        raise InputError(
+                            f"{label} '{key}' of FMU {fmu} is an array of {count}: give a list of {count} values"
+                        )
                 is_parameter = var.causality == "parameter"
                 if is_parameter != want_parameter or var.variability == "constant":
                     kind = "a parameter" if is_parameter else f"a variable of causality {var.causality}"
@@ -48,7 +54,10 @@ def resolve_settings(variables: dict[str, Any], parameters: dict, start: dict, f
                         f"'{vname}' of FMU {fmu} is {kind}; "
                         + ("set it under parameters" if is_parameter else "it cannot be set as a parameter")
                     )
-                settings.append((var, checked_value(var, v, fmu)))
+                if getattr(var, "dimensions", None):
+                    settings.append((var, tuple(checked_value(var, x, fmu) for x in v)))
+                else:
+                    settings.append((var, checked_value(var, v, fmu)))
     return settings
 
 
