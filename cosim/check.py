@@ -52,7 +52,9 @@ def _fmu_lines(block) -> list[str]:
         causality = getattr(fmu_var, "causality", "?")
         variability = getattr(fmu_var, "variability", "?")
         lines.append(
-            f"    {port.name} [{port.unit}] = {mapping.scale:g} x FMU '{mapping.variable}' ({causality}, {variability})"
+            f"    {port.name} [{port.unit}] = {mapping.scale:g} x FMU '{mapping.variable}'"
+            + (f" + {mapping.offset:g}" if mapping.offset else "")
+            + f" ({causality}, {variability})"
         )
     return lines
 
@@ -135,6 +137,11 @@ def check_study(path: Path | str, settings: list[str] | None = None) -> CheckRep
             try:
                 wires = len(case.wires)
                 report.lines.append(f"case {case.name}: {len(blocks)} blocks, {wires} wires: ok")
+                for source, dest, unit_from, unit_to, scale, shift in built.conversions:
+                    report.lines.append(
+                        f"  note: wire {source} -> {dest} converts '{unit_from}' to '{unit_to}' "
+                        f"(x {scale:.6g}" + (f" {shift:+.6g})" if shift else ")")
+                    )
                 if case is study.cases[0]:
                     for block in blocks:
                         report.lines += _fmu_lines(block)

@@ -176,6 +176,7 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 def _fmu_info(args: argparse.Namespace) -> int:
     from .fmu import FmuBlock, open_fmu
+    from .fmu.ports import _unit
 
     file = open_fmu(args.fmu)
     try:
@@ -200,7 +201,7 @@ def _fmu_info(args: argparse.Namespace) -> int:
                     "name": v.name,
                     "type": v.type,
                     "start": v.start,
-                    "unit": v.unit or "",
+                    "unit": _unit(v),
                     "description": v.description or "",
                 }
                 for v in md.modelVariables

@@ -9,6 +9,7 @@ array (the signal memory the master, the blocks and the recorder share).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,7 @@ class BuiltDiagram:
     outputs: dict[str, Signals]
     wires: dict[str, str]
     ports: dict[str, Port]
+    conversions: tuple = ()  # the unit conversions build() put on wires: Diagram.conversions
 
     def initialize_memory(self) -> None:
         """Set every output to its port's initial value."""
@@ -73,6 +75,8 @@ class Diagram:
     def __init__(self) -> None:
         self.blocks: dict[str, Block] = {}
         self.wires: dict[str, str] = {}
+        # (source, dest, unit from, unit to, scale, shift) of each wire build() converts
+        self.conversions: list[tuple[str, str, str, str, float, float]] = []
 
     def add(self, block: Block) -> Block:
         """Add a block; its name must be new."""
@@ -96,16 +100,57 @@ class Diagram:
             raise DiagramError(f"wire endpoint {endpoint}: no block named '{name}'" + closest(name, self.blocks))
         return self.blocks[name]
 
+    def _wire_units(self, source: str, dest: str):
+        """The two ends' ports and their units' conversion (None if they do not convert)."""
+        from .units import conversion
+
+        sb, sp = split_endpoint(source)
+        db, dp = split_endpoint(dest)
+        src, dst = self._block(sb, source), self._block(db, dest)
+        out, inp = src.output_port(sp), dst.input_port(dp)
+        definitions = {**getattr(src, "unit_definitions", {}), **getattr(dst, "unit_definitions", {})}
+        return src, out, inp, conversion(out.unit, inp.unit, definitions)
+
+    def _convert_units(self) -> None:
+        """Put a :class:`~cosim.library.UnitConversion` on each wire between units that convert.
+
+        It fires with the wire's source (its period and offset). Units that are the same
+        under two names (``N.m`` and ``J``) need none; units that do not convert are left for
+        :meth:`_check_wires` to refuse. Each conversion is listed in :attr:`conversions`.
+        """
+        from .library import UnitConversion
+
+        for dest, source in list(self.wires.items()):
+            src, out, inp, converted = self._wire_units(source, dest)
+            if converted is None or converted == (1.0, 0.0) or out.size != inp.size:
+                continue
+            name = re.sub(r"\W", "_", f"{dest}_units")
+            while name in self.blocks:
+                name += "_"
+            block = UnitConversion(
+                name,
+                scale=converted[0],
+                shift=converted[1],
+                size=out.size,
+                unit_in=out.unit,
+                unit_out=inp.unit,
+                period=src.period,
+                offset=src.offset,
+            )
+            self.add(block)
+            self.wires[f"{name}.u"] = source
+            self.wires[dest] = f"{name}.y"
+            self.conversions.append((source, dest, out.unit, inp.unit, *converted))
+
     def _check_wires(self) -> None:
         for dest, source in self.wires.items():
-            sb, sp = split_endpoint(source)
-            db, dp = split_endpoint(dest)
-            out = self._block(sb, source).output_port(sp)
-            inp = self._block(db, dest).input_port(dp)
+            _, out, inp, converted = self._wire_units(source, dest)
             if out.size != inp.size:
                 raise DiagramError(f"wire {source} -> {dest}: size {out.size} does not match size {inp.size}")
-            if out.unit and inp.unit and out.unit != inp.unit:
-                raise DiagramError(f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}'")
+            if converted is None:
+                raise DiagramError(
+                    f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}', nor converts to it"
+                )
         missing = [
             f"{b.name}.{p.name}"
             for b in self.blocks.values()
@@ -164,6 +209,7 @@ class Diagram:
                 names = [p.name for p in ports]
                 if len(set(names)) != len(names):
                     raise DiagramError(f"block '{block.name}' declares an {kind} name twice")
+        self._convert_units()
         self._check_wires()
         order = self.evaluation_order()
         slices: dict[str, slice] = {}
@@ -190,7 +236,7 @@ class Diagram:
             inputs[block.name] = Signals(views)
             outs = {port.name: memory[slices[f"{block.name}.{port.name}"]] for port in block.outputs}
             outputs[block.name] = Signals(outs, memory[extent[block.name]])
-        built = BuiltDiagram(order, memory, slices, inputs, outputs, dict(self.wires), ports)
+        built = BuiltDiagram(order, memory, slices, inputs, outputs, dict(self.wires), ports, tuple(self.conversions))
         built.initialize_memory()
         for block in order:
             block.bind(inputs[block.name], outputs[block.name])

@@ -120,6 +120,37 @@ class Gain(Block):
         np.multiply(self.k, u.u, out=y.y)
 
 
+class UnitConversion(Block):
+    """``y = scale u + shift``: a wire between two units that convert (m to cm, degF to degC).
+
+    The diagram puts one on such a wire itself (:meth:`cosim.diagram.Diagram.build`), firing with
+    the wire's source, so the input sees the source's value in its own unit.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        scale: float,
+        shift: float = 0.0,
+        size: int = 1,
+        unit_in: str = "",
+        unit_out: str = "",
+        **kw,
+    ):
+        super().__init__(name, **kw)
+        self.scale, self.shift = float(scale), float(shift)
+        self.inputs = (Port("u", size, unit_in),)
+        self.outputs = (Port("y", size, unit_out),)
+
+    def output(self, t: float, u: Signals, y: Signals) -> None:
+        np.multiply(u.u, self.scale, out=y.y)
+        y.y += self.shift
+
+    def metadata(self) -> dict:
+        return {**super().metadata(), "scale": self.scale, "shift": self.shift}
+
+
 class Sum(Block):
     """``y = sum_i signs[i] * u<i>`` over inputs ``u0``, ``u1``, ..."""
 

@@ -54,8 +54,15 @@ def test_a_good_study_and_its_port_map_pass_and_are_described(tmp_path, msd_fmu)
     text = "\n".join(report.lines)
     assert "push [N] = -1 x FMU 'F' (input, continuous)" in text
     assert "position [mm] = 1000 x FMU 'x' (output, continuous)" in text
-    # the same study with the map's unit wrong for the wire: named, with the wire
-    path.write_text(path.read_text().replace('unit_in = "mm"', 'unit_in = "m"'))
+    # the wire into a block taking m converts the map's mm back, and says so
+    text = path.read_text()
+    path.write_text(text.replace('unit_in = "mm"', 'unit_in = "m"'))
+    report = check_study(path)
+    assert report.ok and any(
+        "plant.position -> watch.u converts 'mm' to 'm' (x 0.001)" in line for line in report.lines
+    )
+    # a unit that does not convert: named, with the wire
+    path.write_text(text.replace('unit_in = "mm"', 'unit_in = "s"'))
     report = check_study(path)
     assert not report.ok and any("mm" in p and "watch.u" in p for p in report.problems), report.problems
 

@@ -20,7 +20,7 @@ The FMI version is handled in this package and nowhere else.
 
 from .block import FmuBlock
 from .files import FmuFile, binary_platform, open_fmu, sha256_file
-from .ports import PortMap, group_ports, parse_port_maps, power_ports, unit_factor
+from .ports import PortMap, group_ports, parse_port_maps, power_ports
 
 __all__ = [
     "FmuBlock",
@@ -32,5 +32,4 @@ __all__ = [
     "parse_port_maps",
     "power_ports",
     "sha256_file",
-    "unit_factor",
 ]

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..block import Block, RunContext, Signals
 from ..errors import FmuInitError, FmuLoadError, FmuStatusError, RunError
+from ..units import fmu_units
 from .files import FmuFile, open_fmu
 from .messages import Fmi2Callbacks, MessageLog, status_name
 from .ports import (
@@ -166,6 +167,7 @@ class FmuBlock(Block):
         self.warnings = 0
         md = self.file.model_description
         variables = list(md.modelVariables)
+        self.unit_definitions = fmu_units(md)  # its UnitDefinitions: wires to its ports convert by them
         in_ports, in_members = group_ports(variables, "input")
         out_ports, out_members = group_ports(variables, "output")
         roles = power_ports(self.file.unzip_dir / "modelDescription.xml")
@@ -173,7 +175,9 @@ class FmuBlock(Block):
         out_ports = [with_role(p, roles) for p in out_ports]
         self.port_maps: dict[str, PortMap] = {}
         if ports:
-            in_ports, out_ports, self.port_maps = map_ports(ports, in_ports, out_ports, self.file.path.name)
+            in_ports, out_ports, self.port_maps = map_ports(
+                ports, in_ports, out_ports, self.file.path.name, self.unit_definitions
+            )
         self.inputs = tuple(in_ports)
         self.outputs = tuple(out_ports)
         self.ignored = [
@@ -292,10 +296,10 @@ class FmuBlock(Block):
         version = self.file.fmi_version
         floats = [p for p in self.inputs if p.kind == "Float64"]  # the typed ones have their own calls
         views = [u[p.name] for p in floats]
-        # A mapped port's FMU value is the study's value over its scale (study = scale * FMU).
-        inverse = [1.0 / self.port_maps[p.name].scale if p.name in self.port_maps else None for p in floats]
+        # A mapped port's FMU value is (study - offset) / scale (study = scale * FMU + offset).
+        inverse = [self._inverse(p.name) for p in floats]
         contiguous = all(a.ctypes.data + a.nbytes == b.ctypes.data for a, b in zip(views, views[1:], strict=False))
-        if views and contiguous and all(i is None or i == 1.0 for i in inverse):
+        if views and contiguous and all(i is None for i in inverse):
             self._in_copies = []  # the sources already lie in FMU order
             in_address = views[0].ctypes.data
         else:
@@ -303,13 +307,13 @@ class FmuBlock(Block):
             in_address = self._in_buffer.ctypes.data
             offsets = np.cumsum([0] + [p.size for p in floats])
             self._in_copies = [
-                (self._in_buffer[a:b], v, i if i != 1.0 else None)
+                (self._in_buffer[a:b], v, i)
                 for a, b, v, i in zip(offsets[:-1], offsets[1:], views, inverse, strict=True)
             ]
         self._out_scaled = [
-            (y[p.name], self.port_maps[p.name].scale)
+            (y[p.name], self.port_maps[p.name].scale, self.port_maps[p.name].offset)
             for p in self.outputs
-            if p.name in self.port_maps and self.port_maps[p.name].scale != 1.0
+            if p.name in self.port_maps and (self.port_maps[p.name].scale != 1.0 or self.port_maps[p.name].offset)
         ]
         # Whole argument lists, built once; FMI 3 repeats the value count.
         in_ptr, out_ptr = ctypes.c_void_p(in_address), ctypes.c_void_p(y._flat.ctypes.data)
@@ -320,6 +324,13 @@ class FmuBlock(Block):
         self._typed_gets = [self._typed_call(port, members, "Get", y[port.name]) for port, members in self._typed_out]
         self._typed_sets = [self._typed_call(port, members, "Set", u[port.name]) for port, members in self._typed_in]
         self._has_inputs = bool(self._in_vars) or bool(self._typed_in)
+
+    def _inverse(self, port: str) -> tuple[float, float] | None:
+        """``(1 / scale, offset)`` of a mapped input, None where the study's value is the FMU's."""
+        mapping = self.port_maps.get(port)
+        if mapping is None or (mapping.scale == 1.0 and not mapping.offset):
+            return None
+        return 1.0 / mapping.scale, mapping.offset
 
     def _typed_call(self, port, members: list, direction: str, view: np.ndarray) -> TypedCall:
         """One non-Float64 port's C call (fmi2GetInteger, fmi3SetUInt8, ...) over its own typed buffer."""
@@ -393,7 +404,8 @@ class FmuBlock(Block):
             if inverse is None:
                 dst[:] = src
             else:
-                np.multiply(src, inverse, out=dst)
+                np.subtract(src, inverse[1], out=dst)
+                dst *= inverse[0]
         if self._in_vars:
             status = self._set_fn(*self._set_args)
             if status:
@@ -416,8 +428,9 @@ class FmuBlock(Block):
             status = self._get_fn(*self._get_args)
             if status:
                 self._status(status, "get outputs", t)
-        for values, scale in self._out_scaled:
+        for values, scale, offset in self._out_scaled:
             values *= scale
+            values += offset
         for call in self._typed_gets:
             status = call.fn(*call.args)
             if status:

@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from ..block import Port
 from ..errors import FmuLoadError, InputError, closest
+from ..units import Unit, conversion
 
 ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 REAL_TYPES = ("Real", "Float64")
@@ -143,44 +145,16 @@ def with_role(port: Port, roles: dict[str, tuple[str, str | None]]) -> Port:
 
 # --- port mapping: a study's names for another FMU's variables ----------------
 
-# Factors f with (value in the second unit) = f * (value in the first).
-UNIT_FACTORS = {
-    ("deg", "rad"): math.pi / 180.0,
-    ("deg/s", "rad/s"): math.pi / 180.0,
-    ("deg/s2", "rad/s2"): math.pi / 180.0,
-    ("rpm", "rad/s"): 2.0 * math.pi / 60.0,
-    ("mm", "m"): 1e-3,
-    ("cm", "m"): 1e-2,
-    ("mm/s", "m/s"): 1e-3,
-    ("N.mm", "N.m"): 1e-3,
-    ("mN.m", "N.m"): 1e-3,
-    ("kN", "N"): 1e3,
-    ("g", "kg"): 1e-3,
-    ("kJ", "J"): 1e3,
-    ("mrad", "rad"): 1e-3,
-    ("kW", "W"): 1e3,
-}
-
-
-def unit_factor(unit_from: str, unit_to: str) -> float | None:
-    """``f`` with value[unit_to] = f * value[unit_from]; None if the units are not convertible."""
-    if unit_from == unit_to or not unit_from or not unit_to:
-        return 1.0
-    if (unit_from, unit_to) in UNIT_FACTORS:
-        return UNIT_FACTORS[(unit_from, unit_to)]
-    if (unit_to, unit_from) in UNIT_FACTORS:
-        return 1.0 / UNIT_FACTORS[(unit_to, unit_from)]
-    return None
-
 
 @dataclass(frozen=True)
 class PortMap:
-    """One study port mapped onto an FMU port: ``study value = scale * FMU value``."""
+    """One study port mapped onto an FMU port: ``study value = scale * FMU value + offset``."""
 
     name: str  # the study's port name
     variable: str  # the FMU's port (variable base name)
-    scale: float  # gain times the unit factor
+    scale: float  # gain times the unit conversion's factor
     unit: str  # the study's unit
+    offset: float = 0.0  # the unit conversion's offset (degF to degC), times the gain
 
 
 def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, str | None]]:
@@ -205,7 +179,11 @@ def parse_port_maps(ports: dict, fmu_name: str) -> list[tuple[str, str, float, s
 
 
 def map_ports(
-    ports: dict, in_ports: list[Port], out_ports: list[Port], fmu_name: str
+    ports: dict,
+    in_ports: list[Port],
+    out_ports: list[Port],
+    fmu_name: str,
+    definitions: Mapping[str, Unit] | None = None,
 ) -> tuple[list[Port], list[Port], dict[str, PortMap]]:
     """Rename FMU ports to the study's names, with their gain and unit conversion.
 
@@ -231,18 +209,19 @@ def map_ports(
         if variable in renamed.values():
             raise InputError(f"ports.{name}: FMU variable '{variable}' is already mapped")
         port = by_name[variable]
-        factor = unit_factor(port.unit, unit) if unit is not None else 1.0
-        if factor is None:
+        converted = conversion(port.unit, unit, definitions) if unit is not None else (1.0, 0.0)
+        if converted is None:
             raise InputError(
-                f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does "
-                f"not convert to '{unit}' (convertible: {sorted({a for a, _ in UNIT_FACTORS})})"
+                f"ports.{name}: FMU {fmu_name}'s '{variable}' is in '{port.unit}', which does not convert to "
+                f"'{unit}' (the FMU's unit definitions, or SI names such as m, cm, N.m, rad/s, deg, degC)"
             )
-        if port.kind not in ("Float64", "Float32") and gain * (factor or 1.0) != 1.0:
+        factor, offset = converted
+        if port.kind not in ("Float64", "Float32") and (gain * factor != 1.0 or offset):
             raise InputError(
                 f"ports.{name}: FMU {fmu_name}'s '{variable}' is {port.kind}: it takes no gain or unit change"
             )
         renamed[name] = variable
-        port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit)
+        port_maps[name] = PortMap(name, variable, gain * factor, unit if unit is not None else port.unit, gain * offset)
     taken = set(by_name) - set(renamed.values())
     clash = taken & set(renamed)
     if clash:
