@@ -202,10 +202,11 @@ def _fmu_info(args: argparse.Namespace) -> int:
                     "type": v.type,
                     "start": v.start,
                     "unit": _unit(v),
+                    "structural": v.causality == "structuralParameter",
                     "description": v.description or "",
                 }
                 for v in md.modelVariables
-                if v.causality == "parameter"
+                if v.causality in ("parameter", "structuralParameter")
             ],
         }
         block.close()
@@ -229,7 +230,8 @@ def _fmu_info(args: argparse.Namespace) -> int:
         print("  inputs/outputs not exposed as ports (strings, binaries, clocks): " + ", ".join(info["not_ports"]))
     print("  parameters:")
     for p in info["parameters"]:
-        print(f"    {p['name']:<16} = {p['start']:<10} [{p['unit']}]  {p['description']}")
+        structural = " (structural parameter: not settable from a study)" if p["structural"] else ""
+        print(f"    {p['name']:<16} = {p['start']:<10} [{p['unit']}]{structural}  {p['description']}")
     return 0
 
 

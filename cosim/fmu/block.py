@@ -444,7 +444,7 @@ class FmuBlock(Block):
         self._t.value = t  # one ctypes double, reused: no allocation per step
         status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
         if status == 2 and self.file.fmi_version == 2 and self._fmi2_terminated():
-            self._ended(t, self._slave.getRealStatus(_FMI2_LAST_SUCCESSFUL_TIME))
+            self._ended(t, self._fmi2_last_successful_time(t))
         elif status:
             self._status(status, "doStep", t)
         elif self._terminate_flag is not None and self._terminate_flag.value:
@@ -458,6 +458,15 @@ class FmuBlock(Block):
             return bool(self._slave.getBooleanStatus(_FMI2_TERMINATED))
         except FMICallException:
             return False  # the FMU does not say: a plain discard, an error below
+
+    def _fmi2_last_successful_time(self, t: float) -> float:
+        """fmi2LastSuccessfulTime, or the step's start if the FMU does not say (then its row is not kept)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return float(self._slave.getRealStatus(_FMI2_LAST_SUCCESSFUL_TIME))
+        except FMICallException:
+            return t
 
     def _ended(self, t: float, reached_time: float) -> None:
         """The FMU ended the simulation on purpose in its step from ``t``: end the run cleanly.
