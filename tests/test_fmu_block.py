@@ -450,6 +450,18 @@ def test_start_values_out_of_their_types_range_are_refused_before_running(faulty
     FmuBlock("plant", fmu, parameters={"level": 255, "offset": -32768, "mode": 3, "gain": 10.0}).close()
 
 
+def test_a_feedthrough_fmu_with_a_scaled_input_keeps_the_block_contract(faulty_fmu):
+    """Its inputs pass through a staging buffer in output (the port map's gain): a cache, not state."""
+    d = Diagram()
+    plant = d.add(FmuBlock("plant", faulty_fmu[3], ports={"u2": {"variable": "u", "gain": 2.0}}))
+    d.add(Sine("u", amplitude=1.0, frequency=2.0, unit="1"))
+    d.connect("u.y", "plant.u2")
+    master = Master(d, 1e-3)
+    master.run(0.05, check_contract=100)
+    assert master.built.outputs["plant"].direct[0] == pytest.approx(0.5 * np.sin(2 * np.pi * 2.0 * 0.05), abs=1e-12)
+    plant.close()
+
+
 def test_loop_through_a_feedthrough_fmu_is_an_algebraic_loop(faulty_fmu):
     from cosim.errors import DiagramError
     from cosim.library import Gain

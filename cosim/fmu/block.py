@@ -146,6 +146,10 @@ class FmuBlock(Block):
         For a bad FMU or an unknown variable (with the closest names).
     """
 
+    # The staging buffer a feedthrough FMU's inputs pass through (scaled by a port map) on their way
+    # into the FMU in output: filled anew each firing, not state.
+    output_cache = ("_in_buffer", "_in_copies")
+
     def __init__(
         self,
         name: str,
