@@ -176,7 +176,7 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 def _fmu_info(args: argparse.Namespace) -> int:
     from .fmu import FmuBlock, open_fmu
-    from .fmu.ports import _unit
+    from .fmu.ports import variable_unit
 
     file = open_fmu(args.fmu)
     try:
@@ -201,7 +201,7 @@ def _fmu_info(args: argparse.Namespace) -> int:
                     "name": v.name,
                     "type": v.type,
                     "start": v.start,
-                    "unit": _unit(v),
+                    "unit": variable_unit(v),
                     "structural": v.causality == "structuralParameter",
                     "description": v.description or "",
                 }

@@ -13,7 +13,8 @@ import numpy as np
 from .audits import AuditSpec, EnergyBalanceAudit, InterfaceAudit, PassivityAudit, Verdict, audit_spec
 from .recorder import Log, load_log
 from .results import StudyResult
-from .study import REPORT_UNITS, Study
+from .study import Study
+from .units import conversion
 
 MAX_PLOTS = 12
 MAX_ELEMENTS = 8
@@ -66,7 +67,7 @@ def _signals_to_plot(study: Study, logs: dict[str, Log]) -> list[str]:
 def _display(unit: str, units: dict[str, str]) -> tuple[str, float]:
     """The unit a signal is plotted in and the factor to it: radians in degrees unless told."""
     if unit in units:
-        return units[unit], REPORT_UNITS[(unit, units[unit])]
+        return units[unit], conversion(unit, units[unit])[0]  # checked to convert when the study was read
     return _DEGREES.get(unit, (unit, 1.0))
 
 

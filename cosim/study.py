@@ -70,15 +70,6 @@ _METRIC = {
     "band": key(float),
 }
 _REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
-# Display units the report can convert to: (recorded unit, shown unit) -> factor.
-REPORT_UNITS = {
-    ("m", "cm"): 100.0,
-    ("m", "mm"): 1000.0,
-    ("m/s", "cm/s"): 100.0,
-    ("m/s", "mm/s"): 1000.0,
-    ("rad", "rad"): 1.0,
-    ("rad/s", "rad/s"): 1.0,
-}
 _TOP = {
     "study": key(dict, required=True),
     "plant": key(dict),
@@ -394,12 +385,15 @@ def _report_paths(paths: list, path: Path) -> tuple[tuple[str, str], ...]:
 
 
 def _report_units(units: dict, path: Path) -> dict[str, str]:
-    """``[report] units = { m = "cm" }``: the unit a recorded unit is shown in."""
+    """``[report] units = { m = "cm" }``: the unit a recorded unit is shown in (a scale of it, cosim.units)."""
+    from .units import conversion
+
     for recorded, shown in units.items():
-        if (recorded, shown) not in REPORT_UNITS:
-            known = sorted({f"{a} -> {b}" for a, b in REPORT_UNITS if a != b})
+        converted = conversion(recorded, shown) if isinstance(shown, str) else None
+        if converted is None or converted[1]:
             raise StudyError(
-                f"{path}: report.units.{recorded}: cannot show '{recorded}' in {shown!r}; known: {', '.join(known)}"
+                f"{path}: report.units.{recorded}: cannot show '{recorded}' in {shown!r}: the plots scale a "
+                "unit into another of the same kind (m in cm, rad/s in deg/s), without offsets"
             )
     return dict(units)
 

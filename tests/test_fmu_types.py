@@ -250,3 +250,34 @@ def test_a_wrong_array_or_a_structural_parameter_setting_is_refused(arrays_fmu, 
     fmu = shutil.copy(arrays_fmu[3], tmp_path / "arrays.fmu")
     with pytest.raises(InputError, match=message):
         FmuBlock("plant", fmu, parameters=parameters)
+
+
+def test_the_built_fmus_refuse_a_value_reference_of_another_type_or_a_wrong_value_count(
+    typed_fmu, arrays_fmu, tmp_path
+):
+    """Every accessor checks each reference's type (and, FMI 3, that nValues counts an array's values)."""
+    from fmpy import extract, instantiate_fmu, read_model_description
+    from fmpy.fmi1 import FMICallException
+
+    md = read_model_description(str(typed_fmu[2]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = instantiate_fmu(extract(str(typed_fmu[2]), str(tmp_path / "typed")), md)
+    try:
+        assert fmu.getInteger([vr["level"]]) == [0]
+        with pytest.raises(FMICallException):
+            fmu.getInteger([vr["x"]])  # a Real
+        with pytest.raises(FMICallException):
+            fmu.setReal([vr["enable"]], [1.0])  # a Boolean
+    finally:
+        fmu.freeInstance()
+    md = read_model_description(str(arrays_fmu[3]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = instantiate_fmu(extract(str(arrays_fmu[3]), str(tmp_path / "arrays")), md)
+    try:
+        assert fmu.getFloat64([vr["y"]], nValues=3) == [0.0, 0.0, 0.0]
+        with pytest.raises(FMICallException):
+            fmu.getFloat64([vr["y"]], nValues=2)  # the array holds 3
+        with pytest.raises(FMICallException):
+            fmu.getFloat64([vr["y"] + 1])  # y's second element has no reference of its own
+    finally:
+        fmu.freeInstance()

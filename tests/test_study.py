@@ -238,7 +238,13 @@ def test_metric_windows_and_report_options_are_checked(tmp_path):
     _rejects(
         tmp_path, BASE + '\n[report]\nunits = { m = "furlong" }\n', r"report\.units\.m: cannot show 'm' in 'furlong'"
     )
+    _rejects(tmp_path, BASE + '\n[report]\nunits = { K = "degC" }\n', r"report\.units\.K: .*without offsets")
     _rejects(tmp_path, BASE + '\n[report]\npaths = [["a.x[0]"]]\n', r"report\.paths\[0\]: expected a pair")
+    accepted = load_study(_study(tmp_path, BASE + '\n[report]\nunits = { m = "mm", "rad/s" = "deg/s" }\n', "ok.toml"))
+    from cosim.report import _display
+
+    assert _display("m", accepted.report_units)[1] == 1000.0
+    assert _display("rad/s", accepted.report_units)[1] == pytest.approx(180 / np.pi)
 
 
 def test_metric_norm_and_windows(tmp_path):

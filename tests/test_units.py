@@ -151,3 +151,27 @@ def test_a_wire_between_convertible_units_converts_and_check_says_so(msd_fmu, tm
     bad.connect("plant.x", "g.u")
     with pytest.raises(DiagramError, match="unit 'm' does not match 's', nor converts to it"):
         bad.build()
+
+
+def test_an_input_port_map_converts_with_its_offset(faulty_fmu, tmp_path):
+    """The faulty FMU's u declared in degF, fed in degC through a port map: 100 degC arrives as 212,
+    which its direct output (gain u, at the same instant) shows."""
+
+    def in_fahrenheit(xml: str) -> str:
+        definitions = (
+            '<UnitDefinitions><Unit name="degF">'
+            '<BaseUnit K="1" factor="0.5555555555555556" offset="255.37222222222223"/></Unit>'
+        )
+        xml = xml.replace("<UnitDefinitions>", definitions, 1)
+        return re.sub(r'(<Float64 name="u"[^>]*?)unit="1"', r'\1unit="degF"', xml, count=1)
+
+    fmu = _edited(faulty_fmu[3], tmp_path / "fahrenheit.fmu", in_fahrenheit)
+    d = Diagram()
+    d.add(FmuBlock("plant", fmu, ports={"u_c": {"variable": "u", "unit": "degC"}}))
+    d.add(Constant("hot", value=100.0, unit="degC"))
+    d.connect("hot.y", "plant.u_c")
+    master = Master(d, 1e-3)
+    master.run(0.01)
+    assert master.built.outputs["plant"].direct[0] == pytest.approx(212.0, abs=1e-9)
+    for block in master.built.blocks:
+        block.close()

@@ -107,41 +107,45 @@ fmi2Status fmi2Reset(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
-    size_t i, skip = 0;
-    cm_status status;
-    long bad;
-    CHECK_INSTANCE(c);
-    bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
-    if (bad < 0 && cm_count_values(vr, nvr, CM_FLOAT64, &skip) < 0) bad = (long)skip;
-    if (bad >= 0) {
-        cm_log(INST, CM_ERROR, "logStatusError", "fmi2GetReal: %u is not a Real variable's value reference",
-               vr[bad]);
-        return fmi2Error;
-    }
-    status = cm_refresh_outputs(INST);
-    if (status > CM_WARNING) return (fmi2Status)status;
-    for (i = 0; i < nvr; i++) value[i] = INST->r[vr[i]];
-    return (fmi2Status)status;
+/* Whether every value reference is a known, addressable variable of `type`; else logs it. */
+static int references_ok(cm_instance *inst, const char *call, const fmi2ValueReference vr[], size_t nvr,
+                         cm_type type) {
+    size_t bad = 0;
+    if (cm_count_values(vr, nvr, type, &bad) >= 0) return 1;
+    cm_log(inst, CM_ERROR, "logStatusError", "%s: %u is not the value reference of a variable of its type",
+           call, vr[bad]);
+    return 0;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
-    size_t i, skip = 0;
-    long bad;
-    CHECK_INSTANCE(c);
-    bad = cm_bad_typed_reference(vr, nvr, CM_FLOAT64);
-    if (bad < 0 && cm_count_values(vr, nvr, CM_FLOAT64, &skip) < 0) bad = (long)skip;
-    if (bad >= 0) {
-        cm_log(INST, CM_ERROR, "logStatusError", "fmi2SetReal: %u is not a Real variable's value reference",
-               vr[bad]);
-        return fmi2Error;
+/* Real, Integer and Boolean variables: each held as a double, each value reference checked for its type. */
+#define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                          \
+    fmi2Status fmi2Get##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
+                             CTYPE value[]) {                                                  \
+        size_t i;                                                                              \
+        cm_status status;                                                                      \
+        CHECK_INSTANCE(c);                                                                     \
+        if (!references_ok(INST, "fmi2Get" #NAME, vr, nvr, CODE)) return fmi2Error;            \
+        status = cm_refresh_outputs(INST);                                                     \
+        if (status > CM_WARNING) return (fmi2Status)status;                                    \
+        for (i = 0; i < nvr; i++) value[i] = FROM_DOUBLE(INST->r[vr[i]]);                      \
+        return (fmi2Status)status;                                                             \
+    }                                                                                          \
+    fmi2Status fmi2Set##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
+                             const CTYPE value[]) {                                            \
+        size_t i;                                                                              \
+        CHECK_INSTANCE(c);                                                                     \
+        if (!references_ok(INST, "fmi2Set" #NAME, vr, nvr, CODE)) return fmi2Error;            \
+        for (i = 0; i < nvr; i++) INST->r[vr[i]] = (double)value[i];                           \
+        INST->inputs_changed = 1;                                                              \
+        return fmi2OK;                                                                         \
     }
-    for (i = 0; i < nvr; i++) INST->r[vr[i]] = value[i];
-    INST->inputs_changed = 1;
-    return fmi2OK;
-}
+
+#define AS_REAL(x) (x)
+#define AS_INTEGER(x) ((fmi2Integer)(x))
+#define AS_BOOLEAN(x) ((x) != 0.0 ? fmi2True : fmi2False)
+TYPED_ACCESSORS(Real, fmi2Real, CM_FLOAT64, AS_REAL)
+TYPED_ACCESSORS(Integer, fmi2Integer, CM_INT32, AS_INTEGER)
+TYPED_ACCESSORS(Boolean, fmi2Boolean, CM_BOOLEAN, AS_BOOLEAN)
 
 #define NO_VARIABLES_OF_TYPE(fname, ctype)                                          \
     fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,    \
@@ -154,49 +158,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         return fmi2Error;                                                           \
     }
 
-/* Integer and Boolean variables: held as doubles, each value reference checked for its type. */
-#define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                          \
-    fmi2Status fmi2Get##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
-                             CTYPE value[]) {                                                  \
-        size_t i;                                                                              \
-        cm_status status;                                                                      \
-        long bad;                                                                              \
-        size_t skip = 0;                                                                       \
-        CHECK_INSTANCE(c);                                                                     \
-        bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
-        if (bad < 0 && cm_count_values(vr, nvr, CODE, &skip) < 0) bad = (long)skip;            \
-        if (bad >= 0) {                                                                        \
-            cm_log(INST, CM_ERROR, "logStatusError",                                           \
-                   "fmi2Get" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \
-            return fmi2Error;                                                                  \
-        }                                                                                      \
-        status = cm_refresh_outputs(INST);                                                     \
-        if (status > CM_WARNING) return (fmi2Status)status;                                    \
-        for (i = 0; i < nvr; i++) value[i] = FROM_DOUBLE(INST->r[vr[i]]);                      \
-        return (fmi2Status)status;                                                             \
-    }                                                                                          \
-    fmi2Status fmi2Set##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,       \
-                             const CTYPE value[]) {                                            \
-        size_t i;                                                                              \
-        long bad;                                                                              \
-        size_t skip = 0;                                                                       \
-        CHECK_INSTANCE(c);                                                                     \
-        bad = cm_bad_typed_reference(vr, nvr, CODE);                                           \
-        if (bad < 0 && cm_count_values(vr, nvr, CODE, &skip) < 0) bad = (long)skip;            \
-        if (bad >= 0) {                                                                        \
-            cm_log(INST, CM_ERROR, "logStatusError",                                           \
-                   "fmi2Set" #NAME ": %u is not an " #NAME " variable's value reference", vr[bad]); \
-            return fmi2Error;                                                                  \
-        }                                                                                      \
-        for (i = 0; i < nvr; i++) INST->r[vr[i]] = (double)value[i];                           \
-        INST->inputs_changed = 1;                                                              \
-        return fmi2OK;                                                                         \
-    }
-
-#define AS_INTEGER(x) ((fmi2Integer)(x))
-#define AS_BOOLEAN(x) ((x) != 0.0 ? fmi2True : fmi2False)
-TYPED_ACCESSORS(Integer, fmi2Integer, CM_INT32, AS_INTEGER)
-TYPED_ACCESSORS(Boolean, fmi2Boolean, CM_BOOLEAN, AS_BOOLEAN)
 
 NO_VARIABLES_OF_TYPE(fmi2GetString, fmi2String)
 NO_VARIABLES_OF_TYPE(fmi2SetString, const fmi2String)

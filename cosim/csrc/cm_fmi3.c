@@ -127,22 +127,31 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return fmi3OK;
 }
 
-/* Get and Set for one FMI type: each value reference must be of that type; an array's
- * reference addresses all its elements (cm_vr_counts), so nValues counts values. */
+/* The number of values `vr` holds if every reference is a known variable of `type` and
+ * nValues counts them (an array's one reference holds all its elements); else logs it. */
+static int references_ok(cm_instance *inst, const char *call, const fmi3ValueReference vr[], size_t nvr,
+                         size_t nValues, cm_type type) {
+    size_t bad = 0;
+    long total = cm_count_values(vr, nvr, type, &bad);
+    if (total >= 0 && (size_t)total == nValues) return 1;
+    if (total < 0) {
+        cm_log(inst, CM_ERROR, "logStatusError", "%s: %u is not the value reference of a variable of its type",
+               call, vr[bad]);
+    } else {
+        cm_log(inst, CM_ERROR, "logStatusError", "%s: nValues is %zu, the references hold %ld values", call,
+               nValues, total);
+    }
+    return 0;
+}
+
+/* Get and Set for one FMI type, each value held as a double (cm_vr_counts walks arrays). */
 #define TYPED_ACCESSORS(NAME, CTYPE, CODE, FROM_DOUBLE)                                           \
     fmi3Status fmi3Get##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
                              CTYPE values[], size_t nValues) {                                  \
-        size_t i, j, k = 0, bad = 0;                                                            \
+        size_t i, j, k = 0;                                                                     \
         cm_status status;                                                                       \
-        long total;                                                                             \
         CHECK_INSTANCE();                                                                       \
-        total = cm_count_values(vr, nvr, CODE, &bad);                                           \
-        if (total < 0 || (size_t)total != nValues) {                                            \
-            cm_log(INST, CM_ERROR, "logStatusError", "fmi3Get" #NAME ": value reference %u is not " \
-                   "a " #NAME " variable, or nValues is not the number of values they hold",    \
-                   total < 0 ? vr[bad] : 0u);                                                   \
-            return fmi3Error;                                                                   \
-        }                                                                                       \
+        if (!references_ok(INST, "fmi3Get" #NAME, vr, nvr, nValues, CODE)) return fmi3Error;    \
         status = cm_refresh_outputs(INST);                                                      \
         if (status > CM_WARNING) return (fmi3Status)status;                                     \
         for (i = 0; i < nvr; i++)                                                               \
@@ -151,16 +160,9 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     }                                                                                           \
     fmi3Status fmi3Set##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
                              const CTYPE values[], size_t nValues) {                            \
-        size_t i, j, k = 0, bad = 0;                                                            \
-        long total;                                                                             \
+        size_t i, j, k = 0;                                                                     \
         CHECK_INSTANCE();                                                                       \
-        total = cm_count_values(vr, nvr, CODE, &bad);                                           \
-        if (total < 0 || (size_t)total != nValues) {                                            \
-            cm_log(INST, CM_ERROR, "logStatusError", "fmi3Set" #NAME ": value reference %u is not " \
-                   "a " #NAME " variable, or nValues is not the number of values they hold",    \
-                   total < 0 ? vr[bad] : 0u);                                                   \
-            return fmi3Error;                                                                   \
-        }                                                                                       \
+        if (!references_ok(INST, "fmi3Set" #NAME, vr, nvr, nValues, CODE)) return fmi3Error;    \
         for (i = 0; i < nvr; i++)                                                               \
             for (j = 0; j < cm_vr_counts[vr[i]]; j++) INST->r[vr[i] + j] = (double)values[k++]; \
         INST->inputs_changed = 1;                                                               \

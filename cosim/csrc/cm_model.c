@@ -48,26 +48,6 @@ void cm_request_termination(cm_instance *inst, const char *format, ...) {
     inst->log(inst, CM_OK, "logEvents", message);
 }
 
-long cm_bad_reference(const unsigned int *vr, size_t nvr) {
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] >= CM_NUM_REALS) {
-            return (long)i;
-        }
-    }
-    return -1;
-}
-
-long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type) {
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] >= CM_NUM_REALS || cm_vr_types[vr[i]] != type) {
-            return (long)i;
-        }
-    }
-    return -1;
-}
-
 long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *bad) {
     size_t i;
     long total = 0;

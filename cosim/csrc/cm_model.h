@@ -83,10 +83,6 @@ void cm_request_termination(cm_instance *inst, const char *format, ...);
  * plant's sub-step (CM_MAX_SUBSTEP, or its parameter internal_step), then
  * refreshes the outputs. */
 cm_status cm_step(cm_instance *inst, double t, double h);
-/* Index of the first value reference not in [0, CM_NUM_REALS), or -1. */
-long cm_bad_reference(const unsigned int *vr, size_t nvr);
-/* Index of the first value reference that is unknown or not of `type`, or -1. */
-long cm_bad_typed_reference(const unsigned int *vr, size_t nvr, cm_type type);
 /* The number of values `vr` addresses, or -1 with *bad the index of the first
  * reference that is unknown, not of `type` or addresses nothing. */
 long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *bad);

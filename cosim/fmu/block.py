@@ -27,7 +27,7 @@ from .ports import (
     value_count,
     with_role,
 )
-from .settings import resolve_settings
+from .settings import INTEGER_RANGES, resolve_settings
 
 logger = logging.getLogger("cosim.fmu")
 
@@ -88,7 +88,7 @@ def typed_input(call: TypedCall, block: str, t: float) -> np.ndarray:
     values = call.view
     if call.kind == "Float32":
         return values
-    low, high = (0, 1) if call.kind == "Boolean" else _integer_range(call.kind)
+    low, high = (0, 1) if call.kind == "Boolean" else INTEGER_RANGES.get(call.kind, INTEGER_RANGES["Int64"])
     if np.all(values == np.floor(values)) and np.all(values >= low) and np.all(values <= high):
         return values
     raise RunError(
@@ -108,12 +108,6 @@ def typed_output(call: TypedCall, block: str, t: float) -> np.ndarray:
             time=t,
         )
     return values
-
-
-def _integer_range(kind: str) -> tuple[int, int]:
-    from .settings import INTEGER_RANGES
-
-    return INTEGER_RANGES.get(kind, INTEGER_RANGES["Int64"])
 
 
 class FmuBlock(Block):
@@ -408,8 +402,9 @@ class FmuBlock(Block):
             if inverse is None:
                 dst[:] = src
             else:
-                np.subtract(src, inverse[1], out=dst)
-                dst *= inverse[0]
+                np.multiply(src, inverse[0], out=dst)
+                if inverse[1]:  # a unit offset (degC to degF): most maps have none, so one operation
+                    dst -= inverse[1] * inverse[0]
         if self._in_vars:
             status = self._set_fn(*self._set_args)
             if status:
@@ -434,7 +429,8 @@ class FmuBlock(Block):
                 self._status(status, "get outputs", t)
         for values, scale, offset in self._out_scaled:
             values *= scale
-            values += offset
+            if offset:
+                values += offset
         for call in self._typed_gets:
             status = call.fn(*call.args)
             if status:

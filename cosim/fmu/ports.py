@@ -29,7 +29,8 @@ PORT_KINDS = {
 }
 
 
-def _unit(var: Any) -> str:
+def variable_unit(var: Any) -> str:
+    """A variable's unit: its own, else its declared type's (FMI lets either carry it); "" if none."""
     if getattr(var, "unit", None):
         return var.unit
     declared = getattr(var, "declaredType", None)
@@ -89,7 +90,7 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
                 Port(
                     base,
                     size=value_count(var),
-                    unit=_unit(var),
+                    unit=variable_unit(var),
                     description=var.description or "",
                     kind=PORT_KINDS[var.type],
                 )
@@ -98,7 +99,7 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
             continue
         if indices != [0] and indices != list(range(1, len(items) + 1)):
             raise FmuLoadError(f"variables of port '{base}' are not numbered 1..{len(items)}: {indices}")
-        units = {_unit(v) for _, v in items}
+        units = {variable_unit(v) for _, v in items}
         if len(units) > 1:
             raise FmuLoadError(f"elements of port '{base}' have different units: {sorted(units)}")
         kinds = {PORT_KINDS[v.type] for _, v in items}
