@@ -1,4 +1,4 @@
-"""Build co-simulation FMUs (FMI 2.0 and 3.0) from a plant folder of C sources.
+"""Build FMUs (FMI 2.0 and 3.0, co-simulation and model exchange) from a plant folder of C sources.
 
 A plant folder holds ``fmu.toml`` (the model's variables, sizes, units and
 start values) and ``sources/*.c`` implementing the model interface of
@@ -11,6 +11,11 @@ sources, so one set of sources builds plants from different data files:
 ``fmus/arm`` holds the serial-arm sources and variables, and each robot
 folder names it (by plant name, ``extends = "arm"``, or by a relative path)
 beside its own robot file.
+``[model] interfaces`` lists what the FMU offers: co-simulation (the
+wrapper integrates with fixed-step RK4) and model exchange (the importer's
+solver integrates the variables marked ``state = true``, each with a
+generated ``der(x)``; ``events = true`` adds event indicators and an event
+update, for model exchange only).
 The builder generates the model description and
 ``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
 adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
@@ -37,9 +42,10 @@ from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
 
-BUILDER_VERSION = "5"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
+BUILDER_VERSION = "6"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
 # 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation);
-# 5: variables of every FMI numeric type and Boolean (`type`), each value reference type-checked
+# 5: variables of every FMI numeric type and Boolean (`type`), each value reference type-checked;
+# 6: model exchange (interfaces, state variables and their derivatives, event indicators and updates)
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -56,7 +62,11 @@ _MODEL_KEYS = {
     "sources": key(list, required=True),
     "data": key(str),
     "extends": key(str),
+    "interfaces": key(list),  # "co_simulation" (the default) and/or "model_exchange"
+    "events": key(bool),  # the model implements cm_model_event_indicators / cm_model_event_update
+    "event_indicators": key(int),
 }
+INTERFACES = ("co_simulation", "model_exchange")
 _VARIABLE_KEYS = {
     "name": key(str, required=True),
     "causality": key(str, required=True),
@@ -70,12 +80,13 @@ _VARIABLE_KEYS = {
     "type": key(str),
     "fmi3_array": key(bool),
     "dimension": key(str),
+    "state": key(bool),
 }
 # The variable types a plant may declare (each held as a double in the C model: the integer
 # types exactly up to 2^53), in cm_type's order; FMI 2.0 has three of them.
 TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean")
 FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-_CAUSALITIES = ("input", "output", "parameter", "structuralParameter")
+_CAUSALITIES = ("input", "output", "parameter", "structuralParameter", "local")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -97,12 +108,14 @@ class VariableSpec:
     # string size) instead of scalars name[1]..name[n]; FMI 2.0 builds keep the scalars.
     fmi3_array: bool = False
     size_parameter: str | None = None
+    state: bool = False  # a continuous state (its scalars in order are inst->x): model exchange integrates it
+    derivative_of: str | None = None  # generated: the derivative of this state variable
 
     def scalar_names(self) -> list[str]:
-        """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays."""
-        if self.size == 1:
-            return [self.name]
-        return [f"{self.name}[{i}]" for i in range(1, self.size + 1)]
+        """FMI names of the scalars: ``q[1]``...``q[n]`` for arrays, ``der(q[1])`` for a derivative."""
+        base = self.derivative_of or self.name
+        names = [base] if self.size == 1 else [f"{base}[{i}]" for i in range(1, self.size + 1)]
+        return [f"der({n})" for n in names] if self.derivative_of else names
 
 
 @dataclass(frozen=True)
@@ -123,6 +136,9 @@ class PlantSpec:
     data: dict | None = None
     definition_files: tuple[Path, ...] = ()
     constants: tuple[str, ...] = ()
+    interfaces: tuple[str, ...] = ("co_simulation",)
+    events: bool = False
+    event_indicators: int = 0
 
     @property
     def sources_dir(self) -> Path:
@@ -203,6 +219,8 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         if not isinstance(source, str) or not (sources_dir / source).is_file():
             raise BuildError(f"{path}: model.sources: no file {sources_dir / str(source)}")
     variables = [_variable(_resolve(v, values, path, i), path, i) for i, v in enumerate(variables_raw)]
+    interfaces, events, indicators = _interfaces(model, variables, path)
+    variables += _generated_variables(variables, indicators)
     names = [v.name for v in variables]
     if len(set(names)) != len(names) or "time" in names:
         raise BuildError(f"{path}: variable names must be unique and not 'time'")
@@ -222,7 +240,77 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         data=values,
         definition_files=tuple(files),
         constants=constants,
+        interfaces=interfaces,
+        events=events,
+        event_indicators=indicators,
     )
+
+
+def _interfaces(model: dict, variables: list[VariableSpec], path: Path) -> tuple[tuple[str, ...], bool, int]:
+    """``[model] interfaces``, ``events`` and ``event_indicators``, checked against the state variables."""
+    interfaces = model.get("interfaces", ["co_simulation"])
+    if not interfaces or any(i not in INTERFACES for i in interfaces) or len(set(interfaces)) != len(interfaces):
+        bad = next((i for i in interfaces if i not in INTERFACES), None)
+        hint = closest(str(bad), INTERFACES) if bad is not None else ""
+        raise BuildError(
+            f"{path}: model.interfaces: a non-empty list of {', '.join(INTERFACES)}, got {interfaces!r}{hint}"
+        )
+    events, indicators = bool(model.get("events", False)), int(model.get("event_indicators", 0))
+    if indicators < 0 or (indicators and not events):
+        raise BuildError(f"{path}: model.event_indicators: >= 0, and only with events = true")
+    if events and "co_simulation" in interfaces:
+        raise BuildError(
+            f'{path}: model.events: events need model exchange only (interfaces = ["model_exchange"]): the '
+            "co-simulation wrapper's fixed-step RK4 does not locate them"
+        )
+    states = sum(v.size for v in variables if v.state)
+    for var in variables:
+        if var.state and (var.type != "Float64" or var.fmi3_array or var.causality not in ("output", "local")):
+            raise BuildError(
+                f"{path}: variable '{var.name}'.state: a state is a Float64 output or local, not an fmi3_array"
+            )
+    if "model_exchange" in interfaces and states != model["states"]:
+        raise BuildError(
+            f"{path}: model.states is {model['states']!r}, but the variables marked state = true hold {states} "
+            "values: model exchange needs each continuous state as a variable"
+        )
+    return tuple(interfaces), events, indicators
+
+
+def _generated_variables(variables: list[VariableSpec], indicators: int) -> list[VariableSpec]:
+    """``der(x)`` of each state variable, and the event indicators (FMI 3.0 lists them as variables)."""
+    out = [
+        VariableSpec(
+            f"der_{v.name}",
+            "local",
+            _per_second(v.unit),
+            (0.0,) * v.size,
+            v.size,
+            f"derivative of {v.name}",
+            derivative_of=v.name,
+        )
+        for v in variables
+        if v.state
+    ]
+    if indicators:
+        out.append(
+            VariableSpec(
+                "event_indicator",
+                "local",
+                "",
+                (0.0,) * indicators,
+                indicators,
+                "the model's event indicators (an event where one changes sign)",
+            )
+        )
+    return out
+
+
+def _per_second(unit: str) -> str:
+    """The unit of a derivative: ``m`` -> ``m/s``, ``m/s`` -> ``m/s2``."""
+    if not unit:
+        return ""
+    return f"{unit}2" if unit.endswith("/s") else f"{unit}/s"
 
 
 def _check_dimensions(variables: list[VariableSpec], path: Path) -> None:
@@ -248,6 +336,8 @@ def _check_dimensions(variables: list[VariableSpec], path: Path) -> None:
 def _check_substep(model: dict, variables: list, path: Path) -> None:
     """The RK4 sub-step is set once: ``[model] max_substep`` (fixed at build) or a parameter named
     ``internal_step`` (set per run), not both and not neither."""
+    if "co_simulation" not in model.get("interfaces", ["co_simulation"]):
+        return  # model exchange only: the importer's solver integrates
     tunable = any(v.get("name") == "internal_step" and v.get("causality") == "parameter" for v in variables)
     if tunable and "max_substep" in model:
         raise BuildError(
@@ -376,7 +466,7 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         raise BuildError(f"{path}: {where}.start: expected numbers, got {start!r}") from None
     if size < 1 or len(starts) != size:
         raise BuildError(f"{path}: {where}: start must have size {size} values")
-    if causality != "output" and "start" not in table:
+    if causality not in ("output", "local") and "start" not in table:
         raise BuildError(f"{path}: {where}: an {causality} needs a start value")
     if table.get("feedthrough") and causality != "output":
         raise BuildError(f"{path}: {where}.feedthrough: only outputs can have it")
@@ -408,6 +498,7 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         kind,
         array,
         dimension,
+        bool(table.get("state", False)),
     )
 
 
@@ -449,7 +540,9 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
         f"#define CM_STATE_STORAGE ({states} > 0 ? {states} : 1)",
         "#define VR_time 0",
     ]
-    if spec.max_substep is None:
+    if "co_simulation" not in spec.interfaces:
+        lines.append("#define CM_MAX_SUBSTEP 1.0  /* model exchange only: cm_step is never called */")
+    elif spec.max_substep is None:
         lines.append("#define CM_INTERNAL_STEP_VR VR_internal_step  /* the sub-step is a parameter */")
     else:
         lines.append(f"#define CM_MAX_SUBSTEP {spec.max_substep!r}")
@@ -462,6 +555,20 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
                 lines.append(f"#define SIZE_{var.name} {var.size}")
     types = ["0"] + [str(TYPES.index(var.type)) for _, _, var in scalars]  # time is Float64
     counts = [str(c) for c in value_counts(spec, fmi_version)]
+    state_vrs = [str(vr) for vr, _, var in scalars if var.state]
+    derivative_vrs = [str(vr) for vr, _, var in scalars if var.derivative_of]
+    lines += [
+        f"#define CM_CO_SIMULATION {int('co_simulation' in spec.interfaces)}",
+        f"#define CM_MODEL_EXCHANGE {int('model_exchange' in spec.interfaces)}",
+        f"#define CM_HAS_EVENTS {int(spec.events)}",
+        f"#define CM_NUM_EVENT_INDICATORS {spec.event_indicators}",
+        f"#define CM_NUM_STATE_VRS {len(state_vrs)}",
+    ]
+    if state_vrs:
+        lines += [
+            f"#define CM_STATE_VRS {{{', '.join(state_vrs)}}}",
+            f"#define CM_DERIVATIVE_VRS {{{', '.join(derivative_vrs)}}}",
+        ]
     lines += [
         f"#define CM_START_VALUES {{{', '.join(starts)}}}",
         f"#define CM_VR_TYPES {{{', '.join(types)}}}",
@@ -553,20 +660,9 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             description=spec.description,
             generationTool="adaptive-cosim",
             variableNamingConvention="structured",
-            numberOfEventIndicators="0",
+            numberOfEventIndicators=str(spec.event_indicators),
         )
-        cs = ET.SubElement(
-            root,
-            "CoSimulation",
-            modelIdentifier=spec.identifier,
-            canHandleVariableCommunicationStepSize="true",
-            canBeInstantiatedOnlyOncePerProcess="false",
-            canGetAndSetFMUstate="false",
-            canSerializeFMUstate="false",
-        )
-        files = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(files, "File", name=name)
+        _interface_elements(root, spec, 2, source_files)
     else:
         root = ET.Element(
             "fmiModelDescription",
@@ -577,17 +673,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             generationTool="adaptive-cosim",
             variableNamingConvention="structured",
         )
-        ET.SubElement(
-            root,
-            "CoSimulation",
-            modelIdentifier=spec.identifier,
-            canHandleVariableCommunicationStepSize="true",
-            canGetAndSetFMUState="false",
-            canSerializeFMUState="false",
-            providesIntermediateUpdate="false",
-            canReturnEarlyAfterIntermediateUpdate="false",
-            hasEventMode="false",
-        )
+        _interface_elements(root, spec, 3, source_files)
     if units:
         unit_defs = ET.SubElement(root, "UnitDefinitions")
         for unit in units:
@@ -600,6 +686,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
     variables = ET.SubElement(root, "ModelVariables")
     _add_variable(variables, fmi_version, 0, "time", "independent", "", None, "simulation time")
     outputs = []
+    derivatives, indicators, initial = [], [], []
     emitted = [0]  # value references in the order of their elements: FMI 2 refers to positions
     counts = value_counts(spec, fmi_version)
     inputs = [vr for vr, _, var in scalars if var.causality == "input" and counts[vr]]
@@ -609,7 +696,15 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             continue  # an FMI 3 array's later elements, or a structural parameter in FMI 2
         emitted.append(vr)
         array = counts[vr] > 1 or (fmi_version == 3 and var.fmi3_array)
-        start = None if var.causality == "output" else (list(var.start) if array else var.start[i])
+        computed = var.causality in ("output", "local") and not var.state
+        start = None if computed else (list(var.start) if array else var.start[i])
+        extra = {"initial": "exact"} if var.state else {}
+        if var.derivative_of:  # FMI 2.0: the state's 1-based position; FMI 3.0: its value reference
+            state_vr = first[var.derivative_of] + i
+            extra["derivative"] = str(emitted.index(state_vr) + 1 if fmi_version == 2 else state_vr)
+            derivatives.append(vr)
+        if var.name == "event_indicator" and var.causality == "local":
+            indicators.append(vr)
         element = _add_variable(
             variables,
             fmi_version,
@@ -620,6 +715,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             start,
             var.description,
             var.type,
+            extra,
         )
         if array:
             dimension = (
@@ -630,40 +726,86 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
             ET.SubElement(element, "Dimension", dimension)
         if var.causality == "output":
             outputs.append((vr, var.feedthrough))
+        if var.causality == "output" and not var.state or var.derivative_of:
+            initial.append(vr)  # computed at initialization (a state starts at its start value)
     structure = ET.SubElement(root, "ModelStructure")
     if fmi_version == 2:
         # FMI 2 refers to variables by 1-based position; time is position 1.
         position = {vr: i + 1 for i, vr in enumerate(emitted)}
-        if outputs:
-            out = ET.SubElement(structure, "Outputs")
-            direct = " ".join(str(position[vr]) for vr in inputs)
-            for vr, feedthrough in outputs:
-                ET.SubElement(out, "Unknown", index=str(position[vr]), dependencies=direct if feedthrough else "")
+        direct = " ".join(str(position[vr]) for vr in inputs)
+        for tag, unknowns in (("Outputs", outputs), ("Derivatives", [(vr, None) for vr in derivatives])):
+            if unknowns:
+                holder = ET.SubElement(structure, tag)
+                for vr, feedthrough in unknowns:
+                    depends = {} if feedthrough is None else {"dependencies": direct if feedthrough else ""}
+                    ET.SubElement(holder, "Unknown", index=str(position[vr]), **depends)
+        if initial:
             init = ET.SubElement(structure, "InitialUnknowns")
-            for vr, _ in outputs:
+            for vr in initial:
                 ET.SubElement(init, "Unknown", index=str(position[vr]))
     else:
         direct = " ".join(str(vr) for vr in inputs)
         for vr, feedthrough in outputs:
             ET.SubElement(structure, "Output", valueReference=str(vr), dependencies=direct if feedthrough else "")
-        for vr, _ in outputs:
+        for vr in derivatives:
+            ET.SubElement(structure, "ContinuousStateDerivative", valueReference=str(vr))
+        for vr in initial:
             ET.SubElement(structure, "InitialUnknown", valueReference=str(vr))
+        for vr in indicators:
+            ET.SubElement(structure, "EventIndicator", valueReference=str(vr))
     if fmi_version == 3:
         _power_port_annotations(root, spec, fmi_version)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description, kind="Float64"):
-    """One variable's element (FMI 2.0 ScalarVariable, FMI 3.0 typed element); ``start`` a list for an array."""
+# Each interface's element and attributes, by FMI version (FMI 2.0 says "completedIntegratorStepNotNeeded",
+# FMI 3.0 "needsCompletedIntegratorStep"); neither offers FMU state.
+_INTERFACE_ELEMENTS = {
+    2: {
+        "model_exchange": ("ModelExchange", {"completedIntegratorStepNotNeeded": "true"}),
+        "co_simulation": ("CoSimulation", {"canHandleVariableCommunicationStepSize": "true"}),
+        "fixed": {"canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUstate": "false",
+                  "canSerializeFMUstate": "false"},
+    },
+    3: {
+        "model_exchange": ("ModelExchange", {"needsCompletedIntegratorStep": "false"}),
+        "co_simulation": ("CoSimulation", {"canHandleVariableCommunicationStepSize": "true",
+                                            "providesIntermediateUpdate": "false",
+                                            "canReturnEarlyAfterIntermediateUpdate": "false",
+                                            "hasEventMode": "false"}),
+        "fixed": {"canGetAndSetFMUState": "false", "canSerializeFMUState": "false"},
+    },
+}  # fmt: skip
+
+
+def _interface_elements(root: ET.Element, spec: PlantSpec, fmi_version: int, source_files: list[str]) -> None:
+    """The ``ModelExchange`` and ``CoSimulation`` elements the plant offers, in the schemas' order."""
+    table = _INTERFACE_ELEMENTS[fmi_version]
+    for interface in ("model_exchange", "co_simulation"):
+        if interface not in spec.interfaces:
+            continue
+        tag, attrs = table[interface]
+        element = ET.SubElement(root, tag, modelIdentifier=spec.identifier, **attrs, **table["fixed"])
+        if fmi_version == 2:  # FMI 3.0 lists the sources in sources/buildDescription.xml
+            files = ET.SubElement(element, "SourceFiles")
+            for name in source_files:
+                ET.SubElement(files, "File", name=name)
+
+
+def _add_variable(parent, fmi_version, vr, name, causality, unit, start, description, kind="Float64", extra=None):
+    """One variable's element (FMI 2.0 ScalarVariable, FMI 3.0 typed element); ``start`` a list for an array;
+    ``extra`` holds ``initial`` (a state's "exact") and ``derivative`` (a state derivative's state)."""
     continuous = kind in ("Float64", "Float32")  # FMI: integers and booleans change only at events
     fixed = causality in ("parameter", "structuralParameter")
     variability = "fixed" if fixed else "continuous" if continuous else "discrete"
     attrs = {"name": name, "valueReference": str(vr), "causality": causality, "variability": variability}
+    extra = dict(extra or {})
+    derivative = extra.pop("derivative", None)
     if description:
         attrs["description"] = description
-    if causality == "output":
-        attrs["initial"] = "calculated"
+    if causality in ("output", "local"):
+        attrs["initial"] = extra.pop("initial", "calculated")
 
     def text(value):
         return ("true" if value else "false") if kind == "Boolean" else repr(value) if continuous else str(int(value))
@@ -672,12 +814,16 @@ def _add_variable(parent, fmi_version, vr, name, causality, unit, start, descrip
     if fmi_version == 2:
         sv = ET.SubElement(parent, "ScalarVariable", attrs)
         typed = {"unit": unit} if unit else {}
+        if derivative is not None:
+            typed["derivative"] = derivative
         if start_text is not None:
             typed["start"] = start_text
         ET.SubElement(sv, FMI2_TYPES[kind], typed)
         return sv
     if unit:
         attrs["unit"] = unit
+    if derivative is not None:
+        attrs["derivative"] = derivative
     if start_text is not None:
         attrs["start"] = start_text
     return ET.SubElement(parent, kind, attrs)
@@ -812,7 +958,10 @@ def _build_into(spec: PlantSpec, fmi_version: int, digest: str, target: Path) ->
         if fmi_version == 3:
             (sources / "buildDescription.xml").write_text(build_description(spec, source_files))
         # FMPy's CMakeLists does not link libm; the models need it.
-        create_cmake_settings(unzipdir, build_dir, cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+        try:
+            create_cmake_settings(unzipdir, build_dir, cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+        except Exception as exc:  # FMPy reads (and validates) the generated model description here
+            raise BuildError(f"{spec.identifier}: the generated modelDescription.xml is invalid: {exc}") from exc
         _cmake(["-S", str(Path(__import__("fmpy").__file__).parent / "c-code"), "-B", str(build_dir)], spec)
         _cmake(["--build", str(build_dir), "--target", "install", "--config", "Release"], spec)
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")

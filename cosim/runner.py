@@ -161,6 +161,8 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
                 logging=spec.logging,
                 feedthrough=spec.feedthrough,
                 ports=dict(spec.ports),
+                interface=spec.interface,
+                solver=dict(spec.solver),
             )
         _check_parameters(cls, spec, where)
         parameters = dict(spec.parameters)

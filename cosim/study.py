@@ -49,8 +49,11 @@ _BLOCK = {
     "logging": key(bool),
     "description": key(str),
     "ports": key(dict),
+    "interface": key(str),
+    "solver": key(dict),
 }
-_FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging", "ports")
+_FMU_ONLY = ("fmu", "fmi_version", "start", "feedthrough", "logging", "ports", "interface", "solver")
+INTERFACES = ("co_simulation", "model_exchange")
 _RECORD = {"signals": key(list), "decimation": key(int), "chunk_rows": key(int)}
 _METRIC = {
     "kind": key(str, required=True),
@@ -103,6 +106,8 @@ class BlockSpec:
     feedthrough: bool | None = None
     logging: bool = False
     ports: Mapping[str, Any] = field(default_factory=dict)  # study port -> FMU variable (an FMU block)
+    interface: str | None = None  # an FMU block: "co_simulation" or "model_exchange" (None: the FMU's default)
+    solver: Mapping[str, Any] = field(default_factory=dict)  # model exchange: CVode's settings
 
 
 @dataclass(frozen=True)
@@ -455,6 +460,9 @@ def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:
                 raise StudyError(f"{path}: {dotted}.{extra[0]}: only FMU blocks take this key")
         if table.get("fmi_version", 3) not in (2, 3):
             raise StudyError(f"{path}: {dotted}.fmi_version: expected 2 or 3")
+        if table.get("interface", INTERFACES[0]) not in INTERFACES:
+            interface = table["interface"]
+            raise StudyError(f"{path}: {dotted}.interface: '{interface}'{closest(interface, INTERFACES)}")
         specs.append(
             BlockSpec(
                 name=name,
@@ -468,6 +476,8 @@ def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:
                 feedthrough=table.get("feedthrough"),
                 logging=table.get("logging", False),
                 ports=MappingProxyType(dict(table.get("ports", {}))),
+                interface=table.get("interface"),
+                solver=MappingProxyType(dict(table.get("solver", {}))),
             )
         )
     if not specs:

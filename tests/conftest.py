@@ -77,3 +77,19 @@ def arrays_fmu(_private_fmu_cache):
     from cosim.fmubuild import build_fmu
 
     return {v: build_fmu(TEST_FMUS / "arrays", v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def ball_fmu(_private_fmu_cache):
+    """A model-exchange bouncing ball (state, time and input events, an end on purpose), FMI 2.0 and 3.0."""
+    from cosim.fmubuild import build_fmu
+
+    return {v: build_fmu(TEST_FMUS / "ball", v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def stiff_fmu(_private_fmu_cache):
+    """A stiff linear chain offering model exchange and co-simulation, FMI 2.0 and 3.0."""
+    from cosim.fmubuild import build_fmu
+
+    return {v: build_fmu(TEST_FMUS / "stiff", v) for v in (2, 3)}

@@ -70,7 +70,7 @@ CASES = {
     ),
     "scheduled execution only": (
         lambda src, tmp: _rewrite(src, tmp / "se.fmu", replace={"modelDescription.xml": _scheduled_only}),
-        r"not a co-simulation FMU \(scheduled execution only\)",
+        r"neither co-simulation nor model exchange \(scheduled execution only\)",
     ),
     "absolute entry": (
         lambda src, tmp: _rewrite(src, tmp / "abs.fmu", extra=[("/etc/evil.txt", b"x")]),

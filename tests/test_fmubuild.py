@@ -188,3 +188,45 @@ def test_a_plant_without_any_substep_is_refused(tmp_path):
     (plant / "fmu.toml").write_text("\n".join(line for line in text.splitlines() if "max_substep" not in line))
     with pytest.raises(BuildError, match=r"model.max_substep: required \(s\), unless a parameter internal_step"):
         load_plant_spec(plant)
+
+
+def _ball_folder(tmp_path, replace: tuple[str, str]):
+    plant = tmp_path / "ball"
+    shutil.copytree(ROOT / "tests" / "fmus" / "ball", plant)
+    text = (plant / "fmu.toml").read_text()
+    assert replace[0] in text
+    (plant / "fmu.toml").write_text(text.replace(*replace, 1))
+    return plant
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        (('interfaces = ["model_exchange"]', 'interfaces = ["model_exchnage"]'), "did you mean 'model_exchange'"),
+        (('interfaces = ["model_exchange"]', "interfaces = []"), "model.interfaces: a non-empty list"),
+        (
+            ('interfaces = ["model_exchange"]', 'interfaces = ["model_exchange", "co_simulation"]\nmax_substep = 1e-3'),
+            "events need model exchange only",
+        ),
+        (("states = 2", "states = 3"), "the variables marked state = true hold 2 values"),
+        (("event_indicators = 1", "event_indicators = -1"), "model.event_indicators: >= 0"),
+        (('name = "h"\ncausality = "output"', 'name = "h"\ncausality = "input"'), "'h'.state: a state is a Float64"),
+    ],
+)
+def test_model_exchange_settings_are_checked(tmp_path, replace, message):
+    with pytest.raises(BuildError, match=message):
+        load_plant_spec(_ball_folder(tmp_path, replace))
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_model_exchange_build_declares_its_states_derivatives_and_event_indicators(ball_fmu, stiff_fmu, version):
+    from fmpy import read_model_description
+
+    ball = read_model_description(str(ball_fmu[version]))
+    assert ball.coSimulation is None and ball.modelExchange.modelIdentifier == "ball"
+    assert ball.numberOfContinuousStates == 2 and ball.numberOfEventIndicators == 1
+    derivatives = [unknown.variable for unknown in ball.derivatives]
+    assert [d.derivative.name for d in derivatives] == ["h", "v"]
+    assert [d.name for d in derivatives] == ["der(h)", "der(v)"] and [d.unit for d in derivatives] == ["m/s", "m/s2"]
+    stiff = read_model_description(str(stiff_fmu[version]))
+    assert stiff.coSimulation is not None and stiff.modelExchange is not None

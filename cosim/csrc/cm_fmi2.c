@@ -1,4 +1,7 @@
-/* FMI 2.0 Co-Simulation wrapper around the cm_model interface.
+/* FMI 2.0 Co-Simulation and Model Exchange wrapper around the cm_model interface.
+ *
+ * With CM_MODEL_EXCHANGE (fmu.toml's interfaces), the Model Exchange entry points too:
+ * the importer integrates inst->x, and events go through cm_event_update.
  *
  * Real, Integer and Boolean variables, each held as a double and indexed by
  * value reference (cm_vr_types gives its type); String accessors accept
@@ -41,8 +44,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     inst->env = functions->componentEnvironment;
     inst->log = fmi2_forward_log;
     inst->logging_on = loggingOn;
-    if (fmuType != fmi2CoSimulation) {
-        cm_log(inst, CM_ERROR, "logStatusError", "only Co-Simulation is supported");
+    if ((fmuType == fmi2CoSimulation && !CM_CO_SIMULATION) || (fmuType == fmi2ModelExchange && !CM_MODEL_EXCHANGE)) {
+        cm_log(inst, CM_ERROR, "logStatusError", "this FMU does not offer %s",
+               fmuType == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
         free(inst);
         return NULL;
     }
@@ -86,14 +90,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    cm_status status;
     CHECK_INSTANCE(c);
-    status = cm_model_check(INST);
-    if (status > CM_WARNING) return (fmi2Status)status;
-    cm_model_start(INST);
-    INST->initialized = 1;
-    INST->inputs_changed = 0;
-    return (fmi2Status)cm_model_outputs(INST);
+    return (fmi2Status)cm_finish_initialization(INST);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
@@ -245,3 +243,89 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)s; (void)value; CHECK_INSTANCE(c); NOT_OFFERED("fmi2GetStringStatus");
 }
+
+#if CM_MODEL_EXCHANGE
+/* Model Exchange: the importer's solver owns the continuous states between events. */
+
+/* Whether the importer's count nx is the model's; else logs it. */
+static int count_ok(cm_instance *inst, const char *call, size_t n, size_t expected) {
+    if (n == expected) return 1;
+    cm_log(inst, CM_ERROR, "logStatusError", "%s: n is %zu, the model has %zu", call, n, expected);
+    return 0;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    CHECK_INSTANCE(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    cm_event_info event;
+    cm_status status;
+    CHECK_INSTANCE(c);
+    status = cm_event_update(INST, &event);
+    info->newDiscreteStatesNeeded = fmi2False;  /* one update reaches the fixed point */
+    info->terminateSimulation = INST->terminate_requested ? fmi2True : fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = event.values_changed ? fmi2True : fmi2False;
+    info->nextEventTimeDefined = event.next_time_defined ? fmi2True : fmi2False;
+    info->nextEventTime = event.next_time;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    CHECK_INSTANCE(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK_INSTANCE(c);
+    *enterEventMode = fmi2False;
+    *terminateSimulation = INST->terminate_requested ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    CHECK_INSTANCE(c);
+    cm_set_time(INST, time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    CHECK_INSTANCE(c);
+    if (!count_ok(INST, "fmi2SetContinuousStates", nx, CM_NUM_STATES)) return fmi2Error;
+    cm_set_states(INST, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    CHECK_INSTANCE(c);
+    if (!count_ok(INST, "fmi2GetDerivatives", nx, CM_NUM_STATES)) return fmi2Error;
+    cm_get_derivatives(INST, derivatives);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    CHECK_INSTANCE(c);
+    if (!count_ok(INST, "fmi2GetEventIndicators", ni, CM_NUM_EVENT_INDICATORS)) return fmi2Error;
+    cm_get_event_indicators(INST, eventIndicators);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    CHECK_INSTANCE(c);
+    if (!count_ok(INST, "fmi2GetContinuousStates", nx, CM_NUM_STATES)) return fmi2Error;
+    memcpy(x, INST->x, sizeof(double) * nx);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    size_t i;
+    CHECK_INSTANCE(c);
+    if (!count_ok(INST, "fmi2GetNominalsOfContinuousStates", nx, CM_NUM_STATES)) return fmi2Error;
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+#endif

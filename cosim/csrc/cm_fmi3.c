@@ -1,12 +1,13 @@
-/* FMI 3.0 Co-Simulation wrapper around the cm_model interface.
+/* FMI 3.0 Co-Simulation and Model Exchange wrapper around the cm_model interface.
  *
  * Variables are Float64 (the independent variable `time` included), Float32,
  * the integer types and Boolean, each value held as a double (cm_vr_types
  * gives each value reference's type); String and Binary accessors accept
- * empty requests and reject the rest. Model Exchange, Scheduled Execution, clocks and FMU state are
- * not offered; their entry points exist because importers resolve them all,
+ * empty requests and reject the rest. Model Exchange is offered where fmu.toml's interfaces
+ * list it (CM_MODEL_EXCHANGE); Scheduled Execution, clocks and FMU state are not offered; their entry points exist because importers resolve them all,
  * and each one reports an error through the logger.
  */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -37,12 +38,9 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
     return fmi3OK;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(
-    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
-    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
-    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
-    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+/* A new instance with the importer's logger, or NULL (logged) on a token mismatch. */
+static cm_instance *new_instance(fmi3String instanceName, fmi3String instantiationToken, fmi3Boolean loggingOn,
+                                 fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage) {
     cm_instance *inst = (cm_instance *)calloc(1, sizeof(cm_instance));
     if (!inst) return NULL;
     strncpy(inst->name, instanceName ? instanceName : "instance", sizeof inst->name - 1);
@@ -50,11 +48,6 @@ fmi3Instance fmi3InstantiateCoSimulation(
     inst->env = instanceEnvironment;
     inst->log = fmi3_forward_log;
     inst->logging_on = loggingOn;
-    if (eventModeUsed) {
-        cm_log(inst, CM_ERROR, "logStatusError", "event mode is not supported");
-        free(inst);
-        return NULL;
-    }
     if (!instantiationToken || strcmp(instantiationToken, CM_GUID) != 0) {
         cm_log(inst, CM_ERROR, "logStatusError",
                "instantiation token mismatch: expected %s, got %s", CM_GUID,
@@ -66,15 +59,33 @@ fmi3Instance fmi3InstantiateCoSimulation(
     return inst;
 }
 
+/* An instantiation the build does not offer: logged, NULL. */
+static fmi3Instance not_offered(fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage, const char *what) {
+    if (logMessage) {
+        char message[128];
+        snprintf(message, sizeof message, "%s is not supported by this FMU", what);
+        logMessage(env, fmi3Error, "logStatusError", message);
+    }
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    if (!CM_CO_SIMULATION) return not_offered(instanceEnvironment, logMessage, "Co-Simulation");
+    if (eventModeUsed) return not_offered(instanceEnvironment, logMessage, "Co-Simulation's event mode");
+    return new_instance(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage);
+}
+
 fmi3Instance fmi3InstantiateModelExchange(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage) {
-    if (logMessage) {
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "Model Exchange is not supported by this FMU");
-    }
-    return NULL;
+    if (!CM_MODEL_EXCHANGE) return not_offered(instanceEnvironment, logMessage, "Model Exchange");
+    return new_instance(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -101,14 +112,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    cm_status status;
     CHECK_INSTANCE();
-    status = cm_model_check(INST);
-    if (status > CM_WARNING) return (fmi3Status)status;
-    cm_model_start(INST);
-    INST->initialized = 1;
-    INST->inputs_changed = 0;
-    return (fmi3Status)cm_model_outputs(INST);
+    return (fmi3Status)cm_finish_initialization(INST);
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
@@ -308,6 +313,98 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     NOT_OFFERED("fmi3SetShiftFraction");
 }
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) { NOT_OFFERED("fmi3EvaluateDiscreteStates"); }
+#if CM_MODEL_EXCHANGE
+/* Model Exchange: the importer's solver owns the continuous states between events. */
+
+/* Whether the importer's count n is the model's; else logs it. */
+static int count_ok(cm_instance *inst, const char *call, size_t n, size_t expected) {
+    if (n == expected) return 1;
+    cm_log(inst, CM_ERROR, "logStatusError", "%s: n is %zu, the model has %zu", call, n, expected);
+    return 0;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    cm_event_info event;
+    cm_status status;
+    CHECK_INSTANCE();
+    status = cm_event_update(INST, &event);
+    *discreteStatesNeedUpdate = fmi3False;  /* one update reaches the fixed point */
+    *terminateSimulation = INST->terminate_requested ? fmi3True : fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = event.values_changed ? fmi3True : fmi3False;
+    *nextEventTimeDefined = event.next_time_defined ? fmi3True : fmi3False;
+    *nextEventTime = event.next_time;
+    return (fmi3Status)status;
+}
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    CHECK_INSTANCE();
+    return fmi3OK;
+}
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    CHECK_INSTANCE();
+    return fmi3OK;
+}
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    CHECK_INSTANCE();
+    *enterEventMode = fmi3False;
+    *terminateSimulation = INST->terminate_requested ? fmi3True : fmi3False;
+    return fmi3OK;
+}
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    CHECK_INSTANCE();
+    cm_set_time(INST, time);
+    return fmi3OK;
+}
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
+    CHECK_INSTANCE();
+    if (!count_ok(INST, "fmi3SetContinuousStates", nx, CM_NUM_STATES)) return fmi3Error;
+    cm_set_states(INST, x);
+    return fmi3OK;
+}
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[], size_t nx) {
+    CHECK_INSTANCE();
+    if (!count_ok(INST, "fmi3GetContinuousStateDerivatives", nx, CM_NUM_STATES)) return fmi3Error;
+    cm_get_derivatives(INST, dx);
+    return fmi3OK;
+}
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 z[], size_t nz) {
+    CHECK_INSTANCE();
+    if (!count_ok(INST, "fmi3GetEventIndicators", nz, CM_NUM_EVENT_INDICATORS)) return fmi3Error;
+    cm_get_event_indicators(INST, z);
+    return fmi3OK;
+}
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
+    CHECK_INSTANCE();
+    if (!count_ok(INST, "fmi3GetContinuousStates", nx, CM_NUM_STATES)) return fmi3Error;
+    memcpy(x, INST->x, sizeof(double) * nx);
+    return fmi3OK;
+}
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 n[], size_t nx) {
+    size_t i;
+    CHECK_INSTANCE();
+    if (!count_ok(INST, "fmi3GetNominalsOfContinuousStates", nx, CM_NUM_STATES)) return fmi3Error;
+    for (i = 0; i < nx; i++) n[i] = 1.0;
+    return fmi3OK;
+}
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
+    CHECK_INSTANCE();
+    *n = CM_NUM_EVENT_INDICATORS;
+    return fmi3OK;
+}
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
+    CHECK_INSTANCE();
+    *n = CM_NUM_STATES;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
@@ -346,6 +443,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
     NOT_OFFERED("fmi3GetNumberOfContinuousStates");
 }
+#endif
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {

@@ -32,6 +32,7 @@ void cm_set_defaults(cm_instance *inst) {
     inst->initialized = 0;
     inst->inputs_changed = 0;
     inst->terminate_requested = 0;
+    inst->next_event_time = NAN;
 }
 
 void cm_request_termination(cm_instance *inst, const char *format, ...) {
@@ -78,12 +79,89 @@ static void rk4_substep(cm_instance *inst, double t, double dt) {
     }
 }
 
+#if CM_NUM_STATE_VRS > 0
+static const unsigned int cm_state_vrs[CM_NUM_STATE_VRS] = CM_STATE_VRS;
+static const unsigned int cm_derivative_vrs[CM_NUM_STATE_VRS] = CM_DERIVATIVE_VRS;
+#endif
+
+/* The state variables (fmu.toml's `state = true`) show inst->x. */
+static void mirror_states(cm_instance *inst) {
+#if CM_NUM_STATE_VRS > 0
+    int i;
+    for (i = 0; i < CM_NUM_STATE_VRS; i++) inst->r[cm_state_vrs[i]] = inst->x[i];
+#else
+    (void)inst;
+#endif
+}
+
+static cm_status compute_outputs(cm_instance *inst) {
+    mirror_states(inst);
+    inst->inputs_changed = 0;
+    return cm_model_outputs(inst);
+}
+
+cm_status cm_finish_initialization(cm_instance *inst) {
+    cm_status status = cm_model_check(inst);
+    if (status > CM_WARNING) return status;
+    cm_model_start(inst);
+    inst->initialized = 1;
+    return compute_outputs(inst);
+}
+
 cm_status cm_refresh_outputs(cm_instance *inst) {
     if (!inst->initialized || !inst->inputs_changed) {
         return CM_OK;
     }
-    inst->inputs_changed = 0;
-    return cm_model_outputs(inst);
+    return compute_outputs(inst);
+}
+
+void cm_set_time(cm_instance *inst, double t) {
+    inst->time = t;
+    inst->r[VR_time] = t;
+    inst->inputs_changed = 1;  /* the outputs depend on time: recomputed before the next get */
+}
+
+void cm_set_states(cm_instance *inst, const double *x) {
+    memcpy(inst->x, x, sizeof(double) * (CM_NUM_STATES));
+    inst->inputs_changed = 1;
+}
+
+void cm_get_derivatives(cm_instance *inst, double *dx) {
+    cm_model_derivatives(inst, inst->time, inst->x, dx);
+#if CM_NUM_STATE_VRS > 0
+    {
+        int i;
+        for (i = 0; i < CM_NUM_STATE_VRS; i++) inst->r[cm_derivative_vrs[i]] = dx[i];
+    }
+#endif
+}
+
+void cm_get_event_indicators(cm_instance *inst, double *z) {
+#if CM_HAS_EVENTS && CM_NUM_EVENT_INDICATORS > 0
+    int i;
+    cm_model_event_indicators(inst, z);
+    for (i = 0; i < CM_NUM_EVENT_INDICATORS; i++) inst->r[VR_event_indicator + i] = z[i];
+#else
+    (void)inst;
+    (void)z;
+#endif
+}
+
+cm_status cm_event_update(cm_instance *inst, cm_event_info *info) {
+    double before[CM_STATE_STORAGE];
+    cm_status status = CM_OK;
+    memcpy(before, inst->x, sizeof before);
+#if CM_HAS_EVENTS
+    status = cm_model_event_update(inst);
+#endif
+    info->values_changed = memcmp(before, inst->x, sizeof before) != 0;
+    info->next_time_defined = isfinite(inst->next_event_time);
+    info->next_time = info->next_time_defined ? inst->next_event_time : 0.0;
+    if (status <= CM_WARNING) {
+        cm_status outputs = compute_outputs(inst);  /* discrete outputs change at events only */
+        if (outputs > status) status = outputs;
+    }
+    return status;
 }
 
 cm_status cm_step(cm_instance *inst, double t, double h) {
@@ -121,6 +199,5 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     }
     inst->time = t + h;
     inst->r[VR_time] = inst->time;
-    inst->inputs_changed = 0;
-    return cm_model_outputs(inst);
+    return compute_outputs(inst);
 }

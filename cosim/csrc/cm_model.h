@@ -49,6 +49,7 @@ struct cm_instance {
     int initialized;                 /* exitInitializationMode has run */
     int inputs_changed;              /* outputs must be recomputed before a get */
     int terminate_requested;         /* the model asked to end the simulation (cm_request_termination) */
+    double next_event_time;          /* model exchange: the next time event, NAN for none (set by the model) */
     int logging_on;
     char name[128];
     void *env;                       /* the importer's environment pointer */
@@ -68,6 +69,17 @@ void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *
 /* Writes the outputs (from inst->x and inputs) into inst->r. Returns
  * CM_ERROR, after logging, when the state has become invalid. */
 cm_status cm_model_outputs(cm_instance *inst);
+
+#if CM_HAS_EVENTS
+/* Model exchange with events ([model] events = true in fmu.toml) ----------
+ * The event indicators z[0..CM_NUM_EVENT_INDICATORS-1] at inst->time, inst->x and the
+ * inputs: the importer locates the instants where one changes sign (state events). */
+void cm_model_event_indicators(cm_instance *inst, double *z);
+/* At an event instant (a state or time event, an input change, initialization's end):
+ * updates discrete variables, may reset inst->x, and sets inst->next_event_time for a
+ * time event (NAN for none). May call cm_request_termination. */
+cm_status cm_model_event_update(cm_instance *inst);
+#endif
 
 /* Provided by cm_model.c ------------------------------------------------- */
 
@@ -89,5 +101,19 @@ long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *b
 /* Recomputes the outputs if inputs were set since they were last computed,
  * so that direct-feedthrough outputs see the current inputs. */
 cm_status cm_refresh_outputs(cm_instance *inst);
+/* exitInitializationMode: checks parameters, sets the start state, computes the outputs. */
+cm_status cm_finish_initialization(cm_instance *inst);
+
+/* Model exchange (the wrappers' ME entry points, with CM_MODEL_EXCHANGE) */
+typedef struct {
+    int values_changed;     /* the event update reset the continuous states */
+    int next_time_defined;  /* a time event is scheduled at next_time */
+    double next_time;
+} cm_event_info;
+void cm_set_time(cm_instance *inst, double t);
+void cm_set_states(cm_instance *inst, const double *x);
+void cm_get_derivatives(cm_instance *inst, double *dx);
+void cm_get_event_indicators(cm_instance *inst, double *z);
+cm_status cm_event_update(cm_instance *inst, cm_event_info *info);
 
 #endif

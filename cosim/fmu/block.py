@@ -1,4 +1,4 @@
-"""The stepping block: a co-simulation FMU as a :class:`~cosim.block.Block`."""
+"""The stepping block: a co-simulation or model-exchange FMU as a :class:`~cosim.block.Block`."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 
 from ..block import Block, RunContext, Signals
-from ..errors import FmuInitError, FmuLoadError, FmuStatusError, RunError
+from ..errors import FmuInitError, FmuLoadError, FmuStatusError, InputError, RunError
 from ..units import fmu_units
+from .exchange import ModelExchange, solver_settings
 from .files import FmuFile, open_fmu
 from .messages import Fmi2Callbacks, MessageLog, status_name
 from .ports import (
@@ -111,7 +112,7 @@ def typed_output(call: TypedCall, block: str, t: float) -> np.ndarray:
 
 
 class FmuBlock(Block):
-    """A co-simulation FMU as a block.
+    """A co-simulation or model-exchange FMU as a block.
 
     Parameters
     ----------
@@ -133,6 +134,13 @@ class FmuBlock(Block):
         an input at the same instant. Without it, the model structure is read
         as FMI defines it: an output without ``dependencies`` depends on
         every input (see :func:`~cosim.fmu.ports.model_feedthrough`).
+    interface
+        ``"co_simulation"`` (the FMU's own solver steps it) or
+        ``"model_exchange"`` (CVode integrates it inside the block, see
+        :mod:`cosim.fmu.exchange`); by default co-simulation where the FMU
+        offers it.
+    solver
+        Model exchange only: ``relative_tolerance`` and ``max_step`` (s).
 
     Raises
     ------
@@ -156,6 +164,8 @@ class FmuBlock(Block):
         logging: bool = False,
         feedthrough: bool | None = None,
         ports: dict | None = None,
+        interface: str | None = None,
+        solver: dict | None = None,
     ):
         super().__init__(name, period=period, offset=offset)
         self._owns_file = not isinstance(fmu, FmuFile)
@@ -164,6 +174,11 @@ class FmuBlock(Block):
         self.fmu_log = MessageLog(name)
         self.warnings = 0
         md = self.file.model_description
+        self.interface = self._choose_interface(interface, solver)
+        self._solver_settings = None
+        if self.interface == "model_exchange":
+            experiment = md.defaultExperiment
+            self._solver_settings = solver_settings(solver, experiment.tolerance if experiment else None)
         variables = list(md.modelVariables)
         self.unit_definitions = fmu_units(md)  # its UnitDefinitions: wires to its ports convert by them
         in_ports, in_members = group_ports(variables, "input")
@@ -196,17 +211,37 @@ class FmuBlock(Block):
         self._slave = None
         self._initialized = False
         self._terminated = False
+        self._exchange: ModelExchange | None = None
+        self._last_inputs: np.ndarray | None = None
+        self._run_ended = False
+
+    def _choose_interface(self, interface: str | None, solver: dict | None) -> str:
+        """The interface asked for (or the FMU's default), refused where the FMU does not offer it."""
+        offered = self.file.interfaces
+        chosen = self.file.default_interface() if interface is None else interface
+        if chosen not in offered:
+            raise InputError(
+                f"interface: '{chosen}' is not offered by FMU {self.file.path.name} (it offers: {', '.join(offered)})"
+            )
+        if solver and chosen != "model_exchange":
+            raise InputError(
+                "solver: only a model-exchange FMU block has one (a co-simulation FMU steps with its own solver; "
+                'set interface = "model_exchange" if the FMU offers it)'
+            )
+        return chosen
 
     # --- set-up (not per tick) --------------------------------------------
 
     def _instantiate(self) -> None:
         global _instance_counter
         md, file = self.file.model_description, self.file
-        once = bool(md.coSimulation.canBeInstantiatedOnlyOncePerProcess)
-        if once and file.identifier in _ONLY_INSTANCE:
+        info = file.interface_info(self.interface)
+        self._identifier = file.identifier_for(self.interface)
+        once = bool(info.canBeInstantiatedOnlyOncePerProcess)
+        if once and self._identifier in _ONLY_INSTANCE:
             raise FmuLoadError(
                 f"FMU {file.path.name} can be instantiated only once per process "
-                f"(canBeInstantiatedOnlyOncePerProcess), and block '{_ONLY_INSTANCE[file.identifier][0]}' "
+                f"(canBeInstantiatedOnlyOncePerProcess), and block '{_ONLY_INSTANCE[self._identifier][0]}' "
                 f"holds its instance: block '{self.name}' cannot have a second one (run it in another "
                 "process, e.g. a sweep worker)"
             )
@@ -215,32 +250,33 @@ class FmuBlock(Block):
         kwargs = dict(
             guid=md.guid,
             unzipDirectory=str(file.unzip_dir),
-            modelIdentifier=file.identifier,
+            modelIdentifier=self._identifier,
             instanceName=instance_name,
         )
+        exchange = self.interface == "model_exchange"
         try:
             if file.fmi_version == 2:
-                from fmpy.fmi2 import FMU2Slave
+                from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-                self._slave = FMU2Slave(**kwargs)
+                self._slave = (FMU2Model if exchange else FMU2Slave)(**kwargs)
                 self._fmi2_callbacks = Fmi2Callbacks(self.fmu_log)  # this block's, routed to its log
                 self._slave.instantiate(callbacks=self._fmi2_callbacks.functions, loggingOn=self._logging)
             else:
-                from fmpy.fmi3 import FMU3Slave
+                from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-                self._slave = FMU3Slave(**kwargs)
+                self._slave = (FMU3Model if exchange else FMU3Slave)(**kwargs)
                 self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
         except Exception as exc:
             hint = (
                 " (the FMU declares needsExecutionTool: the tool it was exported from must be installed here)"
-                if md.coSimulation.needsExecutionTool
+                if info.needsExecutionTool
                 else ""
             )
             raise FmuLoadError(
                 f"FMU {file.path.name}: could not instantiate: {exc}{hint}" + self.fmu_log.tail()
             ) from exc
         if once:
-            _ONLY_INSTANCE[file.identifier] = (self.name, id(self))
+            _ONLY_INSTANCE[self._identifier] = (self.name, id(self))
         self._bind_calls()
 
     def _fmi3_log(self, env, status, category, message) -> None:
@@ -261,11 +297,12 @@ class FmuBlock(Block):
         version = self.file.fmi_version
         prefix, kind = ("fmi2", "Real") if version == 2 else ("fmi3", "Float64")
         self._dll = ctypes.CDLL(self._slave.dll._name)  # same library, refcounted
-        self._set_fn, self._get_fn, self._step_fn = (
-            getattr(self._dll, f"{prefix}{name}") for name in (f"Set{kind}", f"Get{kind}", "DoStep")
-        )
-        for fn in (self._set_fn, self._get_fn, self._step_fn):
+        names = (f"Set{kind}", f"Get{kind}") + (("DoStep",) if self.interface == "co_simulation" else ())
+        calls = [getattr(self._dll, f"{prefix}{name}") for name in names]
+        for fn in calls:
             fn.restype = ctypes.c_int
+        self._set_fn, self._get_fn = calls[:2]
+        self._step_fn = calls[2] if len(calls) > 2 else None
         self._comp = ctypes.c_void_p(self._slave.component)
         self._vr_in = (ctypes.c_uint * len(self._in_vars))(*[v.valueReference for v in self._in_vars])
         self._vr_out = (ctypes.c_uint * len(self._out_vars))(*[v.valueReference for v in self._out_vars])
@@ -322,6 +359,7 @@ class FmuBlock(Block):
         self._typed_gets = [self._typed_call(port, members, "Get", y[port.name]) for port, members in self._typed_out]
         self._typed_sets = [self._typed_call(port, members, "Set", u[port.name]) for port, members in self._typed_in]
         self._has_inputs = bool(self._in_vars) or bool(self._typed_in)
+        self._input_views = [u[p.name] for p in self.inputs]  # model exchange compares them for input events
 
     def _inverse(self, port: str) -> tuple[float, float] | None:
         """``(1 / scale, offset)`` of a mapped input, None where the study's value is the FMU's."""
@@ -370,6 +408,43 @@ class FmuBlock(Block):
             self._call_setup(lambda: self._slave.enterInitializationMode(startTime=ctx.t0), "enterInitializationMode")
         self._call_setup(self._slave.exitInitializationMode, "exitInitializationMode")
         self._initialized = True
+        self._run_ended = False
+        if self.interface == "model_exchange":
+            self._start_exchange(ctx.t0)
+
+    def _start_exchange(self, t0: float) -> None:
+        """Model exchange: the initial event iteration and a fresh solver for this run."""
+        md = self.file.model_description
+        info = md.modelExchange
+        self._exchange = ModelExchange(
+            self._slave,
+            self._dll,
+            self.file.fmi_version,
+            nx=md.numberOfContinuousStates,
+            nz=md.numberOfEventIndicators,
+            needs_step_event=bool(
+                info.needsCompletedIntegratorStep
+                if self.file.fmi_version == 3
+                else not info.completedIntegratorStepNotNeeded
+            ),
+            settings=self._solver_settings,
+            name=self.name,
+        )
+        self._last_inputs = None
+        try:
+            ended = self._exchange.start(t0)
+        except FmuStatusError as exc:
+            raise FmuInitError(f"{exc}" + self.fmu_log.tail()) from exc
+        except Exception as exc:  # FMPy's FMICallException from an event-mode call
+            raise FmuInitError(
+                f"FMU {self.name} ({self.file.path.name}) failed at the initial event update: {exc}"
+                + self.fmu_log.tail()
+            ) from exc
+        if ended:
+            raise FmuInitError(
+                f"FMU {self.name} ({self.file.path.name}) ended the simulation during its initial event update"
+                + self.fmu_log.tail()
+            )
 
     def _setter(self, var: Any):
         kind = var.type
@@ -398,6 +473,19 @@ class FmuBlock(Block):
     # --- per tick -------------------------------------------------------------
 
     def _set_inputs(self, t: float) -> None:
+        if self._exchange is None:
+            self._write_inputs(t)
+            return
+        # Model exchange: a change of the held inputs is an input event (FMI sets discrete inputs
+        # in event mode only, and the solver must restart where its right-hand side jumps).
+        current = np.concatenate([view.ravel() for view in self._input_views]) if self._input_views else None
+        if current is None or (self._last_inputs is not None and np.array_equal(current, self._last_inputs)):
+            return
+        self._last_inputs = current
+        if self._exchange_call(lambda: self._exchange.event(t, lambda: self._write_inputs(t)), "an input event", t):
+            self._ended(t, t)
+
+    def _write_inputs(self, t: float) -> None:
         for dst, src, inverse in self._in_copies:
             if inverse is None:
                 dst[:] = src
@@ -438,9 +526,22 @@ class FmuBlock(Block):
             call.view[:] = typed_output(call, self.name, t)
 
     def update(self, t: float, u: Signals) -> None:
-        """Set the held inputs and step the FMU from ``t`` to ``t + period*h``."""
+        """Set the held inputs and step the FMU from ``t`` to ``t + period*h``.
+
+        A model-exchange FMU is integrated over the period instead (:meth:`ModelExchange.advance`).
+        """
+        if self._run_ended:
+            return  # the FMU ended the simulation in this tick's output (an input event)
         if self._has_inputs and not self.feedthrough:
             self._set_inputs(t)
+            if self._run_ended:
+                return
+        if self._exchange is not None:
+            t_end = t + self._dt.value
+            reached = self._exchange_call(lambda: self._exchange.advance(t, t_end), "integration", t)
+            if reached is not None:
+                self._ended(t, reached)
+            return
         self._t.value = t  # one ctypes double, reused: no allocation per step
         status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
         if status == 2 and self.file.fmi_version == 2 and self._fmi2_terminated():
@@ -479,9 +580,23 @@ class FmuBlock(Block):
         reached = abs(reached_time - step_end) <= 1e-9 * (1.0 + abs(step_end))
         said = self.fmu_log.lines[-1] if self.fmu_log.lines else "no reason given"
         reason = f"FMU {self.name} ended the simulation at t={reached_time:.6g} s ({said})"
+        self._run_ended = True
         if self._end_run is None:
             raise FmuStatusError(reason + self.fmu_log.tail(), time=t)
         self._end_run(reason, reached)
+
+    def _exchange_call(self, call, what: str, t: float):
+        """A model-exchange step, with FMPy's call errors (event mode, discrete updates) as run errors."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return call()
+        except FMICallException as exc:
+            raise FmuStatusError(
+                f"FMU {self.name} failed in {what} at t={t:.6g} s: {exc}" + self.fmu_log.tail(), time=t
+            ) from exc
+        except FmuStatusError as exc:
+            raise FmuStatusError(str(exc) + self.fmu_log.tail(), time=exc.time) from exc
 
     def _status(self, status: int, what: str, t: float) -> None:
         if status == 1:
@@ -508,8 +623,10 @@ class FmuBlock(Block):
         if slave is not None:
             from fmpy import freeLibrary
 
-            if _ONLY_INSTANCE.get(self.file.identifier, (None, None))[1] == id(self):
-                del _ONLY_INSTANCE[self.file.identifier]
+            identifier = getattr(self, "_identifier", self.file.identifier)
+            if _ONLY_INSTANCE.get(identifier, (None, None))[1] == id(self):
+                del _ONLY_INSTANCE[identifier]
+            self._exchange = None
             try:
                 if getattr(slave, "component", None):
                     slave.freeInstance()  # frees the instance and FMPy's library handle
@@ -535,5 +652,11 @@ class FmuBlock(Block):
             "fmu": str(self.file.path),
             "fmu_sha256": self.file.sha256,
             "fmi_version": self.file.fmi_version,
+            "interface": self.interface,
+            **(
+                {"solver": {"name": "CVode (FMPy)", **vars(self._solver_settings)}}
+                if self._solver_settings is not None
+                else {}
+            ),
             "settings": {var.name: value for var, value in self._settings},
         }

@@ -1,5 +1,6 @@
 """FMU files checked before anything runs: a zip with safe entry paths, a valid model
-description, co-simulation, a binary for this platform; extracted to a private folder."""
+description, co-simulation or model exchange, a binary for this platform; extracted to a
+private folder."""
 
 from __future__ import annotations
 
@@ -49,9 +50,27 @@ class FmuFile:
     fmi_version: int
 
     @property
+    def interfaces(self) -> tuple[str, ...]:
+        """What the FMU offers and the master runs: ``"co_simulation"``, ``"model_exchange"``, or both."""
+        md = self.model_description
+        return tuple(name for name, part in _RUNNABLE if getattr(md, part) is not None)
+
+    def interface_info(self, interface: str):
+        """FMPy's ``CoSimulation`` or ``ModelExchange`` element of the model description."""
+        return getattr(self.model_description, dict(_RUNNABLE)[interface])
+
+    def default_interface(self) -> str:
+        """Co-simulation where offered (the FMU's own solver), else model exchange."""
+        return self.interfaces[0]
+
+    @property
     def identifier(self) -> str:
-        """The co-simulation model identifier."""
-        return self.model_description.coSimulation.modelIdentifier
+        """The model identifier of the default interface."""
+        return self.identifier_for(self.default_interface())
+
+    def identifier_for(self, interface: str) -> str:
+        """The model identifier (the library's name) of an interface."""
+        return self.interface_info(interface).modelIdentifier
 
     @property
     def variables(self) -> dict[str, Any]:
@@ -61,6 +80,10 @@ class FmuFile:
     def close(self) -> None:
         """Remove the extracted files."""
         shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+# The interfaces the master runs, in order of preference, with FMPy's attribute for each.
+_RUNNABLE = (("co_simulation", "coSimulation"), ("model_exchange", "modelExchange"))
 
 
 def binary_platform(fmi_version: int) -> str:
@@ -119,8 +142,9 @@ def open_fmu(path: Path | str) -> FmuFile:
     ------
     FmuLoadError
         For a missing file, a file that is not a zip, an unsafe entry path, a
-        missing or invalid model description, an FMU that is not
-        co-simulation FMI 2.0/3.0, or one without a binary for this platform.
+        missing or invalid model description, an FMU that offers neither
+        co-simulation nor model exchange (FMI 2.0/3.0), or one without a
+        binary for this platform.
     """
     from fmpy import read_model_description
 
@@ -143,12 +167,15 @@ def open_fmu(path: Path | str) -> FmuFile:
         version = {"2.0": 2}.get(md.fmiVersion, 3 if str(md.fmiVersion).startswith("3.") else 0)
         if not version:
             raise FmuLoadError(f"{path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
-        if md.coSimulation is None:
+        file = FmuFile(path, sha256_file(path), md, unzip_dir, version)
+        if not file.interfaces:
             raise FmuLoadError(
-                f"{path}: not a co-simulation FMU ({_interfaces(md)}); the master steps co-simulation FMUs"
+                f"{path}: neither co-simulation nor model exchange ({_interfaces(md)}); the master runs "
+                "those two (Scheduled Execution needs a scheduler the master does not have)"
             )
-        _check_binary(path, unzip_dir, version, md.coSimulation.modelIdentifier)
-        return FmuFile(path, sha256_file(path), md, unzip_dir, version)
+        for identifier in sorted({file.identifier_for(i) for i in file.interfaces}):
+            _check_binary(path, unzip_dir, version, identifier)
+        return file
     except BaseException:
         shutil.rmtree(unzip_dir, ignore_errors=True)
         raise
@@ -156,7 +183,7 @@ def open_fmu(path: Path | str) -> FmuFile:
 
 def _interfaces(md) -> str:
     """The interfaces an FMU offers, for a message."""
-    parts = (("model exchange", md.modelExchange), ("scheduled execution", getattr(md, "scheduledExecution", None)))
+    parts = (("scheduled execution", getattr(md, "scheduledExecution", None)),)
     offered = [name for name, part in parts if part is not None]
     return " and ".join(offered) + " only" if offered else "no interface declared"
 
