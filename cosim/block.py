@@ -61,6 +61,9 @@ class Port:
         ``"Enumeration"``, ``"Float32"``, ...). The signal memory holds every
         value as a float64 (integers exactly up to 2^53); the FMU block
         converts, checking each value fits, and the log records the type.
+        ``"String"`` is text, for any block: a String output is an object
+        array beside the memory (``y.mode[0] = "run"``), wired only to String
+        inputs.
     """
 
     name: str

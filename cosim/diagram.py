@@ -5,12 +5,15 @@ connected inputs, size and unit mismatches and algebraic loops through
 feedthrough blocks, naming the blocks and ports involved; it then fixes the
 evaluation order and lays every output port out in one contiguous float64
 array (the signal memory the master, the blocks and the recorder share).
+String ports (an FMU's String variables, a block that wants text) live beside
+it: each String output is one small object array, and an input wired to it
+is a read-only view of the same array.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +47,8 @@ class BuiltDiagram:
         Per block name, the :class:`Signals` views it reads and writes.
     wires
         Input endpoint -> output endpoint.
+    strings
+        ``"block.port"`` -> object array of every String output (not in ``memory``).
     """
 
     blocks: list[Block]
@@ -54,11 +59,15 @@ class BuiltDiagram:
     wires: dict[str, str]
     ports: dict[str, Port]
     conversions: tuple = ()  # the unit conversions build() put on wires: Diagram.conversions
+    strings: dict[str, np.ndarray] = field(default_factory=dict)
 
     def initialize_memory(self) -> None:
-        """Set every output to its port's initial value."""
+        """Set every output to its port's initial value (a String's to its text, "" by default)."""
         for endpoint, sl in self.slices.items():
             self.memory[sl] = self.ports[endpoint].initial
+        for endpoint, values in self.strings.items():
+            initial = self.ports[endpoint].initial
+            values[:] = initial if isinstance(initial, str) else ""
 
     def locate(self, index: int) -> str:
         """The output endpoint (with element) holding ``memory[index]``."""
@@ -147,6 +156,11 @@ class Diagram:
             _, out, inp, converted = self._wire_units(source, dest)
             if out.size != inp.size:
                 raise DiagramError(f"wire {source} -> {dest}: size {out.size} does not match size {inp.size}")
+            if (out.kind == "String") != (inp.kind == "String"):
+                raise DiagramError(
+                    f"wire {source} -> {dest}: a {out.kind} output cannot feed a {inp.kind} input (text is only "
+                    "wired to text)"
+                )
             if converted is None:
                 raise DiagramError(
                     f"wire {source} -> {dest}: unit '{out.unit}' does not match '{inp.unit}', nor converts to it"
@@ -216,27 +230,37 @@ class Diagram:
         ports: dict[str, Port] = {}
         offset = 0
         extent: dict[str, slice] = {}
+        strings: dict[str, np.ndarray] = {}
         for block in order:  # a block's outputs are contiguous, in declaration order
             first = offset
             for port in block.outputs:
                 endpoint = f"{block.name}.{port.name}"
-                slices[endpoint] = slice(offset, offset + port.size)
                 ports[endpoint] = port
+                if port.kind == "String":
+                    strings[endpoint] = np.full(port.size, "", dtype=object)
+                    continue
+                slices[endpoint] = slice(offset, offset + port.size)
                 offset += port.size
             extent[block.name] = slice(first, offset)
         memory = np.zeros(offset)
+
+        def output_view(endpoint: str) -> np.ndarray:
+            return strings[endpoint] if endpoint in strings else memory[slices[endpoint]]
+
         inputs: dict[str, Signals] = {}
         outputs: dict[str, Signals] = {}
         for block in order:
             views = {}
             for port in block.inputs:
-                view = memory[slices[self.wires[f"{block.name}.{port.name}"]]]
+                view = output_view(self.wires[f"{block.name}.{port.name}"])[:]
                 view.flags.writeable = False  # a block must not write its sources
                 views[port.name] = view
             inputs[block.name] = Signals(views)
-            outs = {port.name: memory[slices[f"{block.name}.{port.name}"]] for port in block.outputs}
+            outs = {port.name: output_view(f"{block.name}.{port.name}") for port in block.outputs}
             outputs[block.name] = Signals(outs, memory[extent[block.name]])
-        built = BuiltDiagram(order, memory, slices, inputs, outputs, dict(self.wires), ports, tuple(self.conversions))
+        built = BuiltDiagram(
+            order, memory, slices, inputs, outputs, dict(self.wires), ports, tuple(self.conversions), strings
+        )
         built.initialize_memory()
         for block in order:
             block.bind(inputs[block.name], outputs[block.name])

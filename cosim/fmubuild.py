@@ -45,7 +45,8 @@ from .schema import check_table, key
 BUILDER_VERSION = "6"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
 # 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation);
 # 5: variables of every FMI numeric type and Boolean (`type`), each value reference type-checked;
-# 6: model exchange (interfaces, state variables and their derivatives, event indicators and updates)
+# 6: model exchange (interfaces, state variables and their derivatives, event indicators and updates);
+# String variables (text in inst->s)
 CSRC = Path(__file__).parent / "csrc"
 COMMON_SOURCES = ("cm_model.c", "cm_model.h")
 WRAPPERS = {2: "cm_fmi2.c", 3: "cm_fmi3.c"}
@@ -84,8 +85,11 @@ _VARIABLE_KEYS = {
 }
 # The variable types a plant may declare (each held as a double in the C model: the integer
 # types exactly up to 2^53), in cm_type's order; FMI 2.0 has three of them.
-TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean")
-FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+TYPES = (
+    "Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean", "String",
+)  # fmt: skip
+FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+_PRINTABLE = re.compile(r"^[ !#-\[\]-~]*$")  # printable ASCII without quote or backslash: a C literal as is
 _CAUSALITIES = ("input", "output", "parameter", "structuralParameter", "local")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -108,6 +112,7 @@ class VariableSpec:
     # string size) instead of scalars name[1]..name[n]; FMI 2.0 builds keep the scalars.
     fmi3_array: bool = False
     size_parameter: str | None = None
+    text: str = ""  # a String variable's start
     state: bool = False  # a continuous state (its scalars in order are inst->x): model exchange integrates it
     derivative_of: str | None = None  # generated: the derivative of this state variable
 
@@ -424,8 +429,11 @@ def _base_folder(folder: Path, extends: str, path: Path) -> Path:
 
 
 def _references(table: object) -> bool:
-    """Whether a variable table takes its size or start from the data file."""
-    return isinstance(table, dict) and any(isinstance(table.get(k), str) for k in ("start", "size"))
+    """Whether a variable table takes its size or start from the data file (a String's start is its text)."""
+    if not isinstance(table, dict):
+        return False
+    keys = ("size",) if table.get("type") == "String" else ("start", "size")
+    return any(isinstance(table.get(k), str) for k in keys)
 
 
 def _resolve(table: object, values: dict, path: Path, index: int) -> object:
@@ -433,7 +441,7 @@ def _resolve(table: object, values: dict, path: Path, index: int) -> object:
     if not isinstance(table, dict):
         return table
     out = dict(table)
-    for name in ("start", "size"):
+    for name in ("size",) if out.get("type") == "String" else ("start", "size"):
         ref = out.get(name)
         if isinstance(ref, str):
             if not ref.startswith("@"):
@@ -456,6 +464,8 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         raise BuildError(f"{path}: {where}.name: '{name}' is not a C identifier")
     if causality not in _CAUSALITIES:
         raise BuildError(f"{path}: {where}.causality: '{causality}'{closest(causality, _CAUSALITIES)}")
+    if table.get("type") == "String":
+        return _text_variable(table, path, where)
     size = table.get("size", 1)
     if isinstance(size, bool) or not isinstance(size, int):
         raise BuildError(f"{path}: {where}.size: expected an integer, got {size!r}")
@@ -498,8 +508,25 @@ def _variable(table: object, path: Path, index: int) -> VariableSpec:
         kind,
         array,
         dimension,
-        bool(table.get("state", False)),
+        state=bool(table.get("state", False)),
     )
+
+
+def _text_variable(table: dict, path: Path, where: str) -> VariableSpec:
+    """A String variable: one value, its start a text (printable ASCII, at most 255 bytes)."""
+    name, causality = table["name"], table["causality"]
+    keys = ("size", "unit", "role", "pair", "fmi3_array", "dimension", "state", "feedthrough")
+    extra = [k for k in keys if k in table]
+    if extra and not (extra == ["feedthrough"] and causality == "output"):
+        raise BuildError(f"{path}: {where}.{extra[0]}: a String variable is one text value without it")
+    start = table.get("start", "")
+    if not isinstance(start, str) or len(start) > 255 or not _PRINTABLE.match(start):
+        raise BuildError(f"{path}: {where}.start: a String starts at printable ASCII text of at most 255 bytes, "
+                         f"without quotes or backslashes; got {start!r}")  # fmt: skip
+    if causality not in ("output", "local") and "start" not in table:
+        raise BuildError(f"{path}: {where}: an {causality} needs a start value")
+    return VariableSpec(name, causality, "", (0.0,), 1, table.get("description", ""),
+                        bool(table.get("feedthrough", False)), type="String", text=start)  # fmt: skip
 
 
 # --- generated files -------------------------------------------------------
@@ -555,6 +582,9 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
                 lines.append(f"#define SIZE_{var.name} {var.size}")
     types = ["0"] + [str(TYPES.index(var.type)) for _, _, var in scalars]  # time is Float64
     counts = [str(c) for c in value_counts(spec, fmi_version)]
+    texts = [(vr, var) for vr, _, var in scalars if var.type == "String"]
+    slot = {vr: i for i, (vr, _) in enumerate(texts)}
+    slots = ["-1"] + [str(slot.get(vr, -1)) for vr, _, _ in scalars]
     state_vrs = [str(vr) for vr, _, var in scalars if var.state]
     derivative_vrs = [str(vr) for vr, _, var in scalars if var.derivative_of]
     lines += [
@@ -563,6 +593,11 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
         f"#define CM_HAS_EVENTS {int(spec.events)}",
         f"#define CM_NUM_EVENT_INDICATORS {spec.event_indicators}",
         f"#define CM_NUM_STATE_VRS {len(state_vrs)}",
+        f"#define CM_NUM_STRINGS {len(texts)}",
+        f"#define CM_STRING_STORAGE {max(len(texts), 1)}",
+        f"#define CM_STRING_STARTS {{{', '.join(chr(34) + var.text + chr(34) for _, var in texts) or chr(34) * 2}}}",
+        f"#define CM_VR_SLOTS {{{', '.join(slots)}}}",
+        *(f"#define SLOT_{var.name} {slot[vr]}" for vr, var in texts),
     ]
     if state_vrs:
         lines += [
@@ -697,7 +732,7 @@ def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files
         emitted.append(vr)
         array = counts[vr] > 1 or (fmi_version == 3 and var.fmi3_array)
         computed = var.causality in ("output", "local") and not var.state
-        start = None if computed else (list(var.start) if array else var.start[i])
+        start = None if computed else var.text if var.type == "String" else list(var.start) if array else var.start[i]
         extra = {"initial": "exact"} if var.state else {}
         if var.derivative_of:  # FMI 2.0: the state's 1-based position; FMI 3.0: its value reference
             state_vr = first[var.derivative_of] + i
@@ -808,6 +843,8 @@ def _add_variable(parent, fmi_version, vr, name, causality, unit, start, descrip
         attrs["initial"] = extra.pop("initial", "calculated")
 
     def text(value):
+        if kind == "String":
+            return value
         return ("true" if value else "false") if kind == "Boolean" else repr(value) if continuous else str(int(value))
 
     start_text = None if start is None else " ".join(map(text, start)) if isinstance(start, list) else text(start)
@@ -824,9 +861,12 @@ def _add_variable(parent, fmi_version, vr, name, causality, unit, start, descrip
         attrs["unit"] = unit
     if derivative is not None:
         attrs["derivative"] = derivative
-    if start_text is not None:
+    if start_text is not None and kind != "String":
         attrs["start"] = start_text
-    return ET.SubElement(parent, kind, attrs)
+    element = ET.SubElement(parent, kind, attrs)
+    if start_text is not None and kind == "String":  # FMI 3.0: a String's start is a child element
+        ET.SubElement(element, "Start", value=start_text)
+    return element
 
 
 POWER_PORTS_TOOL = "adaptive-cosim"

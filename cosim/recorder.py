@@ -65,7 +65,7 @@ def select_signals(built: BuiltDiagram, patterns: list[str] | None) -> list[str]
     InputError
         For a pattern that matches nothing, with the closest signal names.
     """
-    names = list(built.slices)
+    names = list(built.slices) + list(built.strings)
     if not patterns:
         return names
     chosen: list[str] = []
@@ -136,22 +136,30 @@ class Recorder:
         self.chunk_rows = chunk_rows
         self._memory = built.memory
         self.columns: list[Column] = []
+        self.text_columns: list[Column] = []  # String signals: sampled from their own arrays, not the memory
+        self._text_sources: list[tuple[np.ndarray, int]] = []
         index: list[int] = []
         layout = {}
         for signal in select_signals(built, signals):
-            sl, port = built.slices[signal], built.ports[signal]
-            size = sl.stop - sl.start
+            port = built.ports[signal]
+            size = port.size
             names = [signal] if size == 1 else [f"{signal}[{i}]" for i in range(size)]
             layout[signal] = {"unit": port.unit, "size": size, "columns": names, "role": port.role}
             if port.kind != "Float64":
                 layout[signal]["kind"] = port.kind
             for i, name in enumerate(names):
-                self.columns.append(Column(name, signal, i, port.unit, port.kind))
-                index.append(sl.start + i)
+                column = Column(name, signal, i, port.unit, port.kind)
+                if port.kind == "String":
+                    self.text_columns.append(column)
+                    self._text_sources.append((built.strings[signal], i))
+                else:
+                    self.columns.append(column)
+                    index.append(built.slices[signal].start + i)
         self._index = np.asarray(index, dtype=np.intp)
         self._values = np.empty((chunk_rows, len(index)))
         self._ticks = np.empty(chunk_rows, dtype=np.int64)
         self._times = np.empty(chunk_rows)
+        self._texts = [[""] * chunk_rows for _ in self.text_columns]
         self._rows = list(self._values)  # row views made once: a view per sample costs more than the copy
         contiguous = len(index) > 0 and np.array_equal(self._index, np.arange(index[0], index[0] + len(index)))
         self._span = slice(index[0], index[0] + len(index)) if contiguous else None
@@ -173,6 +181,9 @@ class Recorder:
             )
             for c in self.columns
         ]
+        fields += [
+            pa.field(c.name, pa.string(), metadata={"unit": c.unit, "signal": c.signal}) for c in self.text_columns
+        ]
         self._schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, default=str)})
 
     def sample(self, k: int, t: float) -> None:
@@ -184,6 +195,8 @@ class Recorder:
             self._memory.take(self._index, out=self._rows[row])
         self._ticks[row] = k
         self._times[row] = t
+        for texts, (source, i) in zip(self._texts, self._text_sources, strict=True):
+            texts[row] = source[i]
         self._row = row + 1
         if self._row == self.chunk_rows:
             self.flush()
@@ -202,14 +215,19 @@ class Recorder:
         # Handing the chunk over and swapping buffers is one step: a Ctrl-C between the two
         # would have the chunk written twice (or never) by the flush on close.
         with _ctrl_c_deferred():
-            n, chunk = self._row, (self._ticks, self._times, self._values)
+            n, chunk = self._row, (self._ticks, self._times, self._values, self._texts)
             part = self.folder / f"part-{self._part:05d}.parquet"
             if self._writer is None:
                 self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
             self._writing = self._writer.submit(self._write, chunk, n, part)
             if self._spare is None:
-                self._spare = (np.empty_like(self._ticks), np.empty_like(self._times), np.empty_like(self._values))
-            self._ticks, self._times, self._values = self._spare
+                self._spare = (
+                    np.empty_like(self._ticks),
+                    np.empty_like(self._times),
+                    np.empty_like(self._values),
+                    [list(texts) for texts in self._texts],
+                )
+            self._ticks, self._times, self._values, self._texts = self._spare
             self._rows = list(self._values)
             self._spare = chunk
             self._part += 1
@@ -219,9 +237,10 @@ class Recorder:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        ticks, times, values = chunk
+        ticks, times, values, texts = chunk
         arrays = [_arrow_column(ticks[:n], np.int64), _arrow_column(times[:n], np.float64)]
         arrays += [_arrow_column(values[:n, j], KIND_DTYPES[c.kind]) for j, c in enumerate(self.columns)]
+        arrays += [pa.array(column[:n], type=pa.string()) for column in texts]
         table = pa.Table.from_arrays(arrays, schema=self._schema)
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
         pq.write_table(table, partial)
@@ -309,7 +328,7 @@ class Log:
         import pyarrow as pa
 
         column = self._table.column(name).combine_chunks()
-        if column.null_count:  # never written by the recorder; Arrow knows what to do
+        if column.null_count or pa.types.is_string(column.type):  # text, or never written by the recorder
             return column.to_numpy(zero_copy_only=False)
         if column.type == pa.bool_():  # bit-packed
             bits = np.frombuffer(column.buffers()[1], dtype=np.uint8)

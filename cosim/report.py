@@ -58,7 +58,11 @@ def _fmt(value: Any) -> str:
 
 
 def _signals_to_plot(study: Study, logs: dict[str, Log]) -> list[str]:
-    recorded = list(dict.fromkeys(s for log in logs.values() for s in log.signals))
+    recorded = list(
+        dict.fromkeys(
+            s for log in logs.values() for s in log.signals if log.layout[s].get("kind") != "String"
+        )  # text is in the log, not in a plot
+    )
     patterns = [p for c in study.cases for p in c.report_signals] or ["plant.*"]
     chosen = [s for s in recorded if any(fnmatch.fnmatchcase(s, p) for p in patterns)]
     return (chosen or recorded)[:MAX_PLOTS]

@@ -260,7 +260,9 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
                     f"{study.path}: metrics.{metric.name}.{label}: '{name}' is not "
                     "a recorded signal" + closest(name, recorded)
                 )
-        width = built.slices[metric.signal].stop - built.slices[metric.signal].start
+            if built.ports[name].kind == "String":
+                raise StudyError(f"{study.path}: metrics.{metric.name}.{label}: '{name}' is text (a String port)")
+        width = built.ports[metric.signal].size
         if metric.elements is not None and max(metric.elements) >= width:
             raise StudyError(
                 f"{study.path}: metrics.{metric.name}.elements: '{metric.signal}' has {width} element(s), "

@@ -93,3 +93,11 @@ def stiff_fmu(_private_fmu_cache):
     from cosim.fmubuild import build_fmu
 
     return {v: build_fmu(TEST_FMUS / "stiff", v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def text_fmu(_private_fmu_cache):
+    """String input, parameter and output, FMI 2.0 and 3.0."""
+    from cosim.fmubuild import build_fmu
+
+    return {v: build_fmu(TEST_FMUS / "text", v) for v in (2, 3)}

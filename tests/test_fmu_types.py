@@ -8,7 +8,8 @@ import pytest
 from fmpy import simulate_fmu
 
 from cosim import Diagram, FmuBlock, Master
-from cosim.errors import InputError, RunError
+from cosim.block import Block, Port
+from cosim.errors import DiagramError, InputError, RunError
 from cosim.library import Constant, Sine
 
 VERSIONS = [2, 3]
@@ -281,3 +282,96 @@ def test_the_built_fmus_refuse_a_value_reference_of_another_type_or_a_wrong_valu
             fmu.getFloat64([vr["y"] + 1])  # y's second element has no reference of its own
     finally:
         fmu.freeInstance()
+
+
+class Commands(Block):
+    """Text that changes at t = 5 ms: a block that wants a String port."""
+
+    outputs = (Port("y", 1, kind="String"),)
+
+    def output(self, t, u, y):
+        y["y"][0] = "run" if t < 0.005 - 1e-12 else "stop-now"
+
+
+def _fmpy_mode(fmu, version: int, prefix: str, command: str) -> str:
+    """What FMPy itself reads from the FMU's String output after setting the same text."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = extract(str(fmu))
+    common = dict(unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="oracle")
+    slave = FMU2Slave(guid=md.guid, **common) if version == 2 else FMU3Slave(guid=md.guid, **common)
+    slave.instantiate()
+    slave.setString([vr["prefix"]], [prefix])
+    if version == 2:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+    else:
+        slave.enterInitializationMode(startTime=0.0)
+    slave.exitInitializationMode()
+    slave.setString([vr["command"]], [command])
+    mode = slave.getString([vr["mode"]])[0]
+    slave.terminate()
+    slave.freeInstance()
+    return mode.decode() if isinstance(mode, bytes) else mode
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_string_ports_carry_text_into_and_out_of_an_fmu_and_into_the_log(text_fmu, version, tmp_path):
+    from cosim.recorder import Recorder, load_log
+
+    d = Diagram()
+    d.add(FmuBlock("p", text_fmu[version], parameters={"prefix": "cmd="}))
+    d.add(Commands("c"))
+    d.connect("c.y", "p.command")
+    master = Master(d, 1e-3)
+    assert master.built.ports["p.mode"].kind == "String" and "p.mode" not in master.built.slices
+    with Recorder(tmp_path / "log", master.built, chunk_rows=4) as recorder:  # text across part files
+        master.run(0.01, recorder=recorder)
+    log = load_log(tmp_path / "log")
+    assert log.layout["p.mode"]["kind"] == "String"
+    expected = [_fmpy_mode(text_fmu[version], version, "cmd=", c) for c in ("run", "stop-now")]
+    assert expected == ["cmd=run", "cmd=stop-now"]
+    assert list(log["p.mode"]) == [expected[0]] * 5 + [expected[1]] * 6  # feedthrough: the same tick
+    np.testing.assert_array_equal(log["p.length"], [len(m) for m in log["p.mode"]])
+
+
+def test_text_is_wired_only_to_text_and_string_settings_are_checked(text_fmu):
+    d = Diagram()
+    d.add(FmuBlock("p", text_fmu[3]))
+    d.add(Constant("c", value=1.0))
+    d.connect("c.y", "p.command")
+    with pytest.raises(DiagramError, match=r"a Float64 output cannot feed a String input"):
+        d.build()
+    with pytest.raises(InputError, match=r"'prefix' of FMU text\S*\.fmu is String; got int 3"):
+        FmuBlock("p", text_fmu[3], parameters={"prefix": 3})
+
+
+def test_a_metric_on_text_is_refused_before_the_run(text_fmu, tmp_path):
+    from cosim.errors import StudyError
+    from cosim.runner import run_study
+    from cosim.study import load_study
+
+    study = tmp_path / "text.toml"
+    study.write_text(
+        f"""[study]
+duration = 0.01
+step = 0.001
+[plant]
+fmu = "{text_fmu[3].as_posix()}"
+start = {{ command = "go" }}
+[blocks.c]
+type = "tests.test_fmu_types:Commands"
+[wires]
+"plant.command" = "c.y"
+[metrics.m]
+kind = "final"
+signal = "plant.mode"
+"""
+    )
+    result = run_study(load_study(study), tmp_path / "out", progress=False)
+    assert isinstance(result.exception, StudyError) and not (tmp_path / "out" / "default" / "log").exists()
+    assert "metrics.m.signal: 'plant.mode' is text (a String port)" in result.error

@@ -230,3 +230,21 @@ def test_a_model_exchange_build_declares_its_states_derivatives_and_event_indica
     assert [d.name for d in derivatives] == ["der(h)", "der(v)"] and [d.unit for d in derivatives] == ["m/s", "m/s2"]
     stiff = read_model_description(str(stiff_fmu[version]))
     assert stiff.coSimulation is not None and stiff.modelExchange is not None
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        (('start = "mode:"', 'start = "say \\"hi\\""'), r"a String starts at printable ASCII text"),
+        (('start = "mode:"', 'start = "mode:"\nsize = 2'), r"variable\[1\]\.size: a String variable is one text"),
+        (('start = "mode:"', 'start = "mode:"\nunit = "m"'), r"variable\[1\]\.unit: a String variable is one text"),
+    ],
+)
+def test_string_variables_are_checked(tmp_path, replace, message):
+    plant = tmp_path / "text"
+    shutil.copytree(ROOT / "tests" / "fmus" / "text", plant)
+    text = (plant / "fmu.toml").read_text()
+    assert replace[0] in text
+    (plant / "fmu.toml").write_text(text.replace(*replace, 1))
+    with pytest.raises(BuildError, match=message):
+        load_plant_spec(plant)

@@ -4,8 +4,8 @@
  * the importer integrates inst->x, and events go through cm_event_update.
  *
  * Real, Integer and Boolean variables, each held as a double and indexed by
- * value reference (cm_vr_types gives its type); String accessors accept
- * empty requests and reject the rest. FMU state
+ * value reference (cm_vr_types gives its type); String variables as text in
+ * inst->s. FMU state
  * serialization is not offered (canGetAndSetFMUstate="false").
  */
 #include <stdlib.h>
@@ -145,20 +145,26 @@ TYPED_ACCESSORS(Real, fmi2Real, CM_FLOAT64, AS_REAL)
 TYPED_ACCESSORS(Integer, fmi2Integer, CM_INT32, AS_INTEGER)
 TYPED_ACCESSORS(Boolean, fmi2Boolean, CM_BOOLEAN, AS_BOOLEAN)
 
-#define NO_VARIABLES_OF_TYPE(fname, ctype)                                          \
-    fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,    \
-                     ctype value[]) {                                               \
-        (void)vr;                                                                   \
-        (void)value;                                                                \
-        CHECK_INSTANCE(c);                                                          \
-        if (nvr == 0) return fmi2OK;                                                \
-        cm_log(INST, CM_ERROR, "logStatusError", #fname ": this FMU has no such variables"); \
-        return fmi2Error;                                                           \
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    size_t i;
+    cm_status status;
+    CHECK_INSTANCE(c);
+    if (!references_ok(INST, "fmi2GetString", vr, nvr, CM_STRING)) return fmi2Error;
+    status = cm_refresh_outputs(INST);
+    if (status > CM_WARNING) return (fmi2Status)status;
+    for (i = 0; i < nvr; i++) value[i] = INST->s[cm_vr_slots[vr[i]]];  /* valid until the next call */
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    size_t i;
+    CHECK_INSTANCE(c);
+    if (!references_ok(INST, "fmi2SetString", vr, nvr, CM_STRING)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        if (cm_set_text(INST, vr[i], value[i]) != CM_OK) return fmi2Error;
     }
-
-
-NO_VARIABLES_OF_TYPE(fmi2GetString, fmi2String)
-NO_VARIABLES_OF_TYPE(fmi2SetString, const fmi2String)
+    return fmi2OK;
+}
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,

@@ -2,10 +2,11 @@
  *
  * Variables are Float64 (the independent variable `time` included), Float32,
  * the integer types and Boolean, each value held as a double (cm_vr_types
- * gives each value reference's type); String and Binary accessors accept
- * empty requests and reject the rest. Model Exchange is offered where fmu.toml's interfaces
- * list it (CM_MODEL_EXCHANGE); Scheduled Execution, clocks and FMU state are not offered; their entry points exist because importers resolve them all,
- * and each one reports an error through the logger.
+ * gives each value reference's type), and String as text in inst->s. Model
+ * Exchange is offered where fmu.toml's interfaces list it (CM_MODEL_EXCHANGE).
+ * Binary variables, Scheduled Execution, clocks and FMU state are not offered;
+ * their entry points exist because importers resolve them all, and each one
+ * reports an error through the logger.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -207,18 +208,29 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return (fmi3Status)status;
 }
 
-/* Accessors for the types this FMU has no variables of. */
-#define NO_VARIABLES_OF_TYPE(fname, ctype)                                              \
-    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,  \
-                     ctype values[], size_t nValues) {                                  \
-        CHECK_INSTANCE();                                                               \
-        if (nvr == 0) return fmi3OK;                                                    \
-        cm_log(INST, CM_ERROR, "logStatusError", #fname ": this FMU has no such variables"); \
-        return fmi3Error;                                                               \
-    }
+/* String variables: text in inst->s, one value per reference (no String arrays). */
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
+                         size_t nValues) {
+    size_t i;
+    cm_status status;
+    CHECK_INSTANCE();
+    if (!references_ok(INST, "fmi3GetString", vr, nvr, nValues, CM_STRING)) return fmi3Error;
+    status = cm_refresh_outputs(INST);
+    if (status > CM_WARNING) return (fmi3Status)status;
+    for (i = 0; i < nvr; i++) values[i] = INST->s[cm_vr_slots[vr[i]]];  /* valid until the next call */
+    return (fmi3Status)status;
+}
 
-NO_VARIABLES_OF_TYPE(fmi3GetString, fmi3String)
-NO_VARIABLES_OF_TYPE(fmi3SetString, const fmi3String)
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues) {
+    size_t i;
+    CHECK_INSTANCE();
+    if (!references_ok(INST, "fmi3SetString", vr, nvr, nValues, CM_STRING)) return fmi3Error;
+    for (i = 0; i < nvr; i++) {
+        if (cm_set_text(INST, vr[i], values[i]) != CM_OK) return fmi3Error;
+    }
+    return fmi3OK;
+}
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {

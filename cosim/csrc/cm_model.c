@@ -10,6 +10,8 @@
 static const double cm_start_values[CM_NUM_REALS] = CM_START_VALUES;
 const unsigned char cm_vr_types[CM_NUM_REALS] = CM_VR_TYPES;
 const unsigned short cm_vr_counts[CM_NUM_REALS] = CM_VR_COUNTS;
+const short cm_vr_slots[CM_NUM_REALS] = CM_VR_SLOTS;
+static const char *const cm_string_starts[CM_STRING_STORAGE] = CM_STRING_STARTS;
 
 void cm_log(cm_instance *inst, cm_status status, const char *category,
             const char *format, ...) {
@@ -26,7 +28,12 @@ void cm_log(cm_instance *inst, cm_status status, const char *category,
 }
 
 void cm_set_defaults(cm_instance *inst) {
+    int i;
     memcpy(inst->r, cm_start_values, sizeof cm_start_values);
+    for (i = 0; i < CM_STRING_STORAGE; i++) {
+        strncpy(inst->s[i], cm_string_starts[i], CM_STRING_LENGTH - 1);
+        inst->s[i][CM_STRING_LENGTH - 1] = '\0';
+    }
     memset(inst->x, 0, sizeof inst->x);
     inst->time = 0.0;
     inst->initialized = 0;
@@ -98,6 +105,17 @@ static cm_status compute_outputs(cm_instance *inst) {
     mirror_states(inst);
     inst->inputs_changed = 0;
     return cm_model_outputs(inst);
+}
+
+cm_status cm_set_text(cm_instance *inst, unsigned int vr, const char *text) {
+    if (!text || strlen(text) >= CM_STRING_LENGTH) {
+        cm_log(inst, CM_ERROR, "logStatusError", "String %u: %s", vr,
+               text ? "longer than CM_STRING_LENGTH - 1 bytes" : "NULL is not a string");
+        return CM_ERROR;
+    }
+    strcpy(inst->s[cm_vr_slots[vr]], text);
+    inst->inputs_changed = 1;
+    return CM_OK;
 }
 
 cm_status cm_finish_initialization(cm_instance *inst) {

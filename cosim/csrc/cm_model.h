@@ -27,8 +27,13 @@ typedef enum {
  * 2^53, booleans as 0 or 1. */
 typedef enum {
     CM_FLOAT64 = 0, CM_FLOAT32, CM_INT8, CM_UINT8, CM_INT16, CM_UINT16,
-    CM_INT32, CM_UINT32, CM_INT64, CM_UINT64, CM_BOOLEAN
+    CM_INT32, CM_UINT32, CM_INT64, CM_UINT64, CM_BOOLEAN, CM_STRING
 } cm_type;
+
+/* A String variable's text lives in inst->s[SLOT_name] (cm_vr_slots maps a value reference to
+ * its slot, -1 for the others), at most CM_STRING_LENGTH - 1 bytes. */
+#define CM_STRING_LENGTH 256
+extern const short cm_vr_slots[CM_NUM_REALS];
 
 extern const unsigned char cm_vr_types[CM_NUM_REALS];
 /* How many values each value reference addresses: 1 for a scalar, n for an FMI 3
@@ -44,6 +49,7 @@ typedef void (*cm_log_fn)(cm_instance *inst, cm_status status,
 
 struct cm_instance {
     double r[CM_NUM_REALS];          /* every Float64 variable, by value reference */
+    char s[CM_STRING_STORAGE][CM_STRING_LENGTH]; /* every String variable's text, by slot */
     double x[CM_STATE_STORAGE];      /* continuous states */
     double time;                     /* model time (s) */
     int initialized;                 /* exitInitializationMode has run */
@@ -101,6 +107,8 @@ long cm_count_values(const unsigned int *vr, size_t nvr, cm_type type, size_t *b
 /* Recomputes the outputs if inputs were set since they were last computed,
  * so that direct-feedthrough outputs see the current inputs. */
 cm_status cm_refresh_outputs(cm_instance *inst);
+/* Sets String variable vr's text (CM_ERROR, logged, if NULL or too long). */
+cm_status cm_set_text(cm_instance *inst, unsigned int vr, const char *text);
 /* exitInitializationMode: checks parameters, sets the start state, computes the outputs. */
 cm_status cm_finish_initialization(cm_instance *inst);
 

@@ -1,10 +1,12 @@
-"""The FMPy bridge: FMI 2.0 and 3.0 co-simulation FMUs as blocks.
+"""The FMPy bridge: FMI 2.0 and 3.0 co-simulation and model-exchange FMUs as blocks.
 
 - ``files``: :func:`open_fmu` checks an FMU file before anything runs (a zip,
-  safe entry paths, a valid model description, co-simulation, a binary for
-  this platform) and extracts it;
-- ``ports``: the FMU's Float64 inputs and outputs as ports (``q[1]``...``q[4]``
+  safe entry paths, a valid model description, co-simulation or model
+  exchange, a binary for this platform) and extracts it;
+- ``ports``: the FMU's inputs and outputs as typed ports (``q[1]``...``q[4]``
   become one port ``q`` of size 4), power pairs, and a study's port maps;
+- ``exchange``: a model-exchange FMU's CVode solver and FMI event loop, one
+  period per firing;
 - ``settings``: parameters and start values from the study, checked against
   the variables' types;
 - ``messages``: the FMU's log, routed to its block;

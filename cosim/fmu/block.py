@@ -195,13 +195,18 @@ class FmuBlock(Block):
         self.outputs = tuple(out_ports)
         self.ignored = [
             v.name for v in variables if v.causality in ("input", "output") and v.type not in PORT_KINDS
-        ]  # strings, binaries and clocks do not become ports
+        ]  # binaries and clocks do not become ports
         self._in_vars = [v for p, group in zip(in_ports, in_members, strict=True) if p.kind == "Float64" for v in group]
         self._out_vars = [
             v for p, group in zip(out_ports, out_members, strict=True) if p.kind == "Float64" for v in group
         ]
-        self._typed_in = [(p, g) for p, g in zip(self.inputs, in_members, strict=True) if p.kind != "Float64"]
-        self._typed_out = [(p, g) for p, g in zip(self.outputs, out_members, strict=True) if p.kind != "Float64"]
+        numeric = ("Float64", "String")  # neither has a typed call: Float64's is one call, String's is text
+        self._typed_in = [(p, g) for p, g in zip(self.inputs, in_members, strict=True) if p.kind not in numeric]
+        self._typed_out = [(p, g) for p, g in zip(self.outputs, out_members, strict=True) if p.kind not in numeric]
+        self._text_in = [(p, [v.valueReference for v in g]) for p, g in zip(self.inputs, in_members, strict=True)
+                         if p.kind == "String"]  # fmt: skip
+        self._text_out = [(p, [v.valueReference for v in g]) for p, g in zip(self.outputs, out_members, strict=True)
+                          if p.kind == "String"]  # fmt: skip
         structure = model_feedthrough(md, [v for group in in_members for v in group])  # every input, typed too
         if feedthrough is not None:
             structure = Feedthrough(bool(feedthrough), f"set by the study (the model structure says: {structure.rule})")
@@ -358,7 +363,9 @@ class FmuBlock(Block):
         )
         self._typed_gets = [self._typed_call(port, members, "Get", y[port.name]) for port, members in self._typed_out]
         self._typed_sets = [self._typed_call(port, members, "Set", u[port.name]) for port, members in self._typed_in]
-        self._has_inputs = bool(self._in_vars) or bool(self._typed_in)
+        self._has_inputs = bool(self._in_vars) or bool(self._typed_in) or bool(self._text_in)
+        self._text_views = ([(u[p.name], vrs, p.name) for p, vrs in self._text_in],
+                            [(y[p.name], vrs, p.name) for p, vrs in self._text_out])  # fmt: skip
         self._input_views = [u[p.name] for p in self.inputs]  # model exchange compares them for input events
 
     def _inverse(self, port: str) -> tuple[float, float] | None:
@@ -502,6 +509,8 @@ class FmuBlock(Block):
             status = call.fn(*call.args)
             if status:
                 self._status(status, f"set {call.kind} input '{call.port}'", t)
+        for view, vrs, port in self._text_views[0]:
+            self._text_call(lambda view=view, vrs=vrs: self._slave.setString(vrs, list(view)), port, "set", t)
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         """Read the FMU's outputs at ``t`` straight into the signal memory.
@@ -524,6 +533,9 @@ class FmuBlock(Block):
             if status:
                 self._status(status, f"get {call.kind} output '{call.port}'", t)
             call.view[:] = typed_output(call, self.name, t)
+        for view, vrs, port in self._text_views[1]:
+            texts = self._text_call(lambda vrs=vrs: self._slave.getString(vrs), port, "get", t)
+            view[:] = [text.decode("utf-8") if isinstance(text, bytes) else text for text in texts]
 
     def update(self, t: float, u: Signals) -> None:
         """Set the held inputs and step the FMU from ``t`` to ``t + period*h``.
@@ -584,6 +596,21 @@ class FmuBlock(Block):
         if self._end_run is None:
             raise FmuStatusError(reason + self.fmu_log.tail(), time=t)
         self._end_run(reason, reached)
+
+    def _text_call(self, call, port: str, direction: str, t: float):
+        """An FMU's String get or set through FMPy (text is not on the per-tick fast path)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return call()
+        except FMICallException as exc:
+            raise FmuStatusError(
+                f"FMU {self.name}: {direction} String {'input' if direction == 'set' else 'output'} '{port}' "
+                f"failed at t={t:.6g} s: {exc}" + self.fmu_log.tail(),
+                time=t,
+            ) from exc
+        except (UnicodeError, AttributeError, TypeError) as exc:
+            raise RunError(f"FMU {self.name}: String port '{port}' at t={t:.6g} s: {exc}", time=t) from exc
 
     def _exchange_call(self, call, what: str, t: float):
         """A model-exchange step, with FMPy's call errors (event mode, discrete updates) as run errors."""

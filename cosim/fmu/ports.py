@@ -26,6 +26,7 @@ PORT_KINDS = {
     **{t: t for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")},
     "Boolean": "Boolean",
     "Enumeration": "Enumeration",
+    "String": "String",  # text: held beside the float64 memory (cosim.diagram)
 }
 
 
@@ -55,10 +56,10 @@ def group_ports(variables: list[Any], causality: str) -> tuple[list[Port], list[
 
     ``q[1]``...``q[n]`` become one port ``q`` of size n, and so does an
     FMI 3 array ``q`` of n elements (its dimensions fixed or given by
-    structural parameters); other names stay scalar ports. Every numeric type, Boolean and Enumeration becomes a port
-    of that ``kind``; the Float64 ports come first (the block reads them in
-    one call straight into the signal memory), then the others. Strings and
-    binaries do not become ports.
+    structural parameters); other names stay scalar ports. Every numeric type, Boolean, Enumeration and
+    String becomes a port of that ``kind``; the Float64 ports come first (the
+    block reads them in one call straight into the signal memory), then the
+    others. Binaries and clocks do not become ports.
 
     Returns
     -------
