@@ -1,5 +1,6 @@
 """Where the project keeps what it builds, outside the source tree: plant FMUs and numba's
-compiled functions, both keyed by content so a stale entry is never used.
+compiled functions, both keyed by content so a stale entry is never used; and the content
+hash of a file (:func:`sha256_file`), which FMUs and log parts are identified by.
 
 The root is ``$XDG_CACHE_HOME/adaptive-cosim`` (``~/.cache/adaptive-cosim``).
 ``$COSIM_CACHE_DIR`` moves the FMU cache and ``$NUMBA_CACHE_DIR`` numba's.
@@ -7,9 +8,19 @@ The root is ``$XDG_CACHE_HOME/adaptive-cosim`` (``~/.cache/adaptive-cosim``).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from pathlib import Path
+
+
+def sha256_file(path: Path) -> str:
+    """Hex SHA-256 of a file, read in 1 MiB blocks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def cache_root() -> Path:

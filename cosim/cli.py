@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,20 +30,70 @@ def _fresh_folder(default: Path) -> Path:
     return folder
 
 
+def _move_aside(folder: Path) -> Path:
+    """Rename a result folder to ``NAME.old``, ``NAME.old-2``...: ``--force`` keeps what it replaces."""
+    target, n = folder.with_name(f"{folder.name}.old"), 1
+    while target.exists():
+        n += 1
+        target = folder.with_name(f"{folder.name}.old-{n}")
+    folder.rename(target)
+    return target
+
+
+def _output_folder(args: argparse.Namespace, study_name: str) -> Path:
+    """Where ``cosim run`` writes: the default folder never refuses and never overwrites (a numbered
+    sibling); ``--out`` must be a folder it can write; ``--force`` first moves its old results aside.
+
+    Raises
+    ------
+    InputError
+        For an ``--out`` that is a file or cannot be created or written.
+    """
+    default = args.out is None
+    out = Path("results") / study_name if default else Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file, not a folder")
+    if args.force and out.is_dir() and any(out.iterdir()):
+        print(f"cosim: moved the earlier results in {out} to {_move_aside(out)}", file=sys.stderr)
+    elif default:
+        out = _fresh_folder(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out}: the folder is not writable")
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
     from .runner import run_study
     from .study import load_study
 
     study = load_study(args.study, args.set or [])
-    out = Path(args.out) if args.out else _fresh_folder(Path("results") / study.name)
+    cases = None if args.case is None else [args.case]
+    study.selected(cases)  # an unknown case is refused before any folder is made
+    out = _output_folder(args, study.name)
     result = run_study(
         study,
         out,
-        [args.case] if args.case else None,
+        cases,
         progress=not args.quiet,
         profile=args.profile,
         check_contract=args.check_contract,
+        check_disk=not args.ignore_disk_space,
     )
+    try:
+        _print_result(args, result, out)
+    except KeyboardInterrupt:
+        pass  # everything is written: a Ctrl-C now only cuts the printing short
+    if result.exception is not None:
+        print(f"cosim: error: {result.exception}", file=sys.stderr)
+    return result.exit_code
+
+
+def _print_result(args: argparse.Namespace, result, out: Path) -> None:
+    """The per-case lines, verdicts, profiles and comparisons of a finished ``cosim run``."""
     if not args.quiet:
         for name, case in result.cases.items():
             figures = ", ".join(f"{k}={_short(v)}" for k, v in case.metrics.items())
@@ -65,9 +116,6 @@ def _run(args: argparse.Namespace) -> int:
         for name, value in result.comparisons.items():
             print(f"{name} = {_short(value)}")
         print(f"{result.status}: results in {out}")
-    if result.exception is not None:
-        print(f"cosim: error: {result.exception}", file=sys.stderr)
-    return result.exit_code
 
 
 def _verdict(name: str, verdict: Verdict) -> str:
@@ -144,11 +192,24 @@ def _audit(args: argparse.Namespace) -> int:
 
     run_dir = Path(args.run_dir)
     logs = sorted(p for p in run_dir.glob("*/log") if holds_log(p))
+    summary = run_dir / "summary.json"
+    recorded = json.loads(summary.read_text()).get("cases", {}) if summary.is_file() else {}
+    lost = [name for name, case in recorded.items() if case.get("rows") and run_dir / name / "log" not in logs]
+    if lost:
+        raise InputError(f"{run_dir}: case '{lost[0]}' recorded {recorded[lost[0]]['rows']} rows, but its log is gone")
     if not logs:
         raise InputError(f"{run_dir} holds no case logs (expected <case>/log/part-*.parquet)")
     all_passed, rows = True, []
     for folder in logs:
-        log = load_log(folder)
+        log = load_log(folder)  # verified against its manifest: a damaged log is refused, naming the part
+        case = recorded.get(folder.parent.name, {})
+        if not log.complete:
+            raise InputError(f"{folder}: the log is incomplete (its run never closed it: killed?); not audited")
+        if case.get("rows") is not None and case["rows"] != len(log):
+            raise InputError(
+                f"{folder}: holds {len(log)} rows, but {summary} says the run recorded {case['rows']}: "
+                "the log is damaged; not audited"
+            )
         specs = log.metadata.get("audits", {})
         for name, verdict in run_audits(log, specs).items():
             all_passed &= verdict.passed
@@ -273,7 +334,13 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a study file")
     run.add_argument("study", help="the study's TOML file")
     run.add_argument("--out", help="result folder (default results/<study name>, or -2, -3... if that one is used)")
-    run.add_argument("--case", help="run only this case")
+    run.add_argument("--case", help="run only this case (into a folder with the others: merged into its summary)")
+    run.add_argument(
+        "--force", action="store_true", help="move the folder's earlier results aside (to NAME.old) and run afresh"
+    )
+    run.add_argument(
+        "--ignore-disk-space", action="store_true", help="run even if the logs' estimated size exceeds the free space"
+    )
     run.add_argument(
         "--set",
         action="append",
@@ -346,7 +413,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("cosim: interrupted (a sweep resumes where it stopped when run again)", file=sys.stderr)
+        hint = " (a sweep resumes where it stopped when run again)" if args.command == "sweep" else ""
+        print(f"cosim: interrupted{hint}", file=sys.stderr)
         return 1
 
 

@@ -70,6 +70,14 @@ class Interrupted(RunError):
     """The user stopped the run (Ctrl-C)."""
 
 
+class RecorderError(RunError):
+    """Writing a log part failed (disk full, folder removed): the part and its time range named."""
+
+
+class LogDamaged(InputError):
+    """A log folder's parts are missing, added, changed, truncated, doubled or out of order."""
+
+
 def closest(name: str, candidates: Iterable[str], n: int = 3) -> str:
     """Return a hint naming the valid names closest to a misspelt one.
 

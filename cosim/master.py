@@ -293,8 +293,10 @@ class Master:
             if profile is not None and sample is not None:  # wrapped here, the recorder left as it is
                 sample = profile.timed("recorder.sample", sample)
             every = progress_every if progress is not None else 0
-            # A NaN or inf anywhere makes the dot product with ones non-finite (half a sum's cost).
-            t0, h, isfinite, total, ones = self.t0, self.h, math.isfinite, memory.dot, np.ones_like(memory)
+            # A NaN or inf anywhere makes the dot product with ones non-finite (half a sum's cost). The
+            # "ones" are 2^-1000, so that finite values never sum past the largest float (an inf with no inf).
+            t0, h, isfinite, total = self.t0, self.h, math.isfinite, memory.dot
+            ones = np.full_like(memory, 2.0**-1000)
             phases, length, warmup = schedule.phases, schedule.length, schedule.warmup
             if phases is None:
                 warmup = n + 1  # no table: every tick is checked block by block

@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from .cache import sha256_file
 from .diagram import BuiltDiagram
-from .errors import InputError, closest
+from .errors import InputError, LogDamaged, RecorderError, closest
 
 META_KEY = b"cosim"
 
@@ -171,6 +172,8 @@ class Recorder:
         self._part = 0
         self.rows_written = 0
         self.closed = False
+        # What has landed, part by part (names, rows, ticks, times, checksums); "complete" once closed.
+        self._manifest: dict[str, Any] = {"format": 1, "decimation": decimation, "parts": [], "complete": False}
         meta = {"signals": layout, "bonds": declared_bonds(built), **(metadata or {})}
         fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
         fields += [
@@ -243,9 +246,33 @@ class Recorder:
         arrays += [pa.array(column[:n], type=pa.string()) for column in texts]
         table = pa.Table.from_arrays(arrays, schema=self._schema)
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
-        pq.write_table(table, partial)
-        os.replace(partial, final)
+        try:
+            pq.write_table(table, partial)
+            os.replace(partial, final)
+            self._land(final, ticks, times, n)
+        except OSError as exc:
+            # The run stops; its log holds every row before this part (the time is the part's first).
+            raise RecorderError(
+                f"writing log part {final.name} (t = {times[0]:.6g} .. {times[n - 1]:.6g} s) failed: "
+                f"{exc.strerror or exc}",
+                tick=int(ticks[0]),
+                time=float(times[0]),
+            ) from exc
         return n
+
+    def _land(self, final: Path, ticks: np.ndarray, times: np.ndarray, n: int) -> None:
+        """List a part that has landed in the manifest (never before: the manifest lists no ghost)."""
+        self._manifest["parts"].append(
+            {
+                "name": final.name,
+                "rows": n,
+                "first_tick": int(ticks[0]),
+                "last_tick": int(ticks[n - 1]),
+                "t": [float(times[0]), float(times[n - 1])],
+                "sha256": sha256_file(final),
+            }
+        )
+        write_manifest(self.folder, self._manifest)
 
     def _wait(self) -> None:
         """Wait for the part in flight; count its rows, or raise its error.
@@ -272,6 +299,8 @@ class Recorder:
             try:
                 self.flush()
                 self._wait()
+                self._manifest["complete"] = True
+                write_manifest(self.folder, self._manifest)
             finally:
                 if self._writer is not None:
                     self._writer.shutdown(wait=True)
@@ -377,23 +406,102 @@ def _arrow_column(values: np.ndarray, dtype: type):
     return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
 
 
+MANIFEST = "_manifest.json"  # "_": pandas, pyarrow and polars skip it when they read the folder
+
+
+def write_manifest(folder: Path, manifest: dict[str, Any]) -> None:
+    """Write a log's ``manifest.json`` atomically (a reader sees the old one or the new one)."""
+    partial = folder / f".{MANIFEST}.tmp"
+    partial.write_text(json.dumps(manifest, indent=1) + "\n")
+    os.replace(partial, folder / MANIFEST)
+
+
+def _read_manifest(folder: Path) -> dict[str, Any] | None:
+    path = folder / MANIFEST
+    if not path.is_file():
+        return None  # a log from before manifests: its parts' ticks are still checked
+    try:
+        manifest = json.loads(path.read_text())
+        assert isinstance(manifest, dict) and isinstance(manifest.get("parts"), list)
+        return manifest
+    except (json.JSONDecodeError, AssertionError):
+        raise LogDamaged(f"{path}: unreadable; the log cannot be verified") from None
+
+
+def _verify_parts(folder: Path, parts: list[Path], manifest: dict[str, Any] | None) -> None:
+    """The parts on disk are those the manifest lists, unchanged: none missing, added or rewritten."""
+    if manifest is None:
+        return
+    listed = [entry["name"] for entry in manifest["parts"]]
+    present = [p.name for p in parts]
+    missing = [name for name in listed if name not in present]
+    if missing:
+        raise LogDamaged(
+            f"{folder}: log part {missing[0]} is missing ({len(missing)} of the {len(listed)} parts written); "
+            "the log covers only part of the run"
+        )
+    extra = [name for name in present if name not in listed]
+    # A log still being written lists a part only once it has landed: a part after the listed ones may
+    # be on disk a moment before its entry. Anywhere else, or once the log is complete, it is foreign.
+    landing = not manifest.get("complete") and extra == present[len(listed) :] and len(extra) == 1
+    if extra and not landing:
+        raise LogDamaged(f"{folder}: log part {extra[0]} is not one the run wrote (not in {MANIFEST})")
+    for entry, part in zip(manifest["parts"], parts[: len(listed)], strict=True):
+        if sha256_file(part) != entry["sha256"]:
+            raise LogDamaged(
+                f"{folder}: log part {part.name} (t = {entry['t'][0]:.6g} .. {entry['t'][1]:.6g} s) has changed "
+                "or been truncated since it was written (its checksum differs)"
+            )
+
+
+def _check_ticks(folder: Path, parts: list[Path], tables: list) -> None:
+    """Ticks rise strictly through the parts, in file order: a doubled or reordered part shows here."""
+    last, last_part = -1, None
+    for part, table in zip(parts, tables, strict=True):
+        ticks = np.asarray(table.column("tick").to_numpy())
+        if len(ticks) and ticks[0] <= last:
+            raise LogDamaged(
+                f"{folder}: log part {part.name} starts at tick {ticks[0]}, not after {last_part}'s last tick "
+                f"{last}: a doubled or out-of-order part"
+            )
+        if len(ticks) > 1 and np.any(np.diff(ticks) <= 0):
+            raise LogDamaged(f"{folder}: log part {part.name}: its ticks do not rise (rows doubled or reordered)")
+        if len(ticks):
+            last, last_part = int(ticks[-1]), part.name
+
+
 def load_log(folder: Path | str) -> Log:
-    """Read a log folder written by :class:`Recorder`.
+    """Read a log folder written by :class:`Recorder`, verified against its manifest.
 
     Raises
     ------
     FileNotFoundError
         If the folder holds no complete part.
+    LogDamaged
+        If a part is missing, added, changed, truncated, doubled or out of
+        order (an input error: exit 2), naming the part.
     """
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     folder = Path(folder)
     parts = sorted(folder.glob("part-*.parquet"))
     if not parts:
         raise FileNotFoundError(f"{folder} holds no log parts")
-    import pyarrow as pa
-
-    # Part by part rather than pq.read_table(folder), whose dataset path imports pandas (0.3 s).
-    table = pa.concat_tables([pq.ParquetFile(part).read() for part in parts]).sort_by("tick")
+    manifest = _read_manifest(folder)
+    _verify_parts(folder, parts, manifest)
+    tables = []
+    for part in parts:  # part by part rather than pq.read_table(folder), whose dataset path imports pandas
+        try:
+            tables.append(pq.ParquetFile(part).read())
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise LogDamaged(f"{folder}: log part {part.name} cannot be read ({exc}): truncated or damaged") from None
+    _check_ticks(folder, parts, tables)
+    try:
+        table = pa.concat_tables(tables)
+    except pa.ArrowInvalid as exc:
+        raise LogDamaged(f"{folder}: the log parts do not have the same columns ({exc})") from None
     meta = json.loads(pq.read_schema(parts[0]).metadata[META_KEY])
-    return Log(table, meta)
+    log = Log(table, meta)
+    log.complete = manifest is None or bool(manifest.get("complete"))
+    return log

@@ -64,6 +64,10 @@ def resolve(name: str) -> type[Block]:
             cls = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             raise InputError(f"block type '{name}' could not be imported: {exc}") from exc
+        except Exception as exc:  # noqa: BLE001 - the user's module failed while importing: say so, no traceback
+            raise InputError(
+                f"block type '{name}': importing module '{module}' raised {type(exc).__name__}: {exc}"
+            ) from exc
     else:
         raise InputError(f"unknown block type '{name}'" + closest(name, available()))
     if not (isinstance(cls, type) and issubclass(cls, Block)):
@@ -89,4 +93,8 @@ def resolve_audit(name: str):
             return getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             raise InputError(f"audit type '{name}' could not be imported: {exc}") from exc
+        except Exception as exc:  # noqa: BLE001 - the user's module failed while importing: say so, no traceback
+            raise InputError(
+                f"audit type '{name}': importing module '{module}' raised {type(exc).__name__}: {exc}"
+            ) from exc
     raise InputError(f"unknown audit type '{name}'" + closest(name, found))

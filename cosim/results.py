@@ -3,9 +3,9 @@
 Each has one ``to_json`` that writes its documented file (``summary.json``
 for a study, ``sweep_run.json`` for a sweep's run) and a ``from_json`` that
 reads it back. The ``summary.json`` contract (other tools rely on it):
-``status`` ("ok" or "failed"; a case's may also be "terminated": a block,
-such as an FMU with its own stop condition, ended it cleanly, ``ended_by``
-saying why), ``study`` (path), ``error`` (null or the
+``status`` ("ok", "failed" or "interrupted": Ctrl-C, every case that ran
+kept; a case's may also be "terminated": a block, such as an FMU with its
+own stop condition, ended it cleanly, ``ended_by`` saying why), ``study`` (path), ``error`` (null or the
 reason), ``sim_time_s``, ``wall_time_s``, ``cases`` (name ->
 :meth:`CaseResult.to_json`), ``metrics`` (the comparisons across cases),
 ``audits`` (case -> audit -> verdict; may be empty), ``settings``,
@@ -15,6 +15,7 @@ reason), ``sim_time_s``, ``wall_time_s``, ``cases`` (name ->
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -24,8 +25,8 @@ from .audits import Verdict
 from .errors import CosimError
 from .recorder import Log, load_log
 
-Status = Literal["ok", "failed"]
-CaseStatus = Literal["ok", "failed", "terminated"]
+Status = Literal["ok", "failed", "interrupted"]
+CaseStatus = Literal["ok", "failed", "terminated", "interrupted"]
 
 
 class FrozenDict(dict):
@@ -169,9 +170,12 @@ class StudyResult:
         return out
 
     def write(self) -> Path:
-        """Write ``summary.json`` into the result folder."""
+        """Write ``summary.json`` into the result folder, atomically: a reader (or a second Ctrl-C)
+        never finds half a summary."""
         path = self.out_dir / "summary.json"
-        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        partial = path.with_name(f".summary.json.{os.getpid()}.tmp")
+        partial.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        os.replace(partial, path)
         return path
 
     @classmethod

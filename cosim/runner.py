@@ -19,7 +19,7 @@ from typing import Any
 from . import registry
 from .audits import Verdict, check_audits, run_audits
 from .diagram import Diagram
-from .errors import CosimError, DiagramError, InputError, RunError, StudyError, closest
+from .errors import CosimError, DiagramError, InputError, Interrupted, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
 from .fmubuild import build_fmu, find_plant, is_plant_name, load_plant_spec, plant_data_file, source_digest
 from .master import Master, TickProfile, ticks_for
@@ -233,12 +233,13 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
         diagram = Diagram()
         for spec in case.blocks:
             blocks.append(diagram.add(make_block(spec, fmus)))
-        for dest, source in case.wires.items():
-            diagram.connect(source, dest)
         try:
+            for dest, source in case.wires.items():
+                diagram.connect(source, dest)
             built = diagram.build()
         except DiagramError as exc:
-            raise StudyError(f"{study.path}: wires: {exc}") from None
+            which = f" (case '{case.name}')" if len(study.cases) > 1 else ""
+            raise StudyError(f"{study.path}: wires: {exc}{which}") from None
         _check_case(study, case, built, blocks)
     except BaseException:
         for block in blocks:
@@ -286,6 +287,7 @@ def run_study(
     report: bool = True,
     profile: bool = False,
     check_contract: bool = False,
+    check_disk: bool = True,
 ) -> StudyResult:
     """Run a study's cases one after the other and write the result folder.
 
@@ -295,6 +297,8 @@ def run_study(
     tick of every block method and of the recorder
     (:class:`cosim.master.TickProfile`). With ``check_contract``, every block
     is held to the block contract at every firing (:mod:`cosim.contract`).
+    With ``check_disk``, the cases' logs are estimated before any runs and
+    refused if they would not fit on the output folder's disk.
 
     Raises
     ------
@@ -308,14 +312,16 @@ def run_study(
     for case in selected:
         if holds_log(out / case.name / "log"):
             raise InputError(
-                f"{out / case.name / 'log'} already holds a log; choose another output folder "
-                "(nothing was run or overwritten)"
+                f"{out / case.name / 'log'} already holds a log; choose another output folder, or --force to "
+                "move the earlier results aside (nothing was run or overwritten)"
             )
+    earlier = _earlier_results(study, out, [c.name for c in selected])
     out.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
-    results: dict[str, CaseResult] = {}
-    audits: dict[str, dict[str, Verdict]] = {}
-    logs: dict[str, Path] = {}
+    # Cases run into a folder that holds other cases of the same study join its summary.
+    results: dict[str, CaseResult] = dict(earlier.cases) if earlier else {}
+    audits: dict[str, dict[str, Verdict]] = dict(earlier.audits) if earlier else {}
+    logs: dict[str, Path] = dict(earlier.logs) if earlier else {}
     error: CosimError | None = None
     fmus = FmuFiles(study)
     prepared: list[tuple[CaseConfig, list, Any]] = []
@@ -324,6 +330,8 @@ def run_study(
         # the last case's audit must not cost the first case's simulation.
         for case in selected:
             prepared.append((case, *build_case(study, case, fmus)))
+        if check_disk:
+            check_disk_space(study, [(case, built) for case, _, built in prepared], out)
         for case, blocks, built in prepared:
             ran = _run_case(study, case, out, blocks, built, progress, profile, check_contract)
             results[case.name] = ran.result
@@ -336,16 +344,19 @@ def run_study(
                 break
     except CosimError as exc:
         error = exc
+    except KeyboardInterrupt:  # between cases, or while building them: the summary still says what ran
+        error = Interrupted("interrupted by the user" + (" before the first case ran" if not results else ""))
     finally:
         for _, blocks, _ in prepared:
             for block in blocks:
                 block.close()
         fmus.close()
+    results = {c.name: results[c.name] for c in study.cases if c.name in results}  # the study's order
     case_metrics = {name: c.metrics for name, c in results.items() if c.metrics}
     result = StudyResult(
         study=str(study.path),
         out_dir=out,
-        status="ok" if error is None else "failed",
+        status="ok" if error is None else "interrupted" if isinstance(error, Interrupted) else "failed",
         error=None if error is None else str(error),
         sim_time_s=sum((c.sim_time_s for c in results.values()), 0.0),
         wall_time_s=time.perf_counter() - wall,
@@ -365,8 +376,78 @@ def run_study(
             result = result.replace(report=str(write_report(study, result)))
         except Exception as exc:  # noqa: BLE001 - a plotting problem must not lose the results
             result = result.replace(report_error=f"{type(exc).__name__}: {exc}")
+        except KeyboardInterrupt:  # the runs and their figures are complete; the report is not
+            stopped = Interrupted("interrupted by the user while writing the report (the runs are complete)")
+            result = result.replace(
+                status="interrupted",
+                error=result.error or str(stopped),
+                exception=result.exception or stopped,
+                report_error=str(stopped),
+            )
         result.write()
     return result
+
+
+ROW_OVERHEAD_BYTES = 16  # tick and t
+
+
+def log_bytes(case: CaseConfig, built) -> int:
+    """An upper estimate of a case's log on disk: its rows times 8 bytes per recorded value (Parquet's
+    compression gives some back on smooth signals; none is counted)."""
+    rows = ticks_for(case.duration, case.step) // case.record.decimation + 1
+    columns = sum(built.ports[s].size for s in select_signals(built, list(case.record.signals)))
+    return rows * (ROW_OVERHEAD_BYTES + 8 * columns)
+
+
+def check_disk_space(study: Study, cases: list, out: Path) -> None:
+    """Refuse, before anything runs, logs that would fill the output folder's disk.
+
+    Raises
+    ------
+    InputError
+        Naming the estimate, the free space and the keys that set the size.
+    """
+    import shutil
+
+    needed = sum(log_bytes(case, built) for case, built in cases)
+    probe = out if out.exists() else next((p for p in out.parents if p.exists()), Path("."))
+    free = shutil.disk_usage(probe).free
+    if needed > 0.9 * free:
+        biggest = max(cases, key=lambda item: log_bytes(*item))[0]
+        raise InputError(
+            f"{study.path}: the logs would take about {needed / 1e9:.3g} GB and {probe} has {free / 1e9:.3g} GB "
+            f"free (case '{biggest.name}': study.duration = {biggest.duration:g} s at step {biggest.step:g} s, "
+            f"record.decimation = {biggest.record.decimation}); shorten the run, record fewer signals or a "
+            "coarser decimation, or pass --ignore-disk-space (nothing was run)"
+        )
+
+
+def _earlier_results(study: Study, out: Path, running: list[str]) -> StudyResult | None:
+    """The results already in ``out`` that a run of ``running`` joins: other cases of the same study.
+
+    Raises
+    ------
+    InputError
+        If ``out`` holds the results of another study, or a summary that cannot be read.
+    """
+    summary = out / "summary.json"
+    if not summary.is_file():
+        return None
+    try:
+        earlier = StudyResult.read(out)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{summary}: cannot be read ({exc}); choose another output folder, or --force") from None
+    if earlier.study != str(study.path):
+        raise InputError(
+            f"{out} holds the results of another study ({earlier.study}); choose another output folder, or "
+            "--force to move them aside (nothing was run or overwritten)"
+        )
+    kept = {name: case for name, case in earlier.cases.items() if name not in running}
+    return earlier.replace(
+        cases=kept,
+        audits={k: v for k, v in earlier.audits.items() if k in kept},
+        logs={k: v for k, v in earlier.logs.items() if k in kept},
+    )
 
 
 @dataclass(frozen=True)
@@ -425,7 +506,8 @@ def _run_case(
                 if end.ended_by is not None:
                     fields.update(status="terminated", ended_by=end.ended_by, stopped_at_s=end.t_end)
             except RunError as exc:
-                fields.update(status="failed", error=str(exc), stopped_at_s=exc.time)
+                status = "interrupted" if isinstance(exc, Interrupted) else "failed"
+                fields.update(status=status, error=str(exc), stopped_at_s=exc.time)
                 fields["sim_time_s"] = (exc.time or case.start_time) - case.start_time
                 error = exc
             finally:
@@ -445,6 +527,9 @@ def _run_case(
             except CosimError as exc:  # the case failed, its result and log kept
                 fields.update(status="failed", error=f"metrics and audits: {exc}")
                 error = exc
+            except KeyboardInterrupt:  # the run is complete and recorded: only its figures are missing
+                error = Interrupted("interrupted by the user while computing the metrics and audits")
+                fields.update(status="interrupted", error=str(error))
     finally:
         for block in blocks:  # at once: a long study must not hold every case's FMU instances
             block.close()

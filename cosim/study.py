@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import math
 import os
 import re
 import tomllib
@@ -22,9 +23,10 @@ from types import MappingProxyType
 from typing import Any
 
 from .audits import AuditSpec, audit_spec
-from .errors import StudyError, closest
+from .errors import InputError, StudyError, closest
 from .schema import Key, check_table, key
 
+CASE_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 METRIC_KINDS = ("rms", "max_abs", "mean", "final", "change", "min", "max", "fraction", "steady_distance")
 DEFAULT_CASE = "default"
 
@@ -225,10 +227,21 @@ def parse_setting(text: str) -> tuple[list[str], Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise StudyError(f"--set {text!r}: the value is nested too deeply") from None
     return keys, value
 
 
 def apply_setting(data: dict, keys: list[str], value: Any, text: str) -> None:
+    """Set ``keys`` to ``value`` in the study's tables; a block or case that does not exist is refused
+    (a typo must not create one), unless the setting gives a new block its ``type``."""
+    for section in ("blocks", "cases"):
+        names = data.get(section) or {}
+        if len(keys) > 1 and keys[0] == section and keys[1] not in names:
+            if section == "blocks" and keys[2:] == ["type"]:
+                break
+            kind = "block" if section == "blocks" else "case"
+            raise StudyError(f"--set {text}: the study has no {kind} '{keys[1]}'" + closest(keys[1], names))
     table = data
     for k in keys[:-1]:
         table = table.setdefault(k, {})
@@ -255,6 +268,8 @@ def _read(path: Path) -> tuple[dict, bytes]:
         return tomllib.loads(raw_bytes.decode("utf-8")), raw_bytes
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise StudyError(f"{path}: not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise StudyError(f"{path}: not a study file: its arrays or tables are nested too deeply") from None
 
 
 REPLACED_BY_EXTENSION = ("cases", "comparisons")
@@ -354,9 +369,14 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
     if cases_raw:
         cases = []
         for name, override in cases_raw.items():
+            if not CASE_NAME.match(name):
+                raise StudyError(
+                    f"{path}: cases.{name!r}: a case name is letters, digits, '_' and '-' (it names the case's "
+                    "folder in the results)"
+                )
             check_table(override, _CASE, path, f"cases.{name}")
             merged = _merge(data, {k: v for k, v in override.items() if k != "description"})
-            cases.append(_case(merged, path, name, override.get("description", ""), f"cases.{name}"))
+            cases.append(_case_or_base(data, merged, path, name, override.get("description", "")))
     else:
         cases = [_case(data, path, DEFAULT_CASE, "", "")]
     study = data["study"]
@@ -403,6 +423,19 @@ def _report_units(units: dict, path: Path) -> dict[str, str]:
     return dict(units)
 
 
+def _case_or_base(base: dict, merged: dict, path: Path, name: str, description: str) -> CaseConfig:
+    """Case ``name``; its error says "(in cases.NAME)" only when the base tables alone do not have it."""
+    try:
+        return _case(merged, path, name, description, f"cases.{name}")
+    except StudyError as exc:
+        try:
+            _case(base, path, name, description, "")
+        except StudyError as base_exc:
+            if str(exc) == f"{base_exc} (in cases.{name})":
+                raise base_exc from None  # the base's own error: no case is to blame
+        raise
+
+
 def _case(data: dict, path: Path, name: str, description: str, origin: str) -> CaseConfig:
     where = f" (in {origin})" if origin else ""
     try:
@@ -415,8 +448,7 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
         report = data.get("report", {})
     except StudyError as exc:
         raise StudyError(f"{exc}{where}") from None
-    if study["step"] <= 0 or study["duration"] < 0:
-        raise StudyError(f"{path}: study.step must be > 0 and study.duration >= 0{where}")
+    _check_numbers(study, record, path, where)
     signals = record.get("signals", [])
     if not all(isinstance(s, str) for s in signals):
         raise StudyError(f"{path}: record.signals: expected an array of strings{where}")
@@ -434,6 +466,27 @@ def _case(data: dict, path: Path, name: str, description: str, origin: str) -> C
         report_signals=tuple(report.get("signals", [])),
         audits=MappingProxyType(audits),
     )
+
+
+def _check_numbers(study: dict, record: dict, path: Path, where: str) -> None:
+    """The run's numbers: a finite positive step, a finite duration of whole steps, a seed, record sizes."""
+    from .master import ticks_for
+
+    step, duration = study["step"], study["duration"]
+    if not (math.isfinite(step) and step > 0):
+        raise StudyError(f"{path}: study.step: a positive number of seconds, got {step!r}{where}")
+    if not (math.isfinite(duration) and duration >= 0):
+        raise StudyError(f"{path}: study.duration: a finite number of seconds >= 0, got {duration!r}{where}")
+    try:
+        ticks_for(duration, step)
+    except InputError as exc:
+        raise StudyError(f"{path}: study.duration: {exc}{where}") from None
+    seed = study.get("seed", 0)
+    if not 0 <= seed < 2**63:
+        raise StudyError(f"{path}: study.seed: a whole number from 0 to 2^63 - 1, got {seed}{where}")
+    for name in ("decimation", "chunk_rows"):
+        if record.get(name, 1) < 1:
+            raise StudyError(f"{path}: record.{name}: must be >= 1, got {record[name]}{where}")
 
 
 def _blocks(data: dict, path: Path) -> tuple[BlockSpec, ...]:

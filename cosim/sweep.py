@@ -20,7 +20,9 @@ Each run is the study with its settings applied, run in its own folder
 settings and its plants (their C sources, or the FMU file), so re-running a
 sweep skips every run whose folder already holds a finished result with the
 same hash (an interrupted sweep completes only the missing runs). A failing
-run is recorded as failed, with its reason, and the others go on. The sweep
+run is recorded as failed, with its reason, and the others go on; Ctrl-C stops
+the sweep (the pool's workers at once), and the run it stopped is not done:
+the next sweep runs it again, without --retry-failed. The sweep
 writes ``sweep.csv`` and ``sweep.parquet`` (one row per run: its settings,
 status and every case's metrics and comparisons) and ``sweep.md``, a report
 plotting each metric against each swept setting.
@@ -213,7 +215,26 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
         except StudyError as exc:
             raise StudyError(f"{where}: run {index} ({', '.join(run.setting_texts())}): {exc}") from None
         sweep.runs.append(SweepPoint(index, settings, run_identity(path, texts, cases, study)))
+        if index == 0:
+            _build_first_run(study, cases, f"{where}: run 0 ({', '.join(run.setting_texts())})")
     return sweep
+
+
+def _build_first_run(study, cases: tuple[str, ...], where: str) -> None:
+    """Build the first run's cases (every run has the same keys): a misspelt parameter, a bad wire or
+    signal is refused here, before any run, rather than failing every run one by one."""
+    from .runner import FmuFiles, build_case
+
+    fmus = FmuFiles(study)
+    try:
+        for case in study.selected(cases or None):
+            blocks, _ = build_case(study, case, fmus)
+            for block in blocks:
+                block.close()
+    except InputError as exc:
+        raise StudyError(f"{where}: {exc}") from None
+    finally:
+        fmus.close()
 
 
 # --- running ---------------------------------------------------------------
@@ -239,6 +260,9 @@ def run_one(study_path: str, settings: list[str], folder: str, run_id: str, case
         row = SweepRow.of(run_id, run_study(study, out, cases or None, progress=False, report=False))
     except Exception as exc:  # noqa: BLE001 - a sweep records any run's failure and goes on
         row = SweepRow(run_id, "failed", f"{type(exc).__name__}: {exc}")
+    if row.status == "interrupted":
+        # Not done, not failed: no sweep_run.json, so the next sweep runs it again; and the sweep stops.
+        raise KeyboardInterrupt(f"run {run_id} interrupted")
     row = replace(row, wall_time_s=time.perf_counter() - start)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep_run.json").write_text(json.dumps({**row.to_json(), "settings": settings}, indent=2) + "\n")
@@ -346,15 +370,21 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
     pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=context, initializer=worker_start, initargs=(worker_environment(),)
     )
-    with pool:
-        futures = {pool.submit(run_one, *args(run)): run for run in pending}
-        try:
-            for future in as_completed(futures):
-                finish(futures[future], future.result())
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    futures = {pool.submit(run_one, *args(run)): run for run in pending}
+    try:
+        for future in as_completed(futures):
+            finish(futures[future], future.result())
+    except BaseException:
+        # Ctrl-C (or a failure here): the workers stop now, mid-run; their runs are not done and the next
+        # sweep runs them again. Waiting for them, as the pool's own shutdown does, would run on for minutes.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=10)
+        raise
+    pool.shutdown(wait=True)
 
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -379,10 +409,26 @@ def worker_start(environment: dict[str, str]) -> None:
     import os
 
     os.environ.update(environment)
+    _die_with_parent()
     from .registry import block_modules
 
     for module in ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", *block_modules()):
         importlib.import_module(module)
+
+
+def _die_with_parent() -> None:
+    """Linux: this worker gets SIGTERM when the process that started it ends (even by SIGKILL), so a
+    killed sweep leaves no worker running; the pool's server process ends with the sweep's."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 DASK_CONNECT_TIMEOUT_S = 20

@@ -181,7 +181,7 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path, faulty_fmu):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["status"] == "failed" and "interrupted by the user" in summary["error"]
+    assert summary["status"] == "interrupted" and "interrupted by the user" in summary["error"]
     log = load_log(tmp_path / "out" / "default" / "log")
     assert len(log) >= 1000  # two full chunks at least, plus the partial one flushed on Ctrl-C
     assert list(log.tick) == list(range(len(log)))  # nothing lost before the interrupt

@@ -285,3 +285,14 @@ def test_a_block_whose_finish_fails_is_logged_and_the_run_kept(caplog):
         result = Master(d.build(), 0.1).run(0.3)
     assert result.ticks == 3
     assert "block c: finish failed: OSError: device gone" in caplog.text
+
+
+def test_finite_signals_whose_sum_overflows_are_not_taken_for_a_nan():
+    """The NaN check sums the memory; two values near the largest float overflow that sum, not the run."""
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Constant("big", value=[1e308, 1e308]))
+    master = Master(d, 1e-3)
+    master.run(0.01)
+    assert np.all(master.built.outputs["big"]["y"] == 1e308)

@@ -185,6 +185,7 @@ def test_ctrl_c_at_any_moment_leaves_every_tick_once(tmp_path):
             with pytest.raises(Interrupted):
                 Master(built, 1e-3).run(3600.0, recorder=recorder)
             timer.join()
+            recorder.close()  # the caller closes the recorder (the runner does, on every way out)
             log = load_log(tmp_path / f"log{attempt}")
             assert len(log) > 0 and list(log.tick) == list(range(len(log))), attempt
     finally:
@@ -192,14 +193,12 @@ def test_ctrl_c_at_any_moment_leaves_every_tick_once(tmp_path):
 
 
 def test_a_recorder_never_sampled_starts_no_writer_thread(tmp_path):
-    import threading
-
     from cosim.library import Constant
 
     d = Diagram()
     d.add(Constant("c"))
     built = d.build()
-    before = {t.name for t in threading.enumerate()}
+    # Its own executor, not the thread list: another test's writer thread may still be winding down.
     with Recorder(tmp_path / "log", built) as recorder:
-        assert {t.name for t in threading.enumerate()} == before
-    assert recorder.closed and recorder.rows_written == 0
+        assert recorder._writer is None
+    assert recorder.closed and recorder.rows_written == 0 and recorder._writer is None

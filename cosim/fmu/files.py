@@ -4,7 +4,6 @@ private folder."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import tempfile
@@ -13,16 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from ..cache import sha256_file
 from ..errors import FmuLoadError
-
-
-def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass
@@ -153,7 +144,8 @@ def open_fmu(path: Path | str) -> FmuFile:
         raise FmuLoadError(f"FMU not found: {path}")
     if not path.is_file() or not zipfile.is_zipfile(path):
         raise FmuLoadError(f"{path} is not an FMU: it is not a zip archive")
-    unzip_dir = Path(tempfile.mkdtemp(prefix=f"cosim-{path.stem}-"))
+    remove_stale_extractions()
+    unzip_dir = Path(tempfile.mkdtemp(prefix=f"{EXTRACTION_PREFIX}{os.getpid()}-{path.stem}-"))
     try:
         with zipfile.ZipFile(path) as zf:
             members = _safe_members(zf, path)
@@ -179,6 +171,36 @@ def open_fmu(path: Path | str) -> FmuFile:
     except BaseException:
         shutil.rmtree(unzip_dir, ignore_errors=True)
         raise
+
+
+EXTRACTION_PREFIX = "cosim-fmu-"  # then the extracting process's id: a folder whose process is gone is stale
+_SWEPT = False
+
+
+def remove_stale_extractions() -> int:
+    """Remove extraction folders left by processes that are gone (killed with SIGKILL, a crash): once per
+    process, before its first extraction. Returns how many were removed."""
+    global _SWEPT
+    if _SWEPT:
+        return 0
+    _SWEPT = True
+    removed = 0
+    for folder in Path(tempfile.gettempdir()).glob(f"{EXTRACTION_PREFIX}*-*"):
+        pid = folder.name[len(EXTRACTION_PREFIX) :].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)) and folder.is_dir():
+            shutil.rmtree(folder, ignore_errors=True)
+            removed += 1
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
 
 
 def _interfaces(md) -> str:
