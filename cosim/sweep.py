@@ -360,13 +360,14 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # Workers fork from a fresh, single-threaded server process ("forkserver"; "spawn" where there is
-    # none), never from this process with its threads and FMUs. Nothing is preloaded there: each
+    # none), never from this process with its threads and FMUs. Only cosim.orphans is preloaded there
+    # (it imports nothing heavy: the server ends when this process does, even by SIGKILL); each
     # worker sets its own BLAS threads before it first imports numpy (worker_start), and this
     # process's environment is left as it is.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if context.get_start_method() == "forkserver":
-        context.set_forkserver_preload([])
+        context.set_forkserver_preload(["cosim.orphans"])
     pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=context, initializer=worker_start, initargs=(worker_environment(),)
     )
@@ -409,26 +410,13 @@ def worker_start(environment: dict[str, str]) -> None:
     import os
 
     os.environ.update(environment)
-    _die_with_parent()
+    from .orphans import die_with_parent
+
+    die_with_parent()  # the pool's server is this worker's parent: it ends with the sweep (cosim.orphans)
     from .registry import block_modules
 
     for module in ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", *block_modules()):
         importlib.import_module(module)
-
-
-def _die_with_parent() -> None:
-    """Linux: this worker gets SIGTERM when the process that started it ends (even by SIGKILL), so a
-    killed sweep leaves no worker running; the pool's server process ends with the sweep's."""
-    import ctypes
-    import signal
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 DASK_CONNECT_TIMEOUT_S = 20

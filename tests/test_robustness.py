@@ -400,3 +400,25 @@ def test_a_misspelt_sweep_key_is_refused_before_any_run(tmp_path):
     message = r"sweep: run 0 \(plant.parameters.mm=0.5\): .*no variable 'mm'; did you mean 'm'"
     with pytest.raises(StudyError, match=message):
         load_sweep(path)
+
+
+@pytest.mark.slow
+def test_a_killed_pool_sweep_leaves_no_worker_and_resumes_to_the_uninterrupted_table(tmp_path):
+    study = _sweep_study(tmp_path)
+    args = ["sweep", study, "--workers", "2", "--quiet"]
+    assert cosim(*args, "--out", tmp_path / "whole").returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", *map(str, args), "--out", str(tmp_path / "cut")], cwd=ROOT)
+    time.sleep(6.0)
+    children = _descendants(proc.pid)
+    proc.kill()  # SIGKILL: no handler runs in the sweep's process
+    proc.wait(timeout=30)
+    assert len(children) >= 3
+    deadline = time.time() + 15
+    while _alive(children) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not _alive(children)  # the server and the workers ended with it
+    resumed = cosim(*args, "--out", tmp_path / "cut")
+    assert resumed.returncode == 0, resumed.stderr
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(_table(tmp_path / "cut"), _table(tmp_path / "whole"), check_exact=True)
