@@ -416,6 +416,9 @@ def main(argv: list[str] | None = None) -> int:
         hint = " (a sweep resumes where it stopped when run again)" if args.command == "sweep" else ""
         print(f"cosim: interrupted{hint}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader went away (cosim fmu info X | head): stop quietly, as cat does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's own flush at exit must not fail
+        return 141  # 128 + SIGPIPE, what a shell reports for a process killed by a closed pipe
 
 
 if __name__ == "__main__":

@@ -219,3 +219,10 @@ def test_fmu_info_build_and_validate(tmp_path, msd_fmu):
     assert done.returncode == 0, done.stderr
     built = tmp_path / "msd_fmi2.fmu"
     assert cosim("fmu", "validate", built).stdout.strip().endswith("valid")
+
+
+def test_a_closed_pipe_ends_cosim_quietly(msd_fmu):
+    """``cosim fmu info X | true``: the reader is gone before the first line; no traceback reaches the user."""
+    command = f"{sys.executable} -m cosim fmu info {msd_fmu[3]} | true"
+    done = subprocess.run(command, shell=True, capture_output=True, text=True, cwd=ROOT)
+    assert done.stderr == "", done.stderr
