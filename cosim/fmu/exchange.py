@@ -120,11 +120,9 @@ class ModelExchange:
         self.settings = settings
         self._calls = _Calls(dll, version)
         self._comp = ctypes.c_void_p(fmu.component)
-        self._z = np.zeros(max(nz, 1))
         self._solver = None
         self._failure: str | None = None
         self.next_event: float | None = None
-        self.events = 0  # events handled in this run (state, time, step and input)
 
     # --- events ---------------------------------------------------------------
 
@@ -133,7 +131,6 @@ class ModelExchange:
 
         Returns whether the FMU ended the simulation during it.
         """
-        self.events = 0
         terminated = self._iterate(t0)  # exitInitializationMode left the FMU in event mode
         if terminated:
             return True
@@ -144,7 +141,6 @@ class ModelExchange:
     def event(self, t: float, set_inputs=None) -> bool:
         """An event at ``t``: event mode, ``set_inputs()`` (an input event), the discrete update, back to
         continuous time with the solver restarted. Returns whether the FMU ended the simulation."""
-        self.events += 1
         self.fmu.enterEventMode()
         if set_inputs is not None:
             set_inputs()
@@ -183,7 +179,7 @@ class ModelExchange:
             if self.next_event is not None and self.next_event < target and not _reached(self.next_event, t_end):
                 target = max(self.next_event, time)
             state_event, time = self._step(time, target)
-            self._call(self._calls.set_time, "setTime", time, ctypes.c_double(time))
+            self._check(self._calls.set_time, "setTime", ctypes.c_double(time), t=time)
             step_event = terminate = False
             if self.needs_step_event:
                 step_event, terminate = self.fmu.completedIntegratorStep()
@@ -257,46 +253,39 @@ class ModelExchange:
         )
 
     def _rhs(self, t: float, x, dx) -> int:
-        """CVode's right-hand side: 0, or -1 (CVode stops) with the failing call remembered."""
-        calls, comp, n = self._calls, self._comp, ctypes.c_size_t(self.nx)
-        for fn, what, args in (
-            (calls.set_time, "setTime", (ctypes.c_double(t),)),
-            (calls.set_x, "setContinuousStates", (x, n)),
-            (calls.get_dx, "getDerivatives", (dx, n)),
-        ):
-            status = fn(comp, *args)
-            if status > 1:
-                self._failure = f"{what} returned status {status} at t={t:.6g} s"
-                return -1
-        return 0
+        """CVode's right-hand side: the derivatives at (t, x)."""
+        n = ctypes.c_size_t(self.nx)
+        return self._in_callback(
+            t,
+            (self._calls.set_time, "setTime", (ctypes.c_double(t),)),
+            (self._calls.set_x, "setContinuousStates", (x, n)),
+            (self._calls.get_dx, "getDerivatives", (dx, n)),
+        )
 
     def _roots(self, t: float, x, z) -> int:
-        """CVode's root function: the event indicators at (t, x)."""
-        calls, comp = self._calls, self._comp
-        steps = [(calls.set_time, "setTime", (ctypes.c_double(t),))]
+        """CVode's root function: the event indicators at (t, x) (x None: a model without states)."""
+        steps = [(self._calls.set_time, "setTime", (ctypes.c_double(t),))]
         if x is not None:
-            steps.append((calls.set_x, "setContinuousStates", (x, ctypes.c_size_t(self.nx))))
-        steps.append((calls.get_z, "getEventIndicators", (z, ctypes.c_size_t(self.nz))))
+            steps.append((self._calls.set_x, "setContinuousStates", (x, ctypes.c_size_t(self.nx))))
+        steps.append((self._calls.get_z, "getEventIndicators", (z, ctypes.c_size_t(self.nz))))
+        return self._in_callback(t, *steps)
+
+    def _in_callback(self, t: float, *steps) -> int:
+        """Run FMU calls inside a CVode callback: 0, or -1 (CVode stops) with the failing call remembered,
+        since an exception cannot cross the C solver."""
         for fn, what, args in steps:
-            status = fn(comp, *args)
+            status = fn(self._comp, *args)
             if status > 1:
                 self._failure = f"{what} returned status {status} at t={t:.6g} s"
                 return -1
         return 0
 
-    def _check(self, fn, what: str, *args) -> None:
+    def _check(self, fn, what: str, *args, t: float | None = None) -> None:
+        """One FMU call outside the solver's callbacks; Discard, Error or Fatal raise."""
         status = fn(self._comp, *args)
         if status > 1:
-            raise FmuStatusError(f"FMU {self.name}: {what} returned status {status}")
-
-    def _call(self, fn, what: str, t: float, *args) -> None:
-        status = fn(self._comp, *args)
-        if status > 1:
-            raise FmuStatusError(f"FMU {self.name}: {what} returned status {status} at t={t:.6g} s", time=t)
-
-    def close(self) -> None:
-        """Free the solver."""
-        self._solver = None
+            when = "" if t is None else f" at t={t:.6g} s"
+            raise FmuStatusError(f"FMU {self.name}: {what} returned status {status}{when}", time=t)
 
 
 def _data(vector):
