@@ -1,28 +1,52 @@
 """The adaptive controller's storage function as an audit (registered under
-``adaptive_cosim.audits`` as ``SlotineLiStorage``).
+``adaptive_cosim.audits`` as ``SlotineLiStorage``): V of eq. 5 along the
+run, and the balance that says why it moves.
 
-From the log alone: V of eq. 5, ``V = 1/2 s^T H(q) s + 1/2 a~^T P^-1 a~``,
-with the true parameters from the robot file (friction as the plant was
-set, from the log's metadata; reduced to the base parameters when the
-controller adapted those) and H from the model (rotors included); its
-change against ``-int s^T K_D s`` (eq. 34 without external input); and the
-adaptation balance of eq. 35, ``int -s^T Y a~ dt = Delta 1/2 a~^T P^-1 a~``,
-which checks the adaptation law and its integrator (Y a~ is evaluated by the
-same recursion, with a~ in place of the estimates).
+From the log alone, with the true s of the motion, ``s = (qd - qd_d) +
+Lambda (q - q_d)`` (the plant's ground-truth q, qd, qdd, the trajectory and
+the reference's Lambda), ``V = 1/2 s^T H(q) s + 1/2 a~^T P^-1 a~`` (eq. 5;
+true parameters from the robot file, friction as the plant was set, reduced
+to the base parameters when the controller adapted those; H with rotors).
+Its change is the sum of these powers (J/s), each integrated along the run:
+
+- ``kd``: ``-s^T K_D s``, the P.D.'s dissipation (eq. 34);
+- ``friction``: ``-s^T (F(qd) - F(qd_r))``, the model's friction at the
+  motion against at the reference (eq. 4's friction terms; <= 0 but for
+  the smoothing);
+- ``plant``: ``s^T (tau_J - tau_cmd)``, what the plant did with the joint
+  torque commanded: ``tau_J`` is the torque the rigid model needs for the
+  motion the plant made (inverse dynamics of q, qd, qdd), so this holds the
+  current loop, ripple, saturation, cables and the plant's friction beyond
+  the model;
+- ``measurement``: ``s^T (tau_seen - (Y a_hat - K_D s))``, eq. 6 at the
+  signals the loop read (the adaptive block's and the P.D.'s inputs, found
+  from the wiring the log records) against eq. 6 at the true ones: the
+  resolvers, the filters, the motor-side angles a cable stretches away from;
+- ``controller``: ``s^T (tau_cmd - tau_seen)``, how the command departs from
+  eq. 6 at those signals: the 200 Hz feedforward's hold, torque limits (and
+  any active term);
+- ``adaptation``: ``Delta 1/2 a~^T P^-1 a~ + int s^T Y a~``, how the
+  estimates depart from eq. 35 (zero for eq. 7 at the true s: dead zone,
+  projection, the filtered, sampled s and the integrator).
+
+``V(t) - V(0)`` is their sum: the kinetic part's balance is an identity of
+the model (``d/dt 1/2 s^T H s = s^T (H s' + C s)``), so its residual is the
+integration's error, the first check (``tolerance`` of the energies'
+scale). ``rise_tolerance`` (the proof's claim for the ideal loop: V never
+rises by more than that fraction of V(0)) and ``balance_tolerance`` (the
+adaptation term against the parameter energy's change) are further checks
+when given. The detail gives each term's integral over the run and over
+V's largest rise: what made V rise.
 
 A log of ``physically_consistent`` adaptation is refused: that law's storage
 holds the Bregman divergence of its barrier potential in place of eq. 5's
 parameter term (controllers.dynamics.physical).
 
-The robot, the adaptation gains and K_D are read from the blocks' metadata in
-the log (the adaptive block's ``robot`` and ``P``, the sliding P.D.'s ``kd``,
-block ``pd`` unless the audit names another): what the loop ran with. The
-audit's keys are checked on the built diagram before the run
-(``check_slotine_li_storage``, which cosim calls as the audit's ``check``).
-
-The verdict passes when V never rises by more than ``tolerance`` times V(0)
-over any window (the worst window is the largest rise). On a plant with
-unmodeled dynamics V need not be monotone: the verdict then says how far.
+The robot, the adaptation gains, Lambda and K_D are read from the blocks'
+metadata in the log: what the loop ran with. The audit's keys are checked on
+the built diagram before the run (``check_slotine_li_storage``, which cosim
+calls as the audit's ``check``). The balance is taken over every logged row,
+so it wants the log at the P.D.'s rate.
 """
 
 from __future__ import annotations
@@ -33,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.audits import Verdict, running_integral, worst_drawdown
+from cosim.audits import Check, Verdict, worst_drawdown
 from cosim.errors import StudyError, closest
 from cosim.recorder import Log
 
@@ -52,19 +76,22 @@ _FROM_BLOCKS = {"kd": "the K_D block's recorded 'kd' (key pd)", "robot": "the ad
 class SlotineLiStorageOptions:
     """The audit's keys (beside ``kind`` and ``type``) and their defaults.
 
-    The four block keys name the blocks whose signals and metadata the audit
-    reads; ``tolerance`` bounds V's largest rise relative to V(0);
-    ``balance_tolerance`` (off by default) bounds eq. 35's residual; V is
-    evaluated at about ``samples`` instants.
+    The block keys name the blocks whose signals and metadata the audit
+    reads; ``tolerance`` bounds the balance's residual relative to the
+    energies' scale; ``rise_tolerance`` (off by default) bounds V's largest
+    rise relative to V(0); ``balance_tolerance`` (off by default) bounds the
+    adaptation's departure from eq. 35 relative to the parameter energy's
+    largest change.
     """
 
     adaptive: str = "adaptive"
     reference: str = "reference"
     plant: str = "plant"
     pd: str = "pd"
-    tolerance: float = 1e-3
+    trajectory: str = "trajectory"
+    tolerance: float = 1e-2
+    rise_tolerance: float | None = None
     balance_tolerance: float | None = None
-    samples: int = 2000
 
     @classmethod
     def of(cls, name: str, spec: Mapping[str, Any]) -> SlotineLiStorageOptions:
@@ -88,7 +115,7 @@ class SlotineLiStorageOptions:
                 )
             if key not in known:
                 raise StudyError(f"audits.{name}.{key}: unknown key" + closest(key, known))
-            number = key in ("tolerance", "balance_tolerance", "samples")
+            number = key in ("tolerance", "rise_tolerance", "balance_tolerance")
             if number != (isinstance(value, int | float) and not isinstance(value, bool)):
                 raise StudyError(f"audits.{name}.{key}: expected {'a number' if number else 'a block name'}")
             options[key] = value
@@ -98,11 +125,13 @@ class SlotineLiStorageOptions:
         """The recorded signals the audit reads."""
         return (
             f"{self.adaptive}.a_hat",
-            f"{self.reference}.s",
-            f"{self.reference}.qd_r",
-            f"{self.reference}.qdd_r",
+            f"{self.pd}.tau",
             f"{self.plant}.q",
             f"{self.plant}.qd",
+            f"{self.plant}.qdd",
+            f"{self.trajectory}.q_d",
+            f"{self.trajectory}.qd_d",
+            f"{self.trajectory}.qdd_d",
         )
 
 
@@ -157,7 +186,7 @@ def check_slotine_li_storage(
         no gains, a physically consistent law, a signal not recorded.
     """
     options = SlotineLiStorageOptions.of(name, spec)
-    for key in ("adaptive", "reference", "plant", "pd"):
+    for key in ("adaptive", "reference", "plant", "pd", "trajectory"):
         block = getattr(options, key)
         if block not in blocks:
             raise StudyError(f"audits.{name}.{key}: no block '{block}'" + closest(block, blocks))
@@ -172,6 +201,11 @@ def check_slotine_li_storage(
         )
     if "kd" not in blocks[options.pd]:
         raise StudyError(f"audits.{name}.pd: block '{options.pd}' records no K_D ('kd'): name the sliding P.D. block")
+    if "lambda" not in blocks[options.reference]:
+        raise StudyError(
+            f"audits.{name}.reference: block '{options.reference}' records no Lambda ('lambda'): name the joint "
+            "reference block (a log older than the recorded Lambda: run the study again)"
+        )
     for signal in options.signals():
         if signal not in recorded:
             raise StudyError(f"audits.{name}: signal '{signal}' is not recorded" + closest(signal, list(recorded)))
@@ -192,59 +226,162 @@ def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
             "of kd); run the study again to audit it"
         )
     options = check_slotine_li_storage(name, spec, blocks, log.signals)
-    adaptive, reference, plant, pd = options.adaptive, options.reference, options.plant, options.pd
-    meta = blocks[adaptive]
+    meta = blocks[options.adaptive]
     robot_model = find_robot(meta.get("robot_file", meta["robot"]))
     tree = from_robot(robot_model)
     P = np.array(meta["P"])
-    a_true = true_parameters(tree, _friction_from_plant(log, plant, robot_model, tree.n))
+    friction = _friction_from_plant(log, options.plant, robot_model, tree.n)
+    a_true = true_parameters(tree, friction)
     if meta.get("parametrization", "full") == "base":  # the estimates' targets are the base parameters
         base = rule_base(tree)
         a_true = base.place(base.reduce(a_true))
-    kd = np.asarray(blocks[pd]["kd"], dtype=float)
-    if kd.size != tree.n:
-        raise StudyError(f"audits.{name}.pd: block '{pd}' has {kd.size} gains for a {tree.n}-joint robot")
-    stride = max(1, int(np.ceil(len(log) / int(options.samples))))  # V at most ~2000 times
-    pick = slice(None, None, stride)
-    t = log.t[pick]
-    a_hat, s = log[f"{adaptive}.a_hat"][pick], log[f"{reference}.s"][pick]
-    q, qd = log[f"{plant}.q"][pick], log[f"{plant}.qd"][pick]
-    qd_r, qdd_r = log[f"{reference}.qd_r"][pick], log[f"{reference}.qdd_r"][pick]
+    kd = np.asarray(blocks[options.pd]["kd"], dtype=float)
+    lam = np.asarray(blocks[options.reference]["lambda"], dtype=float)
+    if kd.size != tree.n or lam.size != tree.n:
+        raise StudyError(f"audits.{name}: K_D and Lambda need {tree.n} values each for this robot")
+    terms = _storage_terms(log, options, tree, a_true, P, meta, kd, lam)
+    return _storage_verdict(name, log.t, terms, options)
+
+
+def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[str, np.ndarray]:
+    """Per logged row: V's two parts, and each term of the balance integrated from the start (J).
+
+    The torques held over each hold (the P.D.'s command, logged when it is
+    set) are integrated as held, ``tau_k . (s_k + s_k+1) h / 2``; the model's
+    torque for the plant's motion likewise when the plant applies the
+    command at once (rigid, no current loop: its outputs at a sample are the
+    left limits of a torque constant over the hold), trapezoidally when the
+    plant's own dynamics make it continuous.
+    """
+
+    def rows(signal: str) -> np.ndarray:
+        return log[signal].reshape(len(log), -1)
+
+    t = log.t
+    q, qd, qdd = rows(f"{options.plant}.q"), rows(f"{options.plant}.qd"), rows(f"{options.plant}.qdd")
+    q_d, qd_d = rows(f"{options.trajectory}.q_d"), rows(f"{options.trajectory}.qd_d")
+    qdd_d = rows(f"{options.trajectory}.qdd_d")
+    a_hat, tau_cmd = rows(f"{options.adaptive}.a_hat"), rows(f"{options.pd}.tau")
+    e, ed = q - q_d, qd - qd_d
+    s = ed + lam * e  # the true sliding variable
+    qd_r, sigma = qd_d - lam * e, qdd_d - lam * ed  # and exactly its reference velocity's derivative
     adapted = P > 0
     parameter_energy = _parameter_energy(meta, P)
-    controller = CompiledSlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
+    model = CompiledSlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
     inertia = inertia_product(tree)
+    friction_only = np.where(_friction_entries(model), a_true, 0.0)
     zero, no_gain = np.zeros(tree.n), np.zeros(P.size)
-    kinetic = np.empty(len(t))
-    parameter = np.empty(len(t))
-    coupling = np.empty(len(t))  # s^T Y a~
-    for k in range(len(t)):
-        a_err = a_hat[k] - a_true
-        kinetic[k] = 0.5 * s[k] @ inertia(q[k], s[k], a_true)
-        parameter[k] = parameter_energy(a_err)
-        Ya = controller.tick(q[k], qd[k], qd_r[k], qdd_r[k], zero, np.where(adapted, a_err, 0.0), no_gain)[0]
-        coupling[k] = s[k] @ Ya
-    V = kinetic + parameter
+
+    def Y(qk, qdk, v, acc, a) -> np.ndarray:
+        return model.tick(qk, qdk, v, acc, zero, a, no_gain)[0].copy()
+
+    n = len(t)
+    kinetic, parameter = np.empty(n), np.empty(n)
+    tau_law, tau_joint, Ya_tilde = np.empty((n, tree.n)), np.empty((n, tree.n)), np.empty((n, tree.n))
+    friction = np.empty(n)
+    for k in range(n):
+        sk = s[k]
+        tau_model = Y(q[k], qd[k], qd_r[k], sigma[k], a_true)  # Y(q, qd, qd_r, qd_r') a
+        tau_law[k] = Y(q[k], qd[k], qd_r[k], sigma[k], a_hat[k]) - kd * sk  # eq. 6 at the true signals
+        Ya_tilde[k] = tau_law[k] + kd * sk - tau_model
+        tau_joint[k] = Y(q[k], qd[k], qd[k], qdd[k], a_true)  # the model's torque for the motion made
+        friction[k] = -sk @ (Y(q[k], qd[k], qd[k], zero, friction_only) - Y(q[k], qd[k], qd_r[k], zero, friction_only))
+        kinetic[k] = 0.5 * sk @ inertia(q[k], sk, a_true)
+        parameter[k] = parameter_energy(np.where(adapted, a_hat[k] - a_true, 0.0))
+    mean_s, h = 0.5 * (s[1:] + s[:-1]), np.diff(t)
+
+    def held(torque: np.ndarray, end: slice) -> np.ndarray:  # torque[end] held over each interval
+        return np.concatenate([[0.0], np.cumsum(np.einsum("ki,ki->k", mean_s, torque[end]) * h)])
+
+    def smooth(power: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * h)])
+
+    def dot(torque: np.ndarray) -> np.ndarray:
+        return np.einsum("ki,ki->k", s, torque)
+
+    joint = held(tau_joint, slice(1, None)) if _applies_at_once(log, options.plant) else smooth(dot(tau_joint))
+    command = held(tau_cmd, slice(None, -1))
+    out = {
+        "kinetic": kinetic,
+        "parameter": parameter,
+        "kd": smooth(-np.einsum("ki,i,ki->k", s, kd, s)),
+        "friction": smooth(friction),
+        "plant": joint - command,
+        "controller": command - smooth(dot(tau_law)),
+        "Ya_tilde": smooth(dot(Ya_tilde)),
+    }
+    seen = _law_as_seen(log, options, Y, a_hat, kd)
+    if seen is not None:  # the controller's part split: what it saw, and what it did with it
+        out["measurement"] = smooth(dot(seen)) - smooth(dot(tau_law))
+        out["controller"] = command - smooth(dot(seen))
+    return out
+
+
+def _law_as_seen(log: Log, options, Y, a_hat: np.ndarray, kd: np.ndarray) -> np.ndarray | None:
+    """Eq. 6 at every row on the signals the loop read (the adaptive block's q, qd, qd_r, qdd_r and the
+    P.D.'s s, found from the wiring the log records), or None without the wiring or those signals."""
+    wires = log.metadata.get("wires", {})
+    inputs = [f"{options.adaptive}.{p}" for p in ("q", "qd", "qd_r", "qdd_r")] + [f"{options.pd}.s"]
+    sources = [wires.get(endpoint) for endpoint in inputs]
+    if any(source is None or source not in log for source in sources):
+        return None
+    q, qd, qd_r, qdd_r, s = (log[source].reshape(len(log), -1) for source in sources)
+    return np.array([Y(q[k], qd[k], qd_r[k], qdd_r[k], a_hat[k]) - kd * s[k] for k in range(len(log))])
+
+
+def _applies_at_once(log: Log, plant: str) -> bool:
+    """Whether the plant applies the torque command at once (rigid, no current loop), as it was set."""
+    settings = log.metadata.get("blocks", {}).get(plant, {}).get("settings", {})
+    return settings.get("rigid", 0.0) == 1.0 and settings.get("current_loop_bandwidth", 1.0) == 0.0
+
+
+def _friction_entries(model: CompiledSlotineLi) -> np.ndarray:
+    """Which entries of the parameter vector are friction (``jointi.Ds_pos``, ``Ds_neg``, ``Dv``)."""
+    return np.array([name.rsplit(".", 1)[-1] in ("Ds_pos", "Ds_neg", "Dv") for name in model.layout.names()])
+
+
+def _storage_verdict(name: str, t: np.ndarray, terms: dict[str, np.ndarray], options) -> Verdict:
+    """The balance's checks and the detail that explains V's course."""
+    V = terms["kinetic"] + terms["parameter"]
+    powers = ("kd", "friction", "plant", "controller") + (("measurement",) if "measurement" in terms else ())
+    integral = {k: terms[k] for k in (*powers, "Ya_tilde")}
+    adaptation = (terms["parameter"] - terms["parameter"][0]) + integral["Ya_tilde"]
+    kinetic_change = terms["kinetic"] - terms["kinetic"][0]
+    residual = kinetic_change - sum(integral[k] for k in (*powers, "Ya_tilde"))
+    scale = max(V[0], *(float(np.max(np.abs(integral[k]))) for k in powers), float(np.max(np.abs(kinetic_change))))
+    k = int(np.argmax(np.abs(residual)))
+    checks = [Check("of the balance's energies", float(abs(residual[k])), float(options.tolerance), scale)]
     rise, window = worst_drawdown(t, -V)  # the largest rise of V is the largest fall of -V
-    tol = float(options.tolerance)
-    dissipated = running_integral(t, np.einsum("ki,i,ki->k", s, kd, s))
-    eq34 = (V - V[0]) + dissipated  # zero on the ideal plant
-    eq35 = running_integral(t, -coupling) - (parameter - parameter[0])
-    scale35 = max(np.max(np.abs(parameter - parameter[0])), 1e-12)
+    if options.rise_tolerance is not None:
+        checks.append(Check("of V(0)", float(max(0.0, -rise)), float(options.rise_tolerance), float(max(V[0], 1e-12))))
+    parameter_scale = max(float(np.max(np.abs(terms["parameter"] - terms["parameter"][0]))), 1e-12)
+    if options.balance_tolerance is not None:
+        value = float(np.max(np.abs(adaptation)))
+        checks.append(
+            Check("of the parameter energy's change (eq. 35)", value, float(options.balance_tolerance), parameter_scale)
+        )
+    lo, hi = (int(np.searchsorted(t, x)) for x in window)
+    thin = max(1, len(t) // 400)
     detail = {
         "V0": float(V[0]),
         "V_end": float(V[-1]),
-        "largest_rise_relative": float(-rise / max(V[0], 1e-12)),
-        "eq34_residual_relative": float(np.max(np.abs(eq34)) / max(V[0], 1e-12)),
-        "eq35_residual_relative": float(np.max(np.abs(eq35)) / scale35),
-        "adapted": int(adapted.sum()),
-        "stride": stride,
-        "series": {"t": t[:: max(1, len(t) // 400)].tolist(), "V": V[:: max(1, len(t) // 400)].tolist()},
+        "largest_rise_J": float(max(0.0, -rise)),
+        "largest_rise_window": [float(window[0]), float(window[1])],
+        "residual_J": float(residual[k]),
+        "terms_J": {k: float(integral[k][-1]) for k in powers} | {"adaptation": float(adaptation[-1])},
+        "terms_over_largest_rise_J": {k: float(integral[k][hi] - integral[k][lo]) for k in powers}
+        | {"adaptation": float(adaptation[hi] - adaptation[lo])},
+        # the balances of the ideal loop, for comparison: eq. 34 (V - V(0) = -int s^T K_D s) and eq. 35
+        "eq34_residual_relative": float(np.max(np.abs(V - V[0] - integral["kd"])) / max(V[0], 1e-12)),
+        "eq35_residual_relative": float(np.max(np.abs(adaptation)) / parameter_scale),
+        "series": {"t": t[::thin].tolist(), "V": V[::thin].tolist()}
+        | {k: integral[k][::thin].tolist() for k in powers}
+        | {"adaptation": adaptation[::thin].tolist(), "residual": residual[::thin].tolist()},
     }
-    passed = -rise <= tol * V[0]
-    if options.balance_tolerance is not None:
-        passed = passed and detail["eq35_residual_relative"] <= float(options.balance_tolerance)
-    return Verdict(name, "storage", bool(passed), tol, float(max(-rise, 0.0)), window, detail)
+    # where the deciding value arose: V's largest rise when that check fails, else the residual's peak
+    rise_failed = options.rise_tolerance is not None and not checks[1].passed
+    where = (float(window[0]), float(window[1])) if rise_failed else (float(t[k]), float(t[k]))
+    return Verdict(name, "storage", tuple(checks), where, detail=detail)
 
 
 slotine_li_storage.check = check_slotine_li_storage  # what cosim runs on the built diagram, before the run

@@ -1,31 +1,51 @@
-"""Energy and passivity audits: pure functions of a recorded log.
+"""Energy and passivity audits: verdicts from a recorded log.
 
 Sign convention (once, for every bond): a bond pairs an effort signal e
 (torque, force) with a flow signal f (angular or linear velocity) of the
 same port. Its power ``P = e . f`` is the power *delivered into* the port's
 receiving side: for a plant's motor torque and motor velocity, the power the
-motors put into the plant. A passive port satisfies
-``integral_0^t P dt >= -E(0)`` for all t: it can return at most the energy it
-started with.
+motors put into the plant.
 
-Audit kinds (each yields a :class:`Verdict` with its tolerance, the worst
-value and the window where it happened):
+Every verdict compares one non-negative value with one bound in the same
+unit (J): it passes when ``value <= bound``, with ``bound = tolerance x
+scale`` and the scale stated (:class:`Check`). An audit may hold a second
+check (the energy balance's recomputed work); the verdict passes when both
+do. A study may declare an audit ``expect = "fail"`` with its ``reason``:
+the run is then ``audit_failed`` when it passes, as any other audit that
+does not give the verdict its study expects.
 
-- ``energy_balance``: ``E(t) - E(0) - (W(t) - W(0)) + (D(t) - D(0))`` from the
-  plant's own stored, supplied and dissipated energy outputs; optionally the
-  supplied work recomputed from a logged effort and the flow's integral
-  (``position``: exact for a held effort logged at its hold rate) or the flow
-  itself (trapezoidal, approximate).
-- ``passivity``: the running supplied energy of a bond stays above minus the
-  initial stored energy (above ``stored_minimum``, for a storage such as a
-  gravitational potential that is not zero at its minimum); the worst window
-  is the largest drawdown. With
-  ``sign = -1`` the bond is audited from the other side (a controller element
-  that delivers ``e . f`` receives ``-e . f``).
-- ``interface``: the energy a zero-order-hold coupling injects: what the
-  plant receives over each hold interval, ``e_k (x_{k+1} - x_k)`` with x the
-  flow's integral (an angle), against what the sampled side accounts for,
-  ``e_k f_k dt``. It needs the log at the hold's rate.
+The integrals and extremes an audit needs are computed on line at the
+master's rate by a monitor block (:mod:`cosim.monitors`) and recorded, so
+the logging rate cannot change a verdict. Audit kinds:
+
+- ``energy_balance``: ``E(t) - E(0) - (W(t) - W(0)) + (D(t) - D(0))`` from
+  the plant's own stored, supplied and dissipated energy outputs, its
+  largest magnitude against the energies' scale; optionally the supplied
+  work recomputed from a logged effort and the flow's integral
+  (``position``: exact for an effort held over each tick) or the flow itself
+  (trapezoidal), whose gap to W is a second check.
+- ``passivity``: the dissipation inequality of a port with its storage S
+  (``stored``: a signal, or a list of signals that sum to it) over every
+  window, ``int_t1^t2 P dt >= S(t2) - S(t1)``: the implied dissipation
+  ``int P - (S - S(0))`` never falls. The value is its largest fall (what
+  the port returned beyond what its storage released), against
+  ``tolerance`` times the energies through the port. Without ``stored`` the
+  element holds no energy (a damper). With ``sign = -1`` the bond is
+  audited from the other side (a controller element that delivers ``e . f``
+  receives ``-e . f``). A passive plant passes whatever drives it; a
+  controller or element that injects energy fails on its own side.
+- ``interface``: the energy a zero-order hold injects, what the plant
+  received over each hold interval less what the sampled side books,
+  ``e_k f_k h_k``, against what a correct hold of that period injects to
+  first order in h, ``sum_k e_k (f_k+1 - f_k) h_k / 2``: the value is their
+  difference, the bound ``tolerance`` times the first-order term's summed
+  magnitude. The plant's received work is its own supplied-work output
+  (``supplied``: then a hold that is late, long or extrapolating injects
+  energy beyond a correct hold's and fails) or, when the plant has none for
+  that port, ``e_k (x_k+1 - x_k)`` from the flow's integral (``position``:
+  the work a correct hold delivers, so the check is then that x and f
+  agree). The injected energy itself (which can cancel a plant's damping)
+  is in the verdict's detail and the report.
 - ``storage``: a storage function provided by a package through the
   ``adaptive_cosim.audits`` entry points (e.g. the adaptive controller's V of
   eq. 5, in ``controllers``).
@@ -34,6 +54,7 @@ value and the window where it happened):
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -42,31 +63,139 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import InputError, StudyError, closest
+from .monitors import BALANCE, HOLD, POWER, AuditMonitor, Monitor, monitored_signal
 from .recorder import Log
 
 
 @dataclass(frozen=True)
+class Check:
+    """One comparison of an audit: ``value <= tolerance x scale``, value and scale in ``unit``."""
+
+    what: str
+    value: float
+    tolerance: float
+    scale: float
+    unit: str = "J"
+
+    @property
+    def bound(self) -> float:
+        """The largest value that passes (in ``unit``)."""
+        return self.tolerance * self.scale
+
+    @property
+    def passed(self) -> bool:
+        """Whether the value is within the bound (a NaN value fails)."""
+        return bool(self.value <= self.bound)
+
+    def describe(self) -> str:
+        """``3.1e-07 J <= 6e-04 J (1e-06 x 600 J)``: both sides in one unit, the tolerance and its scale."""
+        unit = f" {self.unit}" if self.unit else ""
+        sign = "<=" if self.passed else ">"
+        return (
+            f"{_g(self.value)}{unit} {sign} {_g(self.bound)}{unit} ({_g(self.tolerance)} x {_g(self.scale)}{unit}"
+            f" {self.what})"
+        )
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}" if math.isfinite(x) else str(x)
+
+
+@dataclass(frozen=True)
 class Verdict:
-    """The outcome of one audit."""
+    """The outcome of one audit: its checks, the window where its value arose, what the study expects.
+
+    ``value``, ``bound``, ``tolerance``, ``scale`` and ``unit`` are those of
+    the deciding check (the first that fails, else the first). ``ok`` is
+    whether the verdict is the one the study expects.
+    """
 
     name: str
     kind: str
-    passed: bool
-    tolerance: float
-    worst: float
+    checks: tuple[Check, ...]
     window: tuple[float, float]
+    expect: str = "pass"
+    reason: str | None = None
     detail: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def passed(self) -> bool:
+        """Every check within its bound."""
+        return all(c.passed for c in self.checks)
+
+    @property
+    def ok(self) -> bool:
+        """The verdict the study expects (``expect``)."""
+        return self.passed == (self.expect == "pass")
+
+    @property
+    def deciding(self) -> Check:
+        """The first failing check, else the first."""
+        return next((c for c in self.checks if not c.passed), self.checks[0])
+
+    value = property(lambda self: self.deciding.value, doc="The deciding check's value.")
+    bound = property(lambda self: self.deciding.bound, doc="The deciding check's bound.")
+    tolerance = property(lambda self: self.deciding.tolerance, doc="The deciding check's tolerance.")
+    scale = property(lambda self: self.deciding.scale, doc="The deciding check's scale.")
+    unit = property(lambda self: self.deciding.unit, doc="The deciding check's unit.")
+
+    @property
+    def result(self) -> str:
+        """``pass``, ``FAIL``, ``fail (expected)`` or ``PASS (expected to fail)``."""
+        if self.expect == "pass":
+            return "pass" if self.passed else "FAIL"
+        return "PASS (expected to fail)" if self.passed else "fail (expected)"
+
+    def describe(self) -> str:
+        """One line for the console, ``cosim audit`` and the report: the result and every check."""
+        text = f"{self.name} {self.result}: " + "; ".join(c.describe() for c in self.checks)
+        return text + (f" [expected to fail: {self.reason}]" if self.expect == "fail" else "")
+
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form for ``summary.json``."""
-        out = asdict(self)
-        out["window"] = [float(self.window[0]), float(self.window[1])]
-        return out
+        """JSON-ready form for ``summary.json``: the deciding check's figures flat, every check listed."""
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "passed": self.passed,
+            "ok": self.ok,
+            "expect": self.expect,
+            "reason": self.reason,
+            "value": self.value,
+            "bound": self.bound,
+            "tolerance": self.tolerance,
+            "scale": self.scale,
+            "unit": self.unit,
+            "window": [float(self.window[0]), float(self.window[1])],
+            "checks": [asdict(c) | {"bound": c.bound, "passed": c.passed} for c in self.checks],
+            "detail": self.detail,
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Verdict:
-        """The verdict :meth:`as_dict` wrote."""
-        return cls(**{**data, "window": tuple(data["window"])})
+        """The verdict :meth:`as_dict` wrote.
+
+        Raises
+        ------
+        ValueError
+            For a verdict an earlier version wrote (a single ``worst`` value, no checks).
+        """
+        if "checks" not in data:
+            raise ValueError(
+                "a verdict written by an earlier version (no checks, one 'worst' value): run the study again, "
+                "or recompute the verdicts from its logs with cosim audit"
+            )
+        checks = tuple(
+            Check(**{k: c[k] for k in ("what", "value", "tolerance", "scale", "unit")}) for c in data["checks"]
+        )
+        return cls(
+            name=data["name"],
+            kind=data["kind"],
+            checks=checks,
+            window=tuple(data["window"]),
+            expect=data.get("expect", "pass"),
+            reason=data.get("reason"),
+            detail=data.get("detail", {}),
+        )
 
 
 # --- audit specs: one dataclass per kind, its keys and their defaults -------
@@ -78,10 +207,13 @@ class AuditSpec:
 
     ``given`` holds the keys the study wrote, in its order: :meth:`table`
     gives back exactly that table (what a log records and ``cosim audit``
-    reads again), the defaults staying here.
+    reads again), the defaults staying here. ``expect`` is the verdict the
+    study expects (``"pass"``, or ``"fail"`` with its ``reason``).
     """
 
     kind: ClassVar[str]
+    expect: str = field(default="pass", kw_only=True)
+    reason: str | None = field(default=None, kw_only=True)
     given: tuple[str, ...] = field(default=(), kw_only=True, compare=False, repr=False)
 
     def table(self) -> dict[str, Any]:
@@ -94,6 +226,12 @@ class AuditSpec:
 
 
 _SIGNAL_KEYS = ("stored", "supplied", "dissipated", "effort", "flow", "position")
+_COMMON_KEYS = ("expect", "reason")
+# Keys an earlier version had, with what replaced them.
+_RETIRED = {
+    "stored_minimum": "the audit now bounds every window by the storage's own change (the dissipation "
+    "inequality), which needs no floor; remove it (a log that holds it: run the study again)",
+}
 
 
 @dataclass(frozen=True)
@@ -113,33 +251,50 @@ class EnergyBalanceAudit(AuditSpec):
 
 @dataclass(frozen=True)
 class PassivityAudit(AuditSpec):
-    """``passivity``: a bond's running supplied energy against minus its available storage."""
+    """``passivity``: the dissipation inequality of a port with its storage, over every window."""
 
     kind: ClassVar[str] = "passivity"
     bond: str | None = None
     effort: str | None = None
     flow: str | None = None
-    stored: str | None = None
-    stored_minimum: float = 0.0
-    tolerance: float = 1e-3
+    stored: str | list[str] | None = None
+    tolerance: float = 1e-4
     sign: float = 1.0
+
+    def storages(self) -> list[str]:
+        """The signals whose sum is the port's storage (none: an element that holds no energy)."""
+        return [] if self.stored is None else [self.stored] if isinstance(self.stored, str) else list(self.stored)
+
+    def signals(self) -> list[str]:
+        """The recorded signals the audit reads by name (a bond's are resolved on the diagram)."""
+        return [s for s in (self.effort, self.flow) if s is not None] + self.storages()
 
     def __post_init__(self) -> None:
         by_bond = self.bond is not None and self.effort is None and self.flow is None
         by_signals = self.bond is None and self.effort is not None and self.flow is not None
         if not (by_bond or by_signals):
             raise StudyError('give either bond = "block.effort_port" (a declared power port) or both effort and flow')
+        if self.sign not in (1.0, -1.0):
+            raise StudyError(f"sign: 1 (the port's receiving side) or -1 (the delivering side), got {self.sign!r}")
 
 
 @dataclass(frozen=True)
 class InterfaceAudit(AuditSpec):
-    """``interface``: the energy a zero-order-hold coupling injects."""
+    """``interface``: the energy a zero-order hold injects, against a correct hold's first-order term."""
 
     kind: ClassVar[str] = "interface"
     effort: str
     flow: str
-    position: str
-    tolerance: float = 1e-2
+    supplied: str | None = None
+    position: str | None = None
+    tolerance: float = 0.1
+
+    def __post_init__(self) -> None:
+        if (self.supplied is None) == (self.position is None):
+            raise StudyError(
+                'give one of supplied = "plant.W" (the plant\'s own received work: it sees a defective hold) '
+                "or position (the flow's integral: the work a correct hold delivers)"
+            )
 
 
 @dataclass(frozen=True)
@@ -152,7 +307,11 @@ class StorageAudit(AuditSpec):
 
     def table(self) -> dict[str, Any]:
         """The audit as the study wrote it, the storage function's options included."""
-        return {"kind": self.kind, **{k: (self.type if k == "type" else self.options[k]) for k in self.given}}
+        own = {k: getattr(self, k) for k in _COMMON_KEYS}
+        return {
+            "kind": self.kind,
+            **{k: (self.type if k == "type" else own[k] if k in own else self.options[k]) for k in self.given},
+        }
 
 
 SPECS: dict[str, type[AuditSpec]] = {
@@ -161,10 +320,24 @@ SPECS: dict[str, type[AuditSpec]] = {
 
 
 def _accepts(hint: str, value: Any) -> bool:
-    """Whether a TOML value fits a spec field's annotation (``str``, ``float``, ``... | None``)."""
+    """Whether a TOML value fits a spec field's annotation (``str``, ``float``, ``list[str]``, ``... | None``)."""
     if "float" in hint:
         return isinstance(value, int | float) and not isinstance(value, bool)
+    if "list[str]" in hint and isinstance(value, list):
+        return bool(value) and all(isinstance(v, str) for v in value)
     return isinstance(value, str)
+
+
+def _expectation(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``expect`` and ``reason`` keys, checked: a failure is expected only with its reason."""
+    expect, reason = table.get("expect", "pass"), table.get("reason")
+    if expect not in ("pass", "fail"):
+        raise StudyError(f'{where}.expect: "pass" or "fail", got {expect!r}')
+    if reason is not None and not isinstance(reason, str):
+        raise StudyError(f"{where}.reason: expected a sentence (a string), got {reason!r}")
+    if expect == "fail" and not (reason or "").strip():
+        raise StudyError(f'{where}.reason: required with expect = "fail": say why this audit fails')
+    return {"expect": expect, "reason": reason}
 
 
 def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
@@ -173,8 +346,9 @@ def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
     Raises
     ------
     StudyError
-        Naming ``audits.NAME.key``: an unknown kind, a missing or unknown
-        key, a value of the wrong type.
+        Naming ``audits.NAME.key``: an unknown kind, a missing, unknown or
+        retired key, a value of the wrong type, an expected failure without
+        its reason.
     """
     where = f"audits.{name}"
     kind = table.get("kind")
@@ -182,24 +356,33 @@ def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
         raise StudyError(f"{where}.kind: {kind!r}" + closest(str(kind), SPECS))
     cls = SPECS[kind]
     given = tuple(k for k in table if k != "kind")
+    for key in given:
+        if key in _RETIRED:
+            raise StudyError(f"{where}.{key}: no longer a key: {_RETIRED[key]}")
+    expectation = _expectation(where, table)
     if cls is StorageAudit:
         if not isinstance(table.get("type"), str):
             raise StudyError(f"{where}.type: required for a storage audit (the storage function's name)")
-        options = {k: table[k] for k in given if k != "type"}
-        return StorageAudit(type=table["type"], options=options, given=given)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "given"}
+        options = {k: table[k] for k in given if k != "type" and k not in _COMMON_KEYS}
+        return StorageAudit(type=table["type"], options=options, given=given, **expectation)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("given", *_COMMON_KEYS)}
     hints = typing.get_type_hints(cls)
     for key in given:
+        if key in _COMMON_KEYS:
+            continue
         if key not in fields:
-            raise StudyError(f"{where}.{key}: unknown key" + closest(key, fields))
+            raise StudyError(f"{where}.{key}: unknown key" + closest(key, [*fields, *_COMMON_KEYS]))
         if not _accepts(str(hints[key]), table[key]):
             expected = "a number" if "float" in str(hints[key]) else "a signal name (a string)"
+            if "list[str]" in str(hints[key]):
+                expected = "a signal name or a list of them"
             raise StudyError(f"{where}.{key}: expected {expected}, got {table[key]!r}")
     for key, f in fields.items():
         if f.default is dataclasses.MISSING and key not in table:
             raise StudyError(f"{where}.{key}: required for a {kind} audit")
     try:
-        return cls(**{k: table[k] for k in given}, given=given)
+        values = {k: table[k] for k in given if k not in _COMMON_KEYS}
+        return cls(**values, given=given, **expectation)
     except StudyError as exc:
         raise StudyError(f"{where}: {exc}") from None
 
@@ -239,98 +422,123 @@ def worst_drawdown(t: np.ndarray, x: np.ndarray) -> tuple[float, tuple[float, fl
     return float(fall[end]), (float(t[start]), float(t[end]))
 
 
+def _monitored(log: Log, name: str, port: str) -> np.ndarray:
+    """A monitor output of audit ``name`` along the log (its last row is the run's figure)."""
+    signal = monitored_signal(name, port)
+    if signal not in log:
+        raise StudyError(
+            f"audits.{name}: the log has no '{signal}' (the audit's on-line monitor): it was recorded "
+            "by an earlier version; run the study again to audit it"
+        )
+    return log[signal].reshape(len(log), -1)[:, 0]
+
+
 def energy_balance(log: Log, name: str, spec: EnergyBalanceAudit) -> Verdict:
-    """Stored-energy change against supplied work minus dissipation."""
-    t = log.t
-    E, W, D = (_signal(log, s, name)[:, 0] for s in (spec.stored, spec.supplied, spec.dissipated))
-    residual = (E - E[0]) - (W - W[0]) + (D - D[0])
-    scale = max(np.max(np.abs(W - W[0])), np.max(np.abs(D - D[0])), np.max(np.abs(E - E[0])), 1e-12)
-    k = int(np.argmax(np.abs(residual)))
-    tol = float(spec.tolerance)
-    detail = {"relative": float(abs(residual[k]) / scale), "scale_J": float(scale)}
-    passed = abs(residual[k]) <= tol * scale
-    if spec.effort is not None and (spec.flow is not None or spec.position is not None):
-        e = _signal(log, spec.effort, name)
-        if spec.position is not None:  # exact for a held effort: sum e_k (x_{k+1} - x_k)
-            x = _signal(log, spec.position, name)
-            recomputed = np.concatenate([[0.0], np.cumsum(np.sum(e[:-1] * np.diff(x, axis=0), axis=1))])
-        else:
-            recomputed = running_integral(t, np.sum(e * _signal(log, spec.flow, name), axis=1))
-        gap = np.max(np.abs(recomputed - (W - W[0]))) / scale
-        detail["recomputed_work_relative_gap"] = float(gap)
-        passed = passed and gap <= float(spec.recompute_tolerance)
-    window = (float(t[max(k - 1, 0)]), float(t[k]))
-    return Verdict(name, "energy_balance", bool(passed), tol, float(residual[k]), window, detail)
+    """Stored-energy change against supplied work minus dissipation, from its monitor."""
+    worst, scale = _monitored(log, name, "worst")[-1], _monitored(log, name, "scale")[-1]
+    at = float(_monitored(log, name, "worst_time")[-1])
+    checks = [Check("of the energies' largest change", float(worst), float(spec.tolerance), max(float(scale), 1e-12))]
+    detail: dict[str, Any] = {"residual_end_J": float(_monitored(log, name, "residual")[-1])}
+    if _recomputes(spec) is not None:
+        gap = float(_monitored(log, name, "work_gap")[-1])
+        what = "of it: W against the work recomputed from effort and " + _recomputes(spec)
+        checks.append(Check(what, gap, float(spec.recompute_tolerance), checks[0].scale))
+    return Verdict(name, "energy_balance", tuple(checks), (at, at), spec.expect, spec.reason, detail)
+
+
+def _recomputes(spec: EnergyBalanceAudit) -> str | None:
+    """How the audit recomputes the supplied work: ``"position"``, ``"flow"`` or not at all."""
+    if spec.effort is None:
+        return None
+    return "position" if spec.position is not None else "flow" if spec.flow is not None else None
 
 
 def passivity(log: Log, name: str, spec: PassivityAudit) -> Verdict:
-    """Running supplied energy of a bond against minus the initial storage."""
-    t = log.t
+    """The largest fall of a port's implied dissipation, from its monitor."""
+    fall = float(_monitored(log, name, "drawdown")[-1])
+    scale = max(float(_monitored(log, name, "scale")[-1]), 1e-12)
+    window = (float(_monitored(log, name, "window_start")[-1]), float(_monitored(log, name, "window_end")[-1]))
     effort, flow = spec.effort, spec.flow
     if spec.bond is not None:  # a power port a block declared: the log's metadata has its signals
         effort, flow = bond_signals(name, spec.bond, log.metadata.get("bonds", {}))
-    e, f = _signal(log, effort, name), _signal(log, flow, name)
-    sign = float(spec.sign)  # -1: audit the side that delivers e . f
-    supplied = running_integral(t, sign * np.sum(e * f, axis=1))
-    # What the port can give back: its initial storage above the storage's minimum.
-    initial = float(_signal(log, spec.stored, name)[0, 0]) if spec.stored is not None else 0.0
-    available = initial - float(spec.stored_minimum) if spec.stored is not None else 0.0
-    floor = -max(available, 0.0)
-    scale = max(np.max(np.abs(supplied)), abs(initial), 1e-12)
-    tol = float(spec.tolerance)
-    fall, window = worst_drawdown(t, supplied)
-    lowest = float(np.min(supplied))
-    passed = lowest >= floor - tol * scale
-    return Verdict(
-        name,
-        "passivity",
-        bool(passed),
-        tol,
-        lowest,
-        window,
-        {
-            "effort": effort,
-            "flow": flow,
-            "initial_storage_J": initial,
-            "available_J": -floor,
-            "largest_drawdown_J": fall,
-            "scale_J": float(scale),
-        },
-    )
-
-
-def interface_energy(log: Log, spec: InterfaceAudit, name: str = "interface") -> tuple[np.ndarray, np.ndarray]:
-    """Cumulative energy injected by a hold, and cumulative work received, per log row."""
-    e = _signal(log, spec.effort, name)
-    x = _signal(log, spec.position, name)  # the flow's integral, e.g. motor angle
-    f = _signal(log, spec.flow, name)
-    received = np.sum(e[:-1] * np.diff(x, axis=0), axis=1)  # what the plant gets
-    accounted = np.sum(e[:-1] * f[:-1], axis=1) * np.diff(log.t)  # what the sampled side books
-    return (np.concatenate([[0.0], np.cumsum(received - accounted)]), np.concatenate([[0.0], np.cumsum(received)]))
+    detail = {
+        "effort": effort,
+        "flow": flow,
+        "supplied_end_J": float(_monitored(log, name, "supplied")[-1]),
+        "dissipation_end_J": float(_monitored(log, name, "dissipation")[-1]),
+    }
+    what = "through the port" if spec.stored is None else "through the port or its storage"
+    check = Check(what, fall, float(spec.tolerance), scale)
+    return Verdict(name, "passivity", (check,), window, spec.expect, spec.reason, detail)
 
 
 def interface(log: Log, name: str, spec: InterfaceAudit) -> Verdict:
-    """Energy injected by a zero-order-hold coupling, accumulated over the run."""
-    t = log.t
-    injected, work = interface_energy(log, spec, name)
-    scale = max(np.max(np.abs(work)), 1e-12)
-    k = int(np.argmax(np.abs(injected)))
-    tol = float(spec.tolerance)
-    return Verdict(
-        name,
-        "interface",
-        bool(abs(injected[k]) <= tol * scale),
-        tol,
-        float(injected[k]),
-        (float(t[0]), float(t[k])),
-        {"relative": float(abs(injected[k]) / scale), "final_J": float(injected[-1]), "work_J": float(work[-1])},
-    )
+    """The hold's injected energy against a correct hold's first-order term, from its monitor."""
+    injected = float(_monitored(log, name, "injected")[-1])
+    first = float(_monitored(log, name, "first_order")[-1])
+    magnitude = max(float(_monitored(log, name, "first_order_abs")[-1]), 1e-12)
+    work = float(_monitored(log, name, "received")[-1])
+    departure = float(_monitored(log, name, "departure")[-1])
+    at = float(_monitored(log, name, "departure_time")[-1])  # when the departure peaked
+    check = Check("of a correct hold's first-order injection", departure, float(spec.tolerance), magnitude)
+    detail = {
+        "injected_J": injected,
+        "first_order_J": first,
+        "work_J": work,
+        "injected_relative_to_work": abs(injected) / max(abs(work), 1e-12),
+    }
+    return Verdict(name, "interface", (check,), (at, at), spec.expect, spec.reason, detail)
 
 
 KINDS = {"energy_balance": energy_balance, "passivity": passivity, "interface": interface}
 
 
-def check_audits(specs: Mapping[str, AuditSpec], blocks: dict[str, dict], recorded: list[str], bonds: dict) -> None:
+def monitors_for(
+    specs: Mapping[str, AuditSpec], ports: Mapping[str, Any], bonds: Mapping[str, dict], rates: Mapping[str, tuple]
+) -> AuditMonitor | None:
+    """The on-line monitor block of a case's energy audits (None when it has none).
+
+    Parameters
+    ----------
+    specs
+        The case's audits.
+    ports
+        ``"block.port"`` -> :class:`~cosim.block.Port` of every output.
+    bonds
+        The declared power bonds (``cosim.recorder.declared_bonds``).
+    rates
+        Block name -> ``(period, offset, continuous_outputs)``: an interface
+        monitor fires with its effort's block, the others every master tick;
+        a power is integrated as held or continuous as its effort's block says.
+    """
+    monitors = []
+    for name, spec in specs.items():
+        if isinstance(spec, EnergyBalanceAudit):
+            how = _recomputes(spec)
+            signals = {"E": spec.stored, "W": spec.supplied, "D": spec.dissipated}
+            if how is not None:
+                signals |= {"e": spec.effort, ("x" if how == "position" else "f"): getattr(spec, how)}
+            size = ports[spec.effort].size if how else 0
+            recompute = {None: 0, "flow": 1, "position": 2}[how]
+            monitors.append(Monitor(name, BALANCE, size, signals, recompute=recompute))
+        elif isinstance(spec, PassivityAudit):
+            effort, flow = (spec.effort, spec.flow) if spec.bond is None else bond_signals(name, spec.bond, bonds)
+            signals = {"e": effort, "f": flow} | {f"S{i}": name for i, name in enumerate(spec.storages())}
+            held = not rates[effort.split(".")[0]][2]  # a discrete block's output, held over each tick
+            monitors.append(Monitor(name, POWER, ports[effort].size, signals, sign=float(spec.sign), held=held))
+        elif isinstance(spec, InterfaceAudit):
+            period, offset, _ = rates[spec.effort.split(".")[0]]
+            through = spec.supplied if spec.supplied is not None else spec.position
+            signals = {"e": spec.effort, "f": spec.flow, "through": through}
+            size = ports[spec.effort].size
+            hold = Monitor(name, HOLD, size, signals, from_work=spec.supplied is not None, period=period, offset=offset)
+            monitors.append(hold)
+    return AuditMonitor(monitors) if monitors else None
+
+
+def check_audits(
+    specs: Mapping[str, AuditSpec], blocks: dict[str, dict], recorded: list[str], bonds: dict, signals: list[str]
+) -> None:
     """Resolve every key of a case's audits against its built diagram, before anything runs.
 
     Parameters
@@ -340,14 +548,16 @@ def check_audits(specs: Mapping[str, AuditSpec], blocks: dict[str, dict], record
     blocks
         Each block's :meth:`~cosim.block.Block.metadata`, as the log will record it.
     recorded
-        The signals the case records.
+        The signals the case records (what a storage audit reads).
     bonds
         The declared power bonds (``cosim.recorder.declared_bonds``).
+    signals
+        Every output of the diagram (what a monitor reads, recorded or not).
 
     Raises
     ------
     StudyError
-        Naming the audit and key: a signal not recorded, a ``bond`` no block
+        Naming the audit and key: a signal no block outputs, a ``bond`` no block
         declares, an unknown storage type, or what the storage type's own
         ``check`` finds (its keys, its blocks, their recorded gains).
     """
@@ -355,12 +565,12 @@ def check_audits(specs: Mapping[str, AuditSpec], blocks: dict[str, dict], record
 
     for name, spec in specs.items():
         for signal in spec.signals():
-            if signal not in recorded:
-                raise StudyError(f"audits.{name}: '{signal}' is not a recorded signal" + closest(signal, recorded))
+            if signal not in signals:
+                raise StudyError(f"audits.{name}: '{signal}' is not an output of any block" + closest(signal, signals))
         if isinstance(spec, PassivityAudit) and spec.bond is not None:
             for role, signal in zip(("effort", "flow"), bond_signals(name, spec.bond, bonds), strict=True):
-                if signal not in recorded:
-                    raise StudyError(f"audits.{name}.bond: its {role} '{signal}' is not a recorded signal")
+                if signal not in signals:
+                    raise StudyError(f"audits.{name}.bond: its {role} '{signal}' is not an output of any block")
         if isinstance(spec, StorageAudit):
             try:
                 storage = registry.resolve_audit(spec.type)
@@ -368,13 +578,14 @@ def check_audits(specs: Mapping[str, AuditSpec], blocks: dict[str, dict], record
                 raise StudyError(f"audits.{name}.type: {exc}") from None
             check = getattr(storage, "check", None)
             if check is not None:
-                check(name, spec.table(), blocks, recorded)
+                check(name, spec.options | {"type": spec.type}, blocks, recorded)
 
 
 def run_audits(log: Log, specs: Mapping[str, AuditSpec | Mapping[str, Any]]) -> dict[str, Verdict]:
     """Every audit of a case on its log (specs, or the tables a log's metadata holds).
 
-    A storage function is called with the audit's table, whose keys it owns.
+    A storage function is called with the audit's table, whose keys it owns
+    (``expect`` and ``reason`` are cosim's: the verdict gets them here).
     """
     from . import registry
 
@@ -382,7 +593,10 @@ def run_audits(log: Log, specs: Mapping[str, AuditSpec | Mapping[str, Any]]) -> 
     for name, spec in specs.items():
         spec = spec if isinstance(spec, AuditSpec) else audit_spec(name, spec)
         if isinstance(spec, StorageAudit):
-            verdicts[name] = registry.resolve_audit(spec.type)(log, name, spec.table())
+            verdict = registry.resolve_audit(spec.type)(
+                log, name, {"kind": spec.kind, "type": spec.type} | spec.options
+            )
+            verdicts[name] = dataclasses.replace(verdict, expect=spec.expect, reason=spec.reason)
         else:
             verdicts[name] = KINDS[spec.kind](log, name, spec)
     return verdicts

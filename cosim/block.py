@@ -171,6 +171,10 @@ class Block:
     #: source: no inputs, no state): the master computes them at its first
     #: firing only.
     constant_output: bool = False
+    #: True for a block whose outputs sample signals that vary between its
+    #: firings (a continuous plant, such as an FMU): an integral of them is
+    #: trapezoidal. False: outputs are held from one firing to the next.
+    continuous_outputs: bool = False
 
     def __init__(self, name: str, *, period: int = 1, offset: int = 0):
         if not isinstance(name, str) or not _NAME.match(name):

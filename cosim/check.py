@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import CosimError
+from .monitors import AuditMonitor
 
 
 @dataclass
@@ -136,7 +137,10 @@ def check_study(path: Path | str, settings: list[str] | None = None) -> CheckRep
                 continue
             try:
                 wires = len(case.wires)
-                report.lines.append(f"case {case.name}: {len(blocks)} blocks, {wires} wires: ok")
+                monitored = [b for b in blocks if isinstance(b, AuditMonitor)]
+                own = len(blocks) - len(monitored)
+                also = f" (and the monitor of {len(monitored[0].monitors)} audit(s))" if monitored else ""
+                report.lines.append(f"case {case.name}: {own} blocks, {wires} wires{also}: ok")
                 for source, dest, unit_from, unit_to, scale, shift in built.conversions:
                     report.lines.append(
                         f"  note: wire {source} -> {dest} converts '{unit_from}' to '{unit_to}' "

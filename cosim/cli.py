@@ -12,12 +12,8 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from .errors import CosimError, InputError
-
-if TYPE_CHECKING:
-    from .audits import Verdict
 
 
 def _fresh_folder(default: Path) -> Path:
@@ -100,9 +96,8 @@ def _print_result(args: argparse.Namespace, result, out: Path) -> None:
             print(f"{name}: {case.status}" + (f"  {figures}" if figures else ""))
             if case.ended_by is not None:
                 print(f"  ended at t={case.stopped_at_s:g} s: {case.ended_by}")
-            verdicts = result.audits.get(name, {})
-            if verdicts:
-                print("  audits: " + ", ".join(_verdict(audit, v) for audit, v in verdicts.items()))
+            for verdict in result.audits.get(name, {}).values():
+                print(f"  audit {verdict.describe()}")
     for name, case in result.cases.items():
         if case.profile is not None:
             from .master import profile_table
@@ -116,13 +111,6 @@ def _print_result(args: argparse.Namespace, result, out: Path) -> None:
         for name, value in result.comparisons.items():
             print(f"{name} = {_short(value)}")
         print(f"{result.status}: results in {out}")
-
-
-def _verdict(name: str, verdict: Verdict) -> str:
-    """``name pass`` or ``name FAIL (worst W > tolerance T)``."""
-    if verdict.passed:
-        return f"{name} pass"
-    return f"{name} FAIL (worst {_short(verdict.worst)} > {_short(verdict.tolerance)})"
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -189,6 +177,7 @@ def _short(value) -> str:
 def _audit(args: argparse.Namespace) -> int:
     from .audits import run_audits
     from .recorder import holds_log, load_log
+    from .results import AUDIT_FAILED_EXIT
 
     run_dir = Path(args.run_dir)
     logs = sorted(p for p in run_dir.glob("*/log") if holds_log(p))
@@ -199,7 +188,7 @@ def _audit(args: argparse.Namespace) -> int:
         raise InputError(f"{run_dir}: case '{lost[0]}' recorded {recorded[lost[0]]['rows']} rows, but its log is gone")
     if not logs:
         raise InputError(f"{run_dir} holds no case logs (expected <case>/log/part-*.parquet)")
-    all_passed, rows = True, []
+    rows = []
     for folder in logs:
         log = load_log(folder)  # verified against its manifest: a damaged log is refused, naming the part
         case = recorded.get(folder.parent.name, {})
@@ -211,19 +200,16 @@ def _audit(args: argparse.Namespace) -> int:
                 "the log is damaged; not audited"
             )
         specs = log.metadata.get("audits", {})
-        for name, verdict in run_audits(log, specs).items():
-            all_passed &= verdict.passed
-            rows.append((folder.parent.name, name, verdict))
+        rows += [(folder.parent.name, verdict) for verdict in run_audits(log, specs).values()]
     if not rows:
         print(f"{run_dir}: no audits were declared for these runs")
         return 0
-    print(f"{'case':<16}{'audit':<22}{'kind':<16}{'result':<8}{'worst':>14}{'tolerance':>11}  window (s)")
-    for case, name, v in rows:
-        print(
-            f"{case:<16}{name:<22}{v.kind:<16}{'pass' if v.passed else 'FAIL':<8}{v.worst:>14.4g}"
-            f"{v.tolerance:>11.3g}  {v.window[0]:.4g} .. {v.window[1]:.4g}"
-        )
-    return 0 if all_passed else 1
+    for case, verdict in rows:
+        lo, hi = verdict.window
+        print(f"{case}: {verdict.describe()}; window {lo:.4g} .. {hi:.4g} s")
+    unexpected = sum(not v.ok for _, v in rows)
+    print(f"{len(rows)} audits, " + (f"{unexpected} not as expected" if unexpected else "all as expected"))
+    return AUDIT_FAILED_EXIT if unexpected else 0
 
 
 def _fmu_build(args: argparse.Namespace) -> int:

@@ -174,7 +174,8 @@ class Recorder:
         self.closed = False
         # What has landed, part by part (names, rows, ticks, times, checksums); "complete" once closed.
         self._manifest: dict[str, Any] = {"format": 1, "decimation": decimation, "parts": [], "complete": False}
-        meta = {"signals": layout, "bonds": declared_bonds(built), **(metadata or {})}
+        # the wiring (input -> output) with the log: an audit can find what a block read
+        meta = {"signals": layout, "bonds": declared_bonds(built), "wires": dict(built.wires), **(metadata or {})}
         fields = [pa.field("tick", pa.int64()), pa.field("t", pa.float64(), metadata={"unit": "s"})]
         fields += [
             pa.field(

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import base64
 import fnmatch
 import html
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .audits import AuditSpec, EnergyBalanceAudit, InterfaceAudit, PassivityAudit, Verdict, audit_spec
+from .monitors import monitored_signal
 from .recorder import Log, load_log
 from .results import StudyResult
 from .study import Study
@@ -112,134 +115,262 @@ def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str
     return drawn
 
 
-def _plot(signal: str, logs: dict[str, Log], path: Path, units: dict[str, str] | None = None) -> None:
+def _series(log: Log, signal: str) -> tuple[np.ndarray, str] | None:
+    """A signal (``"a.x"``) or a difference of two (``"a.x - b.y"``) from a log, rows by elements, with its unit."""
+    parts = [part.strip() for part in signal.split(" - ")]
+    if any(part not in log or log.layout[part].get("kind") == "String" for part in parts):
+        return None
+    values = log[parts[0]].reshape(len(log), -1)
+    if len(parts) == 2:
+        values = values - log[parts[1]].reshape(len(log), -1)
+    return values, log.units[parts[0]]
+
+
+def _limit_values(limit: tuple[float, ...] | str, logs: dict[str, Log], n: int) -> np.ndarray | None:
+    """The +-limit per element: numbers as given, a value a block records in its metadata, or an FMU
+    block's parameter as the run set it (its settings in the log's metadata, else the FMU's start value)."""
+    if not isinstance(limit, str):
+        values = np.asarray(limit, dtype=float)
+        return np.resize(values, n) if values.size in (1, n) else None
+    block, _, name = limit.partition(".")
+    meta = next((log.metadata.get("blocks", {}).get(block) for log in logs.values()), None)
+    if meta and isinstance(meta.get(name), list | int | float) and not isinstance(meta.get(name), bool):
+        values = np.asarray(meta[name], dtype=float)  # a block that records it (a P.D.'s torque_limit)
+        return np.resize(values, n) if values.size in (1, n) else None
+    if not meta or "fmu" not in meta:
+        return None
+    from fmpy import read_model_description
+
+    starts = {v.name: v.start for v in read_model_description(meta["fmu"]).modelVariables}
+    settings = meta.get("settings", {})
+    out = []
+    for i in range(n):
+        key = f"{name}[{i + 1}]" if f"{name}[{i + 1}]" in starts or f"{name}[{i + 1}]" in settings else name
+        value = settings.get(key, starts.get(key))
+        if value is None:
+            return None
+        out.append(float(value))
+    return np.asarray(out)
+
+
+def _draw(
+    title: str,
+    lines: list[tuple[str, str]],
+    logs: dict[str, Log],
+    path: Path,
+    units: dict[str, str],
+    limit: tuple[float, ...] | str | None = None,
+) -> bool:
+    """Signals (``(signal, label)``) on shared axes, one row per element (1-based), every case its colour,
+    every signal its line style, the +-limit dashed; False when no case recorded any of them."""
+    found = {(case, signal): _series(log, signal) for case, log in logs.items() for signal, _ in lines}
+    sizes = [v[0].shape[1] for v in found.values() if v is not None]
+    if not sizes:
+        return False
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sizes = [log.layout[signal]["size"] for log in logs.values() if signal in log]
     n = min(max(sizes), MAX_ELEMENTS)
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.4 * n), sharex=True, squeeze=False)
-    unit = next(log.units[signal] for log in logs.values() if signal in log)
-    unit, factor = _display(unit, units or {})
-    for case, log in logs.items():
-        if signal not in log:
-            continue
-        values = factor * log[signal].reshape(len(log), -1)
-        for i in range(n):
-            axes[i, 0].plot(*envelope(log.t, values[:, i]), label=case, linewidth=1)
+    unit = next(v[1] for v in found.values() if v is not None)
+    shown, factor = _display(unit, units)
+    styles = ("-", "--", ":", "-.")
+    for c, case in enumerate(logs):
+        for s, (signal, label) in enumerate(lines):
+            series = found[(case, signal)]
+            if series is None:
+                continue
+            values = factor * series[0]
+            name = f"{case}: {label}" if len(lines) > 1 else f"case {case}"
+            for i in range(min(n, values.shape[1])):
+                axes[i, 0].plot(
+                    *envelope(logs[case].t, values[:, i]),
+                    color=f"C{c}",
+                    linestyle=styles[s % len(styles)],
+                    linewidth=1,
+                    label=name if i == 0 else None,
+                )
+    bounds = None if limit is None else _limit_values(limit, logs, n)
     for i in range(n):
-        axes[i, 0].set_ylabel(f"[{i}] ({unit})" if n > 1 else f"({unit})" if unit else "")
-        axes[i, 0].grid(True, alpha=0.3)
-    axes[0, 0].set_title(signal)
+        ax = axes[i, 0]
+        if bounds is not None:
+            for sign in (1.0, -1.0):
+                ax.axhline(
+                    sign * factor * bounds[i],
+                    color="r",
+                    linestyle="--",
+                    linewidth=0.8,
+                    label="limit" if i == 0 and sign > 0 else None,
+                )
+        ax.set_ylabel(f"[{i + 1}] ({shown})" if n > 1 else f"({shown})" if shown else "")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_title(title)
     axes[0, 0].legend(loc="best", fontsize="small")
     axes[-1, 0].set_xlabel("t (s)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+    return True
 
 
-def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Log, path: Path) -> None:
-    """Energy curves of one audit, the worst window shaded."""
+def _monitor(log: Log, name: str, port: str) -> np.ndarray | None:
+    signal = monitored_signal(name, port)
+    return log[signal].reshape(len(log), -1)[:, 0] if signal in log else None
+
+
+def _audit_curves(name: str, verdict: Verdict, spec: AuditSpec, log: Log) -> tuple[list, list] | None:
+    """The energies an audit weighs (upper axes) and the audited value along the run (lower axes)."""
+    t = log.t
+
+    def change(signal: str | None) -> np.ndarray | None:
+        if signal is None or signal not in log:
+            return None
+        x = log[signal].reshape(len(log), -1)[:, 0]
+        return x - x[0]
+
+    if isinstance(spec, EnergyBalanceAudit):
+        upper = [
+            (change(spec.stored), "stored change"),
+            (change(spec.supplied), "supplied"),
+            (change(spec.dissipated), "dissipated"),
+        ]
+        lower = [(_monitor(log, name, "residual"), "|residual E - W + D| (J)")]
+    elif isinstance(spec, PassivityAudit):
+        dissipation = _monitor(log, name, "dissipation")
+        parts = [change(signal) for signal in spec.storages()]
+        storage = None if not parts or any(p is None for p in parts) else sum(parts)
+        upper = [(_monitor(log, name, "supplied"), "energy into the port"), (storage, "storage change")]
+        upper.append((dissipation, "implied dissipation"))
+        fall = None if dissipation is None else np.maximum.accumulate(dissipation) - dissipation
+        lower = [(fall, "fall of the implied dissipation (J)")]
+    elif isinstance(spec, InterfaceAudit):
+        injected, first = _monitor(log, name, "injected"), _monitor(log, name, "first_order")
+        upper = [(_monitor(log, name, "received"), "work through the hold"), (injected, "energy the hold injected")]
+        departure = None if injected is None or first is None else np.abs(injected - first)
+        lower = [(departure, "|injected - first-order term| (J)")]
+    elif verdict.kind == "storage" and "series" in verdict.detail:
+        series = verdict.detail["series"]
+        V, ts = np.asarray(series["V"]), np.asarray(series["t"])
+        # V's change and the balance's terms that make it up (controllers.audits), on the upper axes
+        terms = [(ts, np.asarray(y), f"{k} (integral)") for k, y in series.items() if k not in ("t", "V", "residual")]
+        lower = [(ts, np.asarray(series["residual"]), "|balance residual| (J)")] if "residual" in series else []
+        return [(ts, V - V[0], "V - V(0) (eq. 5)"), *terms], lower
+    else:
+        return None
+    return [(t, y, label) for y, label in upper if y is not None], [
+        (t, y, label) for y, label in lower if y is not None
+    ]
+
+
+def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Log, path: Path) -> bool:
+    """An audit's energies, and below, on its own scale, the audited value with its bound and worst window."""
+    curves = _audit_curves(name, verdict, spec, log)
+    if curves is None or not curves[1]:
+        return False
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
-    from .audits import running_integral
-
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    t = log.t
-    kind = verdict.kind
-    if isinstance(spec, EnergyBalanceAudit):
-        E, W, D = (log[s].reshape(len(t), -1)[:, 0] for s in (spec.stored, spec.supplied, spec.dissipated))
-        ax.plot(*envelope(t, E - E[0]), label="stored change")
-        ax.plot(*envelope(t, W - W[0]), label="supplied")
-        ax.plot(*envelope(t, D - D[0]), label="dissipated")
-        ax.plot(*envelope(t, (E - E[0]) - (W - W[0]) + (D - D[0])), label="residual", color="k")
-    elif isinstance(spec, PassivityAudit):
-        detail = verdict.detail
-        e, f = (log[detail[k]].reshape(len(t), -1) for k in ("effort", "flow"))
-        ax.plot(
-            *envelope(t, running_integral(t, float(spec.sign) * np.sum(e * f, axis=1))),
-            label="energy supplied to the port",
-        )
-        ax.axhline(-detail.get("available_J", 0.0), color="r", linestyle="--", label="passivity bound")
-    elif isinstance(spec, InterfaceAudit):
-        from .audits import interface_energy
-
-        injected, work = interface_energy(log, spec)
-        ax.plot(*envelope(t, work), label="work through the hold")
-        ax.plot(*envelope(t, injected), label="energy injected by the hold", color="k")
-    elif kind == "storage" and "series" in verdict.detail:
-        series = verdict.detail["series"]
-        ax.plot(series["t"], series["V"], label="V (eq. 5)")
-    else:
-        plt.close(fig)
-        return
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for t, y, label in curves[0]:
+        top.plot(*envelope(t, y), label=label)
+    rise = verdict.detail.get("largest_rise_window")
+    if rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0:
+        top.axvspan(*rise, color="0.6", alpha=0.3, label=f"largest rise of V, {verdict.detail['largest_rise_J']:.3g} J")
+    # The audited value on a log scale of its own, under its bound: a residual of 1e-7 J is seen
+    # against a 6e-4 J bound, not lost on the energies' 600 J axis.
+    bound = verdict.bound
+    floor = max(bound, 1e-300) * 1e-9
+    for t, y, label in curves[1]:
+        bottom.plot(*envelope(t, np.maximum(np.abs(y), floor)), color="k", label=label)
+    bottom.set_yscale("log")
+    bottom.axhspan(floor, bound, color="g", alpha=0.12)
+    bottom.axhline(bound, color="g", linestyle="--", label=f"bound {bound:.3g} J")
     lo, hi = verdict.window
-    ax.axvspan(
-        lo,
-        max(hi, lo + 1e-3 * (t[-1] - t[0])),
-        color="r" if not verdict.passed else "orange",
-        alpha=0.25,
-        label="worst window",
-    )
-    ax.set_title(f"{case}: {name} ({'pass' if verdict.passed else 'FAIL'})")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("J")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    if verdict.value > 0:
+        width = max(hi - lo, 2e-3 * (log.t[-1] - log.t[0]))  # a single instant still shows
+        color = "orange" if verdict.passed else "r"
+        centre = 0.5 * (lo + hi)
+        bottom.axvspan(centre - width / 2, centre + width / 2, color=color, alpha=0.3, label="worst window")
+    top.set_title(f"{case}: {name}: {verdict.result}")
+    top.set_ylabel("J")
+    bottom.set_ylabel("J")
+    bottom.set_xlabel("t (s)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small", loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+    return True
 
 
-def _audit_section(result: StudyResult, logs: dict[str, Log], plots: Path) -> list[str]:
+def _audit_section(result: StudyResult, logs: dict[str, Log], plots: Path, suffix: str = ".png") -> list[str]:
     if not result.audits:
         return []
     lines = [
         "",
         "## Audits",
         "",
-        "| case | audit | kind | result | worst | tolerance | window (s) |",
-        "|---|---|---|---|---|---|---|",
+        "Each audit passes when its value is within its bound (tolerance x scale), all in J.",
+        "",
+        "| case | audit | kind | result | value (J) | bound (J) | tolerance x scale | window (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     images = []
     for case, verdicts in result.audits.items():
         specs = logs[case].metadata.get("audits", {}) if case in logs else {}
         for name, v in verdicts.items():
             lo, hi = v.window
-            lines.append(
-                f"| {case} | {name} | {v.kind} | {'pass' if v.passed else '**FAIL**'} | "
-                f"{_fmt(v.worst)} | {_fmt(v.tolerance)} | {lo:.4g} to {hi:.4g} |"
-            )
+            result_text = v.result if v.ok else f"**{v.result}**"
+            for i, check in enumerate(v.checks):
+                lines.append(
+                    f"| {case if i == 0 else ''} | {name if i == 0 else ''} | {v.kind if i == 0 else ''} | "
+                    f"{result_text if i == 0 else ''} | {check.value:.4g} | {check.bound:.4g} | "
+                    f"{check.tolerance:.3g} x {check.scale:.4g} {check.what} | {lo:.4g} to {hi:.4g} |"
+                )
+            if v.expect == "fail":
+                lines.append(f"| | | | | | | expected to fail: {v.reason} | |")
             if case in logs and name in specs:
-                path = plots / f"audit_{case}_{name}.png"
-                _audit_plot(case, name, v, audit_spec(name, specs[name]), logs[case], path)
-                if path.exists():
-                    images.append(f"![{case} {name}]({path.relative_to(result.out_dir).as_posix()})")
+                path = plots / f"audit_{case}_{name}{suffix}"
+                if _audit_plot(case, name, v, audit_spec(name, specs[name]), logs[case], path):
+                    images.append(_image(f"{case} {name}", path.relative_to(result.out_dir).as_posix()))
     return lines + [""] + images
 
 
+def _file_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]+", "_", text).strip("_")
+
+
+def _image(alt: str, relative: str) -> str:
+    """The Markdown of a plot: an image, or a link for a PDF (which a page does not show inline)."""
+    return f"[{alt} (PDF)]({relative})" if relative.endswith(".pdf") else f"![{alt}]({relative})"
+
+
 def write_report(study: Study, result: StudyResult) -> Path:
-    """Write ``report.md`` (or ``report.html``) and its plots into the result's folder."""
+    """Write ``report.md`` (or a self-contained ``report.html``) and its plots into the result's folder."""
     out = result.out_dir
     logs = {case: load_log(folder) for case, folder in result.logs.items()}
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
+    suffix = f".{study.report_images}"
+    units = dict(study.report_units)
     images = []
+    for plot in study.report_plots:
+        path = plots / ("plot_" + _file_name(plot.title) + suffix)
+        if _draw(plot.title, list(zip(plot.signals, plot.labels, strict=True)), logs, path, units):
+            images.append((f"{plot.title} ({', '.join(plot.signals)})", path.relative_to(out).as_posix()))
     for signal in _signals_to_plot(study, logs):
-        path = plots / (signal.replace(".", "_").replace("/", "_") + ".png")
-        _plot(signal, logs, path, dict(study.report_units))
-        images.append((signal, path.relative_to(out).as_posix()))
+        path = plots / (_file_name(signal) + suffix)
+        title = f"signal {signal}"
+        if _draw(title, [(signal, signal)], logs, path, units, study.report_limits.get(signal)):
+            images.append((signal, path.relative_to(out).as_posix()))
     for pair in study.report_paths:
-        path = plots / (
-            "path_" + "_".join(p.replace(".", "_").replace("[", "").replace("]", "") for p in pair) + ".png"
-        )
-        if _path_plot(pair, logs, dict(study.report_units), path):
+        path = plots / ("path_" + "_".join(_file_name(p) for p in pair) + suffix)
+        if _path_plot(pair, logs, units, path):
             images.append((f"{pair[1]} against {pair[0]}", path.relative_to(out).as_posix()))
     lines = [
         f"# {study.name}",
@@ -265,20 +396,92 @@ def write_report(study: Study, result: StudyResult) -> Path:
         for comp in study.comparisons:
             definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
             lines.append(f"| {comp.name} | {definition} | {_fmt(result.comparisons.get(comp.name))} |")
-    lines += ["", "## Signals", ""] + [f"![{s}]({p})" for s, p in images]
-    lines += _audit_section(result, logs, plots)
+    lines += ["", "## Signals", ""] + [_image(s, p) for s, p in images]
+    lines += _audit_section(result, logs, plots, suffix)
     lines += ["", "## Versions", "", "```", json.dumps(dict(result.versions), indent=1), "```", ""]
-    text = "\n".join(lines)
     if study.report_format == "md":
         path = out / "report.md"
-        path.write_text(text)
+        path.write_text("\n".join(lines))
         return path
-    body = "\n".join(
-        f"<pre>{html.escape(line)}</pre>"
-        if not line.startswith("![")
-        else f'<img src="{html.escape(line.split("(", 1)[1][:-1])}">'
-        for line in lines
-    )
     path = out / "report.html"
-    path.write_text(f"<!doctype html><meta charset=utf-8><title>{html.escape(study.name)}</title>\n{body}\n")
+    path.write_text(markdown_to_html(lines, study.name, out))
     return path
+
+
+# --- the HTML report: the Markdown above, as one self-contained page -------------
+
+_STYLE = """body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #bbb;padding:.25em .6em;text-align:left}
+th{background:#eee}td{font-variant-numeric:tabular-nums}figure{margin:1em 0}img{max-width:100%}
+pre{background:#f6f6f6;padding:.6em;overflow-x:auto}code{background:#f3f3f3}"""
+
+
+def _inline(text: str) -> str:
+    """``code`` and **bold** of one Markdown line, the rest escaped."""
+    out = []
+    for i, piece in enumerate(text.split("`")):
+        if i % 2:
+            out.append(f"<code>{html.escape(piece)}</code>")
+        else:
+            out.append(re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", html.escape(piece)))
+    return "".join(out)
+
+
+def _embedded(relative: str, out: Path) -> str:
+    """A plot as a data URL, so that the page is one file."""
+    data = (out / relative).read_bytes()
+    kind = {"png": "image/png", "svg": "image/svg+xml"}.get(relative.rsplit(".", 1)[-1], "application/pdf")
+    return f"data:{kind};base64,{base64.b64encode(data).decode('ascii')}"
+
+
+def _table(rows: list[str]) -> str:
+    cells = [[c.strip() for c in row.strip().strip("|").split("|")] for row in rows if not row.startswith("|---")]
+    head = "".join(f"<th>{_inline(c)}</th>" for c in cells[0])
+    body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in cells[1:])
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def markdown_to_html(lines: list[str], title: str, out: Path) -> str:
+    """The report's Markdown (headings, tables, lists, code blocks, images, paragraphs) as one HTML page,
+    its plots embedded."""
+    parts: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        image = re.fullmatch(r"!\[(.*)\]\((.+)\)", line)
+        link = re.fullmatch(r"\[(.*)\]\((.+\.pdf)\)", line)
+        if line.startswith("```"):
+            end = lines.index("```", i + 1)
+            parts.append("<pre>" + html.escape("\n".join(lines[i + 1 : end])) + "</pre>")
+            i = end
+        elif line.startswith("|"):
+            end = i
+            while end < len(lines) and lines[end].startswith("|"):
+                end += 1
+            parts.append(_table(lines[i:end]))
+            i = end - 1
+        elif line.startswith("- "):
+            end = i
+            while end < len(lines) and lines[end].startswith("- "):
+                end += 1
+            parts.append("<ul>" + "".join(f"<li>{_inline(x[2:])}</li>" for x in lines[i:end]) + "</ul>")
+            i = end - 1
+        elif line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            parts.append(f"<h{level}>{_inline(line[level:].strip())}</h{level}>")
+        elif image:
+            alt, src = image.groups()
+            parts.append(
+                f'<figure><img src="{_embedded(src, out)}" alt="{html.escape(alt)}">'
+                f"<figcaption>{html.escape(alt)}</figcaption></figure>"
+            )
+        elif link:
+            parts.append(f'<p><a href="{html.escape(link.group(2))}">{html.escape(link.group(1))}</a></p>')
+        elif line.strip():
+            parts.append(f"<p>{_inline(line)}</p>")
+        i += 1
+    body = "\n".join(parts)
+    return (
+        f'<!doctype html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{_STYLE}</style></head>\n<body>\n{body}\n</body></html>\n"
+    )

@@ -3,8 +3,9 @@
 Each has one ``to_json`` that writes its documented file (``summary.json``
 for a study, ``sweep_run.json`` for a sweep's run) and a ``from_json`` that
 reads it back. The ``summary.json`` contract (other tools rely on it):
-``status`` ("ok", "failed" or "interrupted": Ctrl-C, every case that ran
-kept; a case's may also be "terminated": a block, such as an FMU with its
+``status`` ("ok"; "audit_failed": every case ran, but an audit did not give
+the verdict its study expects; "failed"; or "interrupted": Ctrl-C, every
+case that ran kept; a case's may also be "terminated": a block, such as an FMU with its
 own stop condition, ended it cleanly, ``ended_by`` saying why), ``study`` (path), ``error`` (null or the
 reason), ``sim_time_s``, ``wall_time_s``, ``cases`` (name ->
 :meth:`CaseResult.to_json`), ``metrics`` (the comparisons across cases),
@@ -25,7 +26,8 @@ from .audits import Verdict
 from .errors import CosimError
 from .recorder import Log, load_log
 
-Status = Literal["ok", "failed", "interrupted"]
+AUDIT_FAILED_EXIT = 3  # cosim run and cosim audit: the run is complete, an audit's verdict is not the expected one
+Status = Literal["ok", "audit_failed", "failed", "interrupted"]
 CaseStatus = Literal["ok", "failed", "terminated", "interrupted"]
 
 
@@ -64,7 +66,8 @@ class CaseResult:
     stopped at ``stopped_at_s``, or its metrics or audits could not be
     computed); ``ended_by`` and ``stopped_at_s`` when a block ended it cleanly
     (status "terminated": every row up to ``stopped_at_s`` recorded, metrics
-    and audits computed on them); ``audits_passed`` when the case has audits;
+    and audits computed on them); ``audits_ok`` when the case has audits:
+    whether every one gave the verdict the study expects (``expect``);
     ``profile`` with ``cosim run --profile``.
     """
 
@@ -77,7 +80,7 @@ class CaseResult:
     rows: int = 0
     error: str | None = None
     stopped_at_s: float | None = None
-    audits_passed: bool | None = None
+    audits_ok: bool | None = None
     profile: Mapping[str, Any] | None = None
     ended_by: str | None = None
 
@@ -103,8 +106,8 @@ class CaseResult:
         if self.profile is not None:
             out["profile"] = dict(self.profile)
         out["rows"] = self.rows
-        if self.audits_passed is not None:
-            out["audits_passed"] = self.audits_passed
+        if self.audits_ok is not None:
+            out["audits_ok"] = self.audits_ok
         return out
 
     @classmethod
@@ -146,8 +149,10 @@ class StudyResult:
 
     @property
     def exit_code(self) -> int:
-        """0 ok, 1 the run failed, 2 bad input."""
-        return 0 if self.exception is None else self.exception.exit_code
+        """0 ok, 1 the run failed or was interrupted, 2 bad input, 3 an audit did not give its expected verdict."""
+        if self.exception is not None:
+            return self.exception.exit_code
+        return AUDIT_FAILED_EXIT if self.status == "audit_failed" else 0
 
     def to_json(self) -> dict[str, Any]:
         """``summary.json``'s contents, in the contract's order."""
@@ -214,6 +219,9 @@ class StudyResult:
 
     def assert_ok(self) -> None:
         """Raise AssertionError with the run's error if it did not succeed."""
+        if self.status == "audit_failed":
+            unexpected = [f"{c}: {v.describe()}" for c, vs in self.audits.items() for v in vs.values() if not v.ok]
+            raise AssertionError(f"study {self.study}: audits not as expected: " + " | ".join(unexpected))
         if self.status != "ok":
             raise AssertionError(f"study {self.study} failed: {self.error}")
 
@@ -244,13 +252,13 @@ class SweepRow:
     status: Status = "failed"
     error: str | None = None
     metrics: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # case -> metric -> value
-    audits_passed: Mapping[str, bool | None] = field(default_factory=dict)
+    audits_ok: Mapping[str, bool | None] = field(default_factory=dict)
     comparisons: Mapping[str, Any] = field(default_factory=dict)
     wall_time_s: float = float("nan")
     resumed: bool = False  # found finished in its folder, not run again (not written)
 
     def __post_init__(self) -> None:
-        for name in ("metrics", "audits_passed", "comparisons"):
+        for name in ("metrics", "audits_ok", "comparisons"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
 
     @classmethod
@@ -261,7 +269,7 @@ class SweepRow:
             result.status,
             result.error,
             metrics={name: c.metrics for name, c in result.cases.items()},
-            audits_passed={name: c.audits_passed for name, c in result.cases.items()},
+            audits_ok={name: c.audits_ok for name, c in result.cases.items()},
             comparisons=result.comparisons,
         )
 
@@ -270,7 +278,7 @@ class SweepRow:
         out: dict[str, Any] = {"run_id": self.run_id, "status": self.status, "error": self.error}
         if self.metrics or self.status == "ok":
             out["metrics"] = {c: dict(m) for c, m in self.metrics.items()}
-            out["audits_passed"] = dict(self.audits_passed)
+            out["audits_ok"] = dict(self.audits_ok)
             out["comparisons"] = dict(self.comparisons)
         out["wall_time_s"] = self.wall_time_s
         return out

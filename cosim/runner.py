@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
-from .audits import Verdict, check_audits, run_audits
+from .audits import Verdict, check_audits, monitors_for, run_audits
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, Interrupted, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
 from .fmubuild import build_fmu, find_plant, is_plant_name, load_plant_spec, plant_data_file, source_digest
 from .master import Master, TickProfile, ticks_for
 from .metrics import check_metric_window, compare, compute_metric
+from .monitors import MONITOR_BLOCK
 from .progress import ProgressBar
 from .recorder import Recorder, declared_bonds, holds_log, load_log, select_signals
 from .results import CaseResult, StudyResult
@@ -230,22 +231,70 @@ def build_case(study: Study, case: CaseConfig, fmus: FmuFiles):
     """
     blocks = []
     try:
-        diagram = Diagram()
         for spec in case.blocks:
-            blocks.append(diagram.add(make_block(spec, fmus)))
-        try:
-            for dest, source in case.wires.items():
-                diagram.connect(source, dest)
-            built = diagram.build()
-        except DiagramError as exc:
-            which = f" (case '{case.name}')" if len(study.cases) > 1 else ""
-            raise StudyError(f"{study.path}: wires: {exc}{which}") from None
+            blocks.append(make_block(spec, fmus))
+        built = _wired(study, case, blocks, dict(case.wires))
         _check_case(study, case, built, blocks)
+        monitor = monitors_for(
+            case.audits,
+            built.ports,
+            declared_bonds(built),
+            {b.name: (b.period, b.offset, b.continuous_outputs) for b in blocks},
+        )
+        if monitor is not None:  # the audits' on-line monitor joins the diagram, reading what they audit
+            if monitor.name in {b.name for b in blocks}:
+                raise StudyError(f"{study.path}: a block is named '{monitor.name}', the name of the audits' monitor")
+            blocks.append(monitor)
+            built = _wired(study, case, blocks, dict(case.wires) | monitor.wires())
     except BaseException:
         for block in blocks:
             block.close()
         raise
     return blocks, built
+
+
+def _status(error: CosimError | None, results: dict[str, CaseResult]) -> str:
+    """The study's status: its error's, else ``audit_failed`` when an audit's verdict is not the expected one."""
+    if error is not None:
+        return "interrupted" if isinstance(error, Interrupted) else "failed"
+    return "audit_failed" if any(c.audits_ok is False for c in results.values()) else "ok"
+
+
+def _wired(study: Study, case: CaseConfig, blocks: list, wires: dict[str, str]):
+    """The blocks wired (input -> output) into a built diagram; a wiring error names the study's wires."""
+    diagram = Diagram()
+    try:
+        for block in blocks:
+            diagram.add(block)
+        for dest, source in wires.items():
+            diagram.connect(source, dest)
+        return diagram.build()
+    except DiagramError as exc:
+        which = f" (case '{case.name}')" if len(study.cases) > 1 else ""
+        raise StudyError(f"{study.path}: wires: {exc}{which}") from None
+
+
+def recorded_patterns(case: CaseConfig) -> list[str]:
+    """What a case records: its ``record.signals`` (every signal when empty) and its audits' monitors."""
+    patterns = list(case.record.signals)
+    if patterns:
+        monitored = (n for n, a in case.audits.items() if a.kind in ("energy_balance", "passivity", "interface"))
+        patterns += [f"{MONITOR_BLOCK}.{name}_*" for name in monitored]
+    return patterns
+
+
+def _check_report(study: Study, built) -> None:
+    """The report's plots and limits name signals of the diagram (a typo is refused before the run)."""
+    signals = list(built.slices)
+    for i, plot in enumerate(study.report_plots):
+        for part in (p.strip() for signal in plot.signals for p in signal.split(" - ")):
+            if part not in signals:
+                raise StudyError(
+                    f"{study.path}: report.plots[{i}].signals: no signal '{part}'" + closest(part, signals)
+                )
+    for signal in study.report_limits:
+        if signal not in signals:
+            raise StudyError(f'{study.path}: report.limits."{signal}": no such signal' + closest(signal, signals))
 
 
 def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
@@ -273,8 +322,11 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
             check_metric_window(metric, case.start_time, t_end)
         except StudyError as exc:
             raise StudyError(f"{study.path}: {exc}") from None
+    _check_report(study, built)
     try:
-        check_audits(case.audits, {b.name: b.metadata() for b in blocks}, recorded, declared_bonds(built))
+        check_audits(
+            case.audits, {b.name: b.metadata() for b in blocks}, recorded, declared_bonds(built), list(built.slices)
+        )
     except StudyError as exc:
         raise StudyError(f"{study.path}: case '{case.name}': {exc}") from None
 
@@ -356,7 +408,7 @@ def run_study(
     result = StudyResult(
         study=str(study.path),
         out_dir=out,
-        status="ok" if error is None else "interrupted" if isinstance(error, Interrupted) else "failed",
+        status=_status(error, results),
         error=None if error is None else str(error),
         sim_time_s=sum((c.sim_time_s for c in results.values()), 0.0),
         wall_time_s=time.perf_counter() - wall,
@@ -395,7 +447,7 @@ def log_bytes(case: CaseConfig, built) -> int:
     """An upper estimate of a case's log on disk: its rows times 8 bytes per recorded value (Parquet's
     compression gives some back on smooth signals; none is counted)."""
     rows = ticks_for(case.duration, case.step) // case.record.decimation + 1
-    columns = sum(built.ports[s].size for s in select_signals(built, list(case.record.signals)))
+    columns = sum(built.ports[s].size for s in select_signals(built, recorded_patterns(case)))
     return rows * (ROW_OVERHEAD_BYTES + 8 * columns)
 
 
@@ -497,7 +549,9 @@ def _run_case(
         bar = ProgressBar(case.name) if progress else None
         timings = TickProfile() if profile else None
         record = case.record
-        with Recorder(folder, built, list(record.signals), record.decimation, record.chunk_rows, metadata) as recorder:
+        with Recorder(
+            folder, built, recorded_patterns(case), record.decimation, record.chunk_rows, metadata
+        ) as recorder:
             start = time.perf_counter()
             try:
                 every_firing = n + 1 if check_contract else 0
@@ -523,7 +577,7 @@ def _run_case(
                 fields["metrics"] = {m.name: compute_metric(m, log) for m in case.metrics}
                 if case.audits:
                     verdicts = run_audits(log, case.audits)
-                    fields["audits_passed"] = all(v.passed for v in verdicts.values())
+                    fields["audits_ok"] = all(v.ok for v in verdicts.values())
             except CosimError as exc:  # the case failed, its result and log kept
                 fields.update(status="failed", error=f"metrics and audits: {exc}")
                 error = exc

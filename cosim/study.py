@@ -74,7 +74,16 @@ _METRIC = {
     "target": key(float),
     "band": key(float),
 }
-_REPORT = {"signals": key(list), "format": key(str), "paths": key(list), "units": key(dict)}
+_REPORT = {
+    "signals": key(list),
+    "format": key(str),
+    "paths": key(list),
+    "units": key(dict),
+    "plots": key(list),
+    "limits": key(dict),
+    "images": key(str),
+}
+IMAGE_FORMATS = ("png", "svg", "pdf")
 _TOP = {
     "study": key(dict, required=True),
     "plant": key(dict),
@@ -175,6 +184,15 @@ class Comparison:
 
 
 @dataclass(frozen=True)
+class ReportPlot:
+    """``[[report.plots]]``: signals drawn on shared axes, one per element (``"a.x"`` or ``"a.x - b.y"``)."""
+
+    title: str
+    signals: tuple[str, ...]
+    labels: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Study:
     """A loaded study file."""
 
@@ -189,6 +207,9 @@ class Study:
     report_paths: tuple[tuple[str, str], ...] = ()  # (x, y) signal elements, e.g. ("arm.x[0]", "arm.x[2]")
     report_units: Mapping[str, str] = field(default_factory=dict)  # recorded unit -> shown unit
     extends: tuple[Path, ...] = ()  # the files this one extends, nearest first
+    report_plots: tuple[ReportPlot, ...] = ()
+    report_limits: Mapping[str, tuple[float, ...] | str] = field(default_factory=dict)  # signal -> +-limit
+    report_images: str = "png"
 
     @property
     def folder(self) -> Path:
@@ -393,7 +414,64 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
         settings=settings,
         report_paths=_report_paths(report.get("paths", []), path),
         report_units=MappingProxyType(_report_units(report.get("units", {}), path)),
+        report_plots=_report_plots(report.get("plots", []), path),
+        report_limits=MappingProxyType(_report_limits(report.get("limits", {}), path)),
+        report_images=_report_images(report.get("images", "png"), path),
     )
+
+
+def _report_plots(plots: list, path: Path) -> tuple[ReportPlot, ...]:
+    """``[[report.plots]] title = "...", signals = ["a.x", "b.y - c.z"], labels = [...]``, checked."""
+    out = []
+    for i, entry in enumerate(plots):
+        where = f"{path}: report.plots[{i}]"
+        if not isinstance(entry, dict):
+            raise StudyError(f"{where}: expected a table with title, signals and labels")
+        unknown = set(entry) - {"title", "signals", "labels"}
+        if unknown:
+            raise StudyError(f"{where}.{sorted(unknown)[0]}: unknown key (title, signals, labels)")
+        signals = entry.get("signals")
+        if not (isinstance(signals, list) and signals and all(isinstance(s, str) for s in signals)):
+            raise StudyError(f'{where}.signals: expected a list of signals, e.g. ["reference.e", "a.y - b.y"]')
+        for signal in signals:
+            if len(signal.split(" - ")) > 2 or not all(part.strip() for part in signal.split(" - ")):
+                raise StudyError(f"{where}.signals: {signal!r}: a signal, or the difference of two ('a.x - b.y')")
+        labels = entry.get("labels", signals)
+        if not (isinstance(labels, list) and len(labels) == len(signals) and all(isinstance(x, str) for x in labels)):
+            raise StudyError(f"{where}.labels: expected one label (a string) per signal")
+        title = entry.get("title", ", ".join(signals))
+        if not isinstance(title, str):
+            raise StudyError(f"{where}.title: expected a string")
+        out.append(ReportPlot(title, tuple(signals), tuple(labels)))
+    return tuple(out)
+
+
+def _report_limits(limits: dict, path: Path) -> dict[str, tuple[float, ...] | str]:
+    """``[report] limits = { "plant.tau_m" = "plant.torque_limit" }`` (a block's recorded value or an FMU's
+    parameter) or numbers: +-limit lines."""
+    out: dict[str, tuple[float, ...] | str] = {}
+    for signal, limit in limits.items():
+        numbers = [limit] if isinstance(limit, int | float) and not isinstance(limit, bool) else limit
+        if isinstance(limit, str) and "." in limit:
+            out[signal] = limit
+        elif (
+            isinstance(numbers, list)
+            and numbers
+            and all(isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in numbers)
+        ):
+            out[signal] = tuple(float(x) for x in numbers)
+        else:
+            raise StudyError(
+                f'{path}: report.limits."{signal}": expected a positive number, one per element, or an FMU '
+                f'block\'s parameter ("plant.torque_limit"), got {limit!r}'
+            )
+    return out
+
+
+def _report_images(images: str, path: Path) -> str:
+    if images not in IMAGE_FORMATS:
+        raise StudyError(f"{path}: report.images: expected one of {', '.join(IMAGE_FORMATS)}, got {images!r}")
+    return images
 
 
 def _report_paths(paths: list, path: Path) -> tuple[tuple[str, str], ...]:

@@ -278,7 +278,8 @@ def finished_row(folder: Path, run_id: str) -> SweepRow | None:
         data = json.loads(record.read_text())
     except json.JSONDecodeError:
         return None
-    if not isinstance(data, dict) or data.get("run_id") != run_id or data.get("status") not in ("ok", "failed"):
+    finished = ("ok", "audit_failed", "failed")
+    if not isinstance(data, dict) or data.get("run_id") != run_id or data.get("status") not in finished:
         return None
     return SweepRow.from_json(data, resumed=True)
 
@@ -536,15 +537,19 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status == "ok"]
-    failed = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status != "ok"]
+    # A run whose audits were not as expected still ran: its metrics are plotted, and it is listed.
+    done = ("ok", "audit_failed")
+    ok = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status in done]
+    failed = [(run, rows[run.index]) for run in sweep.runs if run.index in rows and rows[run.index].status not in done]
+    unexpected = [(run, row) for run, row in ok if row.status == "audit_failed"]
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     lines = [
         f"# Sweep of {sweep.study_path.name}",
         "",
         f"{len(sweep.runs)} runs over {', '.join(f'`{k}`' for k in sweep.keys)}: "
-        f"{len(ok)} ok, {len(failed)} failed, {len(sweep.runs) - len(ok) - len(failed)} not run.",
+        f"{len(ok) - len(unexpected)} ok, {len(unexpected)} with audits not as expected, {len(failed)} failed, "
+        f"{len(sweep.runs) - len(ok) - len(failed)} not run.",
         "",
         f"Table: `{TABLE_NAME}.csv`, `{TABLE_NAME}.parquet`.",
         "",
@@ -552,6 +557,12 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
     if failed:
         lines += ["## Failed runs", ""]
         lines += [f"- run {run.index} ({', '.join(run.setting_texts())}): {row.error}" for run, row in failed]
+        lines.append("")
+    if unexpected:
+        lines += ["## Runs whose audits were not as expected", ""]
+        for run, row in unexpected:
+            cases = ", ".join(c for c, passed in row.audits_ok.items() if passed is False)
+            lines.append(f"- run {run.index} ({', '.join(run.setting_texts())}): case(s) {cases}")
         lines.append("")
     numeric = [k for k in sweep.keys if all(isinstance(dict(run.settings)[k], int | float) for run, _ in ok) and ok]
     cases = list(dict.fromkeys(c for _, row in ok for c in row.metrics))

@@ -88,6 +88,14 @@ def ball_fmu(_private_fmu_cache):
 
 
 @pytest.fixture(scope="session")
+def wall_fmu(_private_fmu_cache):
+    """A mass on a penalty wall whose ``defect`` makes the wall return more energy than it stored (FMI 3.0)."""
+    from cosim.fmubuild import build_fmu
+
+    return build_fmu(TEST_FMUS / "wall", 3)
+
+
+@pytest.fixture(scope="session")
 def stiff_fmu(_private_fmu_cache):
     """A stiff linear chain offering model exchange and co-simulation, FMI 2.0 and 3.0."""
     from cosim.fmubuild import build_fmu

@@ -57,18 +57,18 @@ class Raiser(Block):
 
 
 class ActiveDamper(Block):
-    """A force ``c v`` along the velocity from time ``on``: negative damping, an active element."""
+    """A force (or torque) ``c v`` along the velocity from time ``on``: negative damping, an active element."""
 
     feedthrough = True
 
-    def __init__(self, name, c=1.0, on=0.0, **kw):
+    def __init__(self, name, c=1.0, on=0.0, size=1, unit_in="m/s", unit_out="N", **kw):
         super().__init__(name, **kw)
         self.c, self.on = c, on
-        self.inputs = (Port("v", unit="m/s"),)
-        self.outputs = (Port("f", unit="N", role="effort"),)
+        self.inputs = (Port("v", size, unit=unit_in),)
+        self.outputs = (Port("f", size, unit=unit_out, role="effort"),)
 
     def output(self, t, u, y):
-        y.f[0] = self.c * u.v[0] if t >= self.on else 0.0
+        y.f[:] = self.c * u.v if t >= self.on else 0.0
 
 
 def initial_outputs(fmu, parameters, tau_m):
@@ -100,3 +100,23 @@ def lossless(n):
         motor_viscous=[0.0] * n,
         cable_damping=[0.0] * n,
     )
+
+
+class LateHold(Block):
+    """A defective hold: passes its input on one master tick late (the plant gets each value late)."""
+
+    feedthrough = False
+
+    def __init__(self, name, unit="", **kw):
+        super().__init__(name, **kw)
+        self.inputs = (Port("u", unit=unit),)
+        self.outputs = (Port("y", unit=unit),)
+
+    def reset(self, ctx):
+        self._held = 0.0
+
+    def output(self, t, u, y):
+        y.y[0] = self._held
+
+    def update(self, t, u):
+        self._held = float(u.u[0])

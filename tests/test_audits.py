@@ -78,7 +78,8 @@ def test_passive_plant_with_pd_passes_every_audit(cosim_run):
     verdicts = result.audits["pd"]
     assert set(verdicts) == {"plant_energy", "plant_passivity", "force_interface"}
     assert all(v.passed for v in verdicts.values()), verdicts
-    assert verdicts["plant_energy"].detail["recomputed_work_relative_gap"] < 1e-12
+    recomputed = verdicts["plant_energy"].checks[1]  # the work from the held force and the displacement
+    assert recomputed.value < 1e-12 * recomputed.scale
 
 
 def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_path):
@@ -92,7 +93,7 @@ def test_an_active_element_fails_passivity_in_the_window_it_was_switched_on(tmp_
     assert not element.passed
     start, end = element.window
     assert start <= 1.0 + 1e-9 and end > 1.0  # the window contains the switch-on
-    assert element.worst < -1e-3
+    assert element.value > 1e-3 and element.unit == "J"  # the energy it gave beyond what it holds (nothing)
 
 
 @pytest.mark.slow
@@ -115,7 +116,7 @@ def test_interface_energy_shrinks_linearly_with_the_controller_period(tmp_path):
             load_study(STUDIES / "msd_pd.toml", settings), tmp_path / f"p{p}", ["pd"], progress=False, report=False
         )
         assert run.error is None, run.error
-        injected.append(abs(run.audits["pd"]["force_interface"].worst))
+        injected.append(abs(run.audits["pd"]["force_interface"].detail["injected_J"]))
     order = np.polyfit(np.log(periods), np.log(injected), 1)[0]
     assert 0.8 < order < 1.3, (injected, order)  # a zero-order hold: first order in the period
 
@@ -129,7 +130,7 @@ def test_cosim_audit_recomputes_the_same_verdicts_from_the_logs(tmp_path):
         again = {k: v.as_dict() for k, v in run_audits(log, log.metadata["audits"]).items()}
         assert json.loads(json.dumps(again)) == {k: v.as_dict() for k, v in recorded[case].items()}
     done = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True, cwd=ROOT)
-    assert done.returncode == (0 if all(v.passed for c in recorded.values() for v in c.values()) else 1)
+    assert done.returncode == (0 if all(v.ok for c in recorded.values() for v in c.values()) else 3)
     assert "plant_passivity" in done.stdout and "force_interface" in done.stdout
     empty = subprocess.run(
         [sys.executable, "-m", "cosim", "audit", str(tmp_path)], capture_output=True, text=True, cwd=ROOT
@@ -159,7 +160,7 @@ def test_an_audit_spec_holds_its_defaults_and_gives_back_the_table_as_written():
 
     table = {"kind": "passivity", "tolerance": 1, "bond": "plant.F"}
     spec = audit_spec("p", table)
-    assert isinstance(spec, PassivityAudit) and spec.sign == 1.0 and spec.stored_minimum == 0.0
+    assert isinstance(spec, PassivityAudit) and spec.sign == 1.0 and spec.stored is None
     assert spec.table() == table and list(spec.table()) == list(table)  # what the log records, in order
     assert audit_spec("p", spec.table()) == spec
 
@@ -286,3 +287,320 @@ def test_the_storage_audit_keys_are_checked_before_the_run(tmp_path):
         run = run_study(load_study(study, settings), tmp_path / str(i), progress=False, report=False)
         assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
         assert run.cases == {}
+
+
+WALL = """
+[study]
+duration = 0.2
+step = 1e-4
+
+[plant]
+fmu = "{fmu}"
+parameters = {{ defect = {defect} }}
+
+[blocks.none]
+type = "Constant"
+parameters = {{ value = 0.0, unit = "N" }}
+
+[wires]
+"plant.F" = "none.y"
+
+[record]
+decimation = {decimation}
+
+[audits.plant_energy]
+kind = "energy_balance"
+stored = "plant.E"
+supplied = "plant.W"
+dissipated = "plant.D"
+tolerance = 1e-6
+
+[audits.wall_passivity]       # the wall's port: the mass's force on it with the mass's velocity
+kind = "passivity"
+bond = "plant.F_wall"
+stored = "plant.E_wall"
+"""
+
+
+def _wall(tmp_path, wall_fmu, defect: float, decimation: int = 1):
+    path = tmp_path / f"wall_{defect}_{decimation}.toml"
+    path.write_text(WALL.format(fmu=wall_fmu.as_posix(), defect=defect, decimation=decimation))
+    run = run_study(load_study(path), tmp_path / path.stem, progress=False, report=False)
+    assert run.error is None, run.error
+    return run.audits["default"], load_log(tmp_path / path.stem / "default" / "log")
+
+
+def test_a_wall_that_returns_more_than_it_stored_fails_its_port_passivity(tmp_path, wall_fmu):
+    """The contact's dissipation inequality over every window: a passive wall passes to integration
+    accuracy; a spring 20 % stiffer on the way out (the plant's own books still balance) fails, in the
+    window of the rebound, by about what it returned beyond its spring's energy. Over the whole bounce
+    the defective wall still took energy (its damper): a bound on the running total, the audit's
+    earlier form, passed it."""
+    passive, log = _wall(tmp_path, wall_fmu, 0.0)
+    assert log["plant.x"].max() > 0.005  # it did hit the wall, deeply
+    assert passive["plant_energy"].passed and passive["wall_passivity"].passed, passive
+    assert passive["wall_passivity"].value < 1e-9 * passive["wall_passivity"].scale + 1e-12
+    defective, log = _wall(tmp_path, wall_fmu, 0.2)
+    assert defective["plant_energy"].passed  # its books close: the balance cannot see this defect
+    verdict = defective["wall_passivity"]
+    assert not verdict.passed and verdict.unit == "J"
+    taken = log["plant.D"].ravel()  # what the wall took beyond its spring, by its own books
+    returned = np.max(np.maximum.accumulate(taken) - taken)  # what it gave back of that
+    assert taken[-1] > 10 * returned  # on the whole, it took energy
+    assert verdict.value == pytest.approx(returned, rel=1e-3)
+    lo, hi = verdict.window
+    x = log["plant.x"].ravel()
+    inside = log.t[x > 0]
+    assert inside[0] <= lo < hi <= inside[-1] + 2e-4  # within the contact
+
+
+def test_verdicts_do_not_depend_on_the_logging_rate(tmp_path, wall_fmu):
+    """The monitors integrate at the master's rate: a log at every tick and one at every 50th give the
+    same verdicts, figure for figure."""
+    fine, _ = _wall(tmp_path, wall_fmu, 0.2, decimation=1)
+    coarse, _ = _wall(tmp_path, wall_fmu, 0.2, decimation=50)
+    for name in fine:
+        assert fine[name].checks == coarse[name].checks, name
+        assert fine[name].window == coarse[name].window
+
+
+LATE = """
+[study]
+duration = 4.0
+step = 0.001
+
+[plant]
+fmu = "msd"
+
+[blocks.reference]
+type = "Sine"
+parameters = { amplitude = 0.1, frequency = 0.5, unit = "m" }
+
+[blocks.controller]
+type = "PID"
+period = 2
+parameters = { kp = 400.0, kd = 0.0, unit_in = "m", unit_out = "N" }
+
+[blocks.hold]
+type = "tests.helpers:LateHold"
+parameters = { unit = "N" }
+
+[wires]
+"controller.r" = "reference.y"
+"controller.y" = "plant.x"
+"hold.u" = "controller.u"
+"plant.F" = "WIRED"
+
+[audits.force_interface]      # the plant's own work: it sees what the hold really delivered
+kind = "interface"
+effort = "controller.u"
+flow = "plant.v"
+supplied = "plant.W"
+"""
+
+
+@pytest.mark.parametrize("late", [False, True])
+def test_a_late_hold_injects_more_than_a_zero_order_hold_and_fails_the_interface_audit(tmp_path, late):
+    """A correct 500 Hz hold of a P controller injects energy (about half the loop's work) but no more
+    than its first-order term says: it passes. The same hold switching one master tick (1 ms) late
+    injects about twice that: it fails, bound to a tenth of the first-order term."""
+    path = tmp_path / "late.toml"
+    path.write_text(LATE.replace("WIRED", "hold.y" if late else "controller.u"))
+    run = run_study(load_study(path), tmp_path / "out", progress=False, report=False)
+    assert run.error is None, run.error
+    verdict = run.audits["default"]["force_interface"]
+    assert verdict.detail["injected_relative_to_work"] > 0.2  # either way the hold feeds the loop
+    if late:
+        assert not verdict.passed and verdict.value > 0.5 * verdict.scale, verdict.describe()
+    else:
+        assert verdict.passed and verdict.value < 0.01 * verdict.scale, verdict.describe()
+
+
+EXPECTED = ACTIVE.replace(
+    "sign = -1.0\n", 'sign = -1.0\nexpect = "fail"\nreason = "the active damper feeds the loop on purpose"\n'
+)
+
+
+def test_an_expected_failure_keeps_the_run_ok_and_an_unexpected_one_makes_it_audit_failed(tmp_path):
+    """One verdict, one meaning: the console line, summary.json and cosim audit say the same, and a
+    verdict the study does not expect is status audit_failed, exit code 3, for cosim run and cosim audit."""
+    for name, text, status, code in (
+        ("expected", EXPECTED, "ok", 0),
+        ("unexpected", ACTIVE, "audit_failed", 3),
+        ("stale", EXPECTED.replace("c = 3.0", "c = -3.0"), "audit_failed", 3),  # a damper now: it passes
+    ):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        out = tmp_path / name
+        done = subprocess.run(
+            [sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
+        assert done.returncode == code, (name, done.stdout, done.stderr)
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == status
+        verdict = summary["audits"]["default"]["element_passivity"]
+        assert verdict["ok"] == (status == "ok") and summary["cases"]["default"]["audits_ok"] == (status == "ok")
+        assert verdict["unit"] == "J" and verdict["bound"] == pytest.approx(verdict["tolerance"] * verdict["scale"])
+        line = next(x for x in done.stdout.splitlines() if "element_passivity" in x)
+        again = subprocess.run([sys.executable, "-m", "cosim", "audit", str(out)], capture_output=True, text=True)
+        assert again.returncode == code
+        assert line.strip().removeprefix("audit ") in again.stdout  # the same words and figures
+    assert "fail (expected)" in line or "PASS (expected to fail)" in line
+
+
+def test_an_expected_failure_needs_its_reason(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(ACTIVE.replace("sign = -1.0\n", 'sign = -1.0\nexpect = "fail"\n'))
+    with pytest.raises(StudyError, match=r'audits.element_passivity.reason: required with expect = "fail"'):
+        load_study(path)
+    path.write_text(ACTIVE.replace("sign = -1.0\n", 'sign = -1.0\nexpect = "maybe"\n'))
+    with pytest.raises(StudyError, match=r'audits.element_passivity.expect: "pass" or "fail"'):
+        load_study(path)
+    path.write_text(
+        ACTIVE.replace(
+            'flow = "plant.v"\nstored = "plant.E"\n', 'flow = "plant.v"\nstored = "plant.E"\nstored_minimum = -1.0\n'
+        )
+    )
+    with pytest.raises(StudyError, match=r"audits.plant_passivity.stored_minimum: no longer a key"):
+        load_study(path)
+
+
+def _wam(tmp_path, name: str, settings: list[str], wires: str = ""):
+    """studies/wam_pd_sine.toml for 2 s, with ``settings`` and extra blocks and wires."""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'[study]\nextends = "{(STUDIES / "wam_pd_sine.toml").as_posix()}"\nduration = 2.0\n{wires}')
+    run = run_study(load_study(path, settings), tmp_path / name, progress=False, report=False)
+    assert run.error is None, run.error
+    return run.audits["default"]
+
+
+def _negative_damper(c: float, on: float, velocity: str, torque: str, into: str) -> str:
+    """Study tables adding a negative damper ``c velocity`` (4 joints, from ``on``) to ``torque``, fed ``into``."""
+    return f"""
+[blocks.active]
+type = "tests.helpers:ActiveDamper"
+parameters = {{ c = {c}, on = {on}, size = 4, unit_in = "rad/s", unit_out = "N.m" }}
+
+[blocks.total]
+type = "Sum"
+parameters = {{ signs = [1.0, 1.0], size = 4, unit = "N.m" }}
+
+[wires]
+"active.v" = "{velocity}"
+"total.u0" = "{torque}"
+"total.u1" = "active.f"
+"{into}" = "total.y"
+"""
+
+
+# an element that feeds energy in through the motor port: a negative damper on the motor velocities
+ACTIVE_MOTORS = (
+    _negative_damper(0.002, 1.0, "plant.omega_m", "motors.tau_m", "plant.tau_cmd")
+    + """
+[audits.torque_interface]
+enabled = false
+
+[audits.element_passivity]    # the element delivers f . omega_m to the plant: it receives -f . omega_m
+kind = "passivity"
+effort = "active.f"
+flow = "plant.omega_m"
+sign = -1.0
+"""
+)
+
+
+def test_an_element_that_feeds_the_wam_through_its_motor_port_fails_on_its_side(tmp_path):
+    """A negative damper on the motor velocities, switched on at 1 s beside the P.D.: the plant's port
+    stays passive (it is the plant's property), the element's own side fails, with the energy it fed in."""
+    verdicts = _wam(tmp_path, "active", [], ACTIVE_MOTORS)
+    assert verdicts["plant_energy"].passed and verdicts["motor_port_passivity"].passed
+    element = verdicts["element_passivity"]
+    assert not element.passed and element.window[0] == pytest.approx(1.0, abs=1e-3)
+    # It fed in what a damper c omega^2 would have taken, at least a joule in one second.
+    assert element.value > 1.0 and element.value == pytest.approx(element.detail["supplied_end_J"] * -1, rel=1e-9)
+
+
+def test_the_wam_audits_give_the_same_verdicts_logged_at_4_khz_and_at_500_hz(tmp_path):
+    """The monitors integrate at the master's 4 kHz: a log of every tick and one of every 8th (where
+    500 Hz samples alias the torque ripple) give the same figures for every audit."""
+    fine = _wam(tmp_path, "fine", ["record.decimation=1"])
+    coarse = _wam(tmp_path, "coarse", ["record.decimation=8"])
+    assert set(fine) == {"plant_energy", "motor_port_passivity", "torque_interface"}
+    for name in fine:
+        assert fine[name].checks == coarse[name].checks, name
+        assert fine[name].window == coarse[name].window, name
+
+
+@pytest.mark.slow
+def test_the_storage_balance_closes_on_the_full_plant_and_says_what_moved_v(tmp_path):
+    """Figure 5's adaptive case for 2 s: V's change is the sum of the balance's terms to integration
+    accuracy, and the terms say why the P.D.'s dissipation of the links' s does not happen: the loop
+    sees the motor side (the measurement term gives back nearly all of it)."""
+    run = run_study(
+        load_study(STUDIES / "fig5_joint_sine.toml", ["study.duration=2.0"]),
+        tmp_path,
+        ["adaptive"],
+        progress=False,
+        report=False,
+    )
+    assert run.error is None, run.error
+    verdict = run.audits["adaptive"]["lyapunov"]
+    assert verdict.passed and verdict.value < 1e-5 * verdict.scale, verdict.describe()
+    terms = verdict.detail["terms_J"]
+    assert set(terms) == {"kd", "friction", "plant", "controller", "measurement", "adaptation"}
+    assert terms["kd"] < -10.0 and terms["measurement"] > 0.9 * -terms["kd"]
+    change = verdict.detail["V_end"] - verdict.detail["V0"]
+    assert sum(terms.values()) == pytest.approx(change, abs=1e-5 * verdict.scale)
+
+
+# an active term beside eq. 6: a negative damper on the joint velocities, added to the commanded torque
+ACTIVE_JOINTS = _negative_damper(5.0, 0.5, "plant.qd", "pd.tau", "motors.tau")
+
+
+def test_an_active_term_in_the_controller_shows_in_the_balance_as_the_controllers_power(tmp_path):
+    """On the proof's setting (tests/studies/lyapunov_rigid.toml), a negative damper added to the
+    commanded torque after 0.5 s: V rises (the rise check fails) and the balance, still closed, puts
+    the rise on the plant's side of the command (the torque the plant got is not the P.D.'s), beside
+    the element's own passivity audit, which fails with the energy it fed in."""
+    path = tmp_path / "active.toml"
+    body = f'[study]\nextends = "{(TEST_STUDIES / "lyapunov_rigid.toml").as_posix()}"\n'
+    audit = '\n[audits.element]\nkind = "passivity"\neffort = "active.f"\nflow = "plant.qd"\nsign = -1.0\n'
+    path.write_text(body + ACTIVE_JOINTS + audit)
+    run = run_study(load_study(path), tmp_path / "out", progress=False, report=False)
+    assert run.error is None, run.error
+    verdict, element = run.audits["default"]["lyapunov"], run.audits["default"]["element"]
+    assert [c.passed for c in verdict.checks] == [True, False, True], verdict.describe()  # closed; V rose
+    assert verdict.window[0] >= 0.5 - 1e-3 and not element.passed and element.value > 1.0
+    rise = verdict.detail["terms_over_largest_rise_J"]
+    assert max(rise, key=rise.get) == "plant" and rise["plant"] > verdict.detail["largest_rise_J"], rise
+
+
+@pytest.mark.slow
+def test_the_storage_balance_fails_on_a_plant_whose_ground_truth_does_not_hang_together(cosim_run):
+    """The balance's closure is an identity of the model for a consistent motion, so it checks the
+    ground truth it is built on: the same log with the plant's accelerations 2 % off (as a plant whose
+    qdd output lagged or was mis-scaled would report them) no longer closes; and with a Lambda the loop
+    did not run with, eq. 35's check fails."""
+    import pyarrow as pa
+
+    from controllers.audits import slotine_li_storage
+    from cosim.recorder import Log
+
+    result = cosim_run(TEST_STUDIES / "lyapunov_rigid.toml")
+    log = result.log("default")
+    spec = dict(log.metadata["audits"]["lyapunov"])
+    good = slotine_li_storage(log, "lyapunov", spec)
+    assert good.passed and good.checks[0].value < 0.2 * good.checks[0].bound, good.describe()
+    table = log._table
+    for i in range(4):
+        column = f"plant.qdd[{i}]"
+        table = table.set_column(table.column_names.index(column), column, pa.compute.multiply(table[column], 1.02))
+    skewed = slotine_li_storage(Log(table, log.metadata), "lyapunov", spec)
+    assert not skewed.checks[0].passed, skewed.describe()
+    stale = json.loads(json.dumps(log.metadata))
+    stale["blocks"]["reference"]["lambda"] = [45.0, 62.5, 30.0, 100.0]  # half the loop's
+    wrong = slotine_li_storage(Log(log._table, stale), "lyapunov", spec)
+    assert wrong.checks[0].passed and not wrong.checks[2].passed, wrong.describe()

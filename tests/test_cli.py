@@ -27,9 +27,9 @@ def test_run_writes_summary_logs_and_report(tmp_path):
     done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--set", "study.duration=3.0")
     assert done.returncode == 0, done.stderr
     assert "improvement = " in done.stdout
-    # each case's verdicts, a failure with its figures (the P case takes work from the hold, as the study says)
-    assert "  audits: plant_energy pass, plant_passivity pass, force_interface FAIL (worst " in done.stdout
-    assert "  audits: plant_energy pass, plant_passivity pass, force_interface pass" in done.stdout
+    # each case's verdicts with their figures, value and bound in joules
+    lines = [line for line in done.stdout.splitlines() if line.startswith("  audit ")]
+    assert len(lines) == 6 and all(" pass: " in line and " J <= " in line for line in lines), lines
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert {"status", "study", "error", "sim_time_s", "wall_time_s", "cases", "metrics", "audits"} <= set(summary)
     assert summary["status"] == "ok" and summary["error"] is None

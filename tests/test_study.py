@@ -229,7 +229,8 @@ def test_html_report(tmp_path):
     text = BASE + '\n[report]\nformat = "html"\nsignals = ["plant.x"]\n'
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     page = (tmp_path / "out" / "report.html").read_text()
-    assert run.error is None and '<img src="plots/plant_x.png">' in page
+    assert run.error is None and '<img src="data:image/png;base64,' in page  # embedded: one file
+    assert "<figcaption>plant.x</figcaption>" in page and "<table>" in page and "<pre>| case" not in page
 
 
 def test_metric_windows_and_report_options_are_checked(tmp_path):

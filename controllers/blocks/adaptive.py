@@ -176,6 +176,10 @@ class JointReference(Block):
             self._history[self._slot] = self._latest
             self._slot = (self._slot + 1) % self.window
 
+    def metadata(self) -> dict:
+        """Adds Lambda: the storage audit forms the true s = (qd - qd_d) + Lambda (q - q_d) with it."""
+        return {**super().metadata(), "lambda": self.lam.tolist()}
+
 
 @njit(cache=True)
 def _reference(

@@ -152,6 +152,8 @@ class FmuBlock(Block):
     # into the FMU in output: filled anew each firing, not state.
     output_cache = ("_in_buffer", "_in_copies")
 
+    continuous_outputs = True  # samples of the model's continuous-time outputs
+
     def __init__(
         self,
         name: str,
