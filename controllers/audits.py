@@ -17,7 +17,11 @@ Its change is the sum of these powers (J/s), each integrated along the run:
   torque commanded: ``tau_J`` is the torque the rigid model needs for the
   motion the plant made (inverse dynamics of q, qd, qdd), so this holds the
   current loop, ripple, saturation, cables and the plant's friction beyond
-  the model;
+  the model. When the plant's applied motor torques are logged
+  (``plant.tau_m``) it is split in two: ``actuator``, those torques
+  referred to the joints against the command (saturation, current loop,
+  ripple), and ``transmission``, the model's torque for the motion against
+  them (cables, the rotors behind them, friction beyond the model);
 - ``measurement``: ``s^T (tau_seen - (Y a_hat - K_D s))``, eq. 6 at the
   signals the loop read (the adaptive block's and the P.D.'s inputs, found
   from the wiring the log records) against eq. 6 at the true ones: the
@@ -240,6 +244,9 @@ def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
     if kd.size != tree.n or lam.size != tree.n:
         raise StudyError(f"audits.{name}: K_D and Lambda need {tree.n} values each for this robot")
     terms = _storage_terms(log, options, tree, a_true, P, meta, kd, lam)
+    applied = f"{options.plant}.tau_m"
+    if applied in log and getattr(robot_model, "j2mt", None) is not None:  # the plant's part split in two
+        terms |= _plant_split(log, options, terms, np.asarray(robot_model.j2mt, dtype=float), applied)
     return _storage_verdict(name, log.t, terms, options)
 
 
@@ -299,9 +306,16 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[st
     def dot(torque: np.ndarray) -> np.ndarray:
         return np.einsum("ki,ki->k", s, torque)
 
-    joint = held(tau_joint, slice(1, None)) if _applies_at_once(log, options.plant) else smooth(dot(tau_joint))
+    at_once = _applies_at_once(log, options.plant)
+    joint = held(tau_joint, slice(1, None)) if at_once else smooth(dot(tau_joint))
     command = held(tau_cmd, slice(None, -1))
     out = {
+        "_held": held,  # the quadratures, for the plant's split
+        "_smooth": smooth,
+        "_dot": dot,
+        "_at_once": at_once,
+        "_joint": joint,
+        "_command": command,
         "kinetic": kinetic,
         "parameter": parameter,
         "kd": smooth(-np.einsum("ki,i,ki->k", s, kd, s)),
@@ -315,6 +329,18 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[st
         out["measurement"] = smooth(dot(seen)) - smooth(dot(tau_law))
         out["controller"] = command - smooth(dot(seen))
     return out
+
+
+def _plant_split(log: Log, options, terms: dict, j2mt: np.ndarray, applied: str) -> dict[str, np.ndarray]:
+    """The plant's term in two: ``actuator``, the motor torques the plant applied (after saturation,
+    current loop and ripple) referred to the joints (``tau = j2mt^-1 tau_m``) against the command, and
+    ``transmission``, the model's torque for the motion made against those (cables, the rotors behind
+    them, the plant's friction beyond the model)."""
+    motors = log[applied].reshape(len(log), -1)
+    at_joints = np.linalg.solve(j2mt, motors.T).T
+    held, smooth, dot = terms["_held"], terms["_smooth"], terms["_dot"]
+    delivered = held(at_joints, slice(1, None)) if terms["_at_once"] else smooth(dot(at_joints))
+    return {"actuator": delivered - terms["_command"], "transmission": terms["_joint"] - delivered}
 
 
 def _law_as_seen(log: Log, options, Y, a_hat: np.ndarray, kd: np.ndarray) -> np.ndarray | None:
@@ -343,7 +369,8 @@ def _friction_entries(model: CompiledSlotineLi) -> np.ndarray:
 def _storage_verdict(name: str, t: np.ndarray, terms: dict[str, np.ndarray], options) -> Verdict:
     """The balance's checks and the detail that explains V's course."""
     V = terms["kinetic"] + terms["parameter"]
-    powers = ("kd", "friction", "plant", "controller") + (("measurement",) if "measurement" in terms else ())
+    plant = ("actuator", "transmission") if "actuator" in terms else ("plant",)
+    powers = ("kd", "friction", *plant, "controller") + (("measurement",) if "measurement" in terms else ())
     integral = {k: terms[k] for k in (*powers, "Ya_tilde")}
     adaptation = (terms["parameter"] - terms["parameter"][0]) + integral["Ya_tilde"]
     kinetic_change = terms["kinetic"] - terms["kinetic"][0]

@@ -296,7 +296,7 @@ step = 1e-4
 
 [plant]
 fmu = "{fmu}"
-parameters = {{ defect = {defect} }}
+parameters = {{ defect = {defect}, naive_books = {naive} }}
 
 [blocks.none]
 type = "Constant"
@@ -322,9 +322,9 @@ stored = "plant.E_wall"
 """
 
 
-def _wall(tmp_path, wall_fmu, defect: float, decimation: int = 1):
-    path = tmp_path / f"wall_{defect}_{decimation}.toml"
-    path.write_text(WALL.format(fmu=wall_fmu.as_posix(), defect=defect, decimation=decimation))
+def _wall(tmp_path, wall_fmu, defect: float, decimation: int = 1, naive: int = 0):
+    path = tmp_path / f"wall_{defect}_{decimation}_{naive}.toml"
+    path.write_text(WALL.format(fmu=wall_fmu.as_posix(), defect=defect, decimation=decimation, naive=naive))
     run = run_study(load_study(path), tmp_path / path.stem, progress=False, report=False)
     assert run.error is None, run.error
     return run.audits["default"], load_log(tmp_path / path.stem / "default" / "log")
@@ -352,6 +352,16 @@ def test_a_wall_that_returns_more_than_it_stored_fails_its_port_passivity(tmp_pa
     x = log["plant.x"].ravel()
     inside = log.t[x > 0]
     assert inside[0] <= lo < hi <= inside[-1] + 2e-4  # within the contact
+
+
+def test_a_wall_whose_books_miss_its_defect_fails_the_energy_balance(tmp_path, wall_fmu):
+    """The energy balance checks a plant's books: the defective wall booking only its damper's c v^2
+    as dissipated (not the energy its spring returned beyond what it stored) fails by far, where with
+    its books right it passed (test above)."""
+    naive, _ = _wall(tmp_path, wall_fmu, 0.2, naive=1)
+    verdict = naive["plant_energy"]
+    assert not verdict.passed and verdict.value > 100 * verdict.bound, verdict.describe()
+    assert not naive["wall_passivity"].passed  # the port sees it whatever the books say
 
 
 def test_verdicts_do_not_depend_on_the_logging_rate(tmp_path, wall_fmu):
@@ -550,7 +560,7 @@ def test_the_storage_balance_closes_on_the_full_plant_and_says_what_moved_v(tmp_
     verdict = run.audits["adaptive"]["lyapunov"]
     assert verdict.passed and verdict.value < 1e-5 * verdict.scale, verdict.describe()
     terms = verdict.detail["terms_J"]
-    assert set(terms) == {"kd", "friction", "plant", "controller", "measurement", "adaptation"}
+    assert set(terms) == {"kd", "friction", "actuator", "transmission", "controller", "measurement", "adaptation"}
     assert terms["kd"] < -10.0 and terms["measurement"] > 0.9 * -terms["kd"]
     change = verdict.detail["V_end"] - verdict.detail["V0"]
     assert sum(terms.values()) == pytest.approx(change, abs=1e-5 * verdict.scale)

@@ -37,7 +37,10 @@ void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *
     dx[X] = x[V];
     dx[V] = (r[VR_F] - f) / r[VR_m];
     dx[WORK] = r[VR_F] * x[V];
-    dx[TAKEN] = f * x[V] - r[VR_k] * depth * x[V]; /* power into the wall less its spring's */
+    if (r[VR_naive_books] != 0.0) /* what the damper alone would dissipate */
+        dx[TAKEN] = f > 0.0 ? r[VR_c] * x[V] * x[V] : 0.0;
+    else /* power into the wall less its spring's */
+        dx[TAKEN] = f * x[V] - r[VR_k] * depth * x[V];
 }
 
 cm_status cm_model_outputs(cm_instance *inst) {
