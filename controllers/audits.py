@@ -243,14 +243,12 @@ def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
     lam = np.asarray(blocks[options.reference]["lambda"], dtype=float)
     if kd.size != tree.n or lam.size != tree.n:
         raise StudyError(f"audits.{name}: K_D and Lambda need {tree.n} values each for this robot")
-    terms = _storage_terms(log, options, tree, a_true, P, meta, kd, lam)
-    applied = f"{options.plant}.tau_m"
-    if applied in log and getattr(robot_model, "j2mt", None) is not None:  # the plant's part split in two
-        terms |= _plant_split(log, options, terms, np.asarray(robot_model.j2mt, dtype=float), applied)
+    j2mt = getattr(robot_model, "j2mt", None)
+    terms = _storage_terms(log, options, tree, a_true, P, meta, kd, lam, None if j2mt is None else np.asarray(j2mt))
     return _storage_verdict(name, log.t, terms, options)
 
 
-def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[str, np.ndarray]:
+def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam, j2mt) -> dict[str, np.ndarray]:
     """Per logged row: V's two parts, and each term of the balance integrated from the start (J).
 
     The torques held over each hold (the P.D.'s command, logged when it is
@@ -307,15 +305,13 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[st
         return np.einsum("ki,ki->k", s, torque)
 
     at_once = _applies_at_once(log, options.plant)
-    joint = held(tau_joint, slice(1, None)) if at_once else smooth(dot(tau_joint))
+
+    def delivered(torque: np.ndarray) -> np.ndarray:  # a torque the plant produces, by its nature
+        return held(torque, slice(1, None)) if at_once else smooth(dot(torque))
+
+    joint = delivered(tau_joint)
     command = held(tau_cmd, slice(None, -1))
     out = {
-        "_held": held,  # the quadratures, for the plant's split
-        "_smooth": smooth,
-        "_dot": dot,
-        "_at_once": at_once,
-        "_joint": joint,
-        "_command": command,
         "kinetic": kinetic,
         "parameter": parameter,
         "kd": smooth(-np.einsum("ki,i,ki->k", s, kd, s)),
@@ -324,23 +320,20 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam) -> dict[st
         "controller": command - smooth(dot(tau_law)),
         "Ya_tilde": smooth(dot(Ya_tilde)),
     }
+    applied = f"{options.plant}.tau_m"
+    if applied in log and j2mt is not None:
+        # the plant's part in two: the motor torques it applied (after saturation, current loop and
+        # ripple), referred to the joints (tau = j2mt^-1 tau_m), against the command; and the model's
+        # torque for the motion made against those (cables, the rotors behind them, friction beyond
+        # the model)
+        at_joints = delivered(np.linalg.solve(j2mt, rows(applied).T).T)
+        out |= {"actuator": at_joints - command, "transmission": joint - at_joints}
+        del out["plant"]
     seen = _law_as_seen(log, options, Y, a_hat, kd)
     if seen is not None:  # the controller's part split: what it saw, and what it did with it
         out["measurement"] = smooth(dot(seen)) - smooth(dot(tau_law))
         out["controller"] = command - smooth(dot(seen))
     return out
-
-
-def _plant_split(log: Log, options, terms: dict, j2mt: np.ndarray, applied: str) -> dict[str, np.ndarray]:
-    """The plant's term in two: ``actuator``, the motor torques the plant applied (after saturation,
-    current loop and ripple) referred to the joints (``tau = j2mt^-1 tau_m``) against the command, and
-    ``transmission``, the model's torque for the motion made against those (cables, the rotors behind
-    them, the plant's friction beyond the model)."""
-    motors = log[applied].reshape(len(log), -1)
-    at_joints = np.linalg.solve(j2mt, motors.T).T
-    held, smooth, dot = terms["_held"], terms["_smooth"], terms["_dot"]
-    delivered = held(at_joints, slice(1, None)) if terms["_at_once"] else smooth(dot(at_joints))
-    return {"actuator": delivered - terms["_command"], "transmission": terms["_joint"] - delivered}
 
 
 def _law_as_seen(log: Log, options, Y, a_hat: np.ndarray, kd: np.ndarray) -> np.ndarray | None:

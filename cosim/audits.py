@@ -387,12 +387,6 @@ def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
         raise StudyError(f"{where}: {exc}") from None
 
 
-def _signal(log: Log, name: str, audit: str) -> np.ndarray:
-    if name not in log:
-        raise StudyError(f"audits.{audit}: signal '{name}' was not recorded")
-    return log[name].reshape(len(log), -1)
-
-
 def bond_signals(name: str, bond: str, bonds: dict) -> tuple[str, str]:
     """The (effort, flow) signals of a declared power bond (``block.effort_port``).
 
@@ -404,13 +398,6 @@ def bond_signals(name: str, bond: str, bonds: dict) -> tuple[str, str]:
     if bond not in bonds:
         raise StudyError(f"audits.{name}.bond: '{bond}' is not a declared power port" + closest(bond, bonds))
     return bonds[bond]["effort"], bonds[bond]["flow"]
-
-
-def running_integral(t: np.ndarray, power: np.ndarray) -> np.ndarray:
-    """Trapezoidal cumulative integral, starting at 0."""
-    out = np.zeros_like(power, dtype=float)
-    out[1:] = np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(t))
-    return out
 
 
 def worst_drawdown(t: np.ndarray, x: np.ndarray) -> tuple[float, tuple[float, float]]:
