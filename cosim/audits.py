@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import typing
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -351,6 +352,8 @@ def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
         its reason.
     """
     where = f"audits.{name}"
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+        raise StudyError(f"{where}: an audit name is letters, digits, '_' and '-' (it names the audit's signals)")
     kind = table.get("kind")
     if kind not in SPECS:
         raise StudyError(f"{where}.kind: {kind!r}" + closest(str(kind), SPECS))

@@ -200,7 +200,11 @@ def _audit(args: argparse.Namespace) -> int:
                 "the log is damaged; not audited"
             )
         specs = log.metadata.get("audits", {})
-        rows += [(folder.parent.name, verdict) for verdict in run_audits(log, specs).values()]
+        try:
+            verdicts = run_audits(log, specs)
+        except CosimError as exc:  # name the log it came from
+            raise InputError(f"{folder}: {exc}") from None
+        rows += [(folder.parent.name, verdict) for verdict in verdicts.values()]
     if not rows:
         print(f"{run_dir}: no audits were declared for these runs")
         return 0

@@ -466,6 +466,9 @@ def test_an_expected_failure_needs_its_reason(tmp_path):
     path.write_text(ACTIVE.replace("sign = -1.0\n", 'sign = -1.0\nexpect = "fail"\n'))
     with pytest.raises(StudyError, match=r'audits.element_passivity.reason: required with expect = "fail"'):
         load_study(path)
+    path.write_text(ACTIVE.replace("[audits.element_passivity]", '[audits."element.passivity"]'))
+    with pytest.raises(StudyError, match=r"an audit name is letters, digits"):
+        load_study(path)
     path.write_text(ACTIVE.replace("sign = -1.0\n", 'sign = -1.0\nexpect = "maybe"\n'))
     with pytest.raises(StudyError, match=r'audits.element_passivity.expect: "pass" or "fail"'):
         load_study(path)
