@@ -67,7 +67,7 @@ from cosim.recorder import Log
 
 from .blocks.adaptive import robot_friction
 from .dynamics.compiled import CompiledSlotineLi
-from .dynamics.parameters import rule_base
+from .dynamics.parameters import checked_base
 from .dynamics.robot_files import find_robot
 from .dynamics.slotine_li import true_parameters
 from .dynamics.tree import from_robot
@@ -237,7 +237,7 @@ def slotine_li_storage(log: Log, name: str, spec: Mapping[str, Any]) -> Verdict:
     friction = _friction_from_plant(log, options.plant, robot_model, tree.n)
     a_true = true_parameters(tree, friction)
     if meta.get("parametrization", "full") == "base":  # the estimates' targets are the base parameters
-        base = rule_base(tree)
+        base = checked_base(tree)[0]  # the set the controller adapted (controllers.blocks.adaptive)
         a_true = base.place(base.reduce(a_true))
     kd = np.asarray(blocks[options.pd]["kd"], dtype=float)
     lam = np.asarray(blocks[options.reference]["lambda"], dtype=float)

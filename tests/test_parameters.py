@@ -201,3 +201,32 @@ def test_cli_json_has_the_counts(capsys):
     assert len(printed["parameters"]) == 37
     assert {"name": "MZ4", "expression": "pz4"} in printed["parameters"]
     assert main([WAM_FILE, "--no-rotors", "--json"])["inertial"] == 22
+
+
+def test_a_base_set_is_used_only_once_its_torques_are_verified(tmp_path, capsys):
+    """The xArm 7 of example-robot-data (twists rounded in its URDF): the rules' count equals the
+    numerical rank, but their columns have rank 64 and their torques are off by two orders of
+    magnitude; the set used is the numerical one, verified, and the CLI says so instead of "agrees"."""
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    from controllers.dynamics.parameters import checked_base, cross_check
+    from controllers.dynamics.urdf import robot_tables, write_robot_file
+
+    try:
+        robots = Path(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots"))
+    except PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed")
+    tables = robot_tables(robots / "xarm_description" / "urdf" / "xarm7.urdf", "link7", "xarm")
+    write_robot_file(tables, tmp_path / "robot.toml")
+    tree = from_robot(find_robot(tmp_path / "robot.toml"))
+    rules = rule_base(tree)
+    check = cross_check(tree, rules)
+    assert rules.count == check["numerical_rank"] == 70  # the counts agree...
+    assert check["base_rank"] < rules.count and check["torque_mismatch"] > 1.0  # ...the sets do not
+    base, used = checked_base(tree)
+    assert used["source"] == "numerical" and used["torque_mismatch"] < 1e-12 and used["base_rank"] == base.count
+    main([str(tmp_path / "robot.toml")])
+    line = capsys.readouterr().out.splitlines()[0]
+    assert "fails" in line and "using the numerical set (QR), verified" in line and "agrees" not in line
+    wam, kept = checked_base(from_robot(find_robot("wam4")))
+    assert kept["source"] == "rules" and wam.count == 37  # where the rules are right, they are used

@@ -34,7 +34,7 @@ from cosim.errors import InputError
 
 from ..dynamics.compiled import CompiledSlotineLi
 from ..dynamics.gains import AdaptationGains, BaseGains, eq40_gains
-from ..dynamics.parameters import BaseParameters, rule_base
+from ..dynamics.parameters import BaseParameters, checked_base
 from ..dynamics.physical import MirrorMap
 from ..dynamics.robot_files import find_robot, robot_file
 from ..dynamics.slotine_li import SlotineLi, regressor, true_parameters
@@ -384,7 +384,8 @@ class AdaptiveFeedforward(Block):
         self.robot = robot  # as given: the storage audit loads the same model from the log's metadata
         model = from_robot(robot_model)
         self.parametrization = parametrization
-        self.base: BaseParameters | None = rule_base(model) if parametrization == "base" else None
+        # the base set, verified by its torques (the rules', else QR's on geometry the rules misread)
+        self.base: BaseParameters | None = checked_base(model)[0] if parametrization == "base" else None
         self.initial = None
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None

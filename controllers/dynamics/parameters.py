@@ -468,18 +468,62 @@ def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = No
 # --------------------------------------------------------------------------- CLI
 
 
+# A base set is used only if, at random states it was not derived from, its torques are the full
+# parameters' to this (relative) and its columns are independent: round-off is 1e-15..1e-12, a wrong
+# regrouping (the rules on rounded geometry) is of order one or larger.
+TORQUE_MISMATCH_TOLERANCE = 1e-9
+
+
+def _reproduces(base: BaseParameters, check: dict) -> bool:
+    return check["torque_mismatch"] <= TORQUE_MISMATCH_TOLERANCE and check["base_rank"] == base.count
+
+
+def checked_base(model: TreeModel) -> tuple[BaseParameters, dict]:
+    """The base set a controller adapts: the rules' (section 2.3) when it is verified, else the numerical one.
+
+    Every set is verified before use (:func:`cross_check`): its torques against the full parameters' at
+    random states, and the rank of its columns. On rounded URDF geometry the rules can group by axes
+    that are only nearly parallel or perpendicular; their set then fails and QR's is used.
+
+    Returns
+    -------
+    base, check
+        The set, and its check with ``source`` (``"rules"`` or ``"numerical"``) and, when the rules'
+        set failed, ``rules_torque_mismatch`` and ``rules_rank``.
+
+    Raises
+    ------
+    ValueError
+        When neither set reproduces the torques.
+    """
+    rules = rule_base(model)
+    check = cross_check(model, rules)
+    if _reproduces(rules, check):
+        return rules, check | {"source": "rules"}
+    numerical = numerical_base(model)
+    again = cross_check(model, numerical)
+    if not _reproduces(numerical, again):
+        raise ValueError(
+            f"{model.name}: no base parameter set reproduces the torques (rules: {check['torque_mismatch']:.3g}, "
+            f'numerical: {again["torque_mismatch"]:.3g}); adapt the full set (parametrization = "full")'
+        )
+    failed = {"rules_torque_mismatch": check["torque_mismatch"], "rules_rank": check["base_rank"]}
+    return numerical, again | {"source": "numerical", "rules_count": rules.count} | failed
+
+
 def summary(tree: TreeModel) -> dict:
-    """The CLI's result: rule-based count, numerical rank, the base parameters and their grouping."""
-    base = rule_base(tree)
-    check = cross_check(tree, base)
+    """The CLI's result: the base parameters used, where they came from, their check and grouping."""
+    base, check = checked_base(tree)
     friction = 3 * tree.n
     return {
         "robot": tree.name,
         "count": base.count,
         "inertial": base.count - friction,
         "friction": friction,
+        "source": check["source"],
         "numerical_rank": check["numerical_rank"],
         "torque_mismatch": check["torque_mismatch"],
         "column_space_residual": check["column_space_residual"],
+        **{k: check[k] for k in ("rules_count", "rules_torque_mismatch", "rules_rank") if k in check},
         "parameters": [{"name": n, "expression": e} for n, e in base.expressions()],
     }

@@ -19,6 +19,18 @@ from ..dynamics.robot_files import find_robot
 from ..dynamics.tree import from_robot
 
 
+def _verdict(result: dict) -> str:
+    """Whether the rules' set is the one used, checked by the torques (not by its count alone)."""
+    mismatch = f"torque mismatch {result['torque_mismatch']:.1e} at random states"
+    if result["source"] == "rules":
+        return f"the rules' set, verified ({mismatch})"
+    return (
+        f"the rules' set ({result['rules_count']} parameters, columns of rank {result['rules_rank']}) fails: "
+        f"its torques are off by {result['rules_torque_mismatch']:.3g} of the full parameters'; using the "
+        f"numerical set (QR), verified ({mismatch})"
+    )
+
+
 def main(argv: list[str] | None = None) -> dict:
     """Print a robot file's base parameters, their count and the numerical rank."""
     p = argparse.ArgumentParser(prog="python -m controllers.tools.parameters", description=__doc__.split("\n")[0])
@@ -36,11 +48,10 @@ def main(argv: list[str] | None = None) -> dict:
     if args.json:
         print(json.dumps(result, indent=2))
         return result
-    agree = "agrees" if result["count"] == result["numerical_rank"] else "DISAGREES"
     print(
         f"{args.robot_file}: {result['count']} base parameters = {result['inertial']} inertial "
         f"(links{'' if args.no_rotors else ' and rotors'}) + {result['friction']} friction; "
-        f"numerical rank {result['numerical_rank']} ({agree})"
+        f"numerical rank {result['numerical_rank']}; {_verdict(result)}"
     )
     for item in result["parameters"]:
         print(f"  {item['name']:<8} = {item['expression']}")
