@@ -481,6 +481,8 @@ def interface(log: Log, name: str, spec: InterfaceAudit) -> Verdict:
 
 
 KINDS = {"energy_balance": energy_balance, "passivity": passivity, "interface": interface}
+# The kinds whose figures an on-line monitor computes (monitors_for); a storage audit reads the log.
+MONITORED = (EnergyBalanceAudit, PassivityAudit, InterfaceAudit)
 
 
 def monitors_for(
@@ -507,7 +509,7 @@ def monitors_for(
             how = _recomputes(spec)
             signals = {"E": spec.stored, "W": spec.supplied, "D": spec.dissipated}
             if how is not None:
-                signals |= {"e": spec.effort, ("x" if how == "position" else "f"): getattr(spec, how)}
+                signals |= {"e": spec.effort, "g": getattr(spec, how)}  # g: the flow, or its integral
             size = ports[spec.effort].size if how else 0
             recompute = {None: 0, "flow": 1, "position": 2}[how]
             monitors.append(Monitor(name, BALANCE, size, signals, recompute=recompute))

@@ -69,7 +69,8 @@ def monitored_signal(audit: str, figure: str) -> str:
 class Monitor:
     """One audit's monitor: its kind, the signals it reads (role -> ``block.port``) and its options.
 
-    Roles: ``E``, ``W``, ``D`` (balance), ``e``, ``f`` and ``x`` (vectors of
+    Roles: ``E``, ``W``, ``D`` (balance, with ``e`` and ``g``, the flow or
+    its integral, when it recomputes the work), ``e``, ``f`` (vectors of
     ``size``), ``S0``, ``S1``... (power: signals that sum to the storage),
     ``through`` (hold: ``W`` or ``x``).
     """
@@ -126,8 +127,7 @@ class AuditMonitor(Block):
         out = {}
         for m in self.monitors:
             for role, _ in m.reads():
-                source = m.signals["x" if role == "g" and m.recompute == 2 else "f" if role == "g" else role]
-                out[f"{MONITOR_BLOCK}.{m.audit}_{role}"] = source
+                out[f"{MONITOR_BLOCK}.{m.audit}_{role}"] = m.signals[role]
         return out
 
     def bind(self, u: Signals, y: Signals) -> None:

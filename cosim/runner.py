@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
-from .audits import Verdict, check_audits, monitors_for, run_audits
+from .audits import MONITORED, Verdict, check_audits, monitors_for, run_audits
 from .diagram import Diagram
 from .errors import CosimError, DiagramError, InputError, Interrupted, RunError, StudyError, closest
 from .fmu import FmuBlock, FmuFile, open_fmu
@@ -278,7 +278,7 @@ def recorded_patterns(case: CaseConfig) -> list[str]:
     """What a case records: its ``record.signals`` (every signal when empty) and its audits' monitors."""
     patterns = list(case.record.signals)
     if patterns:
-        monitored = (n for n, a in case.audits.items() if a.kind in ("energy_balance", "passivity", "interface"))
+        monitored = (name for name, audit in case.audits.items() if isinstance(audit, MONITORED))
         patterns += [f"{MONITOR_BLOCK}.{name}_*" for name in monitored]
     return patterns
 
