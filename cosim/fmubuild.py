@@ -25,6 +25,7 @@ under a hash of everything that went into it.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import os
 import re
@@ -58,6 +59,7 @@ _MODEL_KEYS = {
     "states": key(int, str, required=True),  # a count, or a C expression over cm_data.h
     "max_substep": key(float),  # or a parameter named internal_step: one of the two
     "constants": key(list),  # data-file keys the C sources use as compile-time constants
+    "constant_defaults": key(dict),  # {"tool.origin" = [0, 0, 0]}: a constant's value where the data file has none
     "step_size": key(float),
     "stop_time": key(float),
     "sources": key(list, required=True),
@@ -215,6 +217,7 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
     values = _read_toml(data_file) if data_file else {}
     if data_file:
         files.append(data_file)
+    values = _with_defaults(values, model.get("constant_defaults", {}), model.get("constants", []), path)
     if isinstance(model["states"], int) and model["states"] < 0:
         raise BuildError(f"{path}: model.states must be >= 0")
     _check_substep(model, variables_raw, path)
@@ -389,6 +392,36 @@ def _constants(names: list, values: dict, variables: list, path: Path) -> tuple[
                 "shadow the parameter (--set would not reach the code that reads it): keep it a parameter"
             )
     return tuple(names)
+
+
+def _with_defaults(values: dict, defaults: dict, constants: list, path: Path) -> dict:
+    """The data file's tables with ``[model] constant_defaults`` filled in where a key is absent.
+
+    A key through an array of tables (``joint.prismatic``) takes its default in every table that
+    lacks it. Only constants take defaults (a default is the C code's, not a parameter's): a default
+    for a key the plant does not list in ``model.constants`` (a robot folder that lists fewer than
+    its base) is not used.
+
+    Raises
+    ------
+    BuildError
+        Naming ``model.constant_defaults`` for a key whose table the data file does not have.
+    """
+    filled = copy.deepcopy(values)
+    for dotted, default in defaults.items():
+        if dotted not in constants:
+            continue
+        *tables, last = dotted.split(".")
+        try:
+            holders = lookup(filled, ".".join(tables)) if tables else filled
+        except KeyError as exc:
+            where = f"{path}: model.constant_defaults: '{dotted}'"
+            raise BuildError(f"{where}: the data file has no {exc.args[0]}") from None
+        for holder in holders if isinstance(holders, list) else [holders]:
+            if not isinstance(holder, dict):
+                raise BuildError(f"{path}: model.constant_defaults: '{dotted}' is not in a table of the data file")
+            holder.setdefault(last, copy.deepcopy(default))
+    return filled
 
 
 def lookup(data: dict, dotted: str) -> object:

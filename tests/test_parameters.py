@@ -9,8 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from controllers.dynamics.parameters import (
+    checked_base,
+    cross_check,
     numerical_base,
     reachable_sets,
     rule_base,
@@ -20,6 +23,7 @@ from controllers.dynamics.parameters import (
 )
 from controllers.dynamics.robot import dh_transform
 from controllers.dynamics.robot_files import find_robot
+from controllers.dynamics.slotine_li import ParameterLayout
 from controllers.dynamics.spatial import parameters_of
 from controllers.dynamics.tree import PRISMATIC, TreeModel, from_robot, homogeneous_to_motion, random_chain, random_tree
 from controllers.tools.parameters import main
@@ -203,13 +207,9 @@ def test_cli_json_has_the_counts(capsys):
     assert main([WAM_FILE, "--no-rotors", "--json"])["inertial"] == 22
 
 
-def test_a_base_set_is_used_only_once_its_torques_are_verified(tmp_path, capsys):
-    """The xArm 7 of example-robot-data (twists rounded in its URDF): the rules' count equals the
-    numerical rank, but their columns have rank 64 and their torques are off by two orders of
-    magnitude; the set used is the numerical one, verified, and the CLI says so instead of "agrees"."""
+def _xarm7(tmp_path) -> TreeModel:
     from importlib.metadata import PackageNotFoundError, distribution
 
-    from controllers.dynamics.parameters import checked_base, cross_check
     from controllers.dynamics.urdf import robot_tables, write_robot_file
 
     try:
@@ -218,15 +218,80 @@ def test_a_base_set_is_used_only_once_its_torques_are_verified(tmp_path, capsys)
         pytest.skip("example-robot-data is not installed")
     tables = robot_tables(robots / "xarm_description" / "urdf" / "xarm7.urdf", "link7", "xarm")
     write_robot_file(tables, tmp_path / "robot.toml")
-    tree = from_robot(find_robot(tmp_path / "robot.toml"))
+    return from_robot(find_robot(tmp_path / "robot.toml"))
+
+
+def test_the_rules_are_right_on_rounded_twists(tmp_path):
+    """The xArm 7 of example-robot-data writes pi/2 as 1.5708 (3.7e-6 off). The rules take the geometry
+    as written: as many parameters as the numerical rank, independent columns, the full torques."""
+    tree = _xarm7(tmp_path)
+    rules = rule_base(tree)
+    check = cross_check(tree, rules)
+    assert rules.count == check["numerical_rank"] == check["base_rank"] == 70
+    assert check["torque_mismatch"] < 1e-9
+    assert np.max(np.abs(rules.mapping)) < 1e5  # bounded regrouping coefficients (1e22 before)
+    base, used = checked_base(tree)
+    assert used["source"] == "rules" and base.count == 70
+
+
+def test_a_base_set_is_used_only_once_its_torques_are_verified(tmp_path, capsys, monkeypatch):
+    """A rules' set that regroups by what the rounding alone reaches (REACH at round-off, as the
+    first version chose) has the numerical rank's count, but columns of lower rank and torques off by
+    orders of magnitude: the set used is the numerical one, verified, and the CLI says so."""
+    from controllers.dynamics import parameters
+
+    tree = _xarm7(tmp_path)
+    monkeypatch.setattr(parameters, "REACH", 1e-6)
     rules = rule_base(tree)
     check = cross_check(tree, rules)
     assert rules.count == check["numerical_rank"] == 70  # the counts agree...
-    assert check["base_rank"] < rules.count and check["torque_mismatch"] > 1.0  # ...the sets do not
+    assert check["base_rank"] < rules.count and check["torque_mismatch"] > 1e-3  # ...the sets do not
     base, used = checked_base(tree)
     assert used["source"] == "numerical" and used["torque_mismatch"] < 1e-12 and used["base_rank"] == base.count
     main([str(tmp_path / "robot.toml")])
     line = capsys.readouterr().out.splitlines()[0]
     assert "fails" in line and "using the numerical set (QR), verified" in line and "agrees" not in line
+    monkeypatch.undo()
     wam, kept = checked_base(from_robot(find_robot("wam4")))
     assert kept["source"] == "rules" and wam.count == 37  # where the rules are right, they are used
+
+
+def test_a_round_off_column_is_not_counted():
+    """A parameter that never enters (link 1's mass on the WAM's vertical first axis) whose column holds
+    round-off at 1.1e-12 of the largest: the rank stays 37. Scaled to unit norm, as the first version
+    scaled every column, the same noise is independent of every other column and would count."""
+    wam = from_robot(find_robot("wam4"))
+    W = stacked_regressor(wam, 40, np.random.default_rng(4))
+    dead = ParameterLayout(wam.n, len(wam.rotor_inertia)).names().index("link1.m")
+    assert np.max(np.abs(W[:, dead])) == 0.0
+    noise = np.random.default_rng(5).normal(size=W.shape[0])
+    W[:, dead] = 1.1e-12 * np.linalg.norm(W, axis=0).max() * noise / np.linalg.norm(noise)
+    assert numerical_base(wam, stacked=W).count == 37
+    norms = np.linalg.norm(W, axis=0)
+    live = norms > 1e-12 * norms.max()  # the first version's rule: live columns scaled to unit norm,
+    pivots = np.abs(np.diag(scipy.linalg.qr(W[:, live] / norms[live], mode="r", pivoting=True)[0]))
+    assert np.sum(pivots > 1e-8 * pivots[0]) == 38  # rank at 1e-8 of the largest pivot
+
+
+@pytest.mark.parametrize("rounding", [3.7e-6, 1e-3, 1e-2])
+def test_rules_on_nearly_perpendicular_twists(rounding):
+    """DH chains whose twists are 0 or +-pi/2 off by ``rounding`` (pi/2 written 1.5708, or a 0.06 deg
+    machining error): rule count = numerical rank, independent columns, torques to 1e-9."""
+    for seed in range(40):
+        tree = _perturbed_chain(seed, rounding)
+        rules = rule_base(tree)
+        check = cross_check(tree, rules)
+        assert rules.count == check["numerical_rank"] == check["base_rank"], f"seed {seed}"
+        assert check["torque_mismatch"] < 1e-9, f"seed {seed}"
+
+
+def _perturbed_chain(seed: int, rounding: float) -> TreeModel:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 8))
+    tree = random_chain(n, rng, prismatic=float(rng.choice([0.0, 0.3])), rotors=int(rng.integers(0, 3)))
+    after = []
+    for _ in range(n):
+        alpha = rng.choice([0.0, np.pi / 2, -np.pi / 2]) + rounding * rng.choice([-1, 1])
+        a, d = (rng.choice([0.0, rng.uniform(-0.5, 0.5)]) for _ in range(2))
+        after.append(homogeneous_to_motion(*dh_transform(alpha, a, d, rng.choice([0.0, np.pi / 2]))))
+    return replace(tree, X_after=np.array(after))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import RobotModel, dh_transform
+from .robot import RobotModel
 from .spatial import cross_motion, skew
 from .tree import TreeModel, from_robot, joint_transform
 
@@ -51,8 +51,8 @@ class Chain:
 
 
 def chain_of(robot: RobotModel) -> Chain:
-    """The chain of a robot file's arm with its tool frame (the toolplate)."""
-    R, p = dh_transform(*robot.tool[:3], robot.tool[3])
+    """The chain of a robot file's arm with its tool frame (the toolplate, or a URDF arm's tip link)."""
+    R, p = robot.tool_frame()
     tree = from_robot(robot)
     return Chain(tree, tree.n - 1, R, p)
 

@@ -42,6 +42,11 @@ torque cannot be a function of one joint's velocity.
 **Numerically** (:func:`numerical_base`): QR with column pivoting of
 regressors stacked at random states (Gautier's method).
 
+Both take the geometry as written: on a URDF whose twists are rounded
+(``1.5708`` for pi/2) the rounding's effects on the torques are real, and
+kept; every rank decision is one stated rule (:func:`gap_rank`), and a set
+is used only once its torques are verified (:func:`checked_base`).
+
 ``python -m controllers.tools.parameters ROBOT_FILE [--json]`` prints the base
 parameters with their grouping, the rule-based count and the numerical
 rank.
@@ -123,7 +128,7 @@ class BaseParameters:
                 if k != j:
                     c = row[k]
                     sign = "-" if c < 0 else "+"
-                    coefficient = "" if abs(abs(c) - 1) < 1e-12 else f"{abs(c):.6g} "
+                    coefficient = "" if f"{abs(c):.6g}" == "1" else f"{abs(c):.6g} "
                     terms.append(f"{sign} {coefficient}{symbols[k]}")
             name = self.base_names[i] if self.base_names else (symbols[j] + ("R" if len(terms) > 1 else ""))
             out.append((name, " ".join(terms)))
@@ -140,16 +145,75 @@ def parameter_symbols(model: TreeModel) -> tuple[tuple[str, ...], tuple[str, ...
     return tuple(symbols), tuple(short)
 
 
+# --------------------------------------------------------------------------- rank decisions
+
+# A base set is used only if, at random states it was not derived from, its torques are the full
+# parameters' to this (relative) and its columns are independent: round-off is 1e-15..1e-12, a wrong
+# regrouping is of order one or larger.
+TORQUE_MISMATCH_TOLERANCE = 1e-9
+
+# Every rank decision (the spans of the rules, their conditions, the regressor) is cut by one stated
+# rule. Relative to the largest value, round-off sits at 1e-16..1e-13 and the geometry's effects above:
+# on a URDF whose twists are rounded (pi/2 written 1.5708: 3.7e-6 off) the rounding's first-order
+# effects sit near 1e-6 and its second-order ones near 1e-11, each a cluster separated from the next by
+# orders of magnitude. A cut may drop only values below DROP, the tolerance every base set's torques
+# are verified to, so nothing it drops can show in the torques. Of the cuts allowed, it takes the first
+# from the top that is a gap of at least GAP (the values kept are GAP times the first one dropped),
+# else the widest. Values below machine epsilon count as epsilon, so an exact zero does not outweigh a
+# real gap above it.
+#
+# Where an effect of the geometry itself falls near DROP (the second-order effects of a twist 1e-4 off,
+# the first-order ones of a twist 1e-8 off), the rules' conditions and the regressor, which weigh it
+# differently, can cut on opposite sides of it: the rules' set then fails its check (its columns are
+# not independent) and checked_base uses the numerical one. Measured on 200 seeded DH chains per
+# rounding: none at pi/2 + 3.7e-6 (1.5708), 1e-3 or 1e-2; 3 at 7.3e-6 (3.1416), 4 at 1e-4.
+DROP = TORQUE_MISMATCH_TOLERANCE
+GAP = 1e3
+
+
+def gap_rank(values: np.ndarray, drop: float = DROP, scale: float = 0.0) -> int:
+    """How many of ``values`` are signal (the rule above), relative to the largest value or ``scale``
+    if larger; all of them when none is below ``drop``."""
+    return _cut(values, drop, scale)[0]
+
+
+def _cut(values: np.ndarray, drop: float = DROP, scale: float = 0.0) -> tuple[int, float]:
+    """:func:`gap_rank` and the level of its cut (the geometric mean of the values either side), so a
+    related spectrum (the base columns' within the full regressor's) is cut at the same level."""
+    s = np.sort(np.abs(np.ravel(values)))[::-1]
+    top = max(float(s[0]) if s.size else 0.0, scale)
+    if top == 0.0:
+        return 0, 0.0
+    r = np.maximum(np.concatenate([[top], s]) / top, np.finfo(float).eps)  # r[k]: the k-th value (1-based)
+    cuts = np.flatnonzero(r[1:] <= drop) + 1  # a cut at k keeps k - 1 values
+    if cuts.size == 0:
+        return int(s.size), 0.0
+    ratios = r[cuts - 1] / r[cuts]
+    wide = np.flatnonzero(ratios >= GAP)
+    k = int(cuts[wide[0] if wide.size else np.argmax(ratios)])
+    return k - 1, top * float(np.sqrt(r[k - 1] * r[k]))
+
+
 # --------------------------------------------------------------------------- the rules
 
 
-def _basis(vectors: list[np.ndarray], size: int, tolerance: float = 1e-10) -> np.ndarray:
-    """Orthonormal rows spanning ``vectors`` (each flattened to ``size``); (0, size) if none."""
+def _basis(vectors: list[np.ndarray], size: int) -> np.ndarray:
+    """Orthogonal rows spanning ``vectors`` (each flattened to ``size``), weighted by how far the vectors
+    reach along each; (0, size) if none.
+
+    The vectors are of unit scale (motion axes, gravity's direction, their products). A direction is in
+    the span when its singular value is signal (:func:`gap_rank`) relative to one, and its row is
+    weighted by that singular value (relative to the largest, or to one if that is smaller). On a
+    rounded geometry a direction the exact one cannot reach is reached by the rounding alone (4e-6 of
+    a velocity); weighted so, a condition built on it weighs what it weighs in the torques, and the
+    conditions' rank is decided on the torques' scale, as the regressor's is.
+    """
     if not vectors:
         return np.zeros((0, size))
     A = np.array([np.ravel(v) for v in vectors])
     _, sv, Vt = np.linalg.svd(A, full_matrices=False)
-    return Vt[: int(np.sum(sv > tolerance * max(1.0, sv[0])))]
+    rank = gap_rank(sv, scale=1.0)
+    return (sv[:rank] / max(1.0, sv[0]))[:, None] * Vt[:rank]
 
 
 def _joint_transforms(model: TreeModel, k: int) -> list[np.ndarray]:
@@ -245,52 +309,73 @@ def unobservable_conditions(model: TreeModel, k: int, reach: list[_Reach]) -> tu
     return np.array(rows), rotor_terms
 
 
-def _null_space(C: np.ndarray, size: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+def _live(norms: np.ndarray) -> np.ndarray:
+    """The columns that are not zero to machine precision. A column small by round-off (1e-12 of the
+    largest) may stay: no column is scaled up (:func:`_column_scale`), so its singular value stays at
+    its size, and :func:`gap_rank` cuts it."""
+    return norms > np.finfo(float).eps * norms.max() if norms.size else norms > 0.0
+
+
+def _null_space(C: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
     """``(Z, scale)``: orthonormal columns Z with ``{x : C x = 0} = {Z c / scale}``.
 
-    The columns of C are equilibrated first: rotor inertias enter through
-    squared gear ratios, orders of magnitude above link parameters. The rows
-    are not: they come from unit vectors and transforms of a unit-scale
-    geometry, and a row that is zero up to round-off must stay negligible.
+    The columns of C larger than one are equilibrated first: rotor inertias
+    enter through squared gear ratios, orders of magnitude above link
+    parameters. Nothing is scaled up: the rows come from unit vectors and
+    transforms of a unit-scale geometry, and a column that is small (Jzz of
+    a body whose axis is 1e-4 from its y: cos^2 = 1e-8) holds its round-off
+    at 1e-16 only unscaled. A singular value that is round-off is cut by
+    :func:`gap_rank`.
     """
     if C.size == 0:
         return np.eye(size), np.ones(size)
-    scale = np.linalg.norm(C, axis=0)
-    unconstrained = scale < 1e-10 * scale.max()  # round-off only: the parameter never enters
-    C[:, unconstrained], scale[unconstrained] = 0.0, 1.0
+    norms = np.linalg.norm(C, axis=0)
+    C[:, ~_live(norms)] = 0.0
+    scale = np.maximum(norms, 1.0)
     _, sv, Vt = np.linalg.svd(C / scale, full_matrices=True)
-    rank = int(np.sum(sv > tolerance * sv[0])) if sv.size else 0
-    return Vt[rank:].T, scale
+    return Vt[gap_rank(sv) :].T, scale
 
 
-def _choose_dependent(Z: np.ndarray, order: list[int], threshold: float = 1e-6) -> list[int]:
-    """Coordinates to set to zero: in ``order``, each one the null space can still zero on its own.
+# A coordinate the paper's order prefers is set to zero only if the null space reaches it by this much
+# (a row of Z, of norm <= 1, outside the rows already chosen). On an exact geometry the paper's
+# choices are reached by order one; on a rounded one (axes 4e-6 from perpendicular) a coordinate the
+# exact geometry would regroup may be reached by the rounding alone, and zeroing it would take
+# coefficients of 1/residual (1e20 measured on the xArm 7 with the first version's 1e-6). Coordinates
+# still missing are taken by largest residual. 0.3 leaves every shipped robot's grouping as it was and
+# gives the xArm 7 the WAM's kind of groupings (coefficients are lengths and squared lengths).
+REACH = 0.3
 
-    Z has orthonormal columns, so its rows have norm <= 1; a row that is
-    (numerically) in the span of the rows already chosen is skipped.
-    """
+
+def _choose_dependent(Z: np.ndarray, order: list[int]) -> list[int]:
+    """Coordinates to set to zero: in ``order``, each one the null space can still zero by ``REACH``,
+    then the best reached of the rest until there are as many as the null space's dimension."""
     chosen: list[int] = []
     basis = np.zeros((0, Z.shape[1]))
+
+    def residual(i: int) -> np.ndarray:
+        return Z[i] - basis.T @ (basis @ Z[i])
+
     for i in order:
         if len(chosen) == Z.shape[1]:
             break
-        residual = Z[i] - basis.T @ (basis @ Z[i])
-        norm = np.linalg.norm(residual)
-        if norm > threshold:
+        norm = np.linalg.norm(residual(i))
+        if norm > REACH:
             chosen.append(i)
-            basis = np.vstack([basis, residual / norm])
+            basis = np.vstack([basis, residual(i) / norm])
+    while len(chosen) < Z.shape[1]:
+        rest = [i for i in order if i not in chosen]
+        i = max(rest, key=lambda j: np.linalg.norm(residual(j)))
+        chosen.append(i)
+        basis = np.vstack([basis, residual(i) / np.linalg.norm(residual(i))])
     return chosen
 
 
-def rule_base(model: TreeModel, tolerance: float = 1e-9) -> BaseParameters:
+def rule_base(model: TreeModel) -> BaseParameters:
     """The base parameters by the rules of section 2.3, bodies taken from the tip (see the module doc).
 
-    Parameters
-    ----------
-    tolerance
-        Relative size below which a singular value of the stacked conditions
-        is zero; the conditions are geometric (no random states), so their
-        rank is sharp.
+    Every rank decision (the reachable spans, the conditions' null space) is :func:`gap_rank`'s, and a
+    regrouping the paper's order prefers is taken only where the geometry allows it by ``REACH``: on a
+    rounded geometry the set is that of the geometry as written, with bounded coefficients.
     """
     n, m = model.n, len(model.rotor_inertia)
     inertial = 10 * n + m
@@ -315,7 +400,7 @@ def rule_base(model: TreeModel, tolerance: float = 1e-9) -> BaseParameters:
         if p >= 0:  # what body k may shed is carried by its parent
             X0 = model.X_after[k] @ joint_transform(int(model.joint_type[k]), 0.0) @ model.X_before[k]
             effective[p] = effective[p] + transfer_matrix(X0) @ effective[k]
-    Z, scale = _null_space(np.vstack(conditions), inertial, tolerance)
+    Z, scale = _null_space(np.vstack(conditions), inertial)
     order = list(range(10 * n, inertial)) + [
         10 * k + i for k in reversed(range(n)) for i in elimination_order(model, k)
     ]
@@ -390,21 +475,35 @@ def _default_samples(model: TreeModel) -> int:
     return max(10, int(np.ceil(3 * ParameterLayout(model.n, len(model.rotor_inertia)).size / model.n)))
 
 
+def _column_scale(norms: np.ndarray, model: TreeModel) -> np.ndarray:
+    """Divisors that bring the regressor's columns larger than the largest link column down to it.
+
+    Rotor inertias enter through squared gear ratios, orders of magnitude above link parameters: their
+    columns are equilibrated. Nothing is scaled up: a column that is small because the geometry makes it
+    so (Jzz of a body whose axis is 1e-4 from its y enters by cos^2 = 1e-8) keeps its size, so the rank
+    decision sees its effect as the torques do, and its round-off is not made to look real. The
+    conditions of the rules are equilibrated the same way (:func:`_null_space`).
+    """
+    reference = float(np.max(norms[: 10 * model.n])) if model.n and norms[: 10 * model.n].any() else 1.0
+    return np.maximum(norms, reference)
+
+
 def numerical_base(
     model: TreeModel,
     samples: int | None = None,
     seed: int = 0,
-    tolerance: float = 1e-8,
     stacked: np.ndarray | None = None,
 ) -> BaseParameters:
     """The base parameters by QR with column pivoting of stacked regressors.
+
+    The rank is :func:`gap_rank`'s over the singular values of the regressor with its columns
+    equilibrated (:func:`_column_scale`); columns that are zero (a parameter that never enters) are
+    left out.
 
     Parameters
     ----------
     samples
         Random states (default: enough rows for three times the parameters).
-    tolerance
-        A pivot below ``tolerance`` times the largest is taken as zero.
     stacked
         Regressors already stacked (:func:`stacked_regressor`); then samples
         and seed are not used.
@@ -417,14 +516,10 @@ def numerical_base(
         else stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
     )
     norms = np.linalg.norm(W, axis=0)
-    # Columns that vanish identically (a parameter that never enters, like the
-    # mass of a link turning about a fixed vertical axis) carry only round-off;
-    # drop them before scaling, or the scaling would make their noise look real.
-    live = np.flatnonzero(norms > 1e-12 * norms.max())
-    scale = norms[live]  # the others are scaled to unit norm: their sizes differ by orders of magnitude
+    live = np.flatnonzero(_live(norms))
+    scale = _column_scale(norms, model)[live]
+    rank = gap_rank(np.linalg.svd(W[:, live] / scale, compute_uv=False))
     _, R, order = scipy.linalg.qr(W[:, live] / scale, mode="economic", pivoting=True)
-    diagonal = np.abs(np.diag(R))
-    rank = int(np.sum(diagonal > tolerance * diagonal[0]))
     K = scipy.linalg.solve_triangular(R[:rank, :rank], R[:rank, rank:])  # in scaled columns
     independent, dependent = live[order[:rank]], live[order[rank:]]
     mapping = np.zeros((rank, p))
@@ -439,39 +534,38 @@ def numerical_base(
 def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = None, seed: int = 1) -> dict:
     """A base set against stacked regressors at random states it was not derived from.
 
+    The columns are equilibrated as for the rank (:func:`_column_scale`), and the random parameters
+    scaled to match, so that every column weighs in the mismatch as it does in the rank decision.
+
     Returns
     -------
     dict
-        ``numerical_rank`` of the full regressor; ``base_rank`` of the base
-        columns; ``torque_mismatch``: ``max |Y a - Y_base (mapping a)|`` over
-        a random ``a``, relative to ``max |Y a|``; ``column_space_residual``:
-        the largest part of a full column outside the base columns' span,
+        ``numerical_rank`` of the full regressor (:func:`gap_rank`); ``base_rank`` of the base
+        columns, cut at the level the full regressor's spectrum is cut; ``torque_mismatch``:
+        ``max |Y a - Y_base (mapping a)|`` over a random ``a``, relative to ``max |Y a|``;
+        ``column_space_residual``: the largest part of a full column outside the base columns' span,
         relative to the column (0 when the spans agree).
     """
     W = stacked_regressor(model, samples or _default_samples(model), np.random.default_rng(seed))
-    a = np.random.default_rng(seed + 1).normal(size=W.shape[1])
-    full, reduced = W @ a, W[:, base.independent] @ base.reduce(a)
     norms = np.linalg.norm(W, axis=0)
-    live = norms > 1e-12 * norms.max()
-    Wb = W[:, base.independent] / np.maximum(norms[base.independent], 1e-300)
-    sv = np.linalg.svd(Wb, compute_uv=False)
-    U, _, _ = np.linalg.svd(Wb, full_matrices=False)
+    scale = _column_scale(norms, model)
+    a = np.random.default_rng(seed + 1).normal(size=W.shape[1]) / scale
+    full, reduced = W @ a, W[:, base.independent] @ base.reduce(a)
+    live = _live(norms)
+    rank, level = _cut(np.linalg.svd(W[:, live] / scale[live], compute_uv=False))
+    U, sv, _ = np.linalg.svd(W[:, base.independent] / scale[base.independent], full_matrices=False)
+    base_rank = int(np.sum(sv > level))
+    U = U[:, :base_rank]
     outside = W[:, live] - U @ (U.T @ W[:, live])
     return {
         "numerical_rank": numerical_base(model, stacked=W).count,
-        "base_rank": int(np.sum(sv > 1e-8 * sv[0])),
+        "base_rank": base_rank,
         "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
         "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live])),
     }
 
 
 # --------------------------------------------------------------------------- CLI
-
-
-# A base set is used only if, at random states it was not derived from, its torques are the full
-# parameters' to this (relative) and its columns are independent: round-off is 1e-15..1e-12, a wrong
-# regrouping (the rules on rounded geometry) is of order one or larger.
-TORQUE_MISMATCH_TOLERANCE = 1e-9
 
 
 def _reproduces(base: BaseParameters, check: dict) -> bool:

@@ -1,7 +1,7 @@
 """A Pinocchio model of a RobotModel, the tests' independent oracle.
 
 Pinocchio is a test dependency only. Standard DH puts joint i's rotation
-before the fixed part ``S_i = Tz(d) Tx(a) Rx(alpha)`` of its transform, so
+(or, prismatic, its translation along z) before the fixed part ``S_i = Tz(d) Tx(a) Rx(alpha)`` of its transform, so
 joint i sits at placement ``S_{i-1}`` in joint i-1's frame, and link i's
 inertia (given in DH frame i) hangs at ``S_i`` from joint i.
 """
@@ -13,7 +13,7 @@ import numpy as np
 from .robot import RobotModel
 
 
-def _fixed_part(alpha: float, a: float, d: float, theta_offset: float):
+def _fixed_part(alpha: float, a: float, d: float, theta_offset: float, beta: float = 0.0):
     import pinocchio as pin
 
     def rot(axis, angle):
@@ -24,6 +24,7 @@ def _fixed_part(alpha: float, a: float, d: float, theta_offset: float):
         * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
         * pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
         * rot("x", alpha)
+        * rot("y", beta)
     )
 
 
@@ -35,12 +36,14 @@ def to_pinocchio(model: RobotModel):
     pm.gravity = pin.Motion(np.array(model.gravity), np.zeros(3))
     parent, placement = 0, pin.SE3.Identity()
     for i, link in enumerate(model.links):
-        joint = pm.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
-        fixed = _fixed_part(link.alpha, link.a, link.d, link.theta_offset)
+        kind = pin.JointModelPZ() if link.prismatic else pin.JointModelRZ()
+        joint = pm.addJoint(parent, kind, placement, f"joint{i + 1}")
+        fixed = _fixed_part(link.alpha, link.a, link.d, link.theta_offset, link.beta)
         inertia = pin.Inertia(link.mass, link.com, link.inertia)
         pm.appendBodyToJoint(joint, fixed.act(inertia), pin.SE3.Identity())
         parent, placement = joint, fixed
-    pm.addFrame(pin.Frame("tool", parent, placement * _fixed_part(*model.tool), pin.FrameType.OP_FRAME))
+    tool = pin.SE3(*model.tool_frame())
+    pm.addFrame(pin.Frame("tool", parent, placement * tool, pin.FrameType.OP_FRAME))
     return pm, pm.createData()
 
 

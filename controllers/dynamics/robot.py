@@ -29,7 +29,13 @@ class Link:
     ----------
     alpha, a, d, theta_offset
         Standard DH parameters; frame i from frame i-1 is
-        ``Rz(q + theta_offset) Tz(d) Tx(a) Rx(alpha)``.
+        ``Rz(q + theta_offset) Tz(d) Tx(a) Rx(alpha) Ry(beta)``, or for a
+        prismatic joint ``Rz(theta_offset) Tz(d + q) Tx(a) Rx(alpha) Ry(beta)``
+        (q in m).
+    beta
+        Hayati's rotation about y, zero unless axes i and i+1 are nearly but
+        not exactly parallel: standard DH would put their common normal far
+        away (r / angle) and lose precision in the cancelling offsets.
     mass
         kg.
     com
@@ -48,6 +54,15 @@ class Link:
     inertia: np.ndarray
     q_min: float = -np.inf
     q_max: float = np.inf
+    prismatic: bool = False
+    beta: float = 0.0
+
+    def transform(self, q: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation and origin of frame i in frame i-1 at joint coordinate q: an angle added to
+        ``theta_offset``, or for a prismatic joint a length added to ``d``."""
+        if self.prismatic:
+            return dh_transform(self.alpha, self.a, self.d + q, self.theta_offset, self.beta)
+        return dh_transform(self.alpha, self.a, self.d, q + self.theta_offset, self.beta)
 
 
 def inertia_matrix(six: list[float] | np.ndarray) -> np.ndarray:
@@ -56,16 +71,25 @@ def inertia_matrix(six: list[float] | np.ndarray) -> np.ndarray:
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=float)
 
 
-def dh_transform(alpha: float, a: float, d: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation and origin of frame i in frame i-1 (standard DH)."""
+def dh_transform(alpha: float, a: float, d: float, theta: float, beta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and origin of frame i in frame i-1: standard DH ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``,
+    then Hayati's ``Ry(beta)`` (zero but for nearly parallel axes)."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     R = np.array([[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [0.0, sa, ca]])
+    if beta != 0.0:
+        cb, sb = np.cos(beta), np.sin(beta)
+        R = R @ np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
     return R, np.array([a * ct, a * st, d])
 
 
 @dataclass(frozen=True)
 class RobotModel:
-    """A serial arm with revolute joints, its rotors and its transmission."""
+    """A serial arm with revolute and prismatic joints, its rotors and its transmission.
+
+    The tool frame is the DH part ``tool`` (alpha, a, d, theta_offset) after frame n, then the constant
+    ``tool_rotation``, ``tool_origin`` in the frame it reaches (a URDF arm's tip link, which standard DH
+    alone cannot reach: its rotation about the last axis and its tilt are free).
+    """
 
     name: str
     links: tuple[Link, ...]
@@ -75,6 +99,8 @@ class RobotModel:
     rotor_inertia: np.ndarray
     data: Mapping = field(repr=False, compare=False, default_factory=dict)
     path: Path | None = None
+    tool_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    tool_origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def dof(self) -> int:
@@ -98,15 +124,25 @@ class RobotModel:
         """Rotor inertia seen at the joints: ``j2mp^T diag(Jm) j2mp``."""
         return self.j2mp.T @ np.diag(self.rotor_inertia) @ self.j2mp
 
+    @property
+    def prismatic(self) -> np.ndarray:
+        """Per joint, whether it is prismatic."""
+        return np.array([link.prismatic for link in self.links], dtype=bool)
+
+    def tool_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation and origin of the tool frame in frame n."""
+        Rt, pt = dh_transform(*self.tool)
+        return Rt @ self.tool_rotation, pt + Rt @ self.tool_origin
+
     def frames(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """World rotation and origin of frames 1..n and the tool frame."""
         R, p = np.eye(3), np.zeros(3)
         out = []
         for link, qi in zip(self.links, q, strict=True):
-            Ri, pi = dh_transform(link.alpha, link.a, link.d, qi + link.theta_offset)
+            Ri, pi = link.transform(qi)
             R, p = R @ Ri, p + R @ pi
             out.append((R, p))
-        Rt, pt = dh_transform(self.tool[0], self.tool[1], self.tool[2], self.tool[3])
+        Rt, pt = self.tool_frame()
         out.append((R @ Rt, p + R @ pt))
         return out
 
@@ -129,7 +165,7 @@ class RobotModel:
         if mass == 0.0:
             return self
         last = self.links[-1]
-        Rt, pt = dh_transform(*self.tool[:3], self.tool[3])
+        Rt, pt = self.tool_frame()
         c_p = pt + Rt @ np.asarray(com, dtype=float)  # payload COM in frame n
         I_p = Rt @ inertia_matrix(inertia) @ Rt.T
         m = last.mass + mass
@@ -150,37 +186,62 @@ def load_robot(path: Path | str) -> RobotModel:
     Raises
     ------
     ValueError
-        If a required table or key is missing or a size disagrees with ``dof``.
+        If a required table or key is missing, a size disagrees with ``dof``, a joint's
+        ``prismatic`` is not true or false, or ``tool.rotation`` is not a rotation.
     """
     path = Path(path)
-    data = tomllib.loads(path.read_text())
+    return robot_from_tables(tomllib.loads(path.read_text()), path)
+
+
+def robot_from_tables(data: dict, path: Path | None = None) -> RobotModel:
+    """A robot file's model from its tables (as ``tomllib`` reads them); ``path``, if any, names it."""
+    where = path if path is not None else "robot tables"
     try:
         robot, joints, tool = data["robot"], data["joint"], data["tool"]
         n = robot["dof"]
-        links = tuple(
-            Link(
-                j["name"],
-                j["alpha"],
-                j["a"],
-                j["d"],
-                j["theta_offset"],
-                j["mass"],
-                np.array(j["com"], dtype=float),
-                inertia_matrix(j["inertia"]),
-                j.get("q_min", -np.inf),
-                j.get("q_max", np.inf),
-            )
-            for j in joints
-        )
+        links = tuple(_link(j, i, where) for i, j in enumerate(joints))
         j2mp = np.array(data["transmission"]["j2mp"], dtype=float)
         rotor = np.array(data["motor"]["rotor_inertia"], dtype=float)
         tool_dh = (tool["alpha"], tool["a"], tool["d"], tool["theta_offset"])
         gravity = np.array(robot["gravity"], dtype=float)
     except KeyError as exc:
-        raise ValueError(f"{path}: missing key {exc}") from None
+        raise ValueError(f"{where}: missing key {exc}") from None
     if len(links) != n or j2mp.shape != (n, n) or rotor.shape != (n,):
-        raise ValueError(f"{path}: robot.dof = {n} but the joints, j2mp or rotor_inertia disagree")
-    return RobotModel(robot["name"], links, tool_dh, gravity, j2mp, rotor, data, path)
+        raise ValueError(f"{where}: robot.dof = {n} but the joints, j2mp or rotor_inertia disagree")
+    rotation, origin = _tool_offset(tool, where)
+    return RobotModel(robot["name"], links, tool_dh, gravity, j2mp, rotor, data, path, rotation, origin)
+
+
+def _link(j: dict, i: int, path: Path | str) -> Link:
+    prismatic = j.get("prismatic", False)
+    if not isinstance(prismatic, bool):
+        raise ValueError(f"{path}: joint[{i}].prismatic must be true or false, got {prismatic!r}")
+    return Link(
+        j["name"],
+        j["alpha"],
+        j["a"],
+        j["d"],
+        j["theta_offset"],
+        j["mass"],
+        np.array(j["com"], dtype=float),
+        inertia_matrix(j["inertia"]),
+        j.get("q_min", -np.inf),
+        j.get("q_max", np.inf),
+        prismatic,
+        float(j.get("beta", 0.0)),
+    )
+
+
+def _tool_offset(tool: dict, path: Path | str) -> tuple[np.ndarray, np.ndarray]:
+    """``tool.rotation`` (row-major, 9 numbers) and ``tool.origin`` (3), identity and zero by default."""
+    rotation = np.array(tool.get("rotation", np.eye(3).ravel()), dtype=float)
+    origin = np.array(tool.get("origin", np.zeros(3)), dtype=float)
+    if rotation.shape != (9,) or origin.shape != (3,):
+        raise ValueError(f"{path}: tool.rotation must have 9 numbers (row-major) and tool.origin 3")
+    rotation = rotation.reshape(3, 3)
+    if np.max(np.abs(rotation @ rotation.T - np.eye(3))) > 1e-9 or np.linalg.det(rotation) < 0.0:
+        raise ValueError(f"{path}: tool.rotation is not a rotation (orthonormal, determinant +1)")
+    return rotation, origin
 
 
 def read_only(model: RobotModel) -> RobotModel:
@@ -194,7 +255,7 @@ def read_only(model: RobotModel) -> RobotModel:
         and ``data`` (the robot file's tables) becomes mapping proxies and
         tuples.
     """
-    arrays = [model.gravity, model.j2mp, model.rotor_inertia]
+    arrays = [model.gravity, model.j2mp, model.rotor_inertia, model.tool_rotation, model.tool_origin]
     for link in model.links:
         arrays += [value for value in vars(link).values() if isinstance(value, np.ndarray)]
     for array in arrays:

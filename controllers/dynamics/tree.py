@@ -109,13 +109,13 @@ def from_robot(robot: RobotModel) -> TreeModel:
 
     n = robot.dof
     after = []
-    for link in robot.links:
-        R, p = dh_transform(link.alpha, link.a, link.d, link.theta_offset)
+    for link in robot.links:  # the joint's motion (about or along z) comes first, then the fixed part
+        R, p = dh_transform(link.alpha, link.a, link.d, link.theta_offset, link.beta)
         after.append(homogeneous_to_motion(R, p))
     params = np.array([parameters_of(link.mass, link.com, link.inertia) for link in robot.links])
     return TreeModel(
         parent=np.arange(-1, n - 1),
-        joint_type=np.zeros(n, dtype=np.int64),
+        joint_type=np.where(robot.prismatic, PRISMATIC, REVOLUTE).astype(np.int64),
         X_before=np.repeat(np.eye(6)[None], n, axis=0),
         X_after=np.array(after),
         parameters=params,

@@ -4,29 +4,35 @@
 writes ``robot.toml`` (standard DH, which the plant sources and the
 controllers read) and an ``fmu.toml`` that extends the generic arm plant (``fmus/arm``):
 the serial-arm sources, this arm's numbers. ``cosim fmu build fmus/NAME``
-then builds it; the folder may be written anywhere.
+then builds it; the folder may be written anywhere (``extends`` names the
+base plant by name).
 
-The conversion, for the chain of revolute joints from the URDF's root to
-``tip``:
+The conversion, for the chain of moving joints (revolute, continuous,
+prismatic) from the URDF's root to ``tip``:
 
 - every joint axis is placed in the root frame with all joints at zero, and
   standard DH frames are fitted to the axis lines: frame i-1's z on joint i's
-  axis, x_i along the common normal of axes i and i+1 (through frame i-1's
-  origin when they are parallel; along z_(i-1) x z_i when they intersect),
-  the last frame at the tip link's origin. ``theta_offset`` makes q = 0 the
-  URDF's zero, and each z points along the URDF axis, so the joint angles are
-  the URDF's;
+  axis, x_i along the common normal of axes i and i+1, taken from the cross
+  product of the axes (so it holds to round-off however close they pass;
+  through frame i-1's origin when they are parallel), the last frame at the
+  tip link's origin. ``theta_offset`` (and ``d`` for a prismatic joint)
+  makes q = 0 the URDF's zero, and each z points along the URDF axis, so the
+  joint coordinates are the URDF's (rad, or m for a prismatic joint);
+- the tool frame is the tip link: its constant rotation from DH frame n is
+  stored as ``[tool] rotation`` (standard DH alone fixes frame n's x along
+  the last common normal, not along the tip link's);
 - each DH body is a joint's child link with everything rigidly attached to
   it (fixed joints, and joints off the chain, such as a gripper's fingers,
   held at zero), its mass, COM and inertia re-expressed in its DH frame;
 - the base frame is frame 0 (z along joint 1), gravity expressed in it;
-- the URDF has no motors: each joint gets a geared motor (``gear`` : 1,
-  rotor inertia ``rotor_inertia``), a stiff transmission (joint-side
-  stiffness ``joint_stiffness``) and the URDF's damping and friction, if any.
-  These defaults are stated in the robot file; edit them there.
+- the URDF has no motors: each joint gets a geared motor (``gear`` : 1)
+  whose reflected rotor inertia is ``ARMATURE_RATIO`` of the link inertia
+  that joint sees at the home posture (or one ``rotor_inertia`` for all), a
+  stiff transmission (joint-side stiffness ``joint_stiffness``) and the
+  URDF's damping and friction, if any. These defaults are stated in the
+  robot file; edit them there.
 
-Only revolute (and continuous) joints on the chain are supported; a
-prismatic or floating joint there is an error naming it.
+A floating or planar joint on the chain is an error naming it.
 """
 
 from __future__ import annotations
@@ -38,7 +44,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .robot import dh_transform
+
 EPS = 1e-9
+# Consecutive axes closer to parallel than this (rad) get Hayati's beta instead of a far common normal.
+NEARLY_PARALLEL = 0.1
+# Lengths below this are the round-off of coordinates of metre scale (m): a common normal that short is
+# one of intersecting axes. Nearly intersecting axes (1e-7 m apart) keep their distance.
+ROUND_OFF = 1e-15
 # Arms of the example-robot-data package (pip install example-robot-data): URDF and tip link.
 EXAMPLE_ARMS = {
     "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
@@ -131,7 +144,7 @@ def parse_urdf(path: Path | str) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoi
             np.array([float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]),
         )
         limit, dynamics = el.find("limit"), el.find("dynamics")
-        if limit is not None and joint.kind == "revolute":
+        if limit is not None and joint.kind in ("revolute", "prismatic"):
             joint.lower, joint.upper = float(limit.get("lower", -math.pi)), float(limit.get("upper", math.pi))
         if limit is not None:
             joint.effort = float(limit.get("effort", joint.effort))
@@ -205,51 +218,95 @@ def _bodies(chain: list[UrdfJoint], joints: dict, links: dict) -> list[list[str]
     return bodies
 
 
+def _common_normal(o: np.ndarray, u: np.ndarray, p: np.ndarray, v: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """The common normal of the lines ``o + s u`` and ``p + t v`` (unit directions, not parallel).
+
+    Its direction is the cross product ``n = u x v`` (no difference of nearly equal points, so it holds
+    to round-off however close the lines pass); its length is the distance along it, ``(p - o) . n``;
+    its foot on the first line is at ``s = ((p - o) x v) . n / |n|^2``.
+
+    Returns
+    -------
+    s, x, a
+        The foot's parameter on the first line, the unit normal (pointing from the first line to the
+        second, or along ``n`` when they intersect) and the distance between the lines (>= 0).
+    """
+    n = np.cross(u, v)
+    nn = n @ n
+    x = n / math.sqrt(nn)
+    w = p - o
+    a = float(w @ x)
+    if abs(a) < ROUND_OFF:  # they intersect
+        a = 0.0
+    elif a < 0.0:
+        x, a = -x, -a
+    return float(np.cross(w, v) @ n / nn), x, a
+
+
 def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray, base_x: np.ndarray):
-    """Standard DH frames fitted to joint axis lines: (R, o) of frames 0..n, and (alpha, a, d, theta0) per joint."""
+    """DH frames fitted to joint axis lines: (R, o) of frames 0..n, and (alpha, a, d, theta0, beta) per joint.
+
+    Axes at an angle above ``NEARLY_PARALLEL`` (rad) get standard DH, x along their common normal.
+    Closer to parallel, the common normal runs far away (r / angle: 1e5 m for axes 4e-6 apart) and
+    the fit would lose its precision in the cancelling offsets, so the frame takes Hayati's form:
+    x along the normal through the previous origin, then ``Ry(beta)`` (zero for parallel axes).
+    """
     n = len(axes)
     z0 = axes[0]
     o0 = points[0] - (points[0] @ z0) * z0  # the point of axis 1 nearest the root origin
-    x0 = base_x - (base_x @ z0) * z0
+    # x0: the root's x made normal to z0, as (z0 x base_x) x z0 (products, not the difference
+    # base_x - (base_x . z0) z0, which cancels when z0 is near base_x and leaves x0 off normal)
+    x0 = np.cross(np.cross(z0, base_x), z0)
     if np.linalg.norm(x0) < 1e-6:
-        x0 = np.array([0.0, 1.0, 0.0]) - z0[1] * z0
+        x0 = np.cross(np.cross(z0, np.array([0.0, 1.0, 0.0])), z0)
     x0 /= np.linalg.norm(x0)
     frames = [(np.column_stack([x0, np.cross(z0, x0), z0]), o0)]
     params = []
     for i in range(n):
         R_prev, o_prev = frames[-1]
         x_prev, z_prev = R_prev[:, 0], R_prev[:, 2]
+        hayati = False
         if i + 1 < n:
             z, p = axes[i + 1], points[i + 1]
-            cross = np.cross(z_prev, z)
-            if np.linalg.norm(cross) > EPS:  # skew or intersecting: the common normal
-                w = o_prev - p
-                b, d_, e = z_prev @ z, z_prev @ w, z @ w
-                denom = 1.0 - b * b
-                s, t = (b * e - d_) / denom, (e - b * d_) / denom
-                P, Q = o_prev + s * z_prev, p + t * z
-                a = np.linalg.norm(Q - P)
-                x = (Q - P) / a if a > EPS else cross / np.linalg.norm(cross)
-            else:  # parallel: the normal through o_(i-1)
+            if np.linalg.norm(np.cross(z_prev, z)) > NEARLY_PARALLEL:  # skew or intersecting
+                s, x, a = _common_normal(o_prev, z_prev, p, z)
+            else:  # (nearly) parallel: the normal through o_(i-1), to where axis i+1 crosses its plane
+                hayati = True
                 s = 0.0
-                P = o_prev
-                Q = p + ((o_prev - p) @ z) * z
-                a = np.linalg.norm(Q - P)
-                x = (Q - P) / a if a > EPS else x_prev
+                w = p - o_prev
+                radial = w - ((w @ z_prev) / (z @ z_prev)) * z
+                a = float(np.linalg.norm(radial))
+                x, a = (radial / a, a) if a > ROUND_OFF else (x_prev, 0.0)
         else:  # the last frame: at the tip link's origin, z along axis n
             z = z_prev
-            s = (tip - o_prev) @ z_prev
-            P = o_prev + s * z_prev
-            radial = tip - P
-            a = np.linalg.norm(radial)
+            s = float((tip - o_prev) @ z_prev)
+            radial = tip - o_prev - s * z_prev
+            a = float(np.linalg.norm(radial))
             x = radial / a if a > EPS else x_prev
-            Q = P + a * x
-        d = s
-        alpha = math.atan2(np.cross(z_prev, z) @ x, z_prev @ z)
+        x = x - (x @ z_prev) * z_prev  # exactly normal to z_(i-1), to round-off
+        x /= np.linalg.norm(x)
+        y = np.cross(z_prev, x)
+        # z in the frame (x, y, z_(i-1)) is (sin b, -sin a cos b, cos a cos b) after Rx(a) Ry(b)
+        zx, zy, zz = z @ x, z @ y, z @ z_prev
+        beta = math.atan2(zx, math.hypot(zy, zz)) if hayati else 0.0
+        alpha = math.atan2(-zy, zz) + 0.0  # + 0.0: no -0.0 in the robot file
         theta0 = math.atan2(np.cross(x_prev, x) @ z_prev, x_prev @ x)
-        frames.append((np.column_stack([x, np.cross(z, x), z]), Q))
-        params.append((alpha, a, d, theta0))
+        origin = o_prev + s * z_prev + a * x
+        if hayati:  # frame i's x is the normal turned by Ry(beta)
+            x = np.column_stack([x, y, z_prev]) @ dh_transform(alpha, 0.0, 0.0, 0.0, beta)[0][:, 0]
+            x = (x - (x @ z) * z) / np.linalg.norm(x - (x @ z) * z)
+        frames.append((np.column_stack([x, np.cross(z, x), z]), origin))
+        params.append((alpha, a, s, theta0, beta))
     return frames, params
+
+
+# Converter defaults for what a URDF does not give (the motors and transmission), stated in every robot
+# file it writes. The armature: each joint's reflected rotor inertia gear^2 Jm is ARMATURE_RATIO of
+# the links' inertia that joint sees at the home posture (H_ii, without rotors): the WAM's shoulder
+# joints have 0.29 and 0.30. One fixed rotor for every joint would dominate a small arm's wrist.
+# A floor of ARMATURE_FLOOR of the largest keeps every rotor's inertia positive.
+ARMATURE_RATIO = 0.3
+ARMATURE_FLOOR = 1e-3
 
 
 def robot_tables(
@@ -257,20 +314,34 @@ def robot_tables(
     tip: str,
     name: str,
     gear: float = 100.0,
-    rotor_inertia: float = 1e-5,
+    rotor_inertia: float | None = None,
     joint_stiffness: float = 3e4,
     gravity=(0.0, 0.0, -9.81),
+    armature_ratio: float = ARMATURE_RATIO,
 ) -> dict:
-    """The robot file's tables (for ``tomllib``-style dumping) of the URDF chain from its root to ``tip``."""
+    """The robot file's tables (for ``tomllib``-style dumping) of the URDF chain from its root to ``tip``.
+
+    Parameters
+    ----------
+    gear
+        Motor gear ratio per joint (rad of motor per rad, or per m of a prismatic joint).
+    rotor_inertia
+        One rotor inertia for every motor (kg m^2); by default each is scaled to the arm
+        (``armature_ratio`` of the link inertia its joint sees at the home posture, over gear^2).
+    joint_stiffness
+        Transmission stiffness, joint side (N m/rad or N/m).
+    """
     links, joints = parse_urdf(urdf)
     root, pose = _zero_pose(links, joints)
     chain = _chain(joints, root, tip, links)
     for j in chain:
-        if j.kind not in ("revolute", "continuous", "fixed"):
-            raise ValueError(f"joint '{j.name}' on the chain is {j.kind}: only revolute joints are supported")
+        if j.kind not in ("revolute", "continuous", "prismatic", "fixed"):
+            raise ValueError(
+                f"joint '{j.name}' on the chain is {j.kind}: only revolute, continuous and prismatic joints move"
+            )
     moving = [j for j in chain if j.kind != "fixed"]
     if not moving:
-        raise ValueError(f"no revolute joint between '{root}' and '{tip}'")
+        raise ValueError(f"no moving joint between '{root}' and '{tip}'")
     points, axes = [], []
     for j in moving:
         T = pose[j.parent] @ j.origin
@@ -280,35 +351,14 @@ def robot_tables(
     frames, params = _dh_frames(points, axes, pose[tip][:3, 3], np.array([1.0, 0.0, 0.0]))
     bodies = _bodies(moving, joints, links)
     n = len(moving)
-    joint_tables = []
-    for i, (j, (alpha, a, d, theta0), body) in enumerate(zip(moving, params, bodies, strict=True)):
-        R, o = frames[i + 1]
-        mass, com, inertia = _lumped(body, links, pose)
-        c, I_ = R.T @ (com - o), R.T @ inertia @ R
-        joint_tables.append(
-            {
-                "name": j.name,
-                "alpha": alpha,
-                "a": a,
-                "d": d,
-                "theta_offset": theta0,
-                "q_min": j.lower if j.kind == "revolute" else -math.pi,
-                "q_max": j.upper if j.kind == "revolute" else math.pi,
-                "mass": mass,
-                "com": [float(x) for x in c],
-                "inertia": [
-                    float(I_[0, 0]),
-                    float(I_[1, 1]),
-                    float(I_[2, 2]),
-                    float(I_[0, 1]),
-                    float(I_[0, 2]),
-                    float(I_[1, 2]),
-                ],
-            }
-        )
+    joint_tables = [
+        _joint_table(j, dh, body, frames[i + 1], links, pose)
+        for i, (j, dh, body) in enumerate(zip(moving, params, bodies, strict=True))
+    ]
     R0 = frames[0][0]
+    Rn, on = frames[n]
     motor_stiffness = joint_stiffness / gear**2
-    return {
+    tables = {
         "robot": {
             "name": name,
             "description": f"{name} from {Path(urdf).name} (root '{root}' to '{tip}'), "
@@ -321,7 +371,16 @@ def robot_tables(
             "base_origin": [float(x) for x in frames[0][1]],
         },
         "joint": joint_tables,
-        "tool": {"alpha": 0.0, "a": 0.0, "d": 0.0, "theta_offset": 0.0},
+        # The tip link in DH frame n: standard DH fixes frame n's x along the last common normal, so the
+        # tip link's own orientation is a constant rotation away (and its origin is frame n's).
+        "tool": {
+            "alpha": 0.0,
+            "a": 0.0,
+            "d": 0.0,
+            "theta_offset": 0.0,
+            "rotation": [float(x) for x in (Rn.T @ pose[tip][:3, :3]).ravel()],
+            "origin": [float(x) for x in Rn.T @ (pose[tip][:3, 3] - on)],
+        },
         "postures": {"home": [0.5 * (t["q_min"] + t["q_max"]) for t in joint_tables]},  # mid-range
         "transmission": {
             "j2mp": (np.eye(n) * gear).tolist(),
@@ -329,7 +388,7 @@ def robot_tables(
             "cable_damping": [1e-4] * n,
         },
         "motor": {
-            "rotor_inertia": [rotor_inertia] * n,
+            "rotor_inertia": [0.0] * n,
             "torque_limit": [max(j.effort, 1e-3) / gear for j in moving],
             "viscous": [1e-4] * n,
             "current_loop_bandwidth": 2 * math.pi * 1000.0,
@@ -345,6 +404,48 @@ def robot_tables(
         "sensor": {"resolver_counts": 65536},
         "simulation": {"internal_step": 5e-5},
     }
+    tables["motor"]["rotor_inertia"] = (
+        [rotor_inertia] * n if rotor_inertia is not None else _scaled_rotors(tables, gear, armature_ratio)
+    )
+    return tables
+
+
+def _joint_table(j: UrdfJoint, dh: tuple, body: list[str], frame: tuple, links: dict, pose: dict) -> dict:
+    """One ``[[joint]]`` table: the DH numbers, limits and the lumped body in its DH frame."""
+    alpha, a, d, theta0, beta = dh
+    R, o = frame
+    mass, com, inertia = _lumped(body, links, pose)
+    c, I_ = R.T @ (com - o), R.T @ inertia @ R
+    limited = j.kind in ("revolute", "prismatic")
+    table = {
+        "name": j.name,
+        "alpha": alpha,
+        "a": a,
+        "d": d,
+        "theta_offset": theta0,
+        "q_min": j.lower if limited else -math.pi,
+        "q_max": j.upper if limited else math.pi,
+        "mass": mass,
+        "com": [float(x) for x in c],
+        "inertia": [float(I_[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))],
+    }
+    if j.kind == "prismatic":
+        table["prismatic"] = True
+    if beta != 0.0:
+        table["beta"] = beta
+    return table
+
+
+def _scaled_rotors(tables: dict, gear: float, ratio: float) -> list[float]:
+    """Rotor inertias whose reflected inertia is ``ratio`` of each joint's link inertia at home."""
+    from .closed_forms import mass_matrix
+    from .robot import robot_from_tables
+    from .tree import from_robot
+
+    tree = from_robot(robot_from_tables(tables))  # rotor inertias still zero
+    seen = np.diag(mass_matrix(tree, np.array(tables["postures"]["home"])))
+    armature = ratio * np.maximum(seen, ARMATURE_FLOOR * seen.max())
+    return [float(x) for x in armature / gear**2]
 
 
 def _toml(value) -> str:

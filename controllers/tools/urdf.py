@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..dynamics.urdf import EXAMPLE_ARMS, example_robot_urdf, robot_tables, write_plant
+from ..dynamics.urdf import ARMATURE_RATIO, EXAMPLE_ARMS, example_robot_urdf, robot_tables, write_plant
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -23,6 +23,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--name", help="plant name, a C identifier (default: the example's name)")
     parser.add_argument("--out", type=Path, required=True, help="plant folder to write (robot.toml, fmu.toml)")
     parser.add_argument("--gear", type=float, default=100.0, help="motor gear ratio per joint (default 100)")
+    parser.add_argument(
+        "--armature-ratio",
+        type=float,
+        default=ARMATURE_RATIO,
+        help=f"reflected rotor inertia over the link inertia each joint sees at home (default {ARMATURE_RATIO})",
+    )
+    parser.add_argument(
+        "--rotor-inertia", type=float, help="one rotor inertia for every motor (kg m^2) instead of the scaled ones"
+    )
     args = parser.parse_args(argv)
     if args.urdf in EXAMPLE_ARMS:
         try:
@@ -40,7 +49,14 @@ def main(argv: list[str] | None = None) -> None:
     if not args.name.isidentifier():
         raise SystemExit(f"error: --name {args.name!r} must be an identifier")
     try:
-        tables = robot_tables(args.urdf, args.tip, args.name, gear=args.gear)
+        tables = robot_tables(
+            args.urdf,
+            args.tip,
+            args.name,
+            gear=args.gear,
+            rotor_inertia=args.rotor_inertia,
+            armature_ratio=args.armature_ratio,
+        )
     except ValueError as exc:
         raise SystemExit(f"error: {args.urdf}: {exc}") from None
     write_plant(tables, args.out, args.name, args.urdf.name)

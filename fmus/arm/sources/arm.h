@@ -30,7 +30,9 @@ void mb_mass_matrix_and_bias(const arm_inertia *in, const double *q, const doubl
 int mb_cholesky_solve(double *A, double *b, int n);
 double mb_potential_energy(const arm_inertia *in, const double *q);
 void mb_tip_position(const double *q, double tip[3]);
-void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]);  /* row-major, revolute joints */
+void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]);  /* row-major */
+/* A point's velocity for a unit rate of joint j (axis z, arm from the axis's origin to the point). */
+void mb_axis_velocity(int j, const double z[3], const double arm[3], double col[3]);
 
 /* contact.c: tool against a rigid curved surface --------------------------- */
 typedef struct {

@@ -72,11 +72,11 @@ void box_contact(const box_params *bp, const double state[6], const double *q, c
         for (m = 0; m < bp->points; m++) {
             double frac = (m + 0.5) / bp->points, p[3], v[3] = {0, 0, 0}, f[3] = {0, 0, 0}, J[3 * NJ];
             for (k = 0; k < 3; k++) p[k] = o[seg][k] + frac * (o[seg + 1][k] - o[seg][k]);
-            for (j = 0; j <= last; j++) {           /* the point's Jacobian: z_(j-1) x (p - o_(j-1)) */
+            for (j = 0; j <= last; j++) {           /* the point's Jacobian: z_(j-1) x (p - o_(j-1)), or z_(j-1) */
                 double z[3] = {0, 0, 1}, origin[3] = {0, 0, 0}, r[3], col[3];
                 if (j > 0) for (k = 0; k < 3; k++) { z[k] = W[j - 1][3 * k + 2]; origin[k] = o[j - 1][k]; }
                 for (k = 0; k < 3; k++) r[k] = p[k] - origin[k];
-                col[0] = z[1] * r[2] - z[2] * r[1]; col[1] = z[2] * r[0] - z[0] * r[2]; col[2] = z[0] * r[1] - z[1] * r[0];
+                mb_axis_velocity(j, z, r, col);
                 for (k = 0; k < 3; k++) { J[NJ * k + j] = col[k]; v[k] += col[k] * qd[j]; }
             }
             if (!ball_box(bp, state, p, v, f, &out->energy, &out->dissipation)) continue;

@@ -2,7 +2,8 @@
  * the bias torques, the composite-rigid-body algorithm (spatial notation,
  * motion vectors [w; v]) for the mass matrix, Cholesky for the accelerations.
  * Per-link quantities live in their own DH frame; joint i turns about z of
- * frame i-1; gravity enters as an upward base acceleration. */
+ * frame i-1, or slides along it (JOINT_PRISMATIC, q added to d); gravity
+ * enters as an upward base acceleration. */
 #include <math.h>
 #include <string.h>
 
@@ -33,12 +34,39 @@ static void dh(double alpha, double a, double d, double theta, double R[9], doub
     p[0] = a * ct; p[1] = a * st; p[2] = d;
 }
 
-void mb_link_transform(int i, double q, double R[9], double p[3]) {
-    dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i], q + JOINT_THETA_OFFSET[i], R, p);
+/* R := R Ry(beta), Hayati's rotation for nearly parallel axes (beta is zero otherwise). */
+static void turn_about_y(double beta, double R[9]) {
+    double cb = cos(beta), sb = sin(beta);
+    int r;
+    for (r = 0; r < 3; r++) {
+        double x = R[3 * r], z = R[3 * r + 2];
+        R[3 * r] = cb * x - sb * z;
+        R[3 * r + 2] = sb * x + cb * z;
+    }
 }
 
+void mb_link_transform(int i, double q, double R[9], double p[3]) {
+    if (JOINT_PRISMATIC[i] != 0.0) dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i] + q, JOINT_THETA_OFFSET[i], R, p);
+    else dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i], q + JOINT_THETA_OFFSET[i], R, p);
+    if (JOINT_BETA[i] != 0.0) turn_about_y(JOINT_BETA[i], R);
+}
+
+/* The tool frame in frame n: the DH part, then TOOL_ROTATION and TOOL_ORIGIN in the frame it reaches. */
 static void tool_transform(double R[9], double p[3]) {
-    dh(TOOL_ALPHA, TOOL_A, TOOL_D, TOOL_THETA_OFFSET, R, p);
+    double Rd[9], pd[3], po[3];
+    int r, s;
+    dh(TOOL_ALPHA, TOOL_A, TOOL_D, TOOL_THETA_OFFSET, Rd, pd);
+    for (r = 0; r < 3; r++)
+        for (s = 0; s < 3; s++)
+            R[3 * r + s] = Rd[3 * r] * TOOL_ROTATION[s] + Rd[3 * r + 1] * TOOL_ROTATION[3 + s]
+                         + Rd[3 * r + 2] * TOOL_ROTATION[6 + s];
+    mat_vec(Rd, TOOL_ORIGIN, po);
+    for (r = 0; r < 3; r++) p[r] = pd[r] + po[r];
+}
+
+void mb_axis_velocity(int j, const double z[3], const double arm[3], double col[3]) {
+    if (JOINT_PRISMATIC[j] != 0.0) { col[0] = z[0]; col[1] = z[1]; col[2] = z[2]; }
+    else cross(z, arm, col);
 }
 
 static void tensor_from_six(const double *six, double I[9]) {
@@ -94,13 +122,16 @@ static void link_transforms(const double *q, double R[NJ][9], double p[NJ][3]) {
      * compiler folds their cosines and sines, leaving one sincos per joint. */
 #pragma GCC unroll 16
     for (i = 0; i < NJ; i++) {
-        double ct = cos(q[i] + JOINT_THETA_OFFSET[i]), st = sin(q[i] + JOINT_THETA_OFFSET[i]);
+        const int slides = JOINT_PRISMATIC[i] != 0.0;
+        double theta = slides ? JOINT_THETA_OFFSET[i] : q[i] + JOINT_THETA_OFFSET[i];
+        double ct = cos(theta), st = sin(theta);
         double ca = cos(JOINT_ALPHA[i]), sa = sin(JOINT_ALPHA[i]), a = JOINT_A[i];
         double *Ri = R[i];
         Ri[0] = ct; Ri[1] = -st * ca; Ri[2] = st * sa;
         Ri[3] = st; Ri[4] = ct * ca;  Ri[5] = -ct * sa;
         Ri[6] = 0;  Ri[7] = sa;       Ri[8] = ca;
-        p[i][0] = a * ct; p[i][1] = a * st; p[i][2] = JOINT_D[i];
+        p[i][0] = a * ct; p[i][1] = a * st; p[i][2] = slides ? JOINT_D[i] + q[i] : JOINT_D[i];
+        if (JOINT_BETA[i] != 0.0) turn_about_y(JOINT_BETA[i], Ri);
     }
 }
 
@@ -115,19 +146,30 @@ static void rnea_at(const arm_inertia *in, double R[NJ][9], double P[NJ][3], con
     }
     for (i = 0; i < NJ; i++) {          /* upward: velocities and accelerations */
         double *p = P[i], z[3], w_prev[3], tmp[3], tmp2[3], ac[3], Iw[3], Iwd[3];
+        const int slides = JOINT_PRISMATIC[i] != 0.0;
         z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];   /* R^T e_z */
         mat_t_vec(R[i], p, r_off[i]);
         mat_t_vec(R[i], w, w_prev);
-        for (k = 0; k < 3; k++) w[k] = w_prev[k] + z[k] * qd[i];
         mat_t_vec(R[i], wd, tmp);
-        cross(w_prev, z, tmp2);
-        for (k = 0; k < 3; k++) wd[k] = tmp[k] + z[k] * qdd[i] + tmp2[k] * qd[i];
+        if (slides) {                   /* the frame turns with its parent */
+            for (k = 0; k < 3; k++) { w[k] = w_prev[k]; wd[k] = tmp[k]; }
+        } else {
+            cross(w_prev, z, tmp2);
+            for (k = 0; k < 3; k++) {
+                w[k] = w_prev[k] + z[k] * qd[i];
+                wd[k] = tmp[k] + z[k] * qdd[i] + tmp2[k] * qd[i];
+            }
+        }
         mat_t_vec(R[i], a, tmp);
         cross(wd, r_off[i], tmp2);
         for (k = 0; k < 3; k++) a[k] = tmp[k] + tmp2[k];
         cross(w, r_off[i], tmp);
         cross(w, tmp, tmp2);
         for (k = 0; k < 3; k++) a[k] += tmp2[k];
+        if (slides) {                   /* 2 w x z qd + z qdd: Coriolis and the slide's own acceleration */
+            cross(w, z, tmp);
+            for (k = 0; k < 3; k++) a[k] += 2.0 * tmp[k] * qd[i] + z[k] * qdd[i];
+        }
         cross(wd, in->c[i], tmp);
         cross(w, in->c[i], tmp2);
         cross(w, tmp2, ac);
@@ -151,6 +193,10 @@ static void rnea_at(const arm_inertia *in, double R[NJ][9], double P[NJ][3], con
         cross(r_next, f_next, tmp);
         for (k = 0; k < 3; k++) n[k] += tmp[k];
         z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];
+        if (JOINT_PRISMATIC[i] != 0.0) {    /* force along the slide */
+            tau[i] = z[0] * f[0] + z[1] * f[1] + z[2] * f[2];
+            continue;
+        }
         cross(r_off[i], f, tmp);        /* moment about o_{i-1}, on the joint axis */
         tau[i] = z[0] * (n[0] + tmp[0]) + z[1] * (n[1] + tmp[1]) + z[2] * (n[2] + tmp[2]);
     }
@@ -185,7 +231,10 @@ static void mass_matrix_at(const arm_inertia *in, double R[NJ][9], double P[NJ][
         z[0] = R[i][6]; z[1] = R[i][7]; z[2] = R[i][8];   /* joint axis z_(i-1) in frame i */
         mat_t_vec(R[i], P[i], rr);
         cross(z, rr, zr);               /* velocity of o_i for a unit joint rate */
-        for (k = 0; k < 3; k++) { S[i][k] = z[k]; S[i][3 + k] = zr[k]; }
+        if (JOINT_PRISMATIC[i] != 0.0)  /* a slide: no turning, o_i moves along z */
+            for (k = 0; k < 3; k++) { S[i][k] = 0.0; S[i][3 + k] = z[k]; }
+        else
+            for (k = 0; k < 3; k++) { S[i][k] = z[k]; S[i][3 + k] = zr[k]; }
     }
     for (i = NJ - 1; i > 0; i--) {      /* composite inertias: body i into body i-1 */
         const double *Ri = R[i], *p = P[i];
@@ -300,7 +349,8 @@ void mb_tip_position(const double *q, double tip[3]) {
     memcpy(tip, o[NJ], 3 * sizeof(double));
 }
 
-/* Tool-point Jacobian: column i is z_(i-1) x (tip - o_(i-1)), joint i turning about z of frame i-1. */
+/* Tool-point Jacobian: column i is z_(i-1) x (tip - o_(i-1)), joint i turning about z of frame i-1,
+ * or z_(i-1) for a slide. */
 void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
     double W[NJ + 1][9], o[NJ + 1][3];
     int i, k;
@@ -312,7 +362,7 @@ void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
             for (k = 0; k < 3; k++) { z[k] = W[i - 1][3 * k + 2]; origin[k] = o[i - 1][k]; }
         }
         for (k = 0; k < 3; k++) arm[k] = tip[k] - origin[k];
-        cross(z, arm, col);
+        mb_axis_velocity(i, z, arm, col);
         for (k = 0; k < 3; k++) J[NJ * k + i] = col[k];
     }
 }
