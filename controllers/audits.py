@@ -57,7 +57,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -66,11 +66,13 @@ from cosim.errors import StudyError, closest
 from cosim.recorder import Log
 
 from .blocks.adaptive import robot_friction
-from .dynamics.compiled import CompiledSlotineLi
 from .dynamics.parameters import checked_base
 from .dynamics.robot_files import find_robot
 from .dynamics.slotine_li import true_parameters
 from .dynamics.tree import from_robot
+
+if TYPE_CHECKING:  # imported where used: the compiled recursion brings numba
+    from .dynamics.compiled import CompiledSlotineLi
 
 # Facts the blocks record and the audit reads from there, never from a copy in the study.
 _FROM_BLOCKS = {"kd": "the K_D block's recorded 'kd' (key pd)", "robot": "the adaptive block's recorded robot"}
@@ -167,6 +169,8 @@ def inertia_product(tree):
     the inertial term ``Y(q, 0, 0, v) a = (H + R) v``, the friction terms
     vanishing with the reference velocity: no mass matrix is formed.
     """
+    from .dynamics.compiled import CompiledSlotineLi
+
     pass_ = CompiledSlotineLi(replace(tree, gravity=np.zeros(3)))
     zero, no_gain = np.zeros(tree.n), np.zeros(pass_.layout.size)
 
@@ -272,6 +276,8 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam, j2mt) -> d
     qd_r, sigma = qd_d - lam * e, qdd_d - lam * ed  # and exactly its reference velocity's derivative
     adapted = P > 0
     parameter_energy = _parameter_energy(meta, P)
+    from .dynamics.compiled import CompiledSlotineLi
+
     model = CompiledSlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
     inertia = inertia_product(tree)
     friction_only = np.where(_friction_entries(model), a_true, 0.0)

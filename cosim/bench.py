@@ -18,7 +18,10 @@
   case's master run with its recorder; ``fig5_study_wall_s`` is the whole
   study, audits and metrics included;
 - ``fig5_profile_us_per_tick``: where a tick of the adaptive case goes
-  (:class:`cosim.master.TickProfile`).
+  (:class:`cosim.master.TickProfile`);
+- ``startup_ratio``: a whole ``cosim run`` process of a 0.01 s msd study
+  over ``python -c "import numpy, fmpy"``, both fresh processes
+  (``startup_run_s``, ``startup_import_s``).
 
 With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
 each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``,
@@ -272,6 +275,38 @@ def bench_fig5() -> dict:
     }
 
 
+def bench_startup(repeats: int = 5) -> dict:
+    """A whole ``cosim run`` process of a 0.01 s msd study over ``python -c "import numpy, fmpy"``.
+
+    Both run as fresh processes, in alternation, after one warm-up run of each (the FMU built and
+    cached, the bytecode compiled); the best of ``repeats`` each.
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    peer = [sys.executable, "-c", "import numpy, fmpy"]
+    study = ["run", str(ROOT / "studies" / "msd_pd.toml"), "--set", "study.duration=0.01"]
+    study += ["--set", "metrics.tracking_rms.start=0.0"]
+    with tempfile.TemporaryDirectory() as out:
+        runs = iter(range(1_000_000))
+
+        def timed(command: list[str]) -> float:
+            start = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True)
+            return time.perf_counter() - start
+
+        def run() -> list[str]:  # each run its own result folder
+            return [sys.executable, "-m", "cosim", *study, "--out", str(Path(out) / f"run{next(runs)}")]
+
+        timed(run()), timed(peer)
+        best = {"run": float("inf"), "peer": float("inf")}
+        for _ in range(repeats):
+            best["run"] = min(best["run"], timed(run()))
+            best["peer"] = min(best["peer"], timed(peer))
+    return {"startup_run_s": best["run"], "startup_import_s": best["peer"], "startup_ratio": best["run"] / best["peer"]}
+
+
 SWEEP_STUDY = """[study]
 extends = "{base}"
 duration = 3.0
@@ -386,6 +421,12 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print("Where an adaptive-case tick goes:")
     print(profile_table(results["fig5_profile_us_per_tick"]))
+    results.update(bench_startup())
+    print(
+        f"Start-up: cosim run of a 0.01 s msd study {results['startup_run_s']:.2f} s, python -c 'import numpy, "
+        f"fmpy' {results['startup_import_s']:.2f} s (whole processes, best of 5); startup_ratio = "
+        f"{results['startup_ratio']:.2f}"
+    )
     if args.msd:
         results["msd"] = bench_msd(20_000)
         print(f"{'msd':6}{'FmuBlock':>12}{'FMPy wrappers':>16}{'simulate_fmu':>15}{'master tick':>14}")

@@ -177,9 +177,10 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     env["XDG_CACHE_HOME"] = str(tmp_path)
     code = (
         "import numba, numpy as np\n"
+        "from controllers.blocks.kernels import compiled\n"
         "from controllers.blocks.trajectories import _sinusoid\n"
         "v = [np.ones(2) for _ in range(6)]\n"
-        "_sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
+        "compiled(_sinusoid)(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
         "from cosim._monitor_kernel import step\n"  # the engine's compiled audit monitors, too
         "step(np.zeros(8), 0, 0.0, np.array([[0, 0, 0, 0, 0, 0, 1, 0, 0, 3]]), np.ones(1), np.arange(3),"
         " np.zeros((1, 12)), np.zeros((1, 12)))\n"
@@ -272,3 +273,26 @@ def test_a_non_editable_install_runs_the_studies(tmp_path):
     installed = json.loads((elsewhere / "wam_pd_sine" / "summary.json").read_text())
     here = run_study(load_study(ROOT / "studies" / "wam_pd_sine.toml"), tmp_path / "here", progress=False, report=False)
     assert {k: c["metrics"] for k, c in installed["cases"].items()} == {k: c.metrics for k, c in here.cases.items()}
+
+
+def test_checking_a_study_does_not_load_the_compiled_controllers():
+    """``cosim check`` builds every case's blocks, and ``cosim --help`` loads the CLI, without importing numba
+    or the compiled recursion: the blocks compile their kernels when a run first calls them."""
+    code = (
+        "import sys\n"
+        "from cosim.cli import main\n"
+        "for argv in (['--help'], ['check', sys.argv[1]]):\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit as exit:\n"
+        "        assert not exit.code, exit.code\n"
+        "print(sorted(m for m in sys.modules if m == 'numba' or m.endswith('.compiled') or m == 'matplotlib'))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(ROOT / "studies" / "fig5_joint_sine.toml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -24,22 +24,22 @@ identical".
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
-from numba import njit
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
-from ..dynamics.compiled import CompiledSlotineLi
 from ..dynamics.gains import AdaptationGains, BaseGains, eq40_gains
 from ..dynamics.parameters import BaseParameters, checked_base
 from ..dynamics.physical import MirrorMap
 from ..dynamics.robot_files import find_robot, robot_file
-from ..dynamics.slotine_li import SlotineLi, regressor, true_parameters
+from ..dynamics.slotine_li import ParameterLayout, SlotineLi, regressor, true_parameters
 from ..dynamics.tree import TreeModel, from_robot
 from ._checks import choice, vector_of
+from .kernels import Deferred, compiled
 
 
 def robot_friction(robot_model) -> np.ndarray | None:
@@ -131,6 +131,7 @@ class JointReference(Block):
                 Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"),
             )
         self.outputs = outputs
+        self._kernel = Deferred(self, "_kernel", _reference)
         self._stages = np.zeros((self.order, n))  # the low pass's committed state
         self._next_stages = np.zeros((self.order, n))  # what output computes for update to commit
         self._history = np.zeros((self.window, n))  # the last samples, for the mean
@@ -139,6 +140,7 @@ class JointReference(Block):
         self._decay, self._slot = 1.0, 0
 
     def reset(self, ctx: RunContext) -> None:
+        self._kernel = compiled(_reference)
         self._decay = float(np.exp(-self.anti_alias * ctx.dt))
         self._stages[:] = 0.0
         self._next_stages[:] = 0.0
@@ -147,7 +149,7 @@ class JointReference(Block):
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         filtered = (y.qd_f, y.qdd_r_f, y.s_f) if self.filtered else self._unused
-        _reference(
+        self._kernel(
             self.lam,
             u.q,
             u.qd,
@@ -181,7 +183,6 @@ class JointReference(Block):
         return {**super().metadata(), "lambda": self.lam.tolist()}
 
 
-@njit(cache=True)
 def _reference(
     lam,
     q,
@@ -260,12 +261,20 @@ def sinusoid_gains(model: TreeModel, trajectory: Mapping, gamma: float, friction
     )
 
 
-IMPLEMENTATIONS = {"compiled": CompiledSlotineLi, "numpy": SlotineLi}
 Implementation = Literal["compiled", "numpy"]
 RegressorOn = Literal["actual", "desired"]
 Projection = Literal["none", "nonnegative"]
 Initial = Literal["zero", "robot_file"]
 Parametrization = Literal["base", "full"]
+
+
+def _implementation(name: Implementation) -> type:
+    """The recursion's class: the compiled one is imported (with numba) only when a run needs it."""
+    if name == "numpy":
+        return SlotineLi
+    from ..dynamics.compiled import CompiledSlotineLi
+
+    return CompiledSlotineLi
 
 
 class AdaptiveFeedforward(Block):
@@ -393,8 +402,9 @@ class AdaptiveFeedforward(Block):
             if self.base is not None:  # the same torques, from the base parameters alone
                 self.initial = self.base.place(self.base.reduce(self.initial))
         self.model = model
-        self.controller = IMPLEMENTATIONS[implementation](model, friction_eps=friction_eps)
-        n, p = model.n, self.controller.layout.size
+        self.implementation, self.friction_eps = implementation, float(friction_eps)
+        self.layout = ParameterLayout(model.n, len(model.rotor_inertia))
+        n, p = model.n, self.layout.size
         self.adapt = bool(adapt)
         self.dead_zone = float(dead_zone)
         if gamma < 0 or self.dead_zone < 0:
@@ -444,9 +454,8 @@ class AdaptiveFeedforward(Block):
 
     def _nonnegative_indices(self) -> np.ndarray:
         """Friction coefficients and rotor inertias, where each is a parameter of its own."""
-        layout = self.controller.layout
         n = self.model.n
-        own = np.arange(10 * n, layout.size)  # rotors, then friction
+        own = np.arange(10 * n, self.layout.size)  # rotors, then friction
         if self.base is None:
             return own
         mapping, independent = self.base.mapping, list(self.base.independent)
@@ -458,9 +467,15 @@ class AdaptiveFeedforward(Block):
         """How many parameters have a non-zero adaptation gain."""
         return int(np.count_nonzero(self.gains.P))
 
+    @cached_property
+    def controller(self):
+        """The recursion of Table 1 (compiled, or numpy's), built when a run first needs it."""
+        return _implementation(self.implementation)(self.model, friction_eps=self.friction_eps)
+
     def reset(self, ctx: RunContext) -> None:
+        _ = self.controller  # built before the first firing: output leaves the block as it was
         self.dt = ctx.dt
-        size = self.controller.layout.size
+        size = self.layout.size
         self.a_hat = np.zeros(size) if self.initial is None else self.initial.copy()
         if self.mirror is not None:  # the integrator integrates theta; a_hat follows from it
             self.theta = np.zeros(size)
@@ -475,7 +490,7 @@ class AdaptiveFeedforward(Block):
         if self.dead_zone > 0:
             s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
         if self.regressor_on == "desired":  # Y(q_d, qd_d, qd_d, qdd_d) formed, then the gains
-            Y = regressor(self.model, u.q_d, u.qd_d, u.qd_d, u.qdd_d, self.controller.friction_eps)
+            Y = regressor(self.model, u.q_d, u.qd_d, u.qd_d, u.qdd_d, self.friction_eps)
             tau = Y @ self.a_hat
             self.gains.rate_of_unit(-(Y.T @ s), self.rate)
         elif self.mirror is not None:  # the unit-gain rate -Y^T s, the rate of theta
@@ -519,10 +534,10 @@ class AdaptiveFeedforward(Block):
         """Adds the parameter names, the gains, how many are adapted and the base set's grouping."""
         meta = {
             **super().metadata(),
-            "parameters": self.controller.layout.names(),
+            "parameters": self.layout.names(),
             "adapted": self.adapted_count,
             "P": self.gains.P.tolist(),
-            "friction_eps": self.controller.friction_eps,
+            "friction_eps": self.friction_eps,
             "parametrization": self.parametrization,
             "physically_consistent": self.mirror is not None,
             "robot": str(self.robot),

@@ -15,13 +15,13 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from numba import njit
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from ..dynamics.robot_files import find_robot
 from ._checks import choice
+from .kernels import Deferred, compiled
 
 SensingMode = Literal["position", "error"]
 
@@ -60,8 +60,10 @@ class JointSensing(Block):
         self.inputs = tuple(inputs)
         self.outputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"))
         self.n = n
+        self._kernel = Deferred(self, "_kernel", _filtered_difference)
 
     def reset(self, ctx: RunContext) -> None:
+        self._kernel = compiled(_filtered_difference)
         self.dt = ctx.dt
         self.decay = float(np.exp(-self.bandwidth * ctx.dt))
         # The filter's state (rows: the filtered derivative, the differentiated
@@ -75,7 +77,7 @@ class JointSensing(Block):
     def output(self, t: float, u: Signals, y: Signals) -> None:
         error = self.mode == "error"
         q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)
-        _filtered_difference(
+        self._kernel(
             self.motor_to_joint,
             u.theta_m,
             q_d,
@@ -99,7 +101,6 @@ class JointSensing(Block):
 RATE, PREVIOUS = 0, 1  # rows of the state; of the pending firing: the next rate, the latest signal
 
 
-@njit(cache=True)
 def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, decay, dt, state, pending, q, qd):
     """One firing of :class:`JointSensing`: ``q = inv(j2mp) theta_m`` and the filtered derivative.
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
 
-from cosim.block import Block, Port, Signals
+from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
 
 from ..dynamics.robot_files import find_robot
+from .kernels import Deferred, compiled
 
 
 class JointSine(Block):
@@ -71,6 +71,10 @@ class JointSine(Block):
         if np.any(self.centre - np.abs(self.amplitude) < lo) or np.any(self.centre + np.abs(self.amplitude) > hi):
             raise InputError(f"{name}: centre +- amplitude leaves the joint limits {list(zip(lo, hi, strict=True))}")
         self.outputs = (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
+        self._kernel = Deferred(self, "_kernel", _sinusoid)
+
+    def reset(self, ctx: RunContext) -> None:
+        self._kernel = compiled(_sinusoid)  # bound before the first firing: output leaves the block as it was
 
     def _blend(self, t: float) -> tuple[float, float, float]:
         """The ramp and its first two time derivatives."""
@@ -87,10 +91,9 @@ class JointSine(Block):
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         b, bd, bdd = self._blend(t)
-        _sinusoid(t, self.omega, self.phase, self.amplitude, self.centre, b, bd, bdd, y.q_d, y.qd_d, y.qdd_d)
+        self._kernel(t, self.omega, self.phase, self.amplitude, self.centre, b, bd, bdd, y.q_d, y.qd_d, y.qdd_d)
 
 
-@njit(cache=True)
 def _sinusoid(t, omega, phase, amplitude, centre, b, bd, bdd, q_d, qd_d, qdd_d):
     """``q_d = centre + b A sin(omega t + phase)`` and its two exact derivatives, with the ramp ``b(t)``."""
     w = omega
