@@ -558,7 +558,7 @@ def cross_check(model: TreeModel, base: BaseParameters, samples: int | None = No
     U = U[:, :base_rank]
     outside = W[:, live] - U @ (U.T @ W[:, live])
     return {
-        "numerical_rank": numerical_base(model, stacked=W).count,
+        "numerical_rank": rank,  # numerical_base's count: the same rule on the same matrix
         "base_rank": base_rank,
         "torque_mismatch": float(np.max(np.abs(full - reduced)) / np.max(np.abs(full))),
         "column_space_residual": float(np.max(np.linalg.norm(outside, axis=0) / norms[live])),

@@ -46,7 +46,6 @@ import numpy as np
 
 from .robot import dh_transform
 
-EPS = 1e-9
 # Consecutive axes closer to parallel than this (rad) get Hayati's beta instead of a far common normal.
 NEARLY_PARALLEL = 0.1
 # Lengths below this are the round-off of coordinates of metre scale (m): a common normal that short is
@@ -282,7 +281,7 @@ def _dh_frames(points: list[np.ndarray], axes: list[np.ndarray], tip: np.ndarray
             s = float((tip - o_prev) @ z_prev)
             radial = tip - o_prev - s * z_prev
             a = float(np.linalg.norm(radial))
-            x = radial / a if a > EPS else x_prev
+            x, a = (radial / a, a) if a > ROUND_OFF else (x_prev, 0.0)
         x = x - (x @ z_prev) * z_prev  # exactly normal to z_(i-1), to round-off
         x /= np.linalg.norm(x)
         y = np.cross(z_prev, x)
