@@ -257,101 +257,113 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam, j2mt) -> d
 
     The torques held over each hold (the P.D.'s command, logged when it is
     set) are integrated as held, ``tau_k . (s_k + s_k+1) h / 2``; the model's
-    torque for the plant's motion likewise when the plant applies the
-    command at once (rigid, no current loop: its outputs at a sample are the
-    left limits of a torque constant over the hold), trapezoidally when the
-    plant's own dynamics make it continuous.
+    torque for the motion made likewise when the plant applies the command at
+    once (rigid, no current loop: its outputs at a sample are the left limits
+    of a torque constant over the hold), trapezoidally when the plant's own
+    dynamics make it continuous.
+
+    The log is read part by part and each row reduced at once to the powers
+    the balance integrates (one number per term and row, the products
+    ``s_k . tau_k`` and the hold's cross products ``s_k+1 . tau_k`` or
+    ``s_k . tau_k+1``), so memory grows by a few numbers per row, not by the
+    rows of every signal.
     """
-
-    def rows(signal: str) -> np.ndarray:
-        return log[signal].reshape(len(log), -1)
-
-    t = log.t
-    q, qd, qdd = rows(f"{options.plant}.q"), rows(f"{options.plant}.qd"), rows(f"{options.plant}.qdd")
-    q_d, qd_d = rows(f"{options.trajectory}.q_d"), rows(f"{options.trajectory}.qd_d")
-    qdd_d = rows(f"{options.trajectory}.qdd_d")
-    a_hat, tau_cmd = rows(f"{options.adaptive}.a_hat"), rows(f"{options.pd}.tau")
-    e, ed = q - q_d, qd - qd_d
-    s = ed + lam * e  # the true sliding variable
-    qd_r, sigma = qd_d - lam * e, qdd_d - lam * ed  # and exactly its reference velocity's derivative
-    adapted = P > 0
-    parameter_energy = _parameter_energy(meta, P)
     from .dynamics.compiled import CompiledSlotineLi
 
     model = CompiledSlotineLi(tree, friction_eps=float(meta.get("friction_eps", 0.05)))
     inertia = inertia_product(tree)
     friction_only = np.where(_friction_entries(model), a_true, 0.0)
     zero, no_gain = np.zeros(tree.n), np.zeros(P.size)
+    adapted, parameter_energy = P > 0, _parameter_energy(meta, P)
 
     def Y(qk, qdk, v, acc, a) -> np.ndarray:
         return model.tick(qk, qdk, v, acc, zero, a, no_gain)[0].copy()
 
-    n = len(t)
-    kinetic, parameter = np.empty(n), np.empty(n)
-    tau_law, tau_joint, Ya_tilde = np.empty((n, tree.n)), np.empty((n, tree.n)), np.empty((n, tree.n))
-    friction = np.empty(n)
-    for k in range(n):
-        sk = s[k]
-        tau_model = Y(q[k], qd[k], qd_r[k], sigma[k], a_true)  # Y(q, qd, qd_r, qd_r') a
-        tau_law[k] = Y(q[k], qd[k], qd_r[k], sigma[k], a_hat[k]) - kd * sk  # eq. 6 at the true signals
-        Ya_tilde[k] = tau_law[k] + kd * sk - tau_model
-        tau_joint[k] = Y(q[k], qd[k], qd[k], qdd[k], a_true)  # the model's torque for the motion made
-        friction[k] = -sk @ (Y(q[k], qd[k], qd[k], zero, friction_only) - Y(q[k], qd[k], qd_r[k], zero, friction_only))
-        kinetic[k] = 0.5 * sk @ inertia(q[k], sk, a_true)
-        parameter[k] = parameter_energy(np.where(adapted, a_hat[k] - a_true, 0.0))
-    mean_s, h = 0.5 * (s[1:] + s[:-1]), np.diff(t)
+    plant, trajectory = options.plant, options.trajectory
+    motion = [f"{plant}.q", f"{plant}.qd", f"{plant}.qdd", f"{trajectory}.q_d", f"{trajectory}.qd_d"]
+    motion += [f"{trajectory}.qdd_d", f"{options.adaptive}.a_hat", f"{options.pd}.tau"]
+    applied = f"{plant}.tau_m" if f"{plant}.tau_m" in log and j2mt is not None else None
+    seen_by = _law_inputs(log, options)
+    at_once = _applies_at_once(log, plant)
+    t, n = log.t, len(log)
+    power = {name: np.zeros(n) for name in ("kinetic", "parameter", "kd", "friction", "law", "Ya_tilde")}
+    # per torque x: s_k . x_k, and the hold's cross product with the neighbouring row
+    torques = ["command", "joint"] + (["applied"] if applied else []) + (["seen"] if seen_by else [])
+    for name in torques:
+        power[name], power[name + "_cross"] = np.zeros(n), np.zeros(n)
+    previous = None  # the last row's s and torques: a hold spans two parts at their boundary
+    for first, chunk in log.chunks([*motion, *([applied] if applied else []), *(seen_by or [])]):
+        q, qd, qdd, q_d, qd_d, qdd_d, a_hat, tau_cmd = (chunk[name] for name in motion)
+        for j in range(len(q)):
+            k = first + j
+            e, ed = q[j] - q_d[j], qd[j] - qd_d[j]
+            s = ed + lam * e  # the true sliding variable
+            qd_r, sigma = qd_d[j] - lam * e, qdd_d[j] - lam * ed  # and exactly its reference's derivative
+            tau_model = Y(q[j], qd[j], qd_r, sigma, a_true)  # Y(q, qd, qd_r, qd_r') a
+            tau_law = Y(q[j], qd[j], qd_r, sigma, a_hat[j]) - kd * s  # eq. 6 at the true signals
+            friction = Y(q[j], qd[j], qd[j], zero, friction_only) - Y(q[j], qd[j], qd_r, zero, friction_only)
+            now = {"command": tau_cmd[j], "joint": Y(q[j], qd[j], qd[j], qdd[j], a_true)}  # the motion made
+            if applied:  # the applied motor torques referred to the joints: tau = j2mt^-1 tau_m
+                now["applied"] = np.linalg.solve(j2mt, chunk[applied][j])
+            if seen_by:  # eq. 6 at the signals the loop read
+                q_in, qd_in, qd_r_in, qdd_r_in, s_in = (chunk[source][j] for source in seen_by)
+                now["seen"] = Y(q_in, qd_in, qd_r_in, qdd_r_in, a_hat[j]) - kd * s_in
+            power["kinetic"][k] = 0.5 * s @ inertia(q[j], s, a_true)
+            power["parameter"][k] = parameter_energy(np.where(adapted, a_hat[j] - a_true, 0.0))
+            power["kd"][k] = -s @ (kd * s)
+            power["friction"][k] = -s @ friction
+            power["law"][k] = s @ tau_law
+            power["Ya_tilde"][k] = s @ (tau_law + kd * s - tau_model)
+            for name, torque in now.items():
+                power[name][k] = s @ torque
+                if previous is not None:  # the command is held from the row before; at once, the torque
+                    s_before, before = previous  # of the row after was held over the interval
+                    power[name + "_cross"][k] = s @ before[name] if name == "command" else s_before @ torque
+            previous = (s, now)
+    h = np.diff(t)
 
-    def held(torque: np.ndarray, end: slice) -> np.ndarray:  # torque[end] held over each interval
-        return np.concatenate([[0.0], np.cumsum(np.einsum("ki,ki->k", mean_s, torque[end]) * h)])
+    def smooth(p: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * h)])
 
-    def smooth(power: np.ndarray) -> np.ndarray:
-        return np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * h)])
+    def held(name: str) -> np.ndarray:  # the torque held over each interval: 0.5 (s_k + s_k+1) . tau
+        own = power[name][:-1] if name == "command" else power[name][1:]
+        return np.concatenate([[0.0], np.cumsum(0.5 * (own + power[name + "_cross"][1:]) * h)])
 
-    def dot(torque: np.ndarray) -> np.ndarray:
-        return np.einsum("ki,ki->k", s, torque)
+    def delivered(name: str) -> np.ndarray:  # a torque the plant produces, by its nature
+        return held(name) if at_once else smooth(power[name])
 
-    at_once = _applies_at_once(log, options.plant)
-
-    def delivered(torque: np.ndarray) -> np.ndarray:  # a torque the plant produces, by its nature
-        return held(torque, slice(1, None)) if at_once else smooth(dot(torque))
-
-    joint = delivered(tau_joint)
-    command = held(tau_cmd, slice(None, -1))
+    joint, command = delivered("joint"), held("command")
     out = {
-        "kinetic": kinetic,
-        "parameter": parameter,
-        "kd": smooth(-np.einsum("ki,i,ki->k", s, kd, s)),
-        "friction": smooth(friction),
+        "kinetic": power["kinetic"],
+        "parameter": power["parameter"],
+        "kd": smooth(power["kd"]),
+        "friction": smooth(power["friction"]),
         "plant": joint - command,
-        "controller": command - smooth(dot(tau_law)),
-        "Ya_tilde": smooth(dot(Ya_tilde)),
+        "controller": command - smooth(power["law"]),
+        "Ya_tilde": smooth(power["Ya_tilde"]),
     }
-    applied = f"{options.plant}.tau_m"
-    if applied in log and j2mt is not None:
+    if applied:
         # the plant's part in two: the motor torques it applied (after saturation, current loop and
-        # ripple), referred to the joints (tau = j2mt^-1 tau_m), against the command; and the model's
-        # torque for the motion made against those (cables, the rotors behind them, friction beyond
-        # the model)
-        at_joints = delivered(np.linalg.solve(j2mt, rows(applied).T).T)
+        # ripple) against the command; and the model's torque for the motion made against those
+        # (cables, the rotors behind them, friction beyond the model)
+        at_joints = delivered("applied")
         out |= {"actuator": at_joints - command, "transmission": joint - at_joints}
         del out["plant"]
-    seen = _law_as_seen(log, options, Y, a_hat, kd)
-    if seen is not None:  # the controller's part split: what it saw, and what it did with it
-        out["measurement"] = smooth(dot(seen)) - smooth(dot(tau_law))
-        out["controller"] = command - smooth(dot(seen))
+    if seen_by:  # the controller's part split: what it saw, and what it did with it
+        out["measurement"] = smooth(power["seen"]) - smooth(power["law"])
+        out["controller"] = command - smooth(power["seen"])
     return out
 
 
-def _law_as_seen(log: Log, options, Y, a_hat: np.ndarray, kd: np.ndarray) -> np.ndarray | None:
-    """Eq. 6 at every row on the signals the loop read (the adaptive block's q, qd, qd_r, qdd_r and the
-    P.D.'s s, found from the wiring the log records), or None without the wiring or those signals."""
+def _law_inputs(log: Log, options) -> list[str] | None:
+    """The signals the loop's eq. 6 read (the adaptive block's q, qd, qd_r, qdd_r and the P.D.'s s,
+    found from the wiring the log records), or None without the wiring or those signals."""
     wires = log.metadata.get("wires", {})
     inputs = [f"{options.adaptive}.{p}" for p in ("q", "qd", "qd_r", "qdd_r")] + [f"{options.pd}.s"]
     sources = [wires.get(endpoint) for endpoint in inputs]
     if any(source is None or source not in log for source in sources):
         return None
-    q, qd, qd_r, qdd_r, s = (log[source].reshape(len(log), -1) for source in sources)
-    return np.array([Y(q[k], qd[k], qd_r[k], qdd_r[k], a_hat[k]) - kd * s[k] for k in range(len(log))])
+    return sources
 
 
 def _applies_at_once(log: Log, plant: str) -> bool:

@@ -19,10 +19,23 @@
   study, audits and metrics included;
 - ``fig5_profile_us_per_tick``: where a tick of the adaptive case goes
   (:class:`cosim.master.TickProfile`);
+- ``plant_step_us``, ``plant_step_reference_us`` and
+  ``plant_step_ratio_vs_reference``: the WAM plant's bare ``doStep`` loop
+  at its default integration (2 RK4 sub-steps, the current loop in closed
+  form) and at the reference (5 sub-steps, the loop's lag integrated), in
+  alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick
+  (``fig5_tick_us``) over the default's;
+- ``plant_accuracy_*``: Figure 5 on the unquantized loop at the default
+  integration against the reference at half its step: the largest relative
+  metric difference, the motor angles' largest difference in resolver
+  counts and both energy residuals (``fig5_energy_residual_J`` is the
+  study's own);
 - ``startup_ratio``: a whole ``cosim run`` process of a 0.01 s msd study
   over ``python -c "import numpy, fmpy"``, both fresh processes
   (``startup_run_s``, ``startup_import_s``).
 
+With ``--memory`` it also measures the peak RSS of the whole Figure-5 study
+(``cosim run``, report included) at 10 s and 60 s: ``rss_ratio_60s_vs_10s``.
 With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
 each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``,
 twice each in alternation: best wall times, speed-ups and whether the tables
@@ -229,6 +242,94 @@ def _alternate(pairs, ticks: int, repeats: int) -> list[float]:
     return [b / ticks for b in best]
 
 
+# The WAM plant's integration before its current loop was solved in closed form: the loop's lag
+# integrated with everything else by 5 RK4 sub-steps per 0.25 ms (the reference of plant_step_ratio).
+REFERENCE_INTEGRATION = {"internal_step": 5e-5, "current_loop_exact": 0.0}
+FIG5_START = {"q0": [0.0, 0.6, 0.0, 1.6], "start_in_equilibrium": 1.0}
+
+
+def plant_step_run(fmu: Path, parameters: dict, ticks: int):
+    """A callable running the plant FMU's bare ``doStep`` loop over ``ticks`` steps, and a closer.
+
+    The call is FmuBlock's own (one ctypes call on preallocated arguments), a
+    command held, nothing set, read or recorded: the plant's own cost per step.
+    """
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters={**FIG5_START, **parameters}))
+    d.add(Constant("hold", value=[0.2, -0.3, 0.1, 0.05], unit="N.m"))
+    d.connect("hold.y", "plant.tau_cmd")
+    Master(d.build(), WAM_STEP).run(WAM_STEP)  # instantiated, initialised and stepped once; left open
+    step, component, tail, t, dt = block._step_fn, block._comp, block._step_tail, block._t, block._dt
+    t.value += WAM_STEP
+
+    def run():
+        for _ in range(ticks):
+            if step(component, t, dt, *tail):
+                raise SystemExit(f"error: the plant's doStep failed at t={t.value:g} s")
+            t.value += WAM_STEP
+
+    return run, block.close
+
+
+def bench_plant_step(fmu: Path, ticks: int, repeats: int = 7) -> dict:
+    """The plant's bare step at its default integration and at the reference one, in alternation."""
+    default, reference = _alternate(
+        [plant_step_run(fmu, {}, ticks), plant_step_run(fmu, REFERENCE_INTEGRATION, ticks)], ticks, repeats
+    )
+    return {
+        "plant_step_us": default * 1e6,
+        "plant_step_reference_us": reference * 1e6,
+        "plant_step_ratio_vs_reference": default / reference,
+    }
+
+
+def bench_plant_accuracy() -> dict:
+    """Figure 5 (pd and adaptive, 10 s) at the plant's default integration against the reference's
+    at half its step (2.5e-5 s), on the smooth loop: the resolvers unquantized, since the quantized
+    loop's metrics move by per cents when q0 moves by 1e-12 rad (fmus/wam4/robot.toml).
+
+    Returns the largest relative difference of any metric (the energy residual aside), the largest
+    difference of the motor angles over the run in resolver counts, and the energy residuals.
+    """
+    import tempfile
+    import tomllib
+
+    from .recorder import load_log
+    from .runner import run_study
+    from .study import load_study
+
+    counts = tomllib.loads((shipped_plants() / "wam4" / "robot.toml").read_text())["sensor"]["resolver_counts"]
+    fine = {**REFERENCE_INTEGRATION, "internal_step": REFERENCE_INTEGRATION["internal_step"] / 2}
+    runs = {}
+    with tempfile.TemporaryDirectory() as out:
+        for label, parameters in (("default", {}), ("reference", fine)):
+            settings = ["plant.parameters.quantize=0", *(f"plant.parameters.{k}={v}" for k, v in parameters.items())]
+            study = load_study(ROOT / "studies" / "fig5_joint_sine.toml", settings)
+            result = run_study(study, Path(out) / label, cases=["pd", "adaptive"], progress=False, report=False)
+            if result.error is not None:
+                raise SystemExit(f"error: the Figure-5 accuracy run ({label}) failed: {result.error}")
+            runs[label] = {
+                case: (dict(c.metrics), load_log(Path(out) / label / c.log)["plant.theta_m"])
+                for case, c in result.cases.items()
+            }
+    metric_rel, angle = 0.0, 0.0
+    for case, (metrics, theta) in runs["default"].items():
+        ref_metrics, ref_theta = runs["reference"][case]
+        for key, value in metrics.items():
+            if key != "energy_residual":
+                a, b = np.ravel(np.asarray(value, float)), np.ravel(np.asarray(ref_metrics[key], float))
+                metric_rel = max(metric_rel, float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))))
+        angle = max(angle, float(np.max(np.abs(theta - ref_theta))))
+    return {
+        "plant_accuracy_metric_rel": metric_rel,
+        "plant_accuracy_counts": angle / (2 * np.pi / counts),
+        "plant_accuracy_energy_residual_J": max(abs(m["energy_residual"]) for m, _ in runs["default"].values()),
+        "plant_accuracy_energy_residual_reference_J": max(
+            abs(m["energy_residual"]) for m, _ in runs["reference"].values()
+        ),
+    }
+
+
 def bench_wam(fmu: Path, ticks: int, repeats: int = 7) -> tuple[float, float]:
     """Best per-step seconds of the master and of simulate_fmu, timed in alternation."""
     master, fmpy_step = _alternate([wam_master_run(fmu, ticks), wam_fmpy_run(fmu, ticks)], ticks, repeats)
@@ -271,6 +372,8 @@ def bench_fig5() -> dict:
         "fig5_simulated_s": simulated,
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
+        "fig5_tick_us": master_wall / (simulated / WAM_STEP) * 1e6,
+        "fig5_energy_residual_J": max(abs(c.metrics["energy_residual"]) for c in cases.values()),
         "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),
     }
 
@@ -305,6 +408,45 @@ def bench_startup(repeats: int = 5) -> dict:
             best["run"] = min(best["run"], timed(run()))
             best["peer"] = min(best["peer"], timed(peer))
     return {"startup_run_s": best["run"], "startup_import_s": best["peer"], "startup_ratio": best["run"] / best["peer"]}
+
+
+def peak_rss_mb(command: list[str]) -> tuple[float, int]:
+    """Peak resident memory (MB) of a command run as a child of a fresh watcher process of its own
+    (getrusage's RUSAGE_CHILDREN keeps the largest child it has waited for), and its exit status."""
+    import subprocess
+    import sys
+
+    watcher = (
+        "import resource, subprocess, sys; done = subprocess.run(sys.argv[1:], capture_output=True); "
+        "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, done.returncode)"
+    )
+    done = subprocess.run([sys.executable, "-c", watcher, *command], check=True, capture_output=True, text=True)
+    kib, status = done.stdout.split()[-2:]
+    return int(kib) / 1024, int(status)  # ru_maxrss is in KiB on Linux
+
+
+def bench_memory(durations: tuple[float, float] = (10.0, 60.0)) -> dict:
+    """Peak RSS of the whole Figure-5 study (``cosim run``: every case, metrics, audits, report) at two
+    durations; ``rss_ratio_60s_vs_10s`` their ratio."""
+    import sys
+    import tempfile
+
+    peaks = {}
+    with tempfile.TemporaryDirectory() as out:
+        for duration in durations:
+            run = [sys.executable, "-m", "cosim", "run", str(ROOT / "studies" / "fig5_joint_sine.toml")]
+            run += ["--set", f"study.duration={duration:g}", "--out", str(Path(out) / f"d{duration:g}"), "--quiet"]
+            peaks[duration], status = peak_rss_mb(run)
+            if status not in (0, 3):  # 3: it ran to the end, an audit gave an unexpected verdict
+                raise SystemExit(f"error: the Figure-5 study at {duration:g} s exited with {status}")
+            peaks[f"exit{duration:g}"] = status
+    short, long = durations
+    return {
+        f"rss_fig5_{short:g}s_mb": peaks[short],
+        f"rss_fig5_{long:g}s_mb": peaks[long],
+        f"rss_ratio_{long:g}s_vs_{short:g}s": peaks[long] / peaks[short],
+        f"rss_fig5_{long:g}s_exit": peaks[f"exit{long:g}"],
+    }
 
 
 SWEEP_STUDY = """[study]
@@ -390,6 +532,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--json", help="also write the figures to this file")
     p.add_argument("--msd", action="store_true", help="also time FmuBlock against FMPy's wrappers on the msd FMU")
     p.add_argument(
+        "--memory", action="store_true", help="also measure the Figure-5 study's peak RSS at 10 s and 60 s (~2 min)"
+    )
+    p.add_argument(
         "--sweep",
         action="store_true",
         help="also time an 8-run sweep on 1 worker, 2 pool workers and a 2-worker Dask LocalCluster",
@@ -421,12 +566,38 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print("Where an adaptive-case tick goes:")
     print(profile_table(results["fig5_profile_us_per_tick"]))
+    results.update(bench_plant_step(fmu, args.ticks))
+    results["fig5_tick_over_plant_step"] = results["fig5_tick_us"] / results["plant_step_us"]
+    print(
+        f"The plant's bare doStep per 0.25 ms (best of 7 x {args.ticks}, alternating): default integration "
+        f"{results['plant_step_us']:.2f} us, the 5-sub-step RK4 reference {results['plant_step_reference_us']:.2f} "
+        f"us; plant_step_ratio_vs_reference = {results['plant_step_ratio_vs_reference']:.3f}"
+    )
+    print(
+        f"Figure-5 tick {results['fig5_tick_us']:.2f} us; fig5_tick_over_plant_step = "
+        f"{results['fig5_tick_over_plant_step']:.2f}"
+    )
+    results.update(bench_plant_accuracy())
+    print(
+        "Accuracy of the default integration, Figure 5 unquantized against the reference at half its step: "
+        f"metrics within {results['plant_accuracy_metric_rel']:.1e} (relative), motor angles within "
+        f"{results['plant_accuracy_counts']:.4f} resolver counts; energy residual "
+        f"{results['plant_accuracy_energy_residual_J']:.1e} J (reference "
+        f"{results['plant_accuracy_energy_residual_reference_J']:.1e} J); the study's own (quantized) "
+        f"{results['fig5_energy_residual_J']:.1e} J"
+    )
     results.update(bench_startup())
     print(
         f"Start-up: cosim run of a 0.01 s msd study {results['startup_run_s']:.2f} s, python -c 'import numpy, "
         f"fmpy' {results['startup_import_s']:.2f} s (whole processes, best of 5); startup_ratio = "
         f"{results['startup_ratio']:.2f}"
     )
+    if args.memory:
+        results.update(bench_memory())
+        print(
+            f"Peak RSS of the whole Figure-5 study: {results['rss_fig5_10s_mb']:.0f} MB at 10 s, "
+            f"{results['rss_fig5_60s_mb']:.0f} MB at 60 s; rss_ratio_60s_vs_10s = {results['rss_ratio_60s_vs_10s']:.3f}"
+        )
     if args.msd:
         results["msd"] = bench_msd(20_000)
         print(f"{'msd':6}{'FmuBlock':>12}{'FMPy wrappers':>16}{'simulate_fmu':>15}{'master tick':>14}")

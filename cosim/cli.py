@@ -386,8 +386,29 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _deliver_interrupts_from_finalizers() -> None:
+    """A Ctrl-C that lands while Python runs a finalizer (a weakref callback, a ``__del__``) is
+    "ignored" by CPython: a traceback on stderr, and the interrupt lost. It is delivered again
+    instead, so the program stops where it would have (the run's summary says interrupted)."""
+    import _thread
+
+    default = sys.unraisablehook
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            # From another thread, started without waiting for it: raised in the hook itself, it
+            # would be dropped again. That thread runs once this one lets go of the interpreter,
+            # after the hook has returned.
+            _thread.start_new_thread(_thread.interrupt_main, ())
+            return
+        default(unraisable)
+
+    sys.unraisablehook = hook
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``cosim`` console script."""
+    _deliver_interrupts_from_finalizers()
     args = parser().parse_args(argv)
     if getattr(args, "fmi_version", 0) is None:
         args.fmi_version = [3]

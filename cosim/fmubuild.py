@@ -15,7 +15,9 @@ beside its own robot file.
 wrapper integrates with fixed-step RK4) and model exchange (the importer's
 solver integrates the variables marked ``state = true``, each with a
 generated ``der(x)``; ``events = true`` adds event indicators and an event
-update, for model exchange only).
+update, for model exchange only); ``step_end = true`` says the model
+implements ``cm_model_step_end``, for a part it solves in closed form over
+each co-simulation step (cosim/csrc/cm_model.h).
 The builder generates the model description and
 ``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
 adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
@@ -68,6 +70,7 @@ _MODEL_KEYS = {
     "interfaces": key(list),  # "co_simulation" (the default) and/or "model_exchange"
     "events": key(bool),  # the model implements cm_model_event_indicators / cm_model_event_update
     "event_indicators": key(int),
+    "step_end": key(bool),  # the model implements cm_model_step_end (a part solved in closed form per step)
 }
 INTERFACES = ("co_simulation", "model_exchange")
 _VARIABLE_KEYS = {
@@ -145,6 +148,7 @@ class PlantSpec:
     constants: tuple[str, ...] = ()
     interfaces: tuple[str, ...] = ("co_simulation",)
     events: bool = False
+    step_end: bool = False  # cm_model_step_end runs after each co-simulation step's sub-steps
     event_indicators: int = 0
 
     @property
@@ -251,6 +255,7 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         interfaces=interfaces,
         events=events,
         event_indicators=indicators,
+        step_end=bool(model.get("step_end", False)),
     )
 
 
@@ -624,6 +629,7 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
         f"#define CM_CO_SIMULATION {int('co_simulation' in spec.interfaces)}",
         f"#define CM_MODEL_EXCHANGE {int('model_exchange' in spec.interfaces)}",
         f"#define CM_HAS_EVENTS {int(spec.events)}",
+        f"#define CM_HAS_STEP_END {int(spec.step_end)}",
         f"#define CM_NUM_EVENT_INDICATORS {spec.event_indicators}",
         f"#define CM_NUM_STATE_VRS {len(state_vrs)}",
         f"#define CM_NUM_STRINGS {len(texts)}",

@@ -314,16 +314,72 @@ class Recorder:
         self.close()
 
 
+class LogParts:
+    """A log's Parquet parts, read column by column when a signal is asked for.
+
+    Only the columns a consumer names are read (each part's footer says where
+    they are), so reading a metric's signal from a ten-minute log costs that
+    signal's memory, not the log's.
+    """
+
+    def __init__(self, folder: Path, parts: list[Path]):
+        import pyarrow.parquet as pq
+
+        self.folder, self.parts = folder, parts
+        self._footers = [pq.read_metadata(part) for part in parts]  # parsed once, not at every read
+
+    def columns(self, names: list[str]) -> dict:
+        """Those columns over every part, as Arrow ChunkedArrays (one chunk per part), each part read once."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        chunks: dict[str, list] = {name: [] for name in names}
+        for part, footer in zip(self.parts, self._footers, strict=True):
+            try:
+                table = pq.ParquetFile(part, metadata=footer).read(columns=names)
+            except (pa.ArrowInvalid, OSError) as exc:
+                raise LogDamaged(f"{self.folder}: log part {part.name} cannot be read ({exc}): damaged") from None
+            for name in names:
+                chunks[name] += table.column(name).chunks
+        schema = self._footers[0].schema.to_arrow_schema()
+        return {name: pa.chunked_array(chunks[name], type=schema.field(name).type) for name in names}
+
+    def column(self, name: str):
+        """One column over every part, as an Arrow ChunkedArray."""
+        return self.columns([name])[name]
+
+    @property
+    def rows(self) -> int:
+        return sum(footer.num_rows for footer in self._footers)
+
+    def split(self) -> list[LogParts]:
+        """One LogParts per part, in order."""
+        parts = []
+        for part, footer in zip(self.parts, self._footers, strict=True):
+            one = LogParts.__new__(LogParts)
+            one.folder, one.parts, one._footers = self.folder, [part], [footer]
+            parts.append(one)
+        return parts
+
+    def read(self):
+        """The whole log as one Arrow table."""
+        import pyarrow as pa
+
+        return pa.concat_tables(_read_parts(self.folder, self.parts))
+
+
 class Log:
     """A recorded run read back: named arrays, units and metadata.
 
     ``log["plant.q"]`` is an array of shape (rows,) for a scalar signal and
     (rows, size) for a vector one; ``log.t`` and ``log.tick`` are the times
-    and ticks of the rows.
+    and ticks of the rows. A log from :func:`load_log` reads a signal's
+    columns from disk when it is asked for (:class:`LogParts`), so memory
+    stays that of the signals in use; ``table()`` reads it all.
     """
 
     def __init__(self, table: Any, meta: dict[str, Any]):
-        self._table = table
+        self._table = table  # a pyarrow Table, or the LogParts it is read from
         self.metadata = meta
         self.layout: dict[str, dict[str, Any]] = meta.get("signals", {})
         self.t = self._column("t")
@@ -346,18 +402,47 @@ class Log:
         return signal in self.layout
 
     def __getitem__(self, signal: str) -> np.ndarray:
-        if signal not in self.layout:
-            raise KeyError(f"signal '{signal}' was not recorded" + closest(signal, self.layout))
+        self._check_recorded([signal])
+        return self._from(self._table, signal)
+
+    def chunks(self, signals: list[str]):
+        """The signals part by part: ``(first_row, {signal: rows x size array})`` in row order.
+
+        A streaming reduction over a long log holds one part's rows at a time
+        (a log held in memory is one chunk).
+        """
+        self._check_recorded(signals)
+        pieces = self._table.split() if isinstance(self._table, LogParts) else [self._table]
+        first = 0
+        for piece in pieces:
+            rows = piece.rows if isinstance(piece, LogParts) else piece.num_rows
+            yield first, {signal: self._from(piece, signal).reshape(rows, -1) for signal in signals}
+            first += rows
+
+    def _check_recorded(self, signals: list[str]) -> None:
+        for signal in signals:
+            if signal not in self.layout:
+                raise KeyError(f"signal '{signal}' was not recorded" + closest(signal, self.layout))
+
+    def _from(self, source: Any, signal: str) -> np.ndarray:
+        """A signal's values from a Table or LogParts: a vector's columns in one read of each part."""
         columns = self.layout[signal]["columns"]
-        if len(columns) == 1:
-            return self._column(columns[0])
-        return np.column_stack([self._column(c) for c in columns])
+        if isinstance(source, LogParts):
+            arrays = source.columns(columns)
+            values = [self._numpy(arrays[c]) for c in columns]
+        else:
+            values = [self._numpy(source.column(c)) for c in columns]
+        return values[0] if len(columns) == 1 else np.column_stack(values)
 
     def _column(self, name: str) -> np.ndarray:
+        return self._numpy(self._table.column(name))
+
+    @staticmethod
+    def _numpy(chunked: Any) -> np.ndarray:
         """One column as numpy, read from its buffer: Arrow's to_numpy imports pandas (0.2 s) first."""
         import pyarrow as pa
 
-        column = self._table.column(name).combine_chunks()
+        column = chunked.combine_chunks()
         if column.null_count or pa.types.is_string(column.type):  # text, or never written by the recorder
             return column.to_numpy(zero_copy_only=False)
         if column.type == pa.bool_():  # bit-packed
@@ -373,9 +458,13 @@ class Log:
         values.flags.writeable = False  # a view of the log itself, as to_numpy's would be
         return values
 
+    def table(self):
+        """The whole log as one pyarrow Table (every column in memory)."""
+        return self._table.read() if isinstance(self._table, LogParts) else self._table
+
     def to_pandas(self):
         """The whole log as a pandas DataFrame (one column per scalar)."""
-        return self._table.to_pandas()
+        return self.table().to_pandas()
 
 
 def holds_log(folder: Path) -> bool:
@@ -455,6 +544,21 @@ def _verify_parts(folder: Path, parts: list[Path], manifest: dict[str, Any] | No
             )
 
 
+def _read_parts(folder: Path, parts: list[Path], columns: list[str] | None = None) -> list:
+    """Each part's table (or those ``columns`` of it), one by one: pq.read_table(folder)'s dataset
+    path imports pandas. A part that cannot be read is named."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for part in parts:
+        try:
+            tables.append(pq.ParquetFile(part).read(columns=columns))
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise LogDamaged(f"{folder}: log part {part.name} cannot be read ({exc}): truncated or damaged") from None
+    return tables
+
+
 def _check_ticks(folder: Path, parts: list[Path], tables: list) -> None:
     """Ticks rise strictly through the parts, in file order: a doubled or reordered part shows here."""
     last, last_part = -1, None
@@ -482,7 +586,6 @@ def load_log(folder: Path | str) -> Log:
         If a part is missing, added, changed, truncated, doubled or out of
         order (an input error: exit 2), naming the part.
     """
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     folder = Path(folder)
@@ -491,18 +594,13 @@ def load_log(folder: Path | str) -> Log:
         raise FileNotFoundError(f"{folder} holds no log parts")
     manifest = _read_manifest(folder)
     _verify_parts(folder, parts, manifest)
-    tables = []
-    for part in parts:  # part by part rather than pq.read_table(folder), whose dataset path imports pandas
-        try:
-            tables.append(pq.ParquetFile(part).read())
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise LogDamaged(f"{folder}: log part {part.name} cannot be read ({exc}): truncated or damaged") from None
-    _check_ticks(folder, parts, tables)
-    try:
-        table = pa.concat_tables(tables)
-    except pa.ArrowInvalid as exc:
-        raise LogDamaged(f"{folder}: the log parts do not have the same columns ({exc})") from None
-    meta = json.loads(pq.read_schema(parts[0]).metadata[META_KEY])
-    log = Log(table, meta)
+    ticks = _read_parts(folder, parts, columns=["tick"])
+    _check_ticks(folder, parts, ticks)
+    schema = pq.read_schema(parts[0])
+    for part in parts[1:]:  # the columns are read part by part later: each must have them all
+        if not pq.read_schema(part).equals(schema, check_metadata=False):
+            raise LogDamaged(f"{folder}: the log parts do not have the same columns ({part.name} differs)")
+    meta = json.loads(schema.metadata[META_KEY])
+    log = Log(LogParts(folder, parts), meta)
     log.complete = manifest is None or bool(manifest.get("complete"))
     return log

@@ -115,15 +115,17 @@ def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str
     return drawn
 
 
-def _series(log: Log, signal: str) -> tuple[np.ndarray, str] | None:
-    """A signal (``"a.x"``) or a difference of two (``"a.x - b.y"``) from a log, rows by elements, with its unit."""
+def _series(log: Log, signal: str) -> tuple[list[tuple[np.ndarray, np.ndarray]], str] | None:
+    """A signal (``"a.x"``) or a difference of two (``"a.x - b.y"``) from a log, each element thinned
+    for plotting (:func:`envelope`) as soon as it is read, so a long log's figures hold a few thousand
+    points per line, not its rows; with its unit."""
     parts = [part.strip() for part in signal.split(" - ")]
     if any(part not in log or log.layout[part].get("kind") == "String" for part in parts):
         return None
     values = log[parts[0]].reshape(len(log), -1)
     if len(parts) == 2:
         values = values - log[parts[1]].reshape(len(log), -1)
-    return values, log.units[parts[0]]
+    return [envelope(log.t, values[:, i]) for i in range(min(values.shape[1], MAX_ELEMENTS))], log.units[parts[0]]
 
 
 def _limit_values(limit: tuple[float, ...] | str, logs: dict[str, Log], n: int) -> np.ndarray | None:
@@ -164,7 +166,7 @@ def _draw(
     """Signals (``(signal, label)``) on shared axes, one row per element (1-based), every case its colour,
     every signal its line style, the +-limit dashed; False when no case recorded any of them."""
     found = {(case, signal): _series(log, signal) for case, log in logs.items() for signal, _ in lines}
-    sizes = [v[0].shape[1] for v in found.values() if v is not None]
+    sizes = [len(v[0]) for v in found.values() if v is not None]
     if not sizes:
         return False
     import matplotlib
@@ -182,11 +184,11 @@ def _draw(
             series = found[(case, signal)]
             if series is None:
                 continue
-            values = factor * series[0]
             name = f"{case}: {label}" if len(lines) > 1 else f"case {case}"
-            for i in range(min(n, values.shape[1])):
+            for i, (t, values) in enumerate(series[0][:n]):
                 axes[i, 0].plot(
-                    *envelope(logs[case].t, values[:, i]),
+                    t,
+                    factor * values,
                     color=f"C{c}",
                     linestyle=styles[s % len(styles)],
                     linewidth=1,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
@@ -100,13 +102,13 @@ def test_planar_arm_matches_the_closed_form():
         assert np.max(np.abs(out["qdd"] - expected)) < 1e-9 * np.max(np.abs(expected))
 
 
-def run_logged(fmu, parameters, source, duration, tmp_path, decimation=20):
+def run_logged(fmu, parameters, source, duration, tmp_path, decimation=20, signals=("plant.*",)):
     d = Diagram()
     block = d.add(FmuBlock("plant", fmu, parameters=parameters))
     d.add(source)
     d.connect(f"{source.name}.y", "plant.tau_cmd")
     built = d.build()
-    with Recorder(tmp_path / "log", built, ["plant.*"], decimation=decimation) as recorder:
+    with Recorder(tmp_path / "log", built, list(signals), decimation=decimation) as recorder:
         Master(built, 2.5e-4).run(duration, recorder=recorder)
     block.close()
     return load_log(tmp_path / "log")
@@ -204,16 +206,55 @@ def test_bad_plant_parameter_is_rejected_at_initialization(wam_fmu):
     block.close()
 
 
-def test_internal_step_is_a_parameter_and_the_default_has_converged(wam_fmu, tmp_path):
-    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
+def test_the_current_loop_is_solved_in_closed_form_over_each_step(wam_fmu, tmp_path):
+    """With its command held over a step, the current loop's torque obeys
+    tau(t + h) = u + (tau(t) - u) exp(-omega h) to round-off (ripple off, so tau_m is the loop's
+    torque), at any sub-step; the first version's RK4-integrated lag (current_loop_exact = 0)
+    misses it by its truncation, which a command changing every tick exposes."""
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[900.0, 700.0, 1300.0, 1100.0], unit="N.m")
+    omega = tomllib.loads((WAM / "robot.toml").read_text())["motor"]["current_loop_bandwidth"]
+    misses = {}
+    for exact, step in ((1.0, 1.25e-4), (1.0, 2.5e-4), (0.0, 5e-5)):
+        params = {"q0": [0.0, 0.6, 0.0, 1.6], "ripple": 0.0, "current_loop_exact": exact, "internal_step": step}
+        folder = tmp_path / f"lag{exact}-{step}"
+        log = run_logged(wam_fmu[3], params, source, 0.2, folder, decimation=1, signals=["plant.*", "u.*"])
+        tau, u = log["plant.tau_m"], log["u.y"]  # row k: the torque at t_k, the command held over [t_k, t_k+1]
+        closed_form = u[:-1] + (tau[:-1] - u[:-1]) * np.exp(-omega * 2.5e-4)
+        misses[exact, step] = np.max(np.abs(tau[1:] - closed_form)) / np.max(np.abs(tau))
+    assert misses[1.0, 1.25e-4] < 1e-14 and misses[1.0, 2.5e-4] < 1e-14, misses
+    assert misses[0.0, 5e-5] > 1e-6, misses  # measured 4.6e-5: the RK4 lag at 5 sub-steps
+
+
+def test_the_plant_with_the_closed_form_loop_converges_to_the_rk4_lag(wam_fmu, tmp_path):
+    """The motion with the loop in closed form at the default step is the one the RK4-integrated
+    lag converges to as its step shrinks: the two integrations of one model."""
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[90.0, 70.0, 130.0, 110.0], unit="N.m")
     finals = {}
-    for step in (2.5e-4, 5e-5, 2.5e-5):
-        log = run_logged(
-            wam_fmu[3], {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}, source, 1.0, tmp_path / f"s{step}"
-        )
-        finals[step] = log["plant.q"][-1]
-    coarse = np.max(np.abs(finals[2.5e-4] - finals[2.5e-5]))
-    default = np.max(np.abs(finals[5e-5] - finals[2.5e-5]))
-    assert default > 0  # the parameter changes the integration
-    assert default < 1e-6  # rad after 1 s: the default 50 us step has converged
-    assert default < coarse / 100  # and is far better than one RK4 step per 0.25 ms
+    for exact, step in ((1.0, None), (0.0, 2.5e-6)):
+        params = {"q0": [0.0, 0.6, 0.0, 1.6], "current_loop_exact": exact}
+        params.update({"internal_step": step} if step else {})
+        log = run_logged(wam_fmu[3], params, source, 0.5, tmp_path / f"c{exact}", decimation=1)
+        finals[exact] = np.concatenate([log["plant.theta_m"], log["plant.q"]], axis=1)
+    swing = np.max(np.abs(finals[1.0] - finals[1.0][0]))
+    assert swing > 0.05  # rad: the arm moves
+    assert np.max(np.abs(finals[1.0] - finals[0.0])) < 1e-6 * swing
+
+
+def test_internal_step_is_a_parameter_and_the_default_has_converged(wam_fmu, tmp_path):
+    """The default step (2 RK4 sub-steps per 0.25 ms, the current loop in closed form) keeps the
+    motor angles, which the resolvers read, within a tenth of a count of a five times finer step over
+    1 s of motion (a quarter count is the bar the plant's integration is chosen by); one sub-step
+    per 0.25 ms is several times further off."""
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
+    robot_file = tomllib.loads((WAM / "robot.toml").read_text())
+    count = 2 * np.pi / robot_file["sensor"]["resolver_counts"]
+    default = robot_file["simulation"]["internal_step"]
+    angles = {}
+    for step in (2.5e-4, default, default / 5):
+        params = {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}
+        angles[step] = run_logged(wam_fmu[3], params, source, 1.0, tmp_path / f"s{step}")["plant.theta_m"]
+    coarse = np.max(np.abs(angles[2.5e-4] - angles[default / 5])) / count
+    converged = np.max(np.abs(angles[default] - angles[default / 5])) / count
+    assert converged > 0  # the parameter changes the integration
+    assert converged < 0.1  # counts over 1 s (measured 0.024)
+    assert converged < coarse / 4  # measured 8 times better than one RK4 step per 0.25 ms

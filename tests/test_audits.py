@@ -267,7 +267,7 @@ def test_the_storage_audit_uses_the_k_d_the_loop_ran_with(cosim_run):
     stale = json.loads(json.dumps(log.metadata))
     stale["blocks"]["pd"]["kd"] = [174.5, 146.72, 61.69, 25.925]
     spec = dict(log.metadata["audits"]["lyapunov"])
-    wrong = slotine_li_storage(Log(log._table, stale), "lyapunov", spec)
+    wrong = slotine_li_storage(Log(log.table(), stale), "lyapunov", spec)
     assert wrong.detail["eq34_residual_relative"] > 1e-2, wrong.detail
 
 
@@ -607,7 +607,7 @@ def test_the_storage_balance_fails_on_a_plant_whose_ground_truth_does_not_hang_t
     spec = dict(log.metadata["audits"]["lyapunov"])
     good = slotine_li_storage(log, "lyapunov", spec)
     assert good.passed and good.checks[0].value < 0.2 * good.checks[0].bound, good.describe()
-    table = log._table
+    table = log.table()
     for i in range(4):
         column = f"plant.qdd[{i}]"
         table = table.set_column(table.column_names.index(column), column, pa.compute.multiply(table[column], 1.02))
@@ -615,5 +615,5 @@ def test_the_storage_balance_fails_on_a_plant_whose_ground_truth_does_not_hang_t
     assert not skewed.checks[0].passed, skewed.describe()
     stale = json.loads(json.dumps(log.metadata))
     stale["blocks"]["reference"]["lambda"] = [45.0, 62.5, 30.0, 100.0]  # half the loop's
-    wrong = slotine_li_storage(Log(log._table, stale), "lyapunov", spec)
+    wrong = slotine_li_storage(Log(log.table(), stale), "lyapunov", spec)
     assert wrong.checks[0].passed and not wrong.checks[2].passed, wrong.describe()

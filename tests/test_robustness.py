@@ -316,6 +316,30 @@ def _interrupt_after(args: list, delay: float, env=None, children: set | None = 
     return subprocess.CompletedProcess(args, proc.returncode, out, err)
 
 
+def test_a_ctrl_c_inside_a_finalizer_is_delivered_not_lost(monkeypatch):
+    """CPython prints and drops a KeyboardInterrupt raised in a finalizer (a weakref callback that
+    ran as the signal came): the cosim command delivers it again, so the run stops."""
+    import signal as signals
+
+    from cosim.cli import _deliver_interrupts_from_finalizers
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)  # restored afterwards
+    previous = signals.signal(signals.SIGINT, signals.default_int_handler)
+    try:
+        _deliver_interrupts_from_finalizers()
+
+        class Finalized:
+            def __del__(self):
+                raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            Finalized()  # dropped at once: its __del__ runs, the interrupt is raised again here
+            for _ in range(1000):  # within a few ms
+                time.sleep(0.001)
+    finally:
+        signals.signal(signals.SIGINT, previous)
+
+
 @pytest.mark.slow
 def test_ctrl_c_at_random_moments_of_cosim_run_always_leaves_a_summary_and_verified_logs(tmp_path):
     rng = np.random.default_rng(20)

@@ -415,6 +415,10 @@ def _joint_table(j: UrdfJoint, dh: tuple, body: list[str], frame: tuple, links: 
     R, o = frame
     mass, com, inertia = _lumped(body, links, pose)
     c, I_ = R.T @ (com - o), R.T @ inertia @ R
+    # Round-off of the frame change (1e-18 m where the URDF has 0) is written as 0, so a robot file
+    # does not depend on the machine's last bits.
+    c[np.abs(c) < ROUND_OFF] = 0.0
+    I_[np.abs(I_) < ROUND_OFF * np.max(np.abs(I_), initial=0.0)] = 0.0
     limited = j.kind in ("revolute", "prismatic")
     table = {
         "name": j.name,

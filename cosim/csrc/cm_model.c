@@ -212,9 +212,18 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     n = (long)ceil(h / max_substep - 1e-9);
     if (n < 1) n = 1;
     dt = h / (double)n;
+#if CM_HAS_STEP_END
+    inst->step_t0 = t;
+    memcpy(inst->step_x0, inst->x, sizeof(double) * (CM_NUM_STATES));
+    inst->in_step = 1;
+#endif
     for (j = 0; j < n; j++) {
         rk4_substep(inst, t + j * dt, dt);
     }
+#if CM_HAS_STEP_END
+    inst->in_step = 0;
+    cm_model_step_end(inst, t + h);
+#endif
     inst->time = t + h;
     inst->r[VR_time] = inst->time;
     return compute_outputs(inst);

@@ -62,6 +62,13 @@ struct cm_instance {
     const void *callbacks;           /* FMI-version specific callback data */
     cm_log_fn log;
     double work[5][CM_STATE_STORAGE]; /* RK4 stages and a scratch state */
+    /* Inside cm_step's sub-steps (in_step), the step's start time and state: a model
+     * that solves part of itself in closed form over the step ([model] step_end = true)
+     * evaluates that part at any stage time from them, and sets its end in
+     * cm_model_step_end. Outside a step (outputs, model exchange) in_step is 0. */
+    int in_step;
+    double step_t0;
+    double step_x0[CM_STATE_STORAGE];
 };
 
 /* Implemented by the model ------------------------------------------------ */
@@ -75,6 +82,13 @@ void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *
 /* Writes the outputs (from inst->x and inputs) into inst->r. Returns
  * CM_ERROR, after logging, when the state has become invalid. */
 cm_status cm_model_outputs(cm_instance *inst);
+
+#if CM_HAS_STEP_END
+/* After a co-simulation step's RK4 sub-steps ([model] step_end = true in fmu.toml): sets
+ * the states the model solves in closed form over the step (from inst->step_t0 and
+ * inst->step_x0) to their exact values at t_end, before the outputs are computed. */
+void cm_model_step_end(cm_instance *inst, double t_end);
+#endif
 
 #if CM_HAS_EVENTS
 /* Model exchange with events ([model] events = true in fmu.toml) ----------

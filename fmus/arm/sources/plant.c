@@ -72,21 +72,48 @@ static void contact_at(const cm_instance *inst, const double *q, const double *q
         for (k = 0; k < 3; k++) tau_joint[i] += J[NJ * k + i] * out->contact.force[k];
 }
 
-/* The torque each motor applies: saturated command, current loop, ripple. */
-static double applied_torque(const cm_instance *inst, int i, const double *x, double *lag_rate) {
+/* Whether the current loop's lag is solved in closed form at this evaluation: inside a
+ * co-simulation step, where its command is held (outputs and model exchange read the state). */
+static int lag_solved_per_step(const cm_instance *inst) {
+    return inst->r[VR_current_loop_exact] != 0.0 && inst->r[VR_current_loop_bandwidth] > 0.0;
+}
+static int lag_in_closed_form(const cm_instance *inst) { return inst->in_step && lag_solved_per_step(inst); }
+
+/* The lag's decay exp(-bandwidth (t - t0)) since the step's start (its closed form, used at
+ * every RK4 stage: the stiff 1 kHz loop then costs the sub-steps no accuracy). */
+static double lag_decay(const cm_instance *inst, double t) {
+    return exp(-inst->r[VR_current_loop_bandwidth] * (t - inst->step_t0));
+}
+
+/* The torque each motor applies: saturated command, current loop, ripple. With `decay`
+ * (>= 0, the closed form's factor) the loop's torque is command + (torque0 - command) decay. */
+static double applied_torque(const cm_instance *inst, int i, const double *x, double decay, double *lag_rate) {
     const double *r = inst->r;
     double command = motor_saturate(r[VR_tau_cmd + i], r[VR_torque_limit + i]);
     double bandwidth = r[VR_current_loop_bandwidth];
     double torque = bandwidth > 0.0 ? x[TAU + i] : command;
+    if (decay >= 0.0) torque = command + (inst->step_x0[TAU + i] - command) * decay;
     if (lag_rate) *lag_rate = bandwidth > 0.0 ? motor_lag_rate(bandwidth, command, torque) : 0.0;
     return motor_ripple(torque, r[VR_ripple], r[VR_ripple_periods], x[TH + i]);
+}
+
+void cm_model_step_end(cm_instance *inst, double t_end) {
+    int i;
+    if (!lag_solved_per_step(inst)) return;
+    {
+        double decay = lag_decay(inst, t_end);
+        for (i = 0; i < NJ; i++) {
+            double command = motor_saturate(inst->r[VR_tau_cmd + i], inst->r[VR_torque_limit + i]);
+            inst->x[TAU + i] = command + (inst->step_x0[TAU + i] - command) * decay;
+        }
+    }
 }
 
 /* What a pass through the arm is for: the integrator's state derivatives (into dx), or the
  * outputs (no dx; the pass also leaves the link inertia H and the tip for them). */
 typedef enum { ARM_DERIVATIVES, ARM_OUTPUTS } arm_pass;
 
-static void arm_rates_at(cm_instance *inst, const double *x, arm_pass pass, double *dx, arm_rates *out) {
+static void arm_rates_at(cm_instance *inst, double t, const double *x, arm_pass pass, double *dx, arm_rates *out) {
     const double *r = inst->r;
     const int for_outputs = pass == ARM_OUTPUTS;
     const double *q = &x[Q], *qd = &x[QD], *om = &x[OM];
@@ -98,7 +125,8 @@ static void arm_rates_at(cm_instance *inst, const double *x, arm_pass pass, doub
     arm_inertia_now(inst, &in);
     mb_mass_matrix_and_bias(&in, q, qd, H, bias);
     if (for_outputs) memcpy(out->H_links, H, sizeof H);
-    for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, &lag[i]);
+    const double decay = lag_in_closed_form(inst) ? lag_decay(inst, t) : -1.0;
+    for (i = 0; i < NJ; i++) out->tau_applied[i] = applied_torque(inst, i, x, decay, &lag[i]);
     if (rigid(inst)) {
         diff_joint_to_motor(qd, motor_velocity);
         for (i = 0; i < NJ; i++)
@@ -175,8 +203,7 @@ static void arm_rates_at(cm_instance *inst, const double *x, arm_pass pass, doub
 
 void cm_model_derivatives(cm_instance *inst, double t, const double *x, double *dx) {
     arm_rates rates;
-    (void)t;
-    arm_rates_at(inst, x, ARM_DERIVATIVES, dx, &rates);
+    arm_rates_at(inst, t, x, ARM_DERIVATIVES, dx, &rates);
 }
 
 static cm_status check_all(cm_instance *inst, int vr, int n, double low, int strict, const char *what) {
@@ -333,7 +360,7 @@ cm_status cm_model_outputs(cm_instance *inst) {
             return CM_ERROR;
         }
     }
-    arm_rates_at(inst, x, ARM_OUTPUTS, NULL, &rates);
+    arm_rates_at(inst, inst->time, x, ARM_OUTPUTS, NULL, &rates);
     arm_inertia_now(inst, &in);
     memcpy(H, rates.H_links, sizeof H);
     for (i = 0; i < NJ; i++) {
