@@ -24,7 +24,8 @@
   at its default integration (2 RK4 sub-steps, the current loop in closed
   form) and at the reference (5 sub-steps, the loop's lag integrated), in
   alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick
-  (``fig5_tick_us``) over the default's;
+  (``fig5_tick_us``: the two cases' ticks alone, their set-up excluded) over
+  the default's;
 - ``plant_accuracy_*``: Figure 5 on the unquantized loop at the default
   integration against the reference at half its step: the largest relative
   metric difference, the motor angles' largest difference in resolver
@@ -367,12 +368,13 @@ def bench_fig5() -> dict:
         )
     simulated = sum(c.sim_time_s for c in cases.values())
     master_wall = sum(c.wall_time_s for c in cases.values())
+    ticks_wall = sum(c.loop_time_s for c in cases.values())  # the ticks alone: no set-up, no reduction
     return {
         "fig5_real_time_factor": simulated / master_wall,
         "fig5_simulated_s": simulated,
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
-        "fig5_tick_us": master_wall / (simulated / WAM_STEP) * 1e6,
+        "fig5_tick_us": ticks_wall / (simulated / WAM_STEP) * 1e6,
         "fig5_energy_residual_J": max(abs(c.metrics["energy_residual"]) for c in cases.values()),
         "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),
     }

@@ -58,6 +58,7 @@ class RunEnd:
     ticks: int
     t_end: float
     ended_by: str | None = None
+    loop_s: float = 0.0  # wall time of the ticks themselves (the blocks' resets before them excluded)
 
 
 class TickProfile:
@@ -281,7 +282,7 @@ class Master:
         built.initialize_memory()
         schedule = Schedule(built, profile, check_contract)
         k = -1
-        start = time.perf_counter()
+        start = time.perf_counter()  # the resets (where numba kernels load) until the ticks begin
         ends: list[tuple[str, bool]] = []  # end_run requests, looked at once per tick
         ended_by = None
         try:
@@ -300,6 +301,7 @@ class Master:
             phases, length, warmup = schedule.phases, schedule.length, schedule.warmup
             if phases is None:
                 warmup = n + 1  # no table: every tick is checked block by block
+            start = time.perf_counter()
             for k in range(n + 1):
                 t = t0 + k * h
                 outputs, updates = phases[k % length] if k >= warmup else schedule.due(k)
@@ -335,8 +337,9 @@ class Master:
                 f"{type(exc).__name__} at t={self.time(max(k, 0)):.6g} s (tick {k}): {exc}", k, self.time(max(k, 0))
             ) from exc
         finally:
+            loop_s = time.perf_counter() - start
             if profile is not None:
-                profile.total += time.perf_counter() - start
+                profile.total += loop_s
                 profile.ticks += k + 1
             for block in built.blocks:
                 try:
@@ -344,8 +347,8 @@ class Master:
                 except Exception as exc:  # noqa: BLE001 - logged: finishing must not hide the run's own error
                     logger.warning("block %s: finish failed: %s: %s", block.name, type(exc).__name__, exc)
         if ended_by is not None:
-            return RunEnd(ticks=k, t_end=self.time(k), ended_by=ended_by)
-        return RunEnd(ticks=n, t_end=self.time(n))
+            return RunEnd(ticks=k, t_end=self.time(k), ended_by=ended_by, loop_s=loop_s)
+        return RunEnd(ticks=n, t_end=self.time(n), loop_s=loop_s)
 
     def _end_early(self, k: int, ends: list[tuple[str, bool]], schedule, sample) -> tuple[int, str]:
         """A block ended the run after tick ``k``'s updates: the last tick and the reason.

@@ -77,6 +77,7 @@ class CaseResult:
     metrics: Mapping[str, Any] = field(default_factory=dict)
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
+    loop_time_s: float = 0.0  # the master's ticks alone (wall_time_s less set-up, metrics and audits)
     rows: int = 0
     error: str | None = None
     stopped_at_s: float | None = None
@@ -103,6 +104,7 @@ class CaseResult:
             out["stopped_at_s"] = self.stopped_at_s
         out["sim_time_s"] = self.sim_time_s
         out["wall_time_s"] = self.wall_time_s
+        out["loop_time_s"] = self.loop_time_s
         if self.profile is not None:
             out["profile"] = dict(self.profile)
         out["rows"] = self.rows

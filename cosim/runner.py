@@ -557,6 +557,7 @@ def _run_case(
                 every_firing = n + 1 if check_contract else 0
                 end = master.run(case.duration, recorder, bar, max(1, n // 500), timings, every_firing)
                 fields["sim_time_s"] = end.t_end - case.start_time
+                fields["loop_time_s"] = end.loop_s
                 if end.ended_by is not None:
                     fields.update(status="terminated", ended_by=end.ended_by, stopped_at_s=end.t_end)
             except RunError as exc:

@@ -296,3 +296,25 @@ def test_finite_signals_whose_sum_overflows_are_not_taken_for_a_nan():
     master = Master(d, 1e-3)
     master.run(0.01)
     assert np.all(master.built.outputs["big"]["y"] == 1e308)
+
+
+class SlowStart(Constant):
+    """A constant whose reset takes 0.2 s, as a block loading compiled kernels does."""
+
+    def reset(self, ctx) -> None:
+        import time
+
+        time.sleep(0.2)
+        super().reset(ctx)
+
+
+def test_the_loop_time_is_the_ticks_alone():
+    """RunEnd.loop_s (a case's loop_time_s, the benchmark's tick) leaves the blocks' resets out."""
+    import time
+
+    d = Diagram()
+    d.add(SlowStart("c", value=1.0))
+    start = time.perf_counter()
+    end = Master(d, 1e-3).run(0.1)
+    whole = time.perf_counter() - start
+    assert whole > 0.2 and 0.0 < end.loop_s < whole - 0.19

@@ -361,8 +361,10 @@ SWEEP = '\n[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0, 1.5, 2.0, 2.5]\n'
 
 
 def _sweep_study(tmp_path: Path) -> Path:
+    """Five msd runs long enough (about 20 s on 2 workers here) that an interrupt after 6 s finds
+    the pool's server and both workers busy (at 30 s each the sweep had ended by then)."""
     path = tmp_path / "sweep.toml"
-    text = MSD.read_text().replace("duration = 10.0", "duration = 30.0")
+    text = MSD.read_text().replace("duration = 10.0", "duration = 90.0")
     path.write_text(text.replace('fmu = "msd"', f'fmu = "{ROOT / "fmus" / "msd"}"') + SWEEP)
     return path
 
