@@ -332,7 +332,14 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam, j2mt) -> d
     def delivered(name: str) -> np.ndarray:  # a torque the plant produces, by its nature
         return held(name) if at_once else smooth(power[name])
 
-    joint, command = delivered("joint"), held("command")
+    if at_once and applied:
+        # Only the applied torque is constant over a hold; what the model's torque for the motion
+        # made has beyond it (the plant's friction beyond the model's) is continuous and goes
+        # trapezoidally: integrated as held, it drifted by 1.1e-5 J/s on Figure 5's rigid plant.
+        joint = held("applied") + smooth(power["joint"] - power["applied"])
+    else:
+        joint = delivered("joint")
+    command = held("command")
     out = {
         "kinetic": power["kinetic"],
         "parameter": power["parameter"],

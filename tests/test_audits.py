@@ -547,26 +547,36 @@ def test_the_wam_audits_give_the_same_verdicts_logged_at_4_khz_and_at_500_hz(tmp
         assert fine[name].window == coarse[name].window, name
 
 
+def _figure5_storage(tmp_path, case: str, duration: float):
+    """The lyapunov verdict of one Figure-5 case run for ``duration`` s."""
+    study = load_study(STUDIES / "fig5_joint_sine.toml", [f"study.duration={duration}"])
+    run = run_study(study, tmp_path, [case], progress=False, report=False)
+    assert run.error is None, run.error
+    return run.audits[case]["lyapunov"]
+
+
 @pytest.mark.slow
 def test_the_storage_balance_closes_on_the_full_plant_and_says_what_moved_v(tmp_path):
     """Figure 5's adaptive case for 2 s: V's change is the sum of the balance's terms to integration
     accuracy, and the terms say why the P.D.'s dissipation of the links' s does not happen: the loop
     sees the motor side (the measurement term gives back nearly all of it)."""
-    run = run_study(
-        load_study(STUDIES / "fig5_joint_sine.toml", ["study.duration=2.0"]),
-        tmp_path,
-        ["adaptive"],
-        progress=False,
-        report=False,
-    )
-    assert run.error is None, run.error
-    verdict = run.audits["adaptive"]["lyapunov"]
+    verdict = _figure5_storage(tmp_path, "adaptive", 2.0)
     assert verdict.passed and verdict.value < 1e-5 * verdict.scale, verdict.describe()
     terms = verdict.detail["terms_J"]
     assert set(terms) == {"kd", "friction", "actuator", "transmission", "controller", "measurement", "adaptation"}
     assert terms["kd"] < -10.0 and terms["measurement"] > 0.9 * -terms["kd"]
     change = verdict.detail["V_end"] - verdict.detail["V0"]
     assert sum(terms.values()) == pytest.approx(change, abs=1e-5 * verdict.scale)
+
+
+@pytest.mark.slow
+def test_the_storage_balance_on_the_rigid_plant_holds_for_a_minute(tmp_path):
+    """Figure 5's adaptive case on the rigid plant for 60 s: the balance closes well within its
+    tolerance. Only the applied torque is constant over a hold; the plant's torque beyond it (its
+    friction beyond the model's) is continuous. Integrated as if held, it made the residual drift
+    by 1.1e-5 J/s, and the check failed at 60 s (5.5e-4 J against a bound of 5.1e-4 J)."""
+    closure = _figure5_storage(tmp_path, "adaptive_rigid", 60.0).checks[0]
+    assert closure.passed and closure.value < 0.2 * closure.bound, closure  # measured 4.3e-5 J of 5.1e-4 J
 
 
 # an active term beside eq. 6: a negative damper on the joint velocities, added to the commanded torque
