@@ -72,8 +72,9 @@ static void contact_at(const cm_instance *inst, const double *q, const double *q
         for (k = 0; k < 3; k++) tau_joint[i] += J[NJ * k + i] * out->contact.force[k];
 }
 
-/* Whether the current loop's lag is solved in closed form at this evaluation: inside a
- * co-simulation step, where its command is held (outputs and model exchange read the state). */
+/* Whether the current loop's lag is solved in closed form over each co-simulation step (its
+ * command is held there); and whether this evaluation is inside such a step (the outputs, and
+ * model exchange, read the loop's state). */
 static int lag_solved_per_step(const cm_instance *inst) {
     return inst->r[VR_current_loop_exact] != 0.0 && inst->r[VR_current_loop_bandwidth] > 0.0;
 }
