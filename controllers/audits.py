@@ -292,34 +292,46 @@ def _storage_terms(log: Log, options, tree, a_true, P, meta, kd, lam, j2mt) -> d
     for name in torques:
         power[name], power[name + "_cross"] = np.zeros(n), np.zeros(n)
     previous = None  # the last row's s and torques: a hold spans two parts at their boundary
+
+    def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # row by row
+        return np.einsum("ki,ki->k", a, b)
+
     for first, chunk in log.chunks([*motion, *([applied] if applied else []), *(seen_by or [])]):
         q, qd, qdd, q_d, qd_d, qdd_d, a_hat, tau_cmd = (chunk[name] for name in motion)
-        for j in range(len(q)):
-            k = first + j
-            e, ed = q[j] - q_d[j], qd[j] - qd_d[j]
-            s = ed + lam * e  # the true sliding variable
-            qd_r, sigma = qd_d[j] - lam * e, qdd_d[j] - lam * ed  # and exactly its reference's derivative
-            tau_model = Y(q[j], qd[j], qd_r, sigma, a_true)  # Y(q, qd, qd_r, qd_r') a
-            tau_law = Y(q[j], qd[j], qd_r, sigma, a_hat[j]) - kd * s  # eq. 6 at the true signals
-            friction = Y(q[j], qd[j], qd[j], zero, friction_only) - Y(q[j], qd[j], qd_r, zero, friction_only)
-            now = {"command": tau_cmd[j], "joint": Y(q[j], qd[j], qd[j], qdd[j], a_true)}  # the motion made
-            if applied:  # the applied motor torques referred to the joints: tau = j2mt^-1 tau_m
-                now["applied"] = np.linalg.solve(j2mt, chunk[applied][j])
+        rows = slice(first, first + len(q))
+        e, ed = q - q_d, qd - qd_d
+        s = ed + lam * e  # the true sliding variable
+        qd_r, sigma = qd_d - lam * e, qdd_d - lam * ed  # and exactly its reference velocity's derivative
+        tau_law, Ya_tilde, friction = np.empty_like(s), np.empty_like(s), np.empty_like(s)
+        now = {"command": tau_cmd, "joint": np.empty_like(s)}
+        if applied:  # the applied motor torques referred to the joints: tau = j2mt^-1 tau_m
+            now["applied"] = np.linalg.solve(j2mt, chunk[applied].T).T
+        if seen_by:
+            q_in, qd_in, qd_r_in, qdd_r_in, s_in = (chunk[source] for source in seen_by)
+            now["seen"] = np.empty_like(s)
+        for j in range(len(q)):  # the recursion, row by row; everything else on the part at once
+            tau_model = Y(q[j], qd[j], qd_r[j], sigma[j], a_true)  # Y(q, qd, qd_r, qd_r') a
+            tau_law[j] = Y(q[j], qd[j], qd_r[j], sigma[j], a_hat[j]) - kd * s[j]  # eq. 6 at the true signals
+            Ya_tilde[j] = tau_law[j] + kd * s[j] - tau_model
+            now["joint"][j] = Y(q[j], qd[j], qd[j], qdd[j], a_true)  # the model's torque for the motion made
+            friction[j] = Y(q[j], qd[j], qd[j], zero, friction_only) - Y(q[j], qd[j], qd_r[j], zero, friction_only)
+            power["kinetic"][first + j] = 0.5 * s[j] @ inertia(q[j], s[j], a_true)
+            power["parameter"][first + j] = parameter_energy(np.where(adapted, a_hat[j] - a_true, 0.0))
             if seen_by:  # eq. 6 at the signals the loop read
-                q_in, qd_in, qd_r_in, qdd_r_in, s_in = (chunk[source][j] for source in seen_by)
-                now["seen"] = Y(q_in, qd_in, qd_r_in, qdd_r_in, a_hat[j]) - kd * s_in
-            power["kinetic"][k] = 0.5 * s @ inertia(q[j], s, a_true)
-            power["parameter"][k] = parameter_energy(np.where(adapted, a_hat[j] - a_true, 0.0))
-            power["kd"][k] = -s @ (kd * s)
-            power["friction"][k] = -s @ friction
-            power["law"][k] = s @ tau_law
-            power["Ya_tilde"][k] = s @ (tau_law + kd * s - tau_model)
-            for name, torque in now.items():
-                power[name][k] = s @ torque
-                if previous is not None:  # the command is held from the row before; at once, the torque
-                    s_before, before = previous  # of the row after was held over the interval
-                    power[name + "_cross"][k] = s @ before[name] if name == "command" else s_before @ torque
-            previous = (s, now)
+                now["seen"][j] = Y(q_in[j], qd_in[j], qd_r_in[j], qdd_r_in[j], a_hat[j]) - kd * s_in[j]
+
+        power["kd"][rows] = -dot(s, kd * s)
+        power["friction"][rows] = -dot(s, friction)
+        power["law"][rows] = dot(s, tau_law)
+        power["Ya_tilde"][rows] = dot(s, Ya_tilde)
+        # the row before each row (the last part's last row, or the first row itself at the start)
+        s_before = np.vstack([previous[0] if previous else s[:1], s[:-1]])
+        for name, torque in now.items():
+            before = np.vstack([previous[1][name] if previous else torque[:1], torque[:-1]])
+            power[name][rows] = dot(s, torque)
+            # the command is held from the row before; at once, the torque of the row after was held
+            power[name + "_cross"][rows] = dot(s, before) if name == "command" else dot(s_before, torque)
+        previous = (s[-1:], {name: torque[-1:] for name, torque in now.items()})
     h = np.diff(t)
 
     def smooth(p: np.ndarray) -> np.ndarray:

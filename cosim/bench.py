@@ -156,17 +156,22 @@ def bench_simulate_fmu(fmu: Path, ticks: int) -> float:
 WAM_STEP = 2.5e-4
 
 
+def _held_wam(fmu: Path, parameters: dict, torque: list[float]):
+    """The WAM plant FMU with those parameters and a constant motor torque command: built, and its block."""
+    d = Diagram()
+    block = d.add(FmuBlock("plant", fmu, parameters=parameters))
+    d.add(Constant("hold", value=torque, unit="N.m"))
+    d.connect("hold.y", "plant.tau_cmd")
+    return d.build(), block
+
+
 def wam_master_run(fmu: Path, ticks: int):
     """A callable running the master over ``ticks`` WAM steps, every output recorded; and a closer."""
     import tempfile
 
     from .recorder import Recorder
 
-    d = Diagram()
-    block = d.add(FmuBlock("plant", fmu))
-    d.add(Constant("hold", value=[0.0] * 4, unit="N.m"))
-    d.connect("hold.y", "plant.tau_cmd")
-    built = d.build()
+    built, block = _held_wam(fmu, {}, [0.0] * 4)
 
     def run():
         with tempfile.TemporaryDirectory() as folder:
@@ -255,11 +260,8 @@ def plant_step_run(fmu: Path, parameters: dict, ticks: int):
     The call is FmuBlock's own (one ctypes call on preallocated arguments), a
     command held, nothing set, read or recorded: the plant's own cost per step.
     """
-    d = Diagram()
-    block = d.add(FmuBlock("plant", fmu, parameters={**FIG5_START, **parameters}))
-    d.add(Constant("hold", value=[0.2, -0.3, 0.1, 0.05], unit="N.m"))
-    d.connect("hold.y", "plant.tau_cmd")
-    Master(d.build(), WAM_STEP).run(WAM_STEP)  # instantiated, initialised and stepped once; left open
+    built, block = _held_wam(fmu, {**FIG5_START, **parameters}, [0.2, -0.3, 0.1, 0.05])
+    Master(built, WAM_STEP).run(WAM_STEP)  # instantiated, initialised and stepped once; left open
     step, component, tail, t, dt = block._step_fn, block._comp, block._step_tail, block._t, block._dt
     t.value += WAM_STEP
 
@@ -433,21 +435,20 @@ def bench_memory(durations: tuple[float, float] = (10.0, 60.0)) -> dict:
     import sys
     import tempfile
 
-    peaks = {}
+    peaks, statuses = {}, {}
     with tempfile.TemporaryDirectory() as out:
         for duration in durations:
             run = [sys.executable, "-m", "cosim", "run", str(ROOT / "studies" / "fig5_joint_sine.toml")]
             run += ["--set", f"study.duration={duration:g}", "--out", str(Path(out) / f"d{duration:g}"), "--quiet"]
-            peaks[duration], status = peak_rss_mb(run)
-            if status not in (0, 3):  # 3: it ran to the end, an audit gave an unexpected verdict
-                raise SystemExit(f"error: the Figure-5 study at {duration:g} s exited with {status}")
-            peaks[f"exit{duration:g}"] = status
+            peaks[duration], statuses[duration] = peak_rss_mb(run)
+            if statuses[duration] not in (0, 3):  # 3: it ran to the end, an audit gave an unexpected verdict
+                raise SystemExit(f"error: the Figure-5 study at {duration:g} s exited with {statuses[duration]}")
     short, long = durations
     return {
         f"rss_fig5_{short:g}s_mb": peaks[short],
         f"rss_fig5_{long:g}s_mb": peaks[long],
         f"rss_ratio_{long:g}s_vs_{short:g}s": peaks[long] / peaks[short],
-        f"rss_fig5_{long:g}s_exit": peaks[f"exit{long:g}"],
+        f"rss_fig5_{long:g}s_exit": statuses[long],
     }
 
 

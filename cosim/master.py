@@ -282,7 +282,7 @@ class Master:
         built.initialize_memory()
         schedule = Schedule(built, profile, check_contract)
         k = -1
-        start = time.perf_counter()  # the resets (where numba kernels load) until the ticks begin
+        start = time.perf_counter()  # set again when the ticks begin: loop_s leaves the resets out
         ends: list[tuple[str, bool]] = []  # end_run requests, looked at once per tick
         ended_by = None
         try:

@@ -317,55 +317,73 @@ class Recorder:
 class LogParts:
     """A log's Parquet parts, read column by column when a signal is asked for.
 
-    Only the columns a consumer names are read (each part's footer says where
-    they are), so reading a metric's signal from a ten-minute log costs that
-    signal's memory, not the log's.
+    Each part's footer is parsed once, here; a read then takes only the
+    columns it names (the footer says where they are), so a metric's signal
+    from a ten-minute log costs that signal's memory, not the log's. A part
+    whose footer or columns cannot be read is named (:class:`LogDamaged`).
     """
 
-    def __init__(self, folder: Path, parts: list[Path]):
-        import pyarrow.parquet as pq
-
+    def __init__(self, folder: Path, parts: list[Path], footers: list | None = None):
         self.folder, self.parts = folder, parts
-        self._footers = [pq.read_metadata(part) for part in parts]  # parsed once, not at every read
+        self._footers = footers if footers is not None else [self._footer(part) for part in parts]
 
-    def columns(self, names: list[str]) -> dict:
-        """Those columns over every part, as Arrow ChunkedArrays (one chunk per part), each part read once."""
+    def _footer(self, part: Path):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        chunks: dict[str, list] = {name: [] for name in names}
-        for part, footer in zip(self.parts, self._footers, strict=True):
-            try:
-                table = pq.ParquetFile(part, metadata=footer).read(columns=names)
-            except (pa.ArrowInvalid, OSError) as exc:
-                raise LogDamaged(f"{self.folder}: log part {part.name} cannot be read ({exc}): damaged") from None
-            for name in names:
-                chunks[name] += table.column(name).chunks
-        schema = self._footers[0].schema.to_arrow_schema()
-        return {name: pa.chunked_array(chunks[name], type=schema.field(name).type) for name in names}
+        try:
+            return pq.read_metadata(part)
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise LogDamaged(
+                f"{self.folder}: log part {part.name} cannot be read ({exc}): truncated or damaged"
+            ) from None
 
-    def column(self, name: str):
-        """One column over every part, as an Arrow ChunkedArray."""
-        return self.columns([name])[name]
+    @property
+    def schemas(self) -> list:
+        """Each part's Arrow schema (with the log's metadata)."""
+        return [footer.schema.to_arrow_schema() for footer in self._footers]
 
     @property
     def rows(self) -> int:
         return sum(footer.num_rows for footer in self._footers)
 
-    def split(self) -> list[LogParts]:
-        """One LogParts per part, in order."""
-        parts = []
+    def tables(self, names: list[str] | None = None) -> list:
+        """Each part's table of those columns (all of them for None), one read per part."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        tables = []
         for part, footer in zip(self.parts, self._footers, strict=True):
-            one = LogParts.__new__(LogParts)
-            one.folder, one.parts, one._footers = self.folder, [part], [footer]
-            parts.append(one)
-        return parts
+            try:
+                tables.append(pq.ParquetFile(part, metadata=footer).read(columns=names))
+            except (pa.ArrowInvalid, OSError) as exc:
+                raise self._unreadable(part, exc) from None
+        return tables
+
+    def columns(self, names: list[str]) -> dict:
+        """Those columns over every part, as Arrow ChunkedArrays (one chunk per part)."""
+        import pyarrow as pa
+
+        tables = self.tables(names)
+        schema = self._footers[0].schema.to_arrow_schema()
+        return {
+            name: pa.chunked_array([c for t in tables for c in t.column(name).chunks], type=schema.field(name).type)
+            for name in names
+        }
+
+    def column(self, name: str):
+        """One column over every part, as an Arrow ChunkedArray."""
+        return self.columns([name])[name]
+
+    def split(self) -> list[LogParts]:
+        """One LogParts per part, in order (their footers shared, not read again)."""
+        return [LogParts(self.folder, [p], [f]) for p, f in zip(self.parts, self._footers, strict=True)]
 
     def read(self):
         """The whole log as one Arrow table."""
         import pyarrow as pa
 
-        return pa.concat_tables(_read_parts(self.folder, self.parts))
+        return pa.concat_tables(self.tables())
 
 
 class Log:
@@ -544,21 +562,6 @@ def _verify_parts(folder: Path, parts: list[Path], manifest: dict[str, Any] | No
             )
 
 
-def _read_parts(folder: Path, parts: list[Path], columns: list[str] | None = None) -> list:
-    """Each part's table (or those ``columns`` of it), one by one: pq.read_table(folder)'s dataset
-    path imports pandas. A part that cannot be read is named."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    tables = []
-    for part in parts:
-        try:
-            tables.append(pq.ParquetFile(part).read(columns=columns))
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise LogDamaged(f"{folder}: log part {part.name} cannot be read ({exc}): truncated or damaged") from None
-    return tables
-
-
 def _check_ticks(folder: Path, parts: list[Path], tables: list) -> None:
     """Ticks rise strictly through the parts, in file order: a doubled or reordered part shows here."""
     last, last_part = -1, None
@@ -586,7 +589,6 @@ def load_log(folder: Path | str) -> Log:
         If a part is missing, added, changed, truncated, doubled or out of
         order (an input error: exit 2), naming the part.
     """
-    import pyarrow.parquet as pq
 
     folder = Path(folder)
     parts = sorted(folder.glob("part-*.parquet"))
@@ -594,13 +596,13 @@ def load_log(folder: Path | str) -> Log:
         raise FileNotFoundError(f"{folder} holds no log parts")
     manifest = _read_manifest(folder)
     _verify_parts(folder, parts, manifest)
-    ticks = _read_parts(folder, parts, columns=["tick"])
-    _check_ticks(folder, parts, ticks)
-    schema = pq.read_schema(parts[0])
-    for part in parts[1:]:  # the columns are read part by part later: each must have them all
-        if not pq.read_schema(part).equals(schema, check_metadata=False):
+    source = LogParts(folder, parts)  # every footer parsed once, for all that follows
+    _check_ticks(folder, parts, source.tables(["tick"]))
+    schema, *others = source.schemas
+    for part, other in zip(parts[1:], others, strict=True):  # columns are read part by part: all must match
+        if not other.equals(schema, check_metadata=False):
             raise LogDamaged(f"{folder}: the log parts do not have the same columns ({part.name} differs)")
     meta = json.loads(schema.metadata[META_KEY])
-    log = Log(LogParts(folder, parts), meta)
+    log = Log(source, meta)
     log.complete = manifest is None or bool(manifest.get("complete"))
     return log

@@ -547,9 +547,9 @@ def test_the_wam_audits_give_the_same_verdicts_logged_at_4_khz_and_at_500_hz(tmp
         assert fine[name].window == coarse[name].window, name
 
 
-def _figure5_storage(tmp_path, case: str, duration: float):
+def _figure5_storage(tmp_path, case: str, duration: float, *settings: str):
     """The lyapunov verdict of one Figure-5 case run for ``duration`` s."""
-    study = load_study(STUDIES / "fig5_joint_sine.toml", [f"study.duration={duration}"])
+    study = load_study(STUDIES / "fig5_joint_sine.toml", [f"study.duration={duration}", *settings])
     run = run_study(study, tmp_path, [case], progress=False, report=False)
     assert run.error is None, run.error
     return run.audits[case]["lyapunov"]
@@ -577,6 +577,28 @@ def test_the_storage_balance_on_the_rigid_plant_holds_for_a_minute(tmp_path):
     by 1.1e-5 J/s, and the check failed at 60 s (5.5e-4 J against a bound of 5.1e-4 J)."""
     closure = _figure5_storage(tmp_path, "adaptive_rigid", 60.0).checks[0]
     assert closure.passed and closure.value < 0.2 * closure.bound, closure  # measured 4.3e-5 J of 5.1e-4 J
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["adaptive", "adaptive_rigid"])
+def test_the_storage_balance_read_part_by_part_is_the_balance_of_the_whole_log(tmp_path, case):
+    """The storage audit reads its log part by part (a hold spanning two parts carries the row
+    before into the next): on a log cut into 333-row parts it gives what the same log held in memory
+    as one table gives, to round-off, on the plant with its own dynamics and on the one that applies
+    the command at once (where the holds' cross products differ)."""
+    from controllers.audits import slotine_li_storage
+    from cosim.recorder import Log
+
+    parts = _figure5_storage(tmp_path, case, 1.0, "record.chunk_rows=333").detail
+    log = load_log(tmp_path / case / "log")
+    assert len(list(log.chunks(["plant.q"]))) == -(-len(log) // 333)  # the parts the audit read one by one
+    spec = dict(log.metadata["audits"]["lyapunov"])
+    whole = slotine_li_storage(Log(log.table(), log.metadata), "lyapunov", spec).detail
+    scale = max(abs(v) for v in whole["terms_J"].values())
+    for term, value in whole["terms_J"].items():
+        assert parts["terms_J"][term] == pytest.approx(value, abs=1e-12 * scale), term
+    for name, series in whole["series"].items():
+        np.testing.assert_allclose(parts["series"][name], series, rtol=0, atol=1e-12 * max(scale, 1.0), err_msg=name)
 
 
 # an active term beside eq. 6: a negative damper on the joint velocities, added to the commanded torque
