@@ -16,6 +16,8 @@ use_numba_cache()  # before numba reads its settings: the compiled code goes to 
 
 import numba  # noqa: E402
 
+from .fused import KERNEL_SIGNATURE  # noqa: E402
+
 BALANCE, POWER, HOLD = 0, 1, 2
 S = 12  # scalar slots; vectors from here
 
@@ -148,3 +150,46 @@ def step(memory, tick, t, config, signs, indices, state, nxt):
             _hold(memory, t, row, indices, state[k], nxt[k])
         else:  # between the hold's firings its figures stay
             nxt[k, :] = state[k, :]
+
+
+# The monitor block's kernel for the fused master (cosim/fused.py). floats: [tick, signs(m), state(m w),
+# next(m w)]; ints: [memory, floats, ints sizes, m, w, config(m 10), indices].
+
+
+@numba.njit(cache=True)
+def _views(floats, ints):
+    m, w = ints[3], ints[4]
+    a = 1 + m
+    state = floats[a : a + m * w].reshape((m, w))
+    nxt = floats[a + m * w : a + 2 * m * w].reshape((m, w))
+    config = ints[5 : 5 + 10 * m].reshape((m, 10))
+    return floats[1:a], state, nxt, config, ints[5 + 10 * m :]
+
+
+@numba.njit(cache=True)
+def monitor_output(t, memory, floats, ints):
+    """Every monitor's figures this tick, into ``next`` and the signal memory."""
+    signs, state, nxt, config, indices = _views(floats, ints)
+    step(memory, int(floats[0]), t, config, signs, indices, state, nxt)
+    return 0
+
+
+@numba.njit(cache=True)
+def monitor_update(t, memory, floats, ints):
+    """Commit the figures, count the tick."""
+    _, state, nxt, _, _ = _views(floats, ints)
+    state[:] = nxt
+    floats[0] += 1.0
+    return 0
+
+
+@numba.cfunc(KERNEL_SIGNATURE, cache=True)
+def monitor_output_c(t, memory, floats, ints):
+    i = numba.carray(ints, (ints[2],))
+    return monitor_output(t, numba.carray(memory, (i[0],)), numba.carray(floats, (i[1],)), i)
+
+
+@numba.cfunc(KERNEL_SIGNATURE, cache=True)
+def monitor_update_c(t, memory, floats, ints):
+    i = numba.carray(ints, (ints[2],))
+    return monitor_update(t, numba.carray(memory, (i[0],)), numba.carray(floats, (i[1],)), i)

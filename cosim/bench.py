@@ -18,7 +18,10 @@
   case's master run with its recorder; ``fig5_study_wall_s`` is the whole
   study, audits and metrics included;
 - ``fig5_profile_us_per_tick``: where a tick of the adaptive case goes
-  (:class:`cosim.master.TickProfile`);
+  (:class:`cosim.master.TickProfile`, which runs every block from Python);
+  ``fig5_tick_python_loop_us``: the tick with every block called from
+  Python (``fused=False``), beside ``fig5_tick_us`` in the fused C loop
+  (:mod:`cosim.fused`, ``fig5_fused``), each the best of three runs;
 - ``plant_step_us``, ``plant_step_reference_us`` and
   ``plant_step_ratio_vs_reference``: the WAM plant's bare ``doStep`` loop
   at its default integration (2 RK4 sub-steps, the current loop in closed
@@ -365,13 +368,27 @@ def bench_fig5() -> dict:
         if result.error is not None:
             raise SystemExit(f"error: the Figure-5 study failed: {result.error}")
         cases = result.cases
+        # The ticks' wall time, best of three per case (the plant's step beside it is a best of 7),
+        # the fused loop and every block from Python in alternation.
+        best = {"fused": {}, "python": {}}
+        for repeat in range(3):
+            for mode, fused in (("fused", None), ("python", False)):
+                again = result if repeat == 0 and mode == "fused" else None
+                if again is None:
+                    folder = Path(out) / f"{mode}{repeat}"
+                    again = run_study(study, folder, ["pd", "adaptive"], False, False, fused=fused)
+                for name, case in again.cases.items():
+                    best[mode][name] = min(best[mode].get(name, float("inf")), case.loop_time_s)
         profiled = run_study(
             study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False, profile=True
         )
     simulated = sum(c.sim_time_s for c in cases.values())
     master_wall = sum(c.wall_time_s for c in cases.values())
-    ticks_wall = sum(c.loop_time_s for c in cases.values())  # the ticks alone: no set-up, no reduction
+    ticks_wall = sum(best["fused"].values())  # the ticks alone: no set-up, no reduction
+    python_wall = sum(best["python"].values())
     return {
+        "fig5_fused": all(c.fused for c in cases.values()),
+        "fig5_tick_python_loop_us": python_wall / (simulated / WAM_STEP) * 1e6,
         "fig5_real_time_factor": simulated / master_wall,
         "fig5_simulated_s": simulated,
         "fig5_master_wall_s": master_wall,
@@ -567,7 +584,11 @@ def main(argv: list[str] | None = None) -> dict:
         f"{results['fig5_master_wall_s']:.2f} s, whole study {results['fig5_study_wall_s']:.2f} s; "
         f"fig5_real_time_factor = {results['fig5_real_time_factor']:.2f}"
     )
-    print("Where an adaptive-case tick goes:")
+    print(
+        f"Figure-5 tick: fused loop {results['fig5_tick_us']:.2f} us (fused: {results['fig5_fused']}), every block "
+        f"from Python {results['fig5_tick_python_loop_us']:.2f} us"
+    )
+    print("Where an adaptive-case tick goes in the Python loop (the profile times each call from Python):")
     print(profile_table(results["fig5_profile_us_per_tick"]))
     results.update(bench_plant_step(fmu, args.ticks))
     results["fig5_tick_over_plant_step"] = results["fig5_tick_us"] / results["plant_step_us"]

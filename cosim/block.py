@@ -200,6 +200,14 @@ class Block:
     def update(self, t: float, u: Signals) -> None:
         """Commit state from ``t`` to ``t + dt`` with the inputs held at ``t``."""
 
+    def kernel(self):
+        """The block's compiled ``output``/``update`` for the fused loop (:class:`cosim.fused.Kernel`), or None.
+
+        Asked after :meth:`reset`, each run. None (the default): the master
+        calls the Python methods. See :mod:`cosim.fused` for writing one.
+        """
+        return None
+
     def finish(self) -> None:
         """Called after a run, also after a failed one."""
 

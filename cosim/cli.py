@@ -78,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
         profile=args.profile,
         check_contract=args.check_contract,
         check_disk=not args.ignore_disk_space,
+        fused=False if args.no_fuse else None,
     )
     try:
         _print_result(args, result, out)
@@ -348,6 +349,11 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="hold every block to the block contract at every firing: output called twice, its state "
         "compared (several times slower; for developing blocks)",
+    )
+    run.add_argument(
+        "--no-fuse",
+        action="store_true",
+        help="call every block from Python, not the fused C loop (the same results bit for bit; slower)",
     )
     run.set_defaults(func=_run)
     check = sub.add_parser("check", help="verify a study's wiring and FMU interfaces without running it")

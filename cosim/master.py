@@ -59,6 +59,7 @@ class RunEnd:
     t_end: float
     ended_by: str | None = None
     loop_s: float = 0.0  # wall time of the ticks themselves (the blocks' resets before them excluded)
+    fused: bool = False  # the ticks ran in the C loop of cosim.fused
 
 
 class TickProfile:
@@ -184,17 +185,26 @@ class Schedule:
         self.warmup = max((e[1] + e[4] for e in self.entries), default=0)
         self.phases = None
         if self.length <= self.MAX_PHASES:
-            self.phases = [
-                self._scan(phase + self.length * (self.warmup // self.length + 1)) for phase in range(self.length)
-            ]
+            self.phases = [self._scan(self.periodic_tick(phase)) for phase in range(self.length)]
 
     def _scan(self, k: int) -> tuple[list, list]:
-        fired = [
-            (None if once and k > offset else o, up)
-            for period, offset, o, up, once in self.entries
-            if k >= offset and (k - offset) % period == 0
-        ]
-        return [o for o, _ in fired if o is not None], [up for _, up in fired if up is not None]
+        outs, ups = self.due_blocks(k)
+        return [self.entries[b][2] for b in outs], [self.entries[b][3] for b in ups]
+
+    def due_blocks(self, k: int) -> tuple[list[int], list[int]]:
+        """The indices of the blocks whose output, and whose update, is due at tick k (in order)."""
+        outs, ups = [], []
+        for b, (period, offset, output, update, once) in enumerate(self.entries):
+            if k >= offset and (k - offset) % period == 0:
+                if output is not None and not (once and k > offset):
+                    outs.append(b)
+                if update is not None:
+                    ups.append(b)
+        return outs, ups
+
+    def periodic_tick(self, phase: int) -> int:
+        """A tick past the warm-up whose due blocks are those of every tick ``k % length == phase``."""
+        return phase + self.length * (self.warmup // self.length + 1)
 
     def due(self, k: int) -> tuple[list, list]:
         """``(outputs, updates)`` due at tick k: ``(fn, u, y)`` and ``(fn, u)`` tuples."""
@@ -251,6 +261,7 @@ class Master:
         progress_every: int = 0,
         profile: TickProfile | None = None,
         check_contract: int = 0,
+        fused: bool | None = None,
     ) -> RunEnd:
         """Run for ``duration`` seconds.
 
@@ -270,6 +281,12 @@ class Master:
             Hold each block to the contract (:mod:`cosim.contract`) for its first
             ``check_contract`` firings: ``output`` called twice, the block's state
             compared. Off (0) by default: it costs a copy of every block's state.
+        fused
+            Run the ticks in the C loop of :mod:`cosim.fused` (compiled blocks and
+            plant FMUs called from C, the other blocks from Python): True, False,
+            or None (the default) to fuse when the diagram has compiled blocks and
+            calls Python less than :attr:`FUSE_BELOW` times per tick. Bit for bit
+            the same results either way. Never with ``profile`` or ``check_contract``.
 
         Raises
         ------
@@ -282,6 +299,7 @@ class Master:
         built.initialize_memory()
         schedule = Schedule(built, profile, check_contract)
         k = -1
+        fused_loop = None
         start = time.perf_counter()  # set again when the ticks begin: loop_s leaves the resets out
         ends: list[tuple[str, bool]] = []  # end_run requests, looked at once per tick
         ended_by = None
@@ -301,38 +319,45 @@ class Master:
             phases, length, warmup = schedule.phases, schedule.length, schedule.warmup
             if phases is None:
                 warmup = n + 1  # no table: every tick is checked block by block
+            fused_loop = self._fused_loop(schedule, n, recorder, fused, profile is not None or check_contract > 0)
             start = time.perf_counter()
-            for k in range(n + 1):
-                t = t0 + k * h
-                outputs, updates = phases[k % length] if k >= warmup else schedule.due(k)
-                for output, u, y in outputs:
-                    output(t, u, y)
-                if not isfinite(total(ones)):
-                    if sample is not None:
+            if fused_loop is not None:
+                k, ended_by = self._run_fused(fused_loop, n, ends, schedule, sample, progress if every else None)
+            else:
+                for k in range(n + 1):
+                    t = t0 + k * h
+                    outputs, updates = phases[k % length] if k >= warmup else schedule.due(k)
+                    for output, u, y in outputs:
+                        output(t, u, y)
+                    if not isfinite(total(ones)):
+                        if sample is not None:
+                            sample(k, t)
+                        self._non_finite(k, t)
+                    if decimation and k % decimation == 0:
                         sample(k, t)
-                    self._non_finite(k, t)
-                if decimation and k % decimation == 0:
-                    sample(k, t)
-                if every and k % every == 0:
-                    progress(k, n)
-                if k == n:
-                    break
-                for update, u in updates:
-                    update(t, u)
-                if ends:
-                    k, ended_by = self._end_early(k, ends, schedule, sample)
-                    break
+                    if every and k % every == 0:
+                        progress(k, n)
+                    if k == n:
+                        break
+                    for update, u in updates:
+                        update(t, u)
+                    if ends:
+                        k, ended_by = self._end_early(k, ends, schedule, sample)
+                        break
         except KeyboardInterrupt as exc:
+            k = k if fused_loop is None else fused_loop.loop.k  # the C loop's place, not Python's
             raise Interrupted(
                 f"interrupted by the user at t={self.time(max(k, 0)):.6g} s (tick {k})", k, self.time(max(k, 0))
             ) from exc
         except RunError as exc:
+            k = k if fused_loop is None else fused_loop.loop.k
             if exc.tick is None:
                 exc.tick, exc.time = k, self.time(max(k, 0))
             raise
         except CosimError:
             raise
         except Exception as exc:
+            k = k if fused_loop is None else fused_loop.loop.k
             raise RunError(
                 f"{type(exc).__name__} at t={self.time(max(k, 0)):.6g} s (tick {k}): {exc}", k, self.time(max(k, 0))
             ) from exc
@@ -346,9 +371,90 @@ class Master:
                     block.finish()
                 except Exception as exc:  # noqa: BLE001 - logged: finishing must not hide the run's own error
                     logger.warning("block %s: finish failed: %s: %s", block.name, type(exc).__name__, exc)
+        was_fused = fused_loop is not None
         if ended_by is not None:
-            return RunEnd(ticks=k, t_end=self.time(k), ended_by=ended_by, loop_s=loop_s)
-        return RunEnd(ticks=n, t_end=self.time(n), loop_s=loop_s)
+            return RunEnd(ticks=k, t_end=self.time(k), ended_by=ended_by, loop_s=loop_s, fused=was_fused)
+        return RunEnd(ticks=n, t_end=self.time(n), loop_s=loop_s, fused=was_fused)
+
+    FUSE_BELOW = 0.5  # Python calls per tick: above it, returning from C to Python costs more than it saves
+
+    def _fused_loop(self, schedule: Schedule, n: int, recorder, fused: bool | None, instrumented: bool):
+        """The run's :class:`cosim.fused.FusedLoop`, or None for the Python loop.
+
+        Raises
+        ------
+        InputError
+            If ``fused`` is True and the run cannot be fused (instrumented, text signals recorded,
+            a schedule too long to tabulate).
+        """
+        if fused is False:
+            return None
+        reason = None
+        if instrumented:
+            reason = "a profiled or contract-checked run calls every block from Python"
+        elif schedule.phases is None or schedule.warmup > Schedule.MAX_PHASES:
+            reason = "the schedule is too long to tabulate"
+        elif recorder is not None and (
+            getattr(recorder, "_texts", None) or not hasattr(recorder, "_index") or not hasattr(recorder, "_values")
+        ):
+            reason = "the recorder samples text signals (or is not a cosim Recorder)"
+        if reason is None:
+            kernels = [block.kernel() for block in self.built.blocks]
+            if fused is None and not any(k is not None for k in kernels):
+                return None
+            from .fused import FusedLoop
+
+            loop = FusedLoop(self.built, schedule, kernels, self.t0, self.h, n)
+            if fused is None and loop.python_ops_per_tick(schedule) >= self.FUSE_BELOW:
+                return None
+            loop.bind_recorder(recorder)
+            return loop
+        if fused:
+            raise InputError(f"this run cannot be fused: {reason}")
+        return None
+
+    def _run_fused(self, loop, n: int, ends: list, schedule: Schedule, sample, progress) -> tuple[int, str | None]:
+        """The ticks in the C loop, Python called where it returns; the last tick and why it ended early."""
+
+        try:
+            return self._fused_ticks(loop, n, ends, schedule, sample, progress)
+        finally:
+            loop.finish()
+
+    def _fused_ticks(self, loop, n: int, ends: list, schedule: Schedule, sample, progress) -> tuple[int, str | None]:
+        from .fused import RET_CHUNK, RET_FMU, RET_KERNEL, RET_LAST, RET_NONFINITE, RET_PYTHON, RET_TICK, SEGMENT
+
+        state = loop.loop
+        k_stop = min(n, SEGMENT - 1)
+        while True:
+            code = loop.step(k_stop)
+            if code == RET_PYTHON:
+                loop.call_python()
+            elif code == RET_CHUNK:
+                loop.flush_chunk()
+            elif code == RET_LAST:
+                if progress is not None:
+                    progress(n, n)
+                return n, None
+            elif code == RET_TICK:
+                return self._end_early(state.k, ends, schedule, sample)
+            elif code == RET_NONFINITE:
+                t = self.time(state.k)
+                if sample is not None:
+                    sample(state.k, t)
+                self._non_finite(state.k, t)
+            elif code == RET_FMU:
+                block, status, what = loop.fmu_failure()
+                block.native_status(self.time(state.k), status, what)
+            elif code == RET_KERNEL:
+                raise loop.failed_kernel()
+            else:  # the segment's end
+                if progress is not None:
+                    progress(state.k - 1, n)
+                k_stop = min(n, state.k + SEGMENT - 1)
+                continue
+            if ends:
+                state.stop_after_tick = 1
 
     def _end_early(self, k: int, ends: list[tuple[str, bool]], schedule, sample) -> tuple[int, str]:
         """A block ended the run after tick ``k``'s updates: the last tick and the reason.

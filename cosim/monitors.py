@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .block import Block, Port, RunContext, Signals
+from .fused import Kernel, kernel_ints
 
 MONITOR_BLOCK = "audit"
 BALANCE, POWER, HOLD = 0, 1, 2
@@ -110,7 +111,7 @@ class AuditMonitor(Block):
 
     # output fills the next figures for update to commit, and writes its outputs through _memory
     # (the signal memory the diagram lays out, not state of the block)
-    output_cache = ("_next", "_memory")
+    output_cache = ("_next", "_memory", "_floats")
 
     def __init__(self, monitors: list[Monitor]):
         super().__init__(MONITOR_BLOCK)
@@ -147,28 +148,34 @@ class AuditMonitor(Block):
             out = offset(y[f"{m.audit}_{m.figures[0]}"])
             flags = (int(m.held), m.recompute, int(m.from_work), m.storages)
             rows.append((m.kind, m.size, *flags, m.period, m.offset, first_input, out))
-        self._config = np.array(rows, dtype=np.int64)
-        self._indices = np.array(indices, dtype=np.int64)
-        self._signs = np.array([m.sign for m in self.monitors], dtype=float)
-        width = _STATE + 3 * max(m.size for m in self.monitors)
-        self._state = np.zeros((len(self.monitors), width))
-        self._next = np.zeros_like(self._state)
+        config = np.array(rows, dtype=np.int64)
+        m, width = len(self.monitors), _STATE + 3 * max(m.size for m in self.monitors)
+        # The kernel's floats: the tick, the signs, the figures committed and those output computes.
+        self._floats = floats = np.zeros(1 + m + 2 * m * width)
+        floats[1 : 1 + m] = [mon.sign for mon in self.monitors]
+        self._state = floats[1 + m : 1 + m + m * width].reshape(m, width)
+        self._next = floats[1 + m + m * width :].reshape(m, width)
+        self._ints = kernel_ints(memory, floats, m, width, *config.ravel(), *indices)
 
     def reset(self, ctx: RunContext) -> None:
-        from ._monitor_kernel import step
+        from . import _monitor_kernel
 
-        self._step = step
+        self._kernels = _monitor_kernel
+        self._floats[0] = 0.0
         self._state[:] = 0.0
         self._next[:] = 0.0
-        self._tick = 0
         self._h = ctx.h
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        self._step(self._memory, self._tick, t, self._config, self._signs, self._indices, self._state, self._next)
+        self._kernels.monitor_output(t, self._memory, self._floats, self._ints)
 
     def update(self, t: float, u: Signals) -> None:
-        self._state, self._next = self._next, self._state
-        self._tick += 1
+        self._kernels.monitor_update(t, self._memory, self._floats, self._ints)
+
+    def kernel(self) -> Kernel:
+        """The compiled output and update for the fused master (:mod:`cosim.fused`)."""
+        k = self._kernels
+        return Kernel(k.monitor_output_c.address, k.monitor_update_c.address, self._floats, self._ints)
 
     def metadata(self) -> dict:
         """The block's facts, with each monitor's audit and kind."""

@@ -78,6 +78,7 @@ class CaseResult:
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     loop_time_s: float = 0.0  # the master's ticks alone (wall_time_s less set-up, metrics and audits)
+    fused: bool = False  # the ticks ran in the fused C loop (cosim.fused)
     rows: int = 0
     error: str | None = None
     stopped_at_s: float | None = None
@@ -105,6 +106,7 @@ class CaseResult:
         out["sim_time_s"] = self.sim_time_s
         out["wall_time_s"] = self.wall_time_s
         out["loop_time_s"] = self.loop_time_s
+        out["fused"] = self.fused
         if self.profile is not None:
             out["profile"] = dict(self.profile)
         out["rows"] = self.rows

@@ -340,6 +340,7 @@ def run_study(
     profile: bool = False,
     check_contract: bool = False,
     check_disk: bool = True,
+    fused: bool | None = None,
 ) -> StudyResult:
     """Run a study's cases one after the other and write the result folder.
 
@@ -350,7 +351,9 @@ def run_study(
     (:class:`cosim.master.TickProfile`). With ``check_contract``, every block
     is held to the block contract at every firing (:mod:`cosim.contract`).
     With ``check_disk``, the cases' logs are estimated before any runs and
-    refused if they would not fit on the output folder's disk.
+    refused if they would not fit on the output folder's disk. ``fused``: as
+    :meth:`cosim.master.Master.run` (None: the fused C loop where it pays;
+    False: every block from Python; the same results bit for bit).
 
     Raises
     ------
@@ -385,7 +388,7 @@ def run_study(
         if check_disk:
             check_disk_space(study, [(case, built) for case, _, built in prepared], out)
         for case, blocks, built in prepared:
-            ran = _run_case(study, case, out, blocks, built, progress, profile, check_contract)
+            ran = _run_case(study, case, out, blocks, built, progress, profile, check_contract, fused)
             results[case.name] = ran.result
             if ran.verdicts:
                 audits[case.name] = ran.verdicts
@@ -520,6 +523,7 @@ def _run_case(
     progress: bool,
     profile: bool = False,
     check_contract: bool = False,
+    fused: bool | None = None,
 ) -> _CaseRun:
     """Run one built case (``build_case``), record it and evaluate its metrics and audits.
 
@@ -555,9 +559,10 @@ def _run_case(
             start = time.perf_counter()
             try:
                 every_firing = n + 1 if check_contract else 0
-                end = master.run(case.duration, recorder, bar, max(1, n // 500), timings, every_firing)
+                end = master.run(case.duration, recorder, bar, max(1, n // 500), timings, every_firing, fused)
                 fields["sim_time_s"] = end.t_end - case.start_time
                 fields["loop_time_s"] = end.loop_s
+                fields["fused"] = end.fused
                 if end.ended_by is not None:
                     fields.update(status="terminated", ended_by=end.ended_by, stopped_at_s=end.t_end)
             except RunError as exc:

@@ -177,10 +177,9 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     env["XDG_CACHE_HOME"] = str(tmp_path)
     code = (
         "import numba, numpy as np\n"
-        "from controllers.blocks.kernels import compiled\n"
-        "from controllers.blocks.trajectories import _sinusoid\n"
+        "from controllers.blocks.kernels import native\n"
         "v = [np.ones(2) for _ in range(6)]\n"
-        "compiled(_sinusoid)(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
+        "native().sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
         "from cosim._monitor_kernel import step\n"  # the engine's compiled audit monitors, too
         "step(np.zeros(8), 0, 0.0, np.array([[0, 0, 0, 0, 0, 0, 1, 0, 0, 3]]), np.ones(1), np.arange(3),"
         " np.zeros((1, 12)), np.zeros((1, 12)))\n"
@@ -191,7 +190,7 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == str(tmp_path / "adaptive-cosim" / "numba")
-    assert list((tmp_path / "adaptive-cosim" / "numba").rglob("trajectories._sinusoid-*.nbi"))
+    assert list((tmp_path / "adaptive-cosim" / "numba").rglob("native.sinusoid-*.nbi"))
     assert list((tmp_path / "adaptive-cosim" / "numba").rglob("_monitor_kernel.step-*.nbi"))
     assert {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")} == before
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
+from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in_memory
 
 from ..dynamics.gains import AdaptationGains, BaseGains, eq40_gains
 from ..dynamics.parameters import BaseParameters, checked_base
@@ -39,7 +40,7 @@ from ..dynamics.robot_files import find_robot, robot_file
 from ..dynamics.slotine_li import ParameterLayout, SlotineLi, regressor, true_parameters
 from ..dynamics.tree import TreeModel, from_robot
 from ._checks import choice, vector_of
-from .kernels import Deferred, compiled
+from .kernels import native
 
 
 def robot_friction(robot_model) -> np.ndarray | None:
@@ -83,7 +84,8 @@ class JointReference(Block):
         Number of this block's samples averaged (a moving mean); 0 or 1: none.
     """
 
-    output_cache = ("_next_stages", "_latest")  # this firing's filter values, committed by update
+    # this firing's filter values, committed by update, in the kernel's floats; the signal memory
+    output_cache = ("_next_stages", "_latest", "_floats", "_memory")
 
     def __init__(
         self,
@@ -131,107 +133,56 @@ class JointReference(Block):
                 Port("s_f", n, "rad/s", description="LP(qd - qd_d) + Lambda (q - q_d)"),
             )
         self.outputs = outputs
-        self._kernel = Deferred(self, "_kernel", _reference)
-        self._stages = np.zeros((self.order, n))  # the low pass's committed state
-        self._next_stages = np.zeros((self.order, n))  # what output computes for update to commit
-        self._history = np.zeros((self.window, n))  # the last samples, for the mean
-        self._latest = np.zeros(n)
-        self._unused = (np.zeros(n), np.zeros(n), np.zeros(n))  # the filtered outputs' places when off
-        self._decay, self._slot = 1.0, 0
+        self.n = n
+        self._decay = 1.0
+        self._u = self._y = None
+        order, window = self.order, self.window
+        # The kernel's floats (controllers.blocks.native): the decay, the window's slot, Lambda, the low
+        # pass's committed stages, what output computes for update to commit, the last samples (for the
+        # mean), this sample, and 3 n unused values (the filtered outputs' places when off).
+        self._floats = floats = np.zeros(2 + n + 2 * order * n + window * n + 4 * n)
+        views, a = [], 2 + n
+        for rows in (order, order, window, 1):
+            views.append(floats[a : a + rows * n].reshape(rows, n))
+            a += rows * n
+        floats[0], floats[2 : 2 + n] = self._decay, self.lam
+        self._slot = floats[1:2]
+        self._stages, self._next_stages, self._history, latest = views
+        self._latest = latest[0]
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        self._memory, self._u, self._y = memory_of(y), u, y
+        memory, floats, n, order, window = self._memory, self._floats, self.n, self.order, self.window
+        names = ["q", "qd", "q_d", "qd_d", "qdd_d"]
+        ports = [offset_in_memory(u[p], memory) for p in names]
+        ports += [offset_in_memory(y[p], memory) for p in ("e", "qd_r", "qdd_r", "s")]
+        ports += [offset_in_memory(y[p], memory) if self.filtered else -1 for p in ("qd_f", "qdd_r_f", "s_f")]
+        self._ints = kernel_ints(memory, floats, n, order, window, int(self.filtered), *ports)
 
     def reset(self, ctx: RunContext) -> None:
-        self._kernel = compiled(_reference)
         self._decay = float(np.exp(-self.anti_alias * ctx.dt))
-        self._stages[:] = 0.0
-        self._next_stages[:] = 0.0
-        self._history[:] = 0.0
-        self._slot = 0
+        self._floats[:2] = self._decay, 0.0
+        self._floats[2 + self.n :] = 0.0
+        native()  # compiled before the first firing
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        filtered = (y.qd_f, y.qdd_r_f, y.s_f) if self.filtered else self._unused
-        self._kernel(
-            self.lam,
-            u.q,
-            u.qd,
-            u.q_d,
-            u.qd_d,
-            u.qdd_d,
-            y.e,
-            y.qd_r,
-            y.qdd_r,
-            y.s,
-            self.filtered,
-            self._decay,
-            self._history,
-            self._slot,
-            self._stages,
-            self._next_stages,
-            self._latest,
-            *filtered,
-        )
+        if y is not self._y:  # called outside its diagram
+            return call_detached(self.output, self, t, u, y)
+        native().reference_output(t, self._memory, self._floats, self._ints)
 
     def update(self, t: float, u: Signals) -> None:
-        if self.order:
-            # the arrays trade places: output fills all of next_stages at every firing
-            self._stages, self._next_stages = self._next_stages, self._stages
-        if self.window > 1:
-            self._history[self._slot] = self._latest
-            self._slot = (self._slot + 1) % self.window
+        if u is not self._u:
+            return call_detached(self.update, self, t, u)
+        native().reference_update(t, self._memory, self._floats, self._ints)  # the stages, the window
+
+    def kernel(self) -> Kernel:
+        """The compiled output and update for the fused master (:mod:`cosim.fused`)."""
+        module = native()
+        return Kernel(module.reference_output_c.address, module.reference_update_c.address, self._floats, self._ints)
 
     def metadata(self) -> dict:
         """Adds Lambda: the storage audit forms the true s = (qd - qd_d) + Lambda (q - q_d) with it."""
         return {**super().metadata(), "lambda": self.lam.tolist()}
-
-
-def _reference(
-    lam,
-    q,
-    qd,
-    q_d,
-    qd_d,
-    qdd_d,
-    e,
-    qd_r,
-    qdd_r,
-    s,
-    filtered,
-    decay,
-    history,
-    slot,
-    stages,
-    next_stages,
-    latest,
-    qd_f,
-    qdd_r_f,
-    s_f,
-):
-    """One firing of :class:`JointReference` in one compiled call: eqs. 2-3, and with ``filtered`` the
-    anti-aliased outputs from the mean of the window (this sample and the ``window - 1`` before it, the
-    oldest in ``history[slot]`` left out) through the first-order ``stages`` (read only; the next values
-    go to ``next_stages`` and the sample to ``latest``, for update to commit)."""
-    window, order = history.shape[0], stages.shape[0]
-    for i in range(q.shape[0]):
-        error = q_d[i] - q[i]
-        e[i] = error
-        qd_r[i] = qd_d[i] + lam[i] * error  # eq. 2: qd_r = qd_d - lam (q - q_d)
-        s[i] = qd[i] - qd_r[i]  # eq. 3
-        rate_error = qd[i] - qd_d[i]
-        qdd_r[i] = qdd_d[i] - lam[i] * rate_error
-        if not filtered:
-            continue
-        latest[i] = rate_error
-        signal = rate_error
-        if window > 1:  # summed in numpy's order: the figures stay bit-identical
-            total = 0.0
-            for k in range(window):
-                total += history[k, i]
-            signal = (total - history[slot, i] + rate_error) / window
-        for stage in range(order):
-            signal = decay * stages[stage, i] + (1.0 - decay) * signal
-            next_stages[stage, i] = signal
-        qd_f[i] = qd_d[i] + signal
-        qdd_r_f[i] = qdd_d[i] - lam[i] * signal
-        s_f[i] = signal - lam[i] * error
 
 
 def sinusoid_gains(model: TreeModel, trajectory: Mapping, gamma: float, friction_eps: float, where: str) -> np.ndarray:
@@ -585,7 +536,7 @@ class SlidingVariable(Block):
 class SlidingPD(Block):
     """``tau = tau_ff - K_D s`` (eq. 6), saturated per joint if a limit is given."""
 
-    output_cache = ("_damping", "_clipped")  # scratch arrays, no state (cosim.contract)
+    output_cache = ("_memory",)  # the signal memory its outputs are written into, not state
 
     def __init__(self, name: str, *, kd: Sequence[float], torque_limit: Sequence[float] | None = None, **kw):
         super().__init__(name, **kw)
@@ -603,8 +554,19 @@ class SlidingPD(Block):
             Port("tau", n, "N.m", role="effort"),
             Port("saturated", n, "", description="1 where the limit clipped the torque, else 0"),
         )
-        self._damping, self._clipped = np.zeros(n), np.zeros(n, dtype=bool)  # scratch (output_cache)
-        self._minus_limit = None if self.limit is None else -self.limit
+        self.n = n
+        limit = np.zeros(n) if self.limit is None else self.limit
+        self._floats = np.concatenate([self.kd, limit])  # the kernel's floats (controllers.blocks.native)
+        self._y = None
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        self._memory, self._y = memory_of(y), y
+        memory = self._memory
+        ports = [offset_in_memory(view, memory) for view in (u.s, u.tau_ff, y.tau, y.saturated)]
+        self._ints = kernel_ints(memory, self._floats, self.n, int(self.limit is not None), *ports)
+
+    def reset(self, ctx: RunContext) -> None:
+        native()  # compiled before the first firing
 
     def metadata(self) -> dict:
         """Adds K_D and the torque limit: the storage audit reads the gain the loop ran with from here."""
@@ -615,11 +577,10 @@ class SlidingPD(Block):
         }
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        tau = y.tau
-        np.multiply(self.kd, u.s, out=self._damping)
-        np.subtract(u.tau_ff, self._damping, out=tau)
-        if self.limit is not None:
-            np.greater(np.abs(tau, out=self._damping), self.limit, out=self._clipped)
-            y.saturated[:] = self._clipped
-            np.minimum(tau, self.limit, out=tau)
-            np.maximum(tau, self._minus_limit, out=tau)
+        if y is not self._y:  # called outside its diagram
+            return call_detached(self.output, self, t, u, y)
+        native().sliding_pd_output(t, self._memory, self._floats, self._ints)
+
+    def kernel(self) -> Kernel:
+        """The compiled output for the fused master (:mod:`cosim.fused`)."""
+        return Kernel(output=native().sliding_pd_output_c.address, floats=self._floats, ints=self._ints)

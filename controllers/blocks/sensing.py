@@ -18,10 +18,11 @@ import numpy as np
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
+from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in_memory
 
 from ..dynamics.robot_files import find_robot
 from ._checks import choice
-from .kernels import Deferred, compiled
+from .kernels import native
 
 SensingMode = Literal["position", "error"]
 
@@ -40,7 +41,9 @@ class JointSensing(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
-    output_cache = ("_pending",)  # this firing's next rate and signal, committed by update (cosim.contract)
+    # this firing's next rate and signal, committed by update (cosim.contract), in the kernel's floats;
+    # the signal memory the outputs are written into
+    output_cache = ("_pending", "_floats", "_memory")
 
     def __init__(
         self, name: str, *, robot: str = "wam4", bandwidth: float = 1000.0, mode: SensingMode = "position", **kw
@@ -60,66 +63,47 @@ class JointSensing(Block):
         self.inputs = tuple(inputs)
         self.outputs = (Port("q", n, "rad"), Port("qd", n, "rad/s"))
         self.n = n
-        self._kernel = Deferred(self, "_kernel", _filtered_difference)
+        self.decay = 1.0
+        self.dt = 0.0
+        self._u = self._y = None
+        # The kernel's floats (controllers.blocks.native): decay, dt, started, inv(j2mp), the filter's state
+        # (rows: the filtered derivative, the differentiated signal at the last firing), what output computes
+        # for update to commit (rows: the next derivative, the signal at this firing), n unused values.
+        self._floats = floats = np.zeros(3 + n * n + 5 * n)
+        a = 3 + n * n
+        self._started = floats[2:3]
+        floats[3:a] = self.motor_to_joint.ravel()
+        self._state = floats[a : a + 2 * n].reshape(2, n)
+        self._pending = floats[a + 2 * n : a + 4 * n].reshape(2, n)
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        n = self.n
+        self._memory, self._u, self._y = memory_of(y), u, y
+        memory, floats = self._memory, self._floats
+        error = self.mode == "error"
+        offsets = [offset_in_memory(u[p], memory) if error else -1 for p in ("q_d", "qd_d")]
+        ports = [offset_in_memory(u.theta_m, memory), *offsets, offset_in_memory(y.q, memory)]
+        self._ints = kernel_ints(memory, floats, n, int(error), *ports, offset_in_memory(y.qd, memory))
 
     def reset(self, ctx: RunContext) -> None:
-        self._kernel = compiled(_filtered_difference)
         self.dt = ctx.dt
         self.decay = float(np.exp(-self.bandwidth * ctx.dt))
-        # The filter's state (rows: the filtered derivative, the differentiated
-        # signal at the last firing) and what output computes for update to commit
-        # (rows: the next derivative, the signal at this firing).
-        self._state = np.zeros((2, self.n))
-        self._pending = np.zeros((2, self.n))
-        self._started = False
-        self._unused = np.zeros(self.n)  # q_d, qd_d in position mode
+        self._floats[:3] = self.decay, self.dt, 0.0
+        self._state[:] = 0.0
+        self._pending[:] = 0.0
+        native()  # compiled before the first firing
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        error = self.mode == "error"
-        q_d, qd_d = (u.q_d, u.qd_d) if error else (self._unused, self._unused)
-        self._kernel(
-            self.motor_to_joint,
-            u.theta_m,
-            q_d,
-            qd_d,
-            error,
-            self._started,
-            self.decay,
-            self.dt,
-            self._state,
-            self._pending,
-            y.q,
-            y.qd,
-        )
+        if y is not self._y:  # called outside its diagram
+            return call_detached(self.output, self, t, u, y)
+        native().sensing_output(t, self._memory, self._floats, self._ints)
 
     def update(self, t: float, u: Signals) -> None:
-        # rate <- next rate, previous <- latest: the arrays trade places (output fills all of pending)
-        self._state, self._pending = self._pending, self._state
-        self._started = True
+        if u is not self._u:
+            return call_detached(self.update, self, t, u)
+        native().sensing_update(t, self._memory, self._floats, self._ints)  # state <- pending, started
 
-
-RATE, PREVIOUS = 0, 1  # rows of the state; of the pending firing: the next rate, the latest signal
-
-
-def _filtered_difference(motor_to_joint, theta_m, q_d, qd_d, error, started, decay, dt, state, pending, q, qd):
-    """One firing of :class:`JointSensing`: ``q = inv(j2mp) theta_m`` and the filtered derivative.
-
-    ``rate' = decay rate + (1 - decay) (signal - previous) / dt`` with
-    ``signal = q`` or ``q - q_d``; ``qd`` is that rate, plus ``qd_d`` in
-    error mode. The next rate and the signal go into ``pending`` for
-    :meth:`JointSensing.update` to commit; ``state`` is only read.
-    """
-    n = q.shape[0]
-    one_minus_decay = 1.0 - decay
-    for i in range(n):
-        angle = 0.0
-        for j in range(n):
-            angle += motor_to_joint[i, j] * theta_m[j]
-        q[i] = angle
-        signal = angle - q_d[i] if error else angle
-        if started:
-            pending[RATE, i] = state[RATE, i] * decay + (signal - state[PREVIOUS, i]) * one_minus_decay / dt
-        else:
-            pending[RATE, i] = state[RATE, i]
-        pending[PREVIOUS, i] = signal
-        qd[i] = pending[RATE, i] + qd_d[i] if error else pending[RATE, i]
+    def kernel(self) -> Kernel:
+        """The compiled output and update for the fused master (:mod:`cosim.fused`)."""
+        module = native()
+        return Kernel(module.sensing_output_c.address, module.sensing_update_c.address, self._floats, self._ints)

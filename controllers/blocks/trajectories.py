@@ -8,9 +8,10 @@ import numpy as np
 
 from cosim.block import Block, Port, RunContext, Signals
 from cosim.errors import InputError
+from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in_memory
 
 from ..dynamics.robot_files import find_robot
-from .kernels import Deferred, compiled
+from .kernels import native
 
 
 class JointSine(Block):
@@ -38,6 +39,7 @@ class JointSine(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
+    output_cache = ("_memory",)  # the signal memory its outputs are written into, not state
 
     feedthrough = False
 
@@ -71,35 +73,27 @@ class JointSine(Block):
         if np.any(self.centre - np.abs(self.amplitude) < lo) or np.any(self.centre + np.abs(self.amplitude) > hi):
             raise InputError(f"{name}: centre +- amplitude leaves the joint limits {list(zip(lo, hi, strict=True))}")
         self.outputs = (Port("q_d", n, "rad"), Port("qd_d", n, "rad/s"), Port("qdd_d", n, "rad/s2"))
-        self._kernel = Deferred(self, "_kernel", _sinusoid)
+        self._floats, self._y = self._layout(), None
+
+    def _layout(self) -> np.ndarray:
+        """The kernel's floats (controllers.blocks.native): omega, the ramp, phase, amplitude, centre."""
+        return np.concatenate([[self.omega, self.ramp], self.phase, self.amplitude, self.centre])
+
+    def bind(self, u: Signals, y: Signals) -> None:
+        self._memory, self._y = memory_of(y), y
+        memory = self._memory
+        offsets = [offset_in_memory(y[name], memory) for name in ("q_d", "qd_d", "qdd_d")]
+        self._ints = kernel_ints(memory, self._floats, self.centre.size, *offsets)
 
     def reset(self, ctx: RunContext) -> None:
-        self._kernel = compiled(_sinusoid)  # bound before the first firing: output leaves the block as it was
-
-    def _blend(self, t: float) -> tuple[float, float, float]:
-        """The ramp and its first two time derivatives."""
-        if self.ramp <= 0.0 or t >= self.ramp:
-            return 1.0, 0.0, 0.0
-        if t <= 0.0:
-            return 0.0, 0.0, 0.0
-        x, T = t / self.ramp, self.ramp
-        return (
-            10 * x**3 - 15 * x**4 + 6 * x**5,
-            (30 * x**2 - 60 * x**3 + 30 * x**4) / T,
-            (60 * x - 180 * x**2 + 120 * x**3) / T**2,
-        )
+        self._floats[:] = self._layout()
+        native()  # compiled before the first firing
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        b, bd, bdd = self._blend(t)
-        self._kernel(t, self.omega, self.phase, self.amplitude, self.centre, b, bd, bdd, y.q_d, y.qd_d, y.qdd_d)
+        if y is not self._y:  # called outside its diagram
+            return call_detached(self.output, self, t, u, y)
+        native().sine_output(t, self._memory, self._floats, self._ints)
 
-
-def _sinusoid(t, omega, phase, amplitude, centre, b, bd, bdd, q_d, qd_d, qdd_d):
-    """``q_d = centre + b A sin(omega t + phase)`` and its two exact derivatives, with the ramp ``b(t)``."""
-    w = omega
-    for i in range(q_d.shape[0]):
-        angle = phase[i] + w * t
-        s, c, A = np.sin(angle), np.cos(angle), amplitude[i]
-        q_d[i] = centre[i] + A * b * s
-        qd_d[i] = A * (bd * s + b * w * c)
-        qdd_d[i] = A * (bdd * s + 2 * bd * w * c - b * w * w * s)
+    def kernel(self) -> Kernel:
+        """The compiled output for the fused master (:mod:`cosim.fused`)."""
+        return Kernel(output=native().sine_output_c.address, floats=self._floats, ints=self._ints)

@@ -322,10 +322,15 @@ class FmuBlock(Block):
             self._terminate_flag = None
             self._step_tail = (ctypes.c_int(1),)
         else:
-            flags = [ctypes.c_bool(False) for _ in range(3)]
-            self._terminate_flag = flags[1]
+            # eventHandlingNeeded, terminateSimulation, earlyReturn: side by side, for the fused loop too
+            self._step_flags = flags = (ctypes.c_bool * 3)()
+            self._terminate_flag = ctypes.c_bool.from_buffer(flags, ctypes.sizeof(ctypes.c_bool))
             self._last_time = ctypes.c_double(0.0)
-            self._step_tail = (ctypes.c_bool(True), *[ctypes.byref(f) for f in flags], ctypes.byref(self._last_time))
+            self._step_tail = (
+                ctypes.c_bool(True),
+                *[ctypes.byref(flags, i * ctypes.sizeof(ctypes.c_bool)) for i in range(3)],
+                ctypes.byref(self._last_time),
+            )
 
     def bind(self, u: Signals, y: Signals) -> None:
         """Point the FMU's value buffers at the master's signal memory."""
@@ -557,13 +562,71 @@ class FmuBlock(Block):
                 self._ended(t, reached)
             return
         self._t.value = t  # one ctypes double, reused: no allocation per step
-        status = self._step_fn(self._comp, self._t, self._dt, *self._step_tail)
+        self._stepped(t, self._step_fn(self._comp, self._t, self._dt, *self._step_tail))
+
+    def _stepped(self, t: float, status: int) -> None:
+        """What doStep from ``t`` returned: an error, the FMU ending the simulation, or nothing to do."""
         if status == 2 and self.file.fmi_version == 2 and self._fmi2_terminated():
             self._ended(t, self._fmi2_last_successful_time(t))
         elif status:
             self._status(status, "doStep", t)
         elif self._terminate_flag is not None and self._terminate_flag.value:
             self._ended(t, self._last_time.value)
+
+    def kernel(self):
+        """The per-tick C calls for the fused loop (:class:`cosim.fused.FmuCalls`), or None.
+
+        A co-simulation FMU whose ports are all Float64, with no port maps and
+        its inputs already in FMU order in the memory, is stepped by the loop
+        itself: the same three calls as :meth:`output` and :meth:`update`.
+        """
+        from ..fused import FmuCalls
+
+        plain = (
+            self._exchange is None
+            and self._step_fn is not None
+            and not self._in_copies
+            and not self._out_scaled
+            and not self._typed_gets
+            and not self._typed_sets
+            and not any(self._text_views)
+            and not self._run_ended
+        )
+        if not plain:
+            return None
+        v3 = self.file.fmi_version == 3
+
+        def address(fn) -> int:
+            return ctypes.cast(fn, ctypes.c_void_p).value
+
+        return FmuCalls(
+            version=self.file.fmi_version,
+            instance=self._comp.value,
+            set=address(self._set_fn),
+            get=address(self._get_fn),
+            step=address(self._step_fn),
+            vr_in=self._vr_in,
+            vr_out=self._vr_out,
+            values_in=self._values_in.value,
+            values_out=self._values_out.value,
+            inputs=self._set_args[3].value or 0,
+            outputs=self._get_args[3].value or 0,
+            dt=self._dt.value,
+            feedthrough=bool(self.feedthrough),
+            flags=ctypes.addressof(self._step_flags) if v3 else 0,
+            last_time=ctypes.addressof(self._last_time) if v3 else 0,
+        )
+
+    def native_status(self, t: float, status: int, what: int) -> None:
+        """A call the fused loop made returned ``status``: reported as :meth:`output` and :meth:`update` do.
+
+        ``what``: 0 set inputs, 1 get outputs, 2 doStep (``status`` -1: it
+        returned OK and the FMU ended the simulation).
+        """
+        if what == 2:
+            self._stepped(t, 0 if status == -1 else status)
+        else:
+            self._status(status, "set inputs" if what == 0 else "get outputs", t)
 
     def _fmi2_terminated(self) -> bool:
         """After fmi2Discard from doStep: whether the FMU ended the simulation (fmi2Terminated)."""
