@@ -52,6 +52,44 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = MAX_LINE_POINTS) -> tup
     return np.concatenate([t_out, t[whole:]]), np.concatenate([y_out, y[whole:]])
 
 
+LEGEND_COLUMNS = 3
+
+
+def _legend_height(entries: int) -> float:
+    """Inches a legend of ``entries`` takes above its axes (:func:`_legend`)."""
+    return 0.2 * -(-entries // LEGEND_COLUMNS) + 0.05 if entries else 0.0
+
+
+def _figure(title: str, rows: int, width: float, axis_height: float, legends: list[int]):
+    """A figure of ``rows`` axes stacked on a shared time axis, its margins fixed in inches.
+
+    No layout pass (``tight_layout`` measured 0.1-0.2 s a figure, most of a
+    short run's report) and no pyplot: the labels fit the margins, the title
+    is the figure's, and each axes' legend (``legends[i]`` entries) goes above
+    them (:func:`_legend`), where it hides no line.
+    """
+    from matplotlib.figure import Figure
+
+    above = [_legend_height(n) for n in legends] + [0.0] * (rows - len(legends))
+    top, gap = 0.35 + above[0], 0.15 + max(above[1:], default=0.0)
+    height = top + 0.5 + rows * axis_height + gap * (rows - 1)
+    fig = Figure(figsize=(width, height))
+    fig.suptitle(title, x=0.95 / width, y=1 - 0.08 / height, ha="left", va="top", fontsize="medium")
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)
+    fig.subplots_adjust(
+        left=0.95 / width, right=1 - 0.2 / width, top=1 - top / height, bottom=0.5 / height, hspace=gap / axis_height
+    )
+    return fig, axes
+
+
+def _legend(ax) -> None:
+    """The axes' legend in a row above them, right-aligned (no search for an empty corner)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(len(handles), LEGEND_COLUMNS),
+                  fontsize="small", frameon=False, borderaxespad=0.1)  # fmt: skip
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
@@ -89,30 +127,22 @@ def _element(log: Log, ref: str) -> tuple[np.ndarray, str] | None:
 
 def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str], path: Path) -> bool:
     """One element against another, every case on the same axes (e.g. a tip path in a plane)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 6))
-    drawn = False
-    for case, log in logs.items():
-        x, y = _element(log, pair[0]), _element(log, pair[1])
-        if x is None or y is None:
-            continue
+    cases = [c for c, log in logs.items() if _element(log, pair[0]) is not None and _element(log, pair[1]) is not None]
+    if not cases:
+        return False
+    fig, axes = _figure(f"{pair[1]} against {pair[0]}", 1, 6.0, 5.0, [len(cases)])
+    ax = axes[0, 0]
+    for case in cases:
+        x, y = _element(logs[case], pair[0]), _element(logs[case], pair[1])
         (xu, xf), (yu, yf) = _display(x[1], units), _display(y[1], units)
         ax.plot(xf * x[0], yf * y[0], label=case, linewidth=1)
         ax.set_xlabel(f"{pair[0]} ({xu})")
         ax.set_ylabel(f"{pair[1]} ({yu})")
-        drawn = True
-    if drawn:
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
-        fig.tight_layout()
-        fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return drawn
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    _legend(ax)
+    fig.savefig(path, dpi=90)
+    return True
 
 
 def _series(log: Log, signal: str) -> tuple[list[tuple[np.ndarray, np.ndarray]], str] | None:
@@ -169,13 +199,10 @@ def _draw(
     sizes = [len(v[0]) for v in found.values() if v is not None]
     if not sizes:
         return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     n = min(max(sizes), MAX_ELEMENTS)
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 + 1.4 * n), sharex=True, squeeze=False)
+    bounds = None if limit is None else _limit_values(limit, logs, n)
+    entries = sum(v is not None for v in found.values()) + (bounds is not None)
+    fig, axes = _figure(title, n, 8.0, 1.3, [entries])
     unit = next(v[1] for v in found.values() if v is not None)
     shown, factor = _display(unit, units)
     styles = ("-", "--", ":", "-.")
@@ -194,7 +221,6 @@ def _draw(
                     linewidth=1,
                     label=name if i == 0 else None,
                 )
-    bounds = None if limit is None else _limit_values(limit, logs, n)
     for i in range(n):
         ax = axes[i, 0]
         if bounds is not None:
@@ -208,12 +234,9 @@ def _draw(
                 )
         ax.set_ylabel(f"[{i + 1}] ({shown})" if n > 1 else f"({shown})" if shown else "")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].set_title(title)
-    axes[0, 0].legend(loc="best", fontsize="small")
+    _legend(axes[0, 0])
     axes[-1, 0].set_xlabel("t (s)")
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return True
 
 
@@ -271,16 +294,14 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
     curves = _audit_curves(name, verdict, spec, log)
     if curves is None or not curves[1]:
         return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    rise = verdict.detail.get("largest_rise_window")
+    shaded = rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0
+    below = len(curves[1]) + 1 + (verdict.value > 0)  # the curves, the bound, the worst window
+    fig, axes = _figure(f"{case}: {name}: {verdict.result}", 2, 8.0, 1.9, [len(curves[0]) + shaded, below])
+    top, bottom = axes[0, 0], axes[1, 0]
     for t, y, label in curves[0]:
         top.plot(*envelope(t, y), label=label)
-    rise = verdict.detail.get("largest_rise_window")
-    if rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0:
+    if shaded:
         top.axvspan(*rise, color="0.6", alpha=0.3, label=f"largest rise of V, {verdict.detail['largest_rise_J']:.3g} J")
     # The audited value on a log scale of its own, under its bound: a residual of 1e-7 J is seen
     # against a 6e-4 J bound, not lost on the energies' 600 J axis.
@@ -289,6 +310,12 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
     for t, y, label in curves[1]:
         bottom.plot(*envelope(t, np.maximum(np.abs(y), floor)), color="k", label=label)
     bottom.set_yscale("log")
+    # Labels as plain text ("1e-10"): matplotlib's default sets them in mathtext, whose parser takes
+    # about 0.5 s to build, once per process: most of a short run's report.
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    bottom.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:.0e}"))
+    bottom.yaxis.set_minor_formatter(NullFormatter())
     bottom.axhspan(floor, bound, color="g", alpha=0.12)
     bottom.axhline(bound, color="g", linestyle="--", label=f"bound {bound:.3g} J")
     lo, hi = verdict.window
@@ -297,16 +324,13 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
         color = "orange" if verdict.passed else "r"
         centre = 0.5 * (lo + hi)
         bottom.axvspan(centre - width / 2, centre + width / 2, color=color, alpha=0.3, label="worst window")
-    top.set_title(f"{case}: {name}: {verdict.result}")
     top.set_ylabel("J")
     bottom.set_ylabel("J")
     bottom.set_xlabel("t (s)")
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small", loc="best")
-    fig.tight_layout()
+        _legend(ax)
     fig.savefig(path, dpi=80)
-    plt.close(fig)
     return True
 
 
