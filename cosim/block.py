@@ -200,6 +200,14 @@ class Block:
     def update(self, t: float, u: Signals) -> None:
         """Commit state from ``t`` to ``t + dt`` with the inputs held at ``t``."""
 
+    @classmethod
+    def warm(cls) -> None:
+        """Load what a run of this block type loads first (compiled kernels), ahead of any run.
+
+        A sweep's worker server calls it for every registered type before it
+        forks the workers (:mod:`cosim.warm`); the default loads nothing.
+        """
+
     def kernel(self):
         """The block's compiled ``output``/``update`` for the fused loop (:class:`cosim.fused.Kernel`), or None.
 

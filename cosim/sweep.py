@@ -361,14 +361,14 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # Workers fork from a fresh, single-threaded server process ("forkserver"; "spawn" where there is
-    # none), never from this process with its threads and FMUs. Only cosim.orphans is preloaded there
-    # (it imports nothing heavy: the server ends when this process does, even by SIGKILL); each
-    # worker sets its own BLAS threads before it first imports numpy (worker_start), and this
-    # process's environment is left as it is.
+    # none), never from this process with its threads and FMUs. The server preloads cosim.orphans (it
+    # ends when this process does, even by SIGKILL) and cosim.warm (the engine and the block types,
+    # their compiled kernels loaded): it stays up while this process lives, so a later sweep's workers
+    # fork warm.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if context.get_start_method() == "forkserver":
-        context.set_forkserver_preload(["cosim.orphans"])
+        _start_worker_server(context)
     pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=context, initializer=worker_start, initargs=(worker_environment(),)
     )
@@ -392,6 +392,26 @@ def _run_on_pool(pending: list[SweepPoint], args, finish, workers: int) -> None:
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def _start_worker_server(context) -> None:
+    """Start the pool's forkserver (if this process has none yet) with one BLAS thread and warm.
+
+    numpy reads the BLAS thread count when it loads, which in the server is
+    at its preload: the variables go into this process's environment only
+    while the server is spawned, which copies it, and are put back at once.
+    """
+    import os
+    from multiprocessing import forkserver
+
+    context.set_forkserver_preload(["cosim.orphans", "cosim.warm"])
+    added = worker_environment()
+    os.environ.update(added)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for name in added:
+            del os.environ[name]
+
+
 def worker_environment() -> dict[str, str]:
     """What a sweep worker's environment adds: one BLAS thread (unless the user chose a count).
 
@@ -406,7 +426,8 @@ def worker_environment() -> dict[str, str]:
 
 def worker_start(environment: dict[str, str]) -> None:
     """A pool worker's first act: its environment set, then the engine imported (BLAS reads the
-    thread count when numpy loads, so the variables must come first)."""
+    thread count when numpy loads, so the variables must come first). A worker forked from the
+    warm server (:func:`_start_worker_server`) has all of it already."""
     import importlib
     import os
 

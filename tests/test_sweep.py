@@ -218,12 +218,29 @@ class BlasProbe(Block):
     def metadata(self) -> dict:
         import os
 
-        return {**super().metadata(), "blas": os.environ.get("OPENBLAS_NUM_THREADS"), "pid": os.getpid()}
+        warm = "controllers.blocks.native" in sys.modules  # loaded by the worker server (cosim.warm)
+        return {**super().metadata(), "blas": _blas_threads(), "pid": os.getpid(), "warm": warm}
+
+
+def _blas_threads() -> int:
+    """The threads numpy's OpenBLAS runs with in this process (what it read when it loaded)."""
+    import ctypes
+
+    import numpy  # noqa: F401 - loads OpenBLAS
+
+    paths = {line.split()[-1] for line in open("/proc/self/maps") if "openblas" in line.lower()}
+    for path in paths:
+        library = ctypes.CDLL(path)
+        for name in ("scipy_openblas_get_num_threads64_", "openblas_get_num_threads64_", "openblas_get_num_threads"):
+            if hasattr(library, name):
+                return int(getattr(library, name)())
+    pytest.skip("numpy's BLAS is not OpenBLAS here")
 
 
 @pytest.mark.slow
 def test_pool_workers_run_with_one_blas_thread_and_the_parent_environment_is_left_alone(tmp_path, monkeypatch):
-    """The BLAS thread count is set in each worker before numpy loads, never in this process."""
+    """Each worker's BLAS runs one thread (the count is set before numpy loads there, never in this
+    process), and the workers start warm: the block types' compiled kernels already loaded."""
     import os
 
     from cosim.recorder import load_log
@@ -238,4 +255,5 @@ def test_pool_workers_run_with_one_blas_thread_and_the_parent_environment_is_lef
     )
     assert result.failed == 0 and dict(os.environ) == before and all(env == before for env in during)
     probes = [load_log(log).metadata["blocks"]["probe"] for log in (tmp_path / "pool" / "runs").glob("*/pd/log")]
-    assert len(probes) == 3 and all(p["blas"] == "1" and p["pid"] != os.getpid() for p in probes)
+    assert len(probes) == 3 and all(p["blas"] == 1 and p["pid"] != os.getpid() and p["warm"] for p in probes)
+    assert _blas_threads() == (os.cpu_count() or 1)  # this process: OpenBLAS's own default, left alone

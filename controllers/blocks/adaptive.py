@@ -40,7 +40,7 @@ from ..dynamics.robot_files import find_robot, robot_file
 from ..dynamics.slotine_li import ParameterLayout, SlotineLi, regressor, true_parameters
 from ..dynamics.tree import TreeModel, from_robot
 from ._checks import choice, vector_of
-from .kernels import native
+from .kernels import NativeKernels, native
 
 
 def robot_friction(robot_model) -> np.ndarray | None:
@@ -51,7 +51,7 @@ def robot_friction(robot_model) -> np.ndarray | None:
     return np.column_stack([table["coulomb_positive"], table["coulomb_negative"], table["viscous"]])
 
 
-class JointReference(Block):
+class JointReference(NativeKernels, Block):
     """Eqs. 2-3: reference velocity, reference acceleration and sliding variable.
 
     With an anti-alias filter (``anti_alias`` > 0 or ``anti_alias_average``
@@ -418,6 +418,11 @@ class AdaptiveFeedforward(Block):
         """How many parameters have a non-zero adaptation gain."""
         return int(np.count_nonzero(self.gains.P))
 
+    @classmethod
+    def warm(cls) -> None:
+        """Loads the compiled recursion (numba's cache), ahead of a sweep's runs."""
+        _implementation("compiled")
+
     @cached_property
     def controller(self):
         """The recursion of Table 1 (compiled, or numpy's), built when a run first needs it."""
@@ -533,7 +538,7 @@ class SlidingVariable(Block):
             y.s -= u.qdd_r * (t - u.t_r[0])
 
 
-class SlidingPD(Block):
+class SlidingPD(NativeKernels, Block):
     """``tau = tau_ff - K_D s`` (eq. 6), saturated per joint if a limit is given."""
 
     output_cache = ("_memory",)  # the signal memory its outputs are written into, not state

@@ -17,3 +17,12 @@ def native():
     from . import native as module
 
     return module
+
+
+class NativeKernels:
+    """For a block whose firings run in :mod:`controllers.blocks.native`: its ``warm`` loads them
+    (a sweep's worker server, :mod:`cosim.warm`)."""
+
+    @classmethod
+    def warm(cls) -> None:
+        native()

@@ -22,12 +22,12 @@ from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in
 
 from ..dynamics.robot_files import find_robot
 from ._checks import choice
-from .kernels import native
+from .kernels import NativeKernels, native
 
 SensingMode = Literal["position", "error"]
 
 
-class JointSensing(Block):
+class JointSensing(NativeKernels, Block):
     """Motor angles to joint angles (``inv(j2mp)``) and filtered joint velocities.
 
     Parameters

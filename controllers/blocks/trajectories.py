@@ -11,10 +11,10 @@ from cosim.errors import InputError
 from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in_memory
 
 from ..dynamics.robot_files import find_robot
-from .kernels import native
+from .kernels import NativeKernels, native
 
 
-class JointSine(Block):
+class JointSine(NativeKernels, Block):
     """The paper's Figure 5 reference: every joint a sinusoid about a posture.
 
     ``q_d = centre + amplitude sin(2 pi t / cycle + phase)``, with its exact

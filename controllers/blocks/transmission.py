@@ -8,10 +8,10 @@ from cosim.block import Block, Port, RunContext, Signals
 from cosim.fused import Kernel, call_detached, kernel_ints, memory_of, offset_in_memory
 
 from ..dynamics.robot_files import find_robot
-from .kernels import native
+from .kernels import NativeKernels, native
 
 
-class JointToMotor(Block):
+class JointToMotor(NativeKernels, Block):
     """``tau_m = inv(j2mp)^T tau`` (libbarrett's ``j2mt``), by power balance.
 
     Parameters
