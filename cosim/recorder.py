@@ -248,7 +248,10 @@ class Recorder:
         table = pa.Table.from_arrays(arrays, schema=self._schema)
         partial = self.folder / f".{final.name}.tmp"  # hidden: readers skip it
         try:
-            pq.write_table(table, partial)
+            # Dictionary encoding for the text columns only: on sampled floats it finds no repeats, and
+            # trying costs 2.6 times the rest of the write (a Figure-5 part: 42 ms against 16.5 ms)
+            # for a larger file.
+            pq.write_table(table, partial, use_dictionary=[c.name for c in self.text_columns])
             os.replace(partial, final)
             self._land(final, ticks, times, n)
         except OSError as exc:
@@ -566,7 +569,7 @@ def _check_ticks(folder: Path, parts: list[Path], tables: list) -> None:
     """Ticks rise strictly through the parts, in file order: a doubled or reordered part shows here."""
     last, last_part = -1, None
     for part, table in zip(parts, tables, strict=True):
-        ticks = np.asarray(table.column("tick").to_numpy())
+        ticks = Log._numpy(table.column("tick"))
         if len(ticks) and ticks[0] <= last:
             raise LogDamaged(
                 f"{folder}: log part {part.name} starts at tick {ticks[0]}, not after {last_part}'s last tick "

@@ -82,6 +82,16 @@ def _figure(title: str, rows: int, width: float, axis_height: float, legends: li
     return fig, axes
 
 
+def log_scale(ax) -> None:
+    """A log y axis labelled in plain text ("1e-10"): matplotlib's default labels are mathtext, whose
+    parser takes about 0.5 s to build, once per process (most of a short run's report)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:.0e}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def _legend(ax) -> None:
     """The axes' legend in a row above them, right-aligned (no search for an empty corner)."""
     handles, labels = ax.get_legend_handles_labels()
@@ -309,13 +319,7 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
     floor = max(bound, 1e-300) * 1e-9
     for t, y, label in curves[1]:
         bottom.plot(*envelope(t, np.maximum(np.abs(y), floor)), color="k", label=label)
-    bottom.set_yscale("log")
-    # Labels as plain text ("1e-10"): matplotlib's default sets them in mathtext, whose parser takes
-    # about 0.5 s to build, once per process: most of a short run's report.
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-
-    bottom.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:.0e}"))
-    bottom.yaxis.set_minor_formatter(NullFormatter())
+    log_scale(bottom)
     bottom.axhspan(floor, bound, color="g", alpha=0.12)
     bottom.axhline(bound, color="g", linestyle="--", label=f"bound {bound:.3g} J")
     lo, hi = verdict.window

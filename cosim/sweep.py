@@ -552,11 +552,13 @@ def load_table(out: Path | str):
 
 
 def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
-    """``sweep.md``: each metric against each numeric swept setting, one line per case."""
-    import matplotlib
+    """``sweep.md``: each metric against each numeric swept setting, one line per case.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Figures as in the run report: no pyplot, no layout pass, plain log labels (:mod:`cosim.report`).
+    """
+    from matplotlib.figure import Figure
+
+    from .report import log_scale
 
     # A run whose audits were not as expected still ran: its metrics are plotted, and it is listed.
     done = ("ok", "audit_failed")
@@ -605,7 +607,11 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
             if not series:
                 continue
             width = max(np.size(v) for pts in series.values() for _, v in pts)
-            fig, axes = plt.subplots(1, width, figsize=(3.2 * width + 1, 3.0), squeeze=False)
+            size = (3.2 * width + 1, 3.0)
+            fig = Figure(figsize=size)
+            axes = fig.subplots(1, width, squeeze=False)
+            fig.subplots_adjust(left=0.75 / size[0], right=1 - 0.15 / size[0], bottom=0.5 / 3.0, top=1 - 0.3 / 3.0,
+                                wspace=0.9 / 3.2)  # fmt: skip
             for j, ax in enumerate(axes[0]):
                 for case, pts in series.items():
                     xs = [x for x, _ in pts]
@@ -613,15 +619,13 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
                     ax.plot(xs, ys, "o-", label=case)
                 shown = [y for line in ax.get_lines() for y in line.get_ydata() if np.isfinite(y)]
                 if shown and min(shown) > 0 and max(shown) > 100 * min(shown):
-                    ax.set_yscale("log")  # errors that span decades: a linear axis hides the small ones
+                    log_scale(ax)  # errors that span decades: a linear axis hides the small ones
                 ax.set_xlabel(key.split(".")[-1])
                 ax.set_title(name + (f"[{j}]" if width > 1 else ""), fontsize=9)
                 ax.grid(True, alpha=0.3)
             axes[0][0].legend(fontsize=8)
-            fig.tight_layout()
             file = plots / f"{name}_vs_{key.replace('.', '_')}.png"
             fig.savefig(file, dpi=90)
-            plt.close(fig)
             lines += [f"![{name} against {key}](plots/{file.name})", ""]
     report = out / f"{TABLE_NAME}.md"
     report.write_text("\n".join(lines) + "\n")
