@@ -40,8 +40,31 @@ __all__ = [
     "RunContext",
     "RunError",
     "Signals",
+    "Study",
     "StudyError",
+    "StudyResult",
     "load_log",
+    "load_study",
     "open_fmu",
+    "run",
 ]
 __version__ = "0.1.0"
+
+# Imported when first used: ``import cosim`` (and every block module) stays light.
+_LAZY = {
+    "Study": ("study", "Study"),
+    "load_study": ("study", "load_study"),
+    "StudyResult": ("results", "StudyResult"),
+    "run": ("runner", "run"),
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        module, attribute = _LAZY[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attribute)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'cosim' has no attribute {name!r}")

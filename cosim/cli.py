@@ -17,13 +17,9 @@ from .errors import CosimError, InputError
 
 
 def _fresh_folder(default: Path) -> Path:
-    """The default result folder, or ``NAME-2``, ``NAME-3``... if it holds results already: running a
-    command again never overwrites a run nor is refused. An explicit ``--out`` is guarded instead."""
-    folder, n = default, 1
-    while folder.exists() and any(folder.iterdir()):
-        n += 1
-        folder = default.with_name(f"{default.name}-{n}")
-    return folder
+    from .runner import fresh_folder
+
+    return fresh_folder(default)
 
 
 def _move_aside(folder: Path) -> Path:
@@ -66,8 +62,13 @@ def _run(args: argparse.Namespace) -> int:
     from .runner import run_study
     from .study import load_study
 
-    study = load_study(args.study, args.set or [])
-    cases = None if args.case is None else [args.case]
+    if str(args.study).endswith(".ssp"):
+        from .ssp import load_ssp
+
+        study = load_ssp(args.study, args.set or [])
+    else:
+        study = load_study(args.study, args.set or [])
+    cases = None if args.case is None else list(dict.fromkeys(args.case))  # each named case once, in order
     study.selected(cases)  # an unknown case is refused before any folder is made
     out = _output_folder(args, study.name)
     result = run_study(
@@ -317,15 +318,128 @@ def _fmu_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_fmu(args: argparse.Namespace) -> int:
+    from .fmu_export import export_block
+
+    print(export_block(args.study, args.block, args.out, args.case, args.set or []))
+    return 0
+
+
+def _export_ssp(args: argparse.Namespace) -> int:
+    from .ssp import export_ssp
+
+    print(export_ssp(args.study, args.out, args.case, args.set or []))
+    return 0
+
+
+def _completion(args: argparse.Namespace) -> int:
+    import shtab
+
+    print(shtab.complete(parser(), shell=args.shell))
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .export import export_run
+
+    for path in export_run(args.run, args.format, args.out, args.case):
+        print(path)
+    return 0
+
+
+def _blocks(args: argparse.Namespace) -> int:
+    from . import catalog
+
+    if args.name is not None:
+        block = catalog.describe(args.name)
+        print(json.dumps(block.as_dict(), indent=1) if args.json else catalog.text(block))
+        return 0
+    names = catalog.every_type()
+    if args.json:
+        print(json.dumps(names))
+        return 0
+    from .registry import resolve
+
+    width = max(len(n) for n in names)
+    for name in names:
+        doc = (resolve(name).__doc__ or "").strip().split("\n")[0]
+        print(f"{name:{width}}  {doc}")
+    print("\ncosim blocks NAME: a type's parameters (with defaults) and ports")
+    return 0
+
+
+TOOLS_GROUP = "adaptive_cosim.tools"
+
+
+def _tools() -> dict:
+    """The subcommands other packages register (``adaptive_cosim.tools``: ``cosim tune-pd`` ...), unloaded."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=TOOLS_GROUP)}
+
+
+def _tool_summary(entry) -> str:
+    """The first line of a tool module's docstring, read from its source: neither the tool nor its
+    packages are imported (``cosim --help`` stays light)."""
+    import ast
+    from importlib.util import find_spec
+
+    top, *inner = entry.module.split(".")
+    try:
+        spec = find_spec(top)  # a top-level name: found, not imported
+        if spec is None or not spec.submodule_search_locations:
+            return ""
+        base = Path(next(iter(spec.submodule_search_locations))).joinpath(*inner)
+        source = base.with_suffix(".py") if base.with_suffix(".py").is_file() else base / "__init__.py"
+        return (ast.get_docstring(ast.parse(source.read_text(encoding="utf-8"))) or "").strip().split("\n")[0]
+    except (ImportError, OSError, SyntaxError, ValueError):
+        return ""
+
+
+def _run_tool(name: str, entry, argv: list[str]) -> int:
+    """A registered tool, as ``cosim NAME ARGS``: its own parser, told its name."""
+    import inspect
+
+    tool = entry.load()
+    takes_prog = "prog" in inspect.signature(tool).parameters
+    tool(argv, prog=f"cosim {name}") if takes_prog else tool(argv)
+    return 0
+
+
+def _version() -> str:
+    """The installed package's version, with Python's and FMPy's (what a bug report needs)."""
+    import platform
+    from importlib import metadata
+
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"{version('adaptive-cosim')} (Python {platform.python_version()}, FMPy {version('fmpy')})"
+
+
+def _file(action: argparse.Action) -> None:
+    """Mark an argument as a file name, for the completion scripts (``cosim completion``)."""
+    action.complete = {"bash": "_shtab_compgen_files", "zsh": "_files", "tcsh": "f"}
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``cosim``."""
     p = argparse.ArgumentParser(prog="cosim", description="Co-simulation of FMU plants with Python controllers.")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a study file")
-    run.add_argument("study", help="the study's TOML file")
+    _file(run.add_argument("study", help="the study's TOML file, or an SSP archive (.ssp) of FMUs"))
     run.add_argument("--out", help="result folder (default results/<study name>, or -2, -3... if that one is used)")
-    run.add_argument("--case", help="run only this case (into a folder with the others: merged into its summary)")
+    run.add_argument(
+        "--case",
+        action="append",
+        metavar="CASE",
+        help="run only this case (repeatable; into a folder with the others: merged into its summary)",
+    )
     run.add_argument(
         "--force", action="store_true", help="move the folder's earlier results aside (to NAME.old) and run afresh"
     )
@@ -356,8 +470,46 @@ def parser() -> argparse.ArgumentParser:
         help="call every block from Python, not the fused C loop (the same results bit for bit; slower)",
     )
     run.set_defaults(func=_run)
+    for name, entry in sorted(_tools().items()):  # listed here; run by main() with their own parsers
+        sub.add_parser(name, help=_tool_summary(entry).rstrip(".") + f" (cosim {name} --help)", add_help=False)
+    export = sub.add_parser(
+        "export", help="a run's logs as CSV, MAT (Dymola's format) or Parquet: time first, FMI names, units"
+    )
+    export.add_argument("run", help="a result folder (cosim run's)")
+    export.add_argument("--format", required=True, choices=["csv", "mat", "parquet"], help="the file format")
+    export.add_argument("--case", action="append", metavar="CASE", help="only this case's log (repeatable)")
+    export.add_argument("--out", help="the folder to write into (default RUN/export)")
+    export.set_defaults(func=_export)
+    export_fmu = sub.add_parser(
+        "export-fmu", help="a study's block as an FMI 2.0 co-simulation FMU (pythonfmu), for other masters"
+    )
+    _file(export_fmu.add_argument("study", help="the study's TOML file"))
+    export_fmu.add_argument("block", help="the block's name in the study")
+    export_fmu.add_argument("out", help="the .fmu file to write")
+    export_fmu.add_argument("--case", help="the block as this case has it (default: the first case)")
+    export_fmu.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting first")
+    export_fmu.set_defaults(func=_export_fmu)
+    export_ssp = sub.add_parser(
+        "export-ssp", help="a study as an SSP 1.0 archive: its plant and blocks as FMUs, wires, parameters"
+    )
+    _file(export_ssp.add_argument("study", help="the study's TOML file"))
+    export_ssp.add_argument("out", help="the .ssp file to write")
+    export_ssp.add_argument("--case", help="the case to export (default: the first)")
+    export_ssp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting first")
+    export_ssp.set_defaults(func=_export_ssp)
+    completion = sub.add_parser(
+        "completion", help='a shell completion script: eval "$(cosim completion bash)" (or zsh, tcsh)'
+    )
+    completion.add_argument("shell", choices=["bash", "zsh", "tcsh"])
+    completion.set_defaults(func=_completion)
+    blocks = sub.add_parser(
+        "blocks", help="the block types a study can name: all of them, or one with its parameters and ports"
+    )
+    blocks.add_argument("name", nargs="?", help="a type name (or module:Class): its parameters, defaults and ports")
+    blocks.add_argument("--json", action="store_true", help="print JSON")
+    blocks.set_defaults(func=_blocks)
     check = sub.add_parser("check", help="verify a study's wiring and FMU interfaces without running it")
-    check.add_argument("study", help="the study's TOML file")
+    _file(check.add_argument("study", help="the study's TOML file"))
     check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting")
     check.set_defaults(func=_check)
     sweep = sub.add_parser("sweep", help="run a study's [sweep]: every run in its own folder, a table and a report")
@@ -415,6 +567,18 @@ def _deliver_interrupts_from_finalizers() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``cosim`` console script."""
     _deliver_interrupts_from_finalizers()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    tools = _tools()
+    if argv and argv[0] in tools:
+        logging.basicConfig(level=logging.WARNING, format="cosim: %(levelname)s: %(message)s")
+        try:
+            return _run_tool(argv[0], tools[argv[0]], argv[1:])
+        except CosimError as exc:
+            print(f"cosim: error: {exc}", file=sys.stderr)
+            return 2 if isinstance(exc, InputError) else exc.exit_code
+        except KeyboardInterrupt:
+            print("cosim: interrupted", file=sys.stderr)
+            return 1
     args = parser().parse_args(argv)
     if getattr(args, "fmi_version", 0) is None:
         args.fmi_version = [3]

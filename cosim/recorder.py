@@ -483,9 +483,39 @@ class Log:
         """The whole log as one pyarrow Table (every column in memory)."""
         return self._table.read() if isinstance(self._table, LogParts) else self._table
 
-    def to_pandas(self):
-        """The whole log as a pandas DataFrame (one column per scalar)."""
-        return self.table().to_pandas()
+    def _repr_html_(self) -> str:
+        from .display import log_html
+
+        return log_html(self)
+
+    def __repr__(self) -> str:
+        case = self.metadata.get("case")
+        return f"<Log{f' of case {case}' if case else ''}: {len(self)} rows, {len(self.layout)} signals>"
+
+    def column_units(self) -> dict[str, str]:
+        """Each column's unit (``plant.q[0]`` -> ``rad``; ``t`` in s, ``tick`` none)."""
+        units = {"tick": "", "t": "s"}
+        for info in self.layout.values():
+            units.update({column: info.get("unit", "") for column in info["columns"]})
+        return units
+
+    def to_pandas(self, time_index: bool = True):
+        """The whole log as a pandas DataFrame: a column per scalar (the log's names, ``plant.q[0]``).
+
+        Indexed by time (``time``, s) unless ``time_index`` is False (then ``t``
+        is a column), ``tick`` a column. pandas keeps no per-column metadata,
+        so the units are in ``frame.attrs["units"]`` (column -> unit).
+        """
+        frame = self.table().to_pandas()
+        units = self.column_units()
+        if time_index:
+            frame = frame.set_index("t")
+            frame.index.name = "time"
+            units.pop("t")
+        frame.attrs["units"] = {c: units.get(c, "") for c in frame.columns}
+        if time_index:
+            frame.attrs["units"]["time"] = "s"
+        return frame
 
 
 def holds_log(folder: Path) -> bool:

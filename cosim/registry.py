@@ -9,8 +9,11 @@ theirs without the engine importing them), or from an import path
 from __future__ import annotations
 
 import importlib
+import sys
+from collections.abc import Iterable
 from functools import cache
 from importlib.metadata import entry_points
+from pathlib import Path
 
 from .block import Block
 from .errors import InputError, closest
@@ -44,8 +47,37 @@ def available() -> list[str]:
     return sorted({*_builtin(), *_entry_points()})
 
 
-def resolve(name: str) -> type[Block]:
+def _import_beside(module: str, folders: Iterable[Path]):
+    """``module`` imported from the first of ``folders`` that holds it (``name.py`` or a package
+    ``name/``), before the rest of ``sys.path``; None if none does.
+
+    A module of that name imported earlier from elsewhere (another study's folder) is set aside
+    first, so each study gets the module beside it.
+    """
+    top = module.split(".")[0]
+    for folder in folders:
+        folder = Path(folder).resolve()
+        if not ((folder / f"{top}.py").is_file() or (folder / top / "__init__.py").is_file()):
+            continue
+        loaded = sys.modules.get(top)
+        where = getattr(loaded, "__file__", None)
+        if loaded is not None and (where is None or folder not in Path(where).resolve().parents):
+            for name in [m for m in sys.modules if m == top or m.startswith(top + ".")]:
+                del sys.modules[name]
+        sys.path.insert(0, str(folder))
+        try:
+            return importlib.import_module(module)
+        finally:
+            sys.path.remove(str(folder))
+    return None
+
+
+def resolve(name: str, folders: Iterable[Path] = ()) -> type[Block]:
     """The block class for a type name or ``"module:Class"`` path.
+
+    A ``module`` is looked for in ``folders`` first (a study's own folder and
+    those of the files it extends), then on ``sys.path``: a block module beside
+    its study needs no ``PYTHONPATH``.
 
     Raises
     ------
@@ -61,9 +93,14 @@ def resolve(name: str) -> type[Block]:
     elif ":" in name:
         module, _, attr = name.partition(":")
         try:
-            cls = getattr(importlib.import_module(module), attr)
+            found = _import_beside(module, folders)
+            cls = getattr(found if found is not None else importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
-            raise InputError(f"block type '{name}' could not be imported: {exc}") from exc
+            where = ", ".join(str(f) for f in folders)
+            raise InputError(
+                f"block type '{name}' could not be imported: {exc}"
+                + (f" (looked in {where}, then sys.path)" if where else "")
+            ) from exc
         except Exception as exc:  # noqa: BLE001 - the user's module failed while importing: say so, no traceback
             raise InputError(
                 f"block type '{name}': importing module '{module}' raised {type(exc).__name__}: {exc}"

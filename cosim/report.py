@@ -371,6 +371,17 @@ def _audit_section(result: StudyResult, logs: dict[str, Log], plots: Path, suffi
     return lines + [""] + images
 
 
+def _wiring_section(logs: dict[str, Log]) -> list[str]:
+    """The first case's diagram as a Mermaid flowchart (cosim.wiring), from what its log recorded."""
+    from .wiring import mermaid
+
+    for log in logs.values():
+        wires, blocks = log.metadata.get("wires"), log.metadata.get("blocks", {})
+        if wires:
+            return ["", "## Wiring", "", "```mermaid", mermaid(wires, blocks), "```"]
+    return []
+
+
 def _file_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]+", "_", text).strip("_")
 
@@ -426,6 +437,7 @@ def write_report(study: Study, result: StudyResult) -> Path:
         for comp in study.comparisons:
             definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
             lines.append(f"| {comp.name} | {definition} | {_fmt(result.comparisons.get(comp.name))} |")
+    lines += _wiring_section(logs)
     lines += ["", "## Signals", ""] + [_image(s, p) for s, p in images]
     lines += _audit_section(result, logs, plots, suffix)
     lines += ["", "## Versions", "", "```", json.dumps(dict(result.versions), indent=1), "```", ""]
@@ -482,7 +494,8 @@ def markdown_to_html(lines: list[str], title: str, out: Path) -> str:
         link = re.fullmatch(r"\[(.*)\]\((.+\.pdf)\)", line)
         if line.startswith("```"):
             end = lines.index("```", i + 1)
-            parts.append("<pre>" + html.escape("\n".join(lines[i + 1 : end])) + "</pre>")
+            kind = ' class="mermaid"' if line == "```mermaid" else ""  # drawn where a page loads Mermaid
+            parts.append(f"<pre{kind}>" + html.escape("\n".join(lines[i + 1 : end])) + "</pre>")
             i = end
         elif line.startswith("|"):
             end = i

@@ -215,6 +215,11 @@ class StudyResult:
         out = Path(out_dir)
         return cls.from_json(json.loads((out / "summary.json").read_text()), out)
 
+    def _repr_html_(self) -> str:
+        from .display import result_html
+
+        return result_html(self)
+
     def replace(self, **changes: Any) -> StudyResult:
         """A copy with ``changes`` (the result is frozen)."""
         return replace(self, **changes)

@@ -28,7 +28,7 @@ from .monitors import MONITOR_BLOCK
 from .progress import ProgressBar
 from .recorder import Recorder, declared_bonds, holds_log, load_log, select_signals
 from .results import CaseResult, StudyResult
-from .study import BlockSpec, CaseConfig, Study, names_fmu_file
+from .study import BlockSpec, CaseConfig, Study, load_study, names_fmu_file
 
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
@@ -146,7 +146,7 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
     """Construct one block of a study; errors name the study key."""
     where = f"{fmus.study.path}: {_dotted(spec)}"
     try:
-        cls = registry.resolve(spec.type)
+        cls = registry.resolve(spec.type, fmus.study.folders)
     except InputError as exc:
         raise StudyError(f"{where}.type: {exc}") from None
     try:
@@ -165,18 +165,25 @@ def make_block(spec: BlockSpec, fmus: FmuFiles):
                 interface=spec.interface,
                 solver=dict(spec.solver),
             )
-        _check_parameters(cls, spec, where)
-        parameters = dict(spec.parameters)
-        for key in getattr(cls, "plant_data", ()):
-            if isinstance(parameters.get(key), str):
-                parameters[key] = str(fmus.plant_data(parameters[key], f"{_dotted(spec)}.parameters.{key}"))
-        return cls(spec.name, period=spec.period, offset=spec.offset, **parameters)
+        return cls(spec.name, period=spec.period, offset=spec.offset, **block_parameters(cls, spec, fmus))
     except StudyError:
         raise
     except InputError as exc:
         raise StudyError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
         raise StudyError(f"{where}.parameters: {exc}") from None
+
+
+def block_parameters(cls: type, spec: BlockSpec, fmus: FmuFiles) -> dict:
+    """A Python block's constructor parameters as the study gives them, checked, its plant data files
+    found (an absolute path each)."""
+    where = f"{fmus.study.path}: {_dotted(spec)}"
+    _check_parameters(cls, spec, where)
+    parameters = dict(spec.parameters)
+    for key in getattr(cls, "plant_data", ()):
+        if isinstance(parameters.get(key), str):
+            parameters[key] = str(fmus.plant_data(parameters[key], f"{_dotted(spec)}.parameters.{key}"))
+    return parameters
 
 
 def accepted_parameters(cls: type) -> list[str]:
@@ -329,6 +336,56 @@ def _check_case(study: Study, case: CaseConfig, built, blocks: list) -> None:
         )
     except StudyError as exc:
         raise StudyError(f"{study.path}: case '{case.name}': {exc}") from None
+
+
+def fresh_folder(default: Path) -> Path:
+    """The default result folder, or ``NAME-2``, ``NAME-3``... if it holds results already: running a
+    command again never overwrites a run nor is refused. An explicit ``--out`` is guarded instead."""
+    folder, n = default, 1
+    while folder.exists() and any(folder.iterdir()):
+        n += 1
+        folder = default.with_name(f"{default.name}-{n}")
+    return folder
+
+
+def run(
+    study: Study | Path | str,
+    out: Path | str | None = None,
+    cases: list[str] | None = None,
+    *,
+    settings: list[str] | tuple[str, ...] = (),
+    report: bool = True,
+    progress: bool = False,
+    fused: bool | None = None,
+) -> StudyResult:
+    """Run a study from Python, as ``cosim run`` does: every case, its metrics, audits and report.
+
+    Parameters
+    ----------
+    study
+        A :class:`~cosim.study.Study` (``Study.from_dict``, ``Study.from_toml_string``)
+        or the path of a study file.
+    out
+        The result folder; default ``results/<study name>`` (``-2``, ``-3``... if used).
+    cases
+        Only these cases (default: all).
+    settings
+        ``key.path=value`` overrides, as ``--set`` (only with a path).
+    report, progress, fused
+        As :func:`run_study`.
+
+    Returns
+    -------
+    StudyResult
+        ``result.case("pd").metrics``, ``result.audits``, ``result.log("pd")``;
+        a failed run is in ``result.error`` (``result.assert_ok()`` raises it).
+    """
+    if not isinstance(study, Study):
+        study = load_study(study, settings)
+    elif settings:
+        raise InputError("settings apply to a study file; set them in the Study's tables instead")
+    folder = fresh_folder(Path("results") / study.name) if out is None else Path(out)
+    return run_study(study, folder, cases, progress=progress, report=report, fused=fused)
 
 
 def run_study(

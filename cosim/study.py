@@ -221,6 +221,26 @@ class Study:
         """This file's folder, then those of the files it extends (where plants are looked up)."""
         return (self.folder, *(p.parent for p in self.extends))
 
+    def _repr_html_(self) -> str:
+        from .display import study_html
+
+        return study_html(self)
+
+    @classmethod
+    def from_toml_string(cls, text: str, folder: Path | str = ".", name: str = "study.toml") -> Study:
+        """A study from TOML text (:func:`study_from_toml_string`)."""
+        return study_from_toml_string(text, folder, name)
+
+    @classmethod
+    def from_dict(cls, data: Mapping, folder: Path | str = ".", name: str = "study.toml") -> Study:
+        """A study from its tables as a dict (:func:`study_from_dict`)."""
+        return study_from_dict(data, folder, name)
+
+    @classmethod
+    def from_file(cls, path: Path | str, settings: Iterable[str] = ()) -> Study:
+        """A study file (:func:`load_study`)."""
+        return load_study(path, settings)
+
     def case(self, name: str) -> CaseConfig:
         """The case called ``name``."""
         for case in self.cases:
@@ -271,6 +291,25 @@ def apply_setting(data: dict, keys: list[str], value: Any, text: str) -> None:
     table[keys[-1]] = value
 
 
+def _merge_study(base: dict, override: Mapping) -> dict:
+    """A study layer (an extending file, a case) over its base: :func:`_merge`, except that a block
+    whose ``type`` the layer changes is the layer's table alone: the base's parameters were another
+    type's (a ``PID``'s ``kp`` means nothing to a ``JointPD``)."""
+    blocks, replacing = base.get("blocks"), override.get("blocks")
+    if isinstance(blocks, dict) and isinstance(replacing, Mapping):
+        changed = [
+            name
+            for name, table in replacing.items()
+            if isinstance(table, Mapping)
+            and isinstance(blocks.get(name), dict)
+            and "type" in table
+            and table["type"] != blocks[name].get("type")
+        ]
+        if changed:
+            base = {**base, "blocks": {k: v for k, v in blocks.items() if k not in changed}}
+    return _merge(base, override)
+
+
 def _merge(base: dict, override: Mapping) -> dict:
     out = copy.deepcopy(base)
     for k, v in override.items():
@@ -284,7 +323,10 @@ def _merge(base: dict, override: Mapping) -> dict:
 def _read(path: Path) -> tuple[dict, bytes]:
     if not path.is_file():
         raise StudyError(f"study file not found: {path}")
-    raw_bytes = path.read_bytes()
+    return _parse(path.read_bytes(), path)
+
+
+def _parse(raw_bytes: bytes, path: Path) -> tuple[dict, bytes]:
     try:
         return tomllib.loads(raw_bytes.decode("utf-8")), raw_bytes
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -322,15 +364,19 @@ def _rebase_fmu_files(data: dict, folder: Path, study_folder: Path) -> None:
             table["fmu"] = os.path.relpath((folder / ref).resolve(), study_folder.resolve())
 
 
-def read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
+def read_chain(path: Path, text: str | None = None) -> tuple[dict, str, tuple[Path, ...]]:
     """The study's tables over those of the files it extends (``[study] extends``), its hash and the chain.
 
+    ``text``: the study's TOML itself, for a study that is not a file (``path``
+    then names it in errors, and its folder is where relative paths start).
+
     Tables merge key by key, this file's values winning, except ``[cases]``
-    and ``[comparisons]``: a file that has them replaces the base's. The hash
+    and ``[comparisons]``: a file that has them replaces the base's; and a
+    block whose ``type`` this file changes takes none of the base's keys. The hash
     covers every file of the chain, so editing a base changes the study's
     identity.
     """
-    data, raw = _read(path)
+    data, raw = _read(path) if text is None else _parse(text.encode("utf-8"), path)
     digest = hashlib.sha256(raw)
     chain: list[Path] = []
     layers = [data]
@@ -354,7 +400,7 @@ def read_chain(path: Path) -> tuple[dict, str, tuple[Path, ...]]:
     for layer in reversed(layers[:-1]):
         # A file that names its own cases (or comparisons) replaces the base's list: it says which runs it is.
         base = {k: v for k, v in merged.items() if k not in REPLACED_BY_EXTENSION or k not in layer}
-        merged = _merge(base, layer)
+        merged = _merge_study(base, layer)
     merged.get("study", {}).pop("extends", None)
     return merged, digest.hexdigest(), tuple(chain)
 
@@ -376,7 +422,45 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
     """
     path = Path(path)
     data, digest, chain = read_chain(path)
-    settings = tuple(settings)
+    return _study_from(path, data, digest, chain, tuple(settings))
+
+
+def study_from_toml_string(text: str, folder: Path | str = ".", name: str = "study.toml",
+                           settings: Iterable[str] = ()) -> Study:  # fmt: skip
+    """A study from TOML text, as if it were the file ``folder/name`` (where its relative paths, the
+    files it extends and its ``module:Class`` blocks are looked up; errors name it so).
+
+    Raises
+    ------
+    StudyError
+        As :func:`load_study`.
+    """
+    path = Path(folder).resolve() / name
+    data, digest, chain = read_chain(path, text)
+    return _study_from(path, data, digest, chain, tuple(settings))
+
+
+def study_from_dict(data: Mapping, folder: Path | str = ".", name: str = "study.toml",
+                    settings: Iterable[str] = ()) -> Study:  # fmt: skip
+    """A study from its tables as a dict (what ``tomllib.loads`` gives of a study file), as
+    :func:`study_from_toml_string`.
+
+    Raises
+    ------
+    StudyError
+        As :func:`load_study`, or for a value TOML cannot hold.
+    """
+    import tomli_w
+
+    try:
+        text = tomli_w.dumps(dict(data))
+    except (TypeError, ValueError) as exc:
+        raise StudyError(f"{Path(folder) / name}: not a study's tables: {exc}") from None
+    return study_from_toml_string(text, folder, name, settings)
+
+
+def _study_from(path: Path, data: dict, digest: str, chain: tuple[Path, ...], settings: tuple[str, ...]) -> Study:
+    """The checked study of ``data`` (its file's tables over its bases', ``settings`` to apply)."""
     for text in settings:
         keys, value = parse_setting(text)
         apply_setting(data, keys, value, text)
@@ -396,7 +480,7 @@ def load_study(path: Path | str, settings: Iterable[str] = ()) -> Study:
                     "folder in the results)"
                 )
             check_table(override, _CASE, path, f"cases.{name}")
-            merged = _merge(data, {k: v for k, v in override.items() if k != "description"})
+            merged = _merge_study(data, {k: v for k, v in override.items() if k != "description"})
             cases.append(_case_or_base(data, merged, path, name, override.get("description", "")))
     else:
         cases = [_case(data, path, DEFAULT_CASE, "", "")]

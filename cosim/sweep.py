@@ -80,15 +80,12 @@ class Sweep:
 
 def toml_value(value: Any) -> str:
     """``value`` written as TOML (numbers keep every digit, so the run sees exactly this value)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(float(value)) if isinstance(value, float) else str(value)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    raise StudyError(f"sweep: cannot write {value!r} as a setting")
+    from .tomlw import inline
+
+    try:
+        return inline(value)
+    except TypeError:
+        raise StudyError(f"sweep: cannot write {value!r} as a setting") from None
 
 
 def _check_key(key: str, where: str) -> None:

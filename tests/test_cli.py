@@ -75,6 +75,22 @@ def test_one_case_only_and_unknown_case(tmp_path):
     assert done.stdout == "" and not (tmp_path / "x").exists()  # nothing run, nothing written
 
 
+def test_case_repeated_runs_each_named_case(tmp_path):
+    done = cosim("run", STUDIES / "msd_pd.toml", "--out", tmp_path, "--case", "pd", "--case", "p", "--case", "pd",
+                 "--quiet", "--set", "study.duration=2.5")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert sorted(json.loads((tmp_path / "summary.json").read_text())["cases"]) == ["p", "pd"]
+    assert (tmp_path / "p" / "log").is_dir() and (tmp_path / "pd" / "log").is_dir()
+
+
+def test_version_names_the_package_python_and_fmpy():
+    from importlib.metadata import version
+
+    done = cosim("--version")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"cosim {version('adaptive-cosim')} (Python ") and "FMPy " in done.stdout
+
+
 def test_running_the_same_command_twice_keeps_both_runs_in_the_default_folders(tmp_path):
     """The README's first command works when run again: without --out the second run goes to
     results/<study>-2, and the first run's results are untouched."""

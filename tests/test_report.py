@@ -125,7 +125,8 @@ def test_the_html_report_is_one_page_a_browser_shows_with_its_tables_and_plots(m
     audits = next(t for t in dom.tables if t[0][:4] == ["case", "audit", "kind", "result"])
     assert [row[1] for row in audits[1:] if row[1]] == ["plant_energy", "plant_passivity", "force_interface"] * 2
     assert all(row[3] == "pass" for row in audits[1:] if row[3])
-    assert dom.pre == 1  # only the versions block: no table or list is left as preformatted text
+    # the versions block and the wiring's Mermaid text only: no table or list is left preformatted
+    assert dom.pre == 2 and "flowchart LR" in page.read_text()
     plots = [img for img in dom.images]
     assert len(plots) >= 3 + 6  # the signals and one per audit
     assert all(img["src"].startswith("data:image/png;base64,") for img in plots)

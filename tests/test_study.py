@@ -488,3 +488,63 @@ def test_a_block_robot_that_leads_nowhere_names_the_study_key(tmp_path):
         run = run_study(load_study(study), tmp_path / f"out{i}", progress=False, report=False)
         assert run.exit_code == 2 and re.search(message, str(run.error)), run.error
         assert run.cases == {}
+
+
+_BESIDE = '''
+from cosim.block import Block, Port
+
+
+class Source(Block):
+    """A constant reference of {value} m: which file was imported shows in the run's error."""
+
+    feedthrough = False
+    outputs = (Port("y", 1, "m"),)
+
+    def output(self, t, u, y):
+        y.y[0] = {value}
+'''
+
+
+def test_a_block_module_beside_its_study_is_imported_from_there_each_study_its_own(tmp_path):
+    """type = "module:Class" finds module.py in the study's folder, no PYTHONPATH; a second study in
+    another folder with a module of the same name gets its own."""
+    import os
+    import sys
+
+    assert str(tmp_path) not in sys.path and "PYTHONPATH" not in os.environ
+    results = []
+    for folder, value in (("a", 0.05), ("b", -0.02)):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "local_blocks.py").write_text(_BESIDE.format(value=value))
+        text = BASE.replace('type = "Sine"', 'type = "local_blocks:Source"').replace(
+            'parameters = { amplitude = 0.1, unit = "m" }', ""
+        )
+        study = load_study(_study(tmp_path / folder, text))
+        run = run_study(study, tmp_path / folder / "out", progress=False, report=False)
+        assert run.error is None, run.error
+        results.append(float(np.ravel(run.log("default")["ref.y"])[-1]))
+    assert results == [0.05, -0.02]
+    assert "local_blocks" not in sys.path  # nothing left on the path
+
+
+def test_a_module_that_is_not_beside_the_study_says_where_it_was_looked_for(tmp_path):
+    text = BASE.replace('type = "Sine"', 'type = "nowhere_blocks:Source"')
+    _rejects(tmp_path, text, r"could not be imported: No module named 'nowhere_blocks' \(looked in .*, then sys.path\)",
+             build=True)  # fmt: skip
+
+
+def test_extends_that_changes_a_blocks_type_takes_none_of_its_parameters(tmp_path):
+    """The base's Sine parameters (amplitude) mean nothing to a Constant: neither an extending file nor
+    a case that makes the block a Constant carries them over."""
+    _study(tmp_path, BASE, "base.toml")
+    constant = '[blocks.ref]\ntype = "Constant"\nparameters = { value = 0.05, unit = "m" }\n'
+    study = load_study(_study(tmp_path, '[study]\nextends = "base.toml"\n' + constant))
+    case_level = BASE + constant.replace("[blocks.ref]", "[cases.constant.blocks.ref]") + "[cases.sine]\n"
+    by_case = load_study(_study(tmp_path, case_level, "cases.toml"))
+    for case in (study.cases[0], by_case.case("constant")):
+        (ref,) = [b for b in case.blocks if b.name == "ref"]
+        assert ref.type == "Constant" and dict(ref.parameters) == {"value": 0.05, "unit": "m"}
+    (sine,) = [b for b in by_case.case("sine").blocks if b.name == "ref"]
+    assert sine.type == "Sine" and dict(sine.parameters) == {"amplitude": 0.1, "unit": "m"}
+    run = run_study(study, tmp_path / "out", progress=False, report=False)
+    assert run.error is None, run.error

@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.tomlw import inline
+
 from .robot import dh_transform
 
 # Consecutive axes closer to parallel than this (rad) get Hayati's beta instead of a far common normal.
@@ -451,18 +453,6 @@ def _scaled_rotors(tables: dict, gear: float, ratio: float) -> list[float]:
     return [float(x) for x in armature / gear**2]
 
 
-def _toml(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float | int):
-        return repr(float(value)) if isinstance(value, float) else str(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r}")
-
-
 def write_robot_file(tables: dict, path: Path, header: str = "") -> None:
     """``robot.toml`` from :func:`robot_tables`."""
     lines = [f"# {line}".rstrip() for line in header.splitlines()] + [""]
@@ -470,12 +460,12 @@ def write_robot_file(tables: dict, path: Path, header: str = "") -> None:
         if key == "joint":
             continue
         lines.append(f"[{key}]")
-        lines += [f"{k} = {_toml(v)}" for k, v in table.items()]
+        lines += [f"{k} = {inline(v)}" for k, v in table.items()]
         lines.append("")
         if key == "robot":
             for joint in tables["joint"]:
                 lines.append("[[joint]]")
-                lines += [f"{k} = {_toml(v)}" for k, v in joint.items()]
+                lines += [f"{k} = {inline(v)}" for k, v in joint.items()]
                 lines.append("")
     path.write_text("\n".join(lines))
 

@@ -31,9 +31,12 @@ def _verdict(result: dict) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> dict:
-    """Print a robot file's base parameters, their count and the numerical rank."""
-    p = argparse.ArgumentParser(prog="python -m controllers.tools.parameters", description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None, prog: str = "python -m controllers.tools.parameters") -> dict:
+    """Print a robot file's base parameters, their count and the numerical rank.
+
+    ``prog``: the name the help gives (``cosim parameters`` runs it too).
+    """
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     p.add_argument("robot_file", help="a robot file, or a plant name such as wam4")
     p.add_argument("--json", action="store_true")
     p.add_argument("--no-rotors", action="store_true", help="leave the rotor inertias out")

@@ -16,9 +16,12 @@ from ..dynamics.arm_dynamics import transmission_modes
 from ..dynamics.robot import load_robot
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Print a robot file's model and, with ``--modes``, its transmission modes."""
-    p = argparse.ArgumentParser(prog="python -m controllers.tools.robot", description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None, prog: str = "python -m controllers.tools.robot") -> None:
+    """Print a robot file's model and, with ``--modes``, its transmission modes.
+
+    ``prog``: the name the help gives (``cosim robot`` runs it too).
+    """
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     p.add_argument("robot_file")
     p.add_argument("--modes", action="store_true", help="transmission mode frequencies at the postures")
     args = p.parse_args(argv)

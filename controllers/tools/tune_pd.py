@@ -406,9 +406,12 @@ def search(
     return result
 
 
-def main(argv: list[str] | None = None) -> dict:
-    """Command line of the search."""
-    p = argparse.ArgumentParser(prog="python -m controllers.tools.tune_pd", description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None, prog: str = "python -m controllers.tools.tune_pd") -> dict:
+    """Command line of the search.
+
+    ``prog``: the name the help gives (``cosim tune-pd`` runs it too).
+    """
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     p.add_argument("study")
     p.add_argument("--pd-block", default="pd")
     p.add_argument("--case")

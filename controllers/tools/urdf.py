@@ -13,9 +13,12 @@ from pathlib import Path
 from ..dynamics.urdf import ARMATURE_RATIO, EXAMPLE_ARMS, example_robot_urdf, robot_tables, write_plant
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Convert a URDF arm and write its plant folder."""
-    parser = argparse.ArgumentParser(prog="python -m controllers.tools.urdf", description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None, prog: str = "python -m controllers.tools.urdf") -> None:
+    """Convert a URDF arm and write its plant folder.
+
+    ``prog``: the name the help gives (``cosim urdf`` runs it too).
+    """
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     parser.add_argument(
         "urdf", help=f"a URDF file, or the name of an example-robot-data arm ({', '.join(sorted(EXAMPLE_ARMS))})"
     )
