@@ -10,7 +10,10 @@ then one column per scalar named as FMI names array elements, 1-based
   ``description`` a row per variable, ``dataInfo``, ``data_2`` a row per time;
   MATLAB 4, as Dymola and OpenModelica write it), the unit in each
   ``description`` as ``[rad]``;
-- Parquet: the unit in each field's metadata (``unit``), as in the log itself.
+- Parquet: the unit in each field's metadata (``unit``), as in the log itself,
+  and all of them in the file's metadata (``units``, JSON), where readers
+  that drop field metadata look: ``json.loads(polars.read_parquet_metadata(
+  path)["units"])``.
 
 Text signals (String ports) are left out of CSV and MAT, which hold numbers.
 """
@@ -96,8 +99,11 @@ def write_parquet(log: Log, path: Path) -> Path:
     import pyarrow.parquet as pq
 
     names, units, values = columns(log)
+    import json
+
     fields = [pa.field(n, pa.float64(), metadata={"unit": u}) for n, u in zip(names, units, strict=True)]
-    table = pa.Table.from_arrays([pa.array(values[:, j]) for j in range(values.shape[1])], schema=pa.schema(fields))
+    schema = pa.schema(fields, metadata={"units": json.dumps(dict(zip(names, units, strict=True)))})
+    table = pa.Table.from_arrays([pa.array(values[:, j]) for j in range(values.shape[1])], schema=schema)
     pq.write_table(table, path)
     return path
 

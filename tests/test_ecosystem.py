@@ -81,6 +81,18 @@ def test_parquet_export_keeps_each_columns_unit_and_to_pandas_has_a_time_index(m
     assert "t" in msd_run.log("p").to_pandas(time_index=False).columns
 
 
+def test_polars_reads_the_parquet_export_with_its_units(msd_run, tmp_path):
+    """polars keeps no field metadata: the units are also in the file's, which polars reads."""
+    polars = pytest.importorskip("polars")
+    from cosim.export import export_run
+
+    (path,) = export_run(msd_run.out_dir, "parquet", tmp_path, ["pd"])
+    frame = polars.read_parquet(path)
+    units = json.loads(polars.read_parquet_metadata(path)["units"])
+    assert frame.columns[0] == "time" and units["time"] == "s" and units["controller.u"] == "N"
+    assert np.array_equal(frame["plant.x"].to_numpy(), np.ravel(msd_run.log("pd")["plant.x"]))
+
+
 def test_export_names_a_bad_folder_case_or_format(msd_run, tmp_path):
     assert "not a result folder" in cosim_cli("export", tmp_path, "--format", "csv").stderr
     done = cosim_cli("export", msd_run.out_dir, "--format", "csv", "--case", "pid")
