@@ -28,6 +28,7 @@ under a hash of everything that went into it.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import os
 import re
@@ -168,6 +169,17 @@ class PlantSpec:
 
 
 def _read_toml(path: Path) -> dict:
+    """A plant folder's TOML file, parsed once per content (a study's run reads each several times:
+    the WAM's robot file took 0.12 s of every Figure-5 run to parse again); a fresh copy each call."""
+    try:
+        status = path.stat()
+    except FileNotFoundError:
+        raise BuildError(f"{path} does not exist") from None
+    return copy.deepcopy(_parsed_toml(path.resolve(), status.st_mtime_ns, status.st_size))
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed_toml(path: Path, mtime_ns: int, size: int) -> dict:
     try:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -248,3 +248,23 @@ def test_string_variables_are_checked(tmp_path, replace, message):
     (plant / "fmu.toml").write_text(text.replace(*replace, 1))
     with pytest.raises(BuildError, match=message):
         load_plant_spec(plant)
+
+
+def test_a_plant_file_is_parsed_once_per_content_and_each_reader_gets_its_own_copy(tmp_path):
+    """The parse is cached by the file's modification time and size: an edit is read, a caller's change
+    to what it got reaches neither the cache nor the next caller."""
+    import os
+
+    from cosim.fmubuild import _read_toml
+
+    path = tmp_path / "robot.toml"
+    path.write_text("[robot]\nname = 'a'\n")
+    first = _read_toml(path)
+    first["robot"]["name"] = "changed by a caller"
+    assert _read_toml(path) == {"robot": {"name": "a"}}
+    path.write_text("[robot]\nname = 'b'\n")  # same size: the new time tells it apart
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    assert _read_toml(path) == {"robot": {"name": "b"}}
+    path.write_text("[robot]\nname = 'longer'\n")
+    assert _read_toml(path) == {"robot": {"name": "longer"}}
