@@ -10,6 +10,7 @@ import argparse
 import json
 import logging
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -565,7 +566,20 @@ def _deliver_interrupts_from_finalizers() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``cosim`` console script."""
+    """Entry point of the ``cosim`` console script.
+
+    As the process's own command (``argv`` None), a Ctrl-C after the outcome is
+    decided is ignored: everything is written, and in the last moments of the
+    process it would only turn the exit status into a death by SIGINT (-2).
+    """
+    try:
+        return _main(argv)
+    finally:
+        if argv is None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _main(argv: list[str] | None) -> int:
     _deliver_interrupts_from_finalizers()
     argv = sys.argv[1:] if argv is None else list(argv)
     tools = _tools()

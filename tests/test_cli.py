@@ -242,3 +242,20 @@ def test_a_closed_pipe_ends_cosim_quietly(msd_fmu):
     command = f"{sys.executable} -m cosim fmu info {msd_fmu[3]} | true"
     done = subprocess.run(command, shell=True, capture_output=True, text=True, cwd=ROOT)
     assert done.stderr == "", done.stderr
+
+
+def test_a_ctrl_c_once_the_command_has_finished_does_not_kill_the_exit():
+    """After main() returns, its outcome is written: a Ctrl-C in the process's last moments is ignored
+    (it used to end a finished run with exit status -2 instead of 0)."""
+    code = (
+        "import os, signal, sys, time\n"
+        "from cosim.cli import main\n"
+        "sys.argv = ['cosim', 'blocks', '--json']\n"
+        "status = main()\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.2)\n"
+        "print('exited with', status, file=sys.stderr)\n"
+        "sys.exit(status)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0 and "exited with 0" in done.stderr, (done.returncode, done.stderr[-500:])
