@@ -10,7 +10,10 @@ from __future__ import annotations
 import hashlib
 import inspect
 import platform
+import signal as signals_os
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -459,10 +462,52 @@ def run_study(
     except KeyboardInterrupt:  # between cases, or while building them: the summary still says what ran
         error = Interrupted("interrupted by the user" + (" before the first case ran" if not results else ""))
     finally:
-        for _, blocks, _ in prepared:
-            for block in blocks:
-                block.close()
-        fmus.close()
+        with ctrl_c_noted() as late:  # the summary below must be written, whenever the Ctrl-C comes
+            for _, blocks, _ in prepared:
+                for block in blocks:
+                    block.close()
+            fmus.close()
+    with ctrl_c_noted() as later:
+        result = _summary(study, out, error, results, audits, logs, wall)
+        if late or later:
+            result = _interrupted_after_the_runs(result)
+    if report and logs:
+        from .report import write_report
+
+        try:
+            result = result.replace(report=str(write_report(study, result)))
+        except Exception as exc:  # noqa: BLE001 - a plotting problem must not lose the results
+            result = result.replace(report_error=f"{type(exc).__name__}: {exc}")
+        except KeyboardInterrupt:  # the runs and their figures are complete; the report is not
+            stopped = Interrupted("interrupted by the user while writing the report (the runs are complete)")
+            result = result.replace(
+                status="interrupted",
+                error=result.error or str(stopped),
+                exception=result.exception or stopped,
+                report_error=str(stopped),
+            )
+        result.write()
+    return result
+
+
+@contextmanager
+def ctrl_c_noted():
+    """Hold a Ctrl-C over bookkeeping that must finish (closing the runs, writing their summary): the
+    ``with`` target is a list that holds True if one came. In the main thread only (where Python
+    handles signals); elsewhere nothing is held."""
+    seen: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield seen
+        return
+    previous = signals_os.signal(signals_os.SIGINT, lambda *_: seen.append(True))
+    try:
+        yield seen
+    finally:
+        signals_os.signal(signals_os.SIGINT, previous)
+
+
+def _summary(study: Study, out: Path, error, results: dict, audits: dict, logs: dict, wall: float) -> StudyResult:
+    """The study's result from its cases', written to ``summary.json``."""
     results = {c.name: results[c.name] for c in study.cases if c.name in results}  # the study's order
     case_metrics = {name: c.metrics for name, c in results.items() if c.metrics}
     result = StudyResult(
@@ -481,22 +526,16 @@ def run_study(
         exception=error,
     )
     result.write()
-    if report and logs:
-        from .report import write_report
+    return result
 
-        try:
-            result = result.replace(report=str(write_report(study, result)))
-        except Exception as exc:  # noqa: BLE001 - a plotting problem must not lose the results
-            result = result.replace(report_error=f"{type(exc).__name__}: {exc}")
-        except KeyboardInterrupt:  # the runs and their figures are complete; the report is not
-            stopped = Interrupted("interrupted by the user while writing the report (the runs are complete)")
-            result = result.replace(
-                status="interrupted",
-                error=result.error or str(stopped),
-                exception=result.exception or stopped,
-                report_error=str(stopped),
-            )
-        result.write()
+
+def _interrupted_after_the_runs(result: StudyResult) -> StudyResult:
+    """A Ctrl-C came while the runs were closed or summed up: said so, the results kept as complete."""
+    if result.status != "ok":
+        return result
+    stopped = Interrupted("interrupted by the user after the runs (their results are complete)")
+    result = result.replace(status="interrupted", error=str(stopped), exception=stopped)
+    result.write()
     return result
 
 
@@ -648,6 +687,9 @@ def _run_case(
                 error = Interrupted("interrupted by the user while computing the metrics and audits")
                 fields.update(status="interrupted", error=str(error))
     finally:
-        for block in blocks:  # at once: a long study must not hold every case's FMU instances
-            block.close()
+        with ctrl_c_noted() as late:  # the case's result stands: a Ctrl-C now stops the study after it
+            for block in blocks:  # at once: a long study must not hold every case's FMU instances
+                block.close()
+    if late and error is None:
+        error = Interrupted(f"interrupted by the user after case {case.name} ran (its results are complete)")
     return _CaseRun(CaseResult(**fields), verdicts, error)

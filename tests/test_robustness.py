@@ -448,3 +448,67 @@ def test_a_killed_pool_sweep_leaves_no_worker_and_resumes_to_the_uninterrupted_t
     import pandas as pd
 
     pd.testing.assert_frame_equal(_table(tmp_path / "cut"), _table(tmp_path / "whole"), check_exact=True)
+
+
+class _CtrlCOnClose:
+    """A block that sends this process a Ctrl-C when the run closes it (after its case ran)."""
+
+    @staticmethod
+    def block_class():
+        from cosim.library import Constant
+
+        class CtrlCOnClose(Constant):
+            def close(self):
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the handler runs here, in the middle of the closing
+                super().close()
+
+        return CtrlCOnClose
+
+
+CtrlCOnClose = _CtrlCOnClose.block_class()
+
+
+def test_a_ctrl_c_while_the_runs_are_closed_still_leaves_their_summary(tmp_path):
+    """The first case is done and the Ctrl-C comes as its blocks close: the study stops there, its
+    summary written with that case complete (a Ctrl-C there used to escape before any summary)."""
+    from cosim.runner import run_study
+    from cosim.study import load_study
+
+    text = MSD.read_text().replace("duration = 10.0", "duration = 2.5")
+    text += '\n[blocks.bell]\ntype = "tests.test_robustness:CtrlCOnClose"\nparameters = { value = 0.0 }\n'
+    study = tmp_path / "study.toml"
+    study.write_text(text.replace('fmu = "msd"', f'fmu = "{ROOT / "fmus" / "msd"}"'))
+    try:
+        result = run_study(load_study(study), tmp_path / "out", progress=False, report=False)
+    except KeyboardInterrupt:
+        pytest.fail("the Ctrl-C escaped run_study: no summary was written")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == result.status == "interrupted"
+    assert "after case p ran (its results are complete)" in summary["error"]
+    assert {name: case["status"] for name, case in summary["cases"].items()} == {"p": "ok"}
+    assert len(load_log(tmp_path / "out" / "p" / "log")) == summary["cases"]["p"]["rows"] == 1251
+
+
+def test_a_ctrl_c_while_the_study_is_summed_up_is_noted_in_its_summary(tmp_path, monkeypatch):
+    """Every case ran; the Ctrl-C comes as the FMU files are released, before the summary is written."""
+    from cosim import runner
+    from cosim.study import load_study
+
+    close = runner.FmuFiles.close
+
+    def interrupted_close(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        close(self)
+
+    monkeypatch.setattr(runner.FmuFiles, "close", interrupted_close)
+    study = load_study(MSD, ["study.duration=2.5"])
+    try:
+        result = runner.run_study(study, tmp_path / "out", progress=False, report=False)
+    except KeyboardInterrupt:
+        pytest.fail("the Ctrl-C escaped run_study: no summary was written")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == result.status == "interrupted"
+    assert "after the runs (their results are complete)" in summary["error"]
+    assert {name: case["status"] for name, case in summary["cases"].items()} == {"p": "ok", "pd": "ok"}
