@@ -17,12 +17,6 @@ from pathlib import Path
 from .errors import CosimError, InputError
 
 
-def _fresh_folder(default: Path) -> Path:
-    from .runner import fresh_folder
-
-    return fresh_folder(default)
-
-
 def _move_aside(folder: Path) -> Path:
     """Rename a result folder to ``NAME.old``, ``NAME.old-2``...: ``--force`` keeps what it replaces."""
     target, n = folder.with_name(f"{folder.name}.old"), 1
@@ -49,7 +43,9 @@ def _output_folder(args: argparse.Namespace, study_name: str) -> Path:
     if args.force and out.is_dir() and any(out.iterdir()):
         print(f"cosim: moved the earlier results in {out} to {_move_aside(out)}", file=sys.stderr)
     elif default:
-        out = _fresh_folder(out)
+        from .runner import fresh_folder
+
+        out = fresh_folder(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

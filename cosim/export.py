@@ -33,10 +33,16 @@ FORMATS = ("csv", "mat", "parquet")
 _ELEMENT = re.compile(r"^(.*)\[(\d+)\]$")
 
 
+def element_of(name: str) -> tuple[str, int | None]:
+    """``"q[3]"`` -> ``("q", 3)``; a name without an index -> ``(name, None)``."""
+    match = _ELEMENT.match(name)
+    return (match.group(1), int(match.group(2))) if match else (name, None)
+
+
 def fmi_name(column: str) -> str:
     """A log column's FMI-style name: ``plant.q[0]`` -> ``plant.q[1]``; a scalar's is its own."""
-    match = _ELEMENT.match(column)
-    return f"{match.group(1)}[{int(match.group(2)) + 1}]" if match else column
+    base, index = element_of(column)
+    return column if index is None else f"{base}[{index + 1}]"
 
 
 def columns(log: Log) -> tuple[list[str], list[str], np.ndarray]:

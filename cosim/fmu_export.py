@@ -31,7 +31,7 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 from cosim.block import RunContext
-from cosim.fused import _detached
+from cosim.fused import detached_signals
 from cosim.registry import resolve
 
 SPEC = json.loads({spec!r})
@@ -44,7 +44,7 @@ class {cls}(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.block = resolve(SPEC["type"])(SPEC["name"], **SPEC["parameters"])
-        self.u, self.y = _detached(self.block)
+        self.u, self.y = detached_signals(self.block)
         self.time, self.fresh = SPEC["t0"], False
         for port in self.block.inputs:
             for i, name in enumerate(_names(port)):

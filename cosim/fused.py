@@ -367,7 +367,7 @@ class FusedLoop:
         )
 
 
-def _detached(block) -> tuple:
+def detached_signals(block) -> tuple:
     """A kernel block's own little signal memory, for calls outside a diagram (bound once)."""
     from .block import Signals
 
@@ -394,7 +394,7 @@ def call_detached(method, block, t: float, u, y=None) -> None:
     inputs are copied into a memory of its own, the method runs there and the
     outputs the caller's ``y`` names are copied back.
     """
-    u_own, y_own = _detached(block)
+    u_own, y_own = detached_signals(block)
     for name in u_own:
         u_own[name][:] = u[name]
     if y is None:

@@ -20,7 +20,6 @@ system without it needs ``--set study.step=...``.
 
 from __future__ import annotations
 
-import re
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -36,7 +35,6 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
 }
 RATES = "org.adaptive-cosim.rates"
-_ELEMENT = re.compile(r"^(.*)\[(\d+)\]$")
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -208,8 +206,11 @@ def _unpacked(path: Path) -> Path:
 
 
 def _port_of(connector: str) -> tuple[str, int]:
-    match = _ELEMENT.match(connector)
-    return (match.group(1), int(match.group(2))) if match else (connector, 1)
+    """A connector's port and its 1-based element (a scalar port's one element is 1)."""
+    from .export import element_of
+
+    port, index = element_of(connector)
+    return port, 1 if index is None else index
 
 
 def study_tables(ssd: Path) -> dict:

@@ -68,7 +68,7 @@ def test_the_exported_adaptive_controller_runs_in_fmpy_with_the_blocks_outputs(t
 
     from cosim import registry
     from cosim.block import RunContext
-    from cosim.fused import _detached
+    from cosim.fused import detached_signals
     from cosim.runner import FmuFiles, block_parameters
 
     path = tmp_path / "adaptive.fmu"
@@ -84,7 +84,7 @@ def test_the_exported_adaptive_controller_runs_in_fmpy_with_the_blocks_outputs(t
     spec = next(b for b in study.case("adaptive").blocks if b.name == "adaptive")
     cls = registry.resolve(spec.type)
     block = cls("adaptive", **block_parameters(cls, spec, FmuFiles(study)))
-    u, y = _detached(block)
+    u, y = detached_signals(block)
     block.reset(RunContext(0.0, 2.5e-4, dt, np.random.default_rng([0, zlib.crc32(b"adaptive")]), None))
     for name, value in values.items():
         port, _, index = name.partition("[")
