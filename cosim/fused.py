@@ -55,7 +55,7 @@ from .cache import cache_root
 from .errors import CosimError, RunError
 
 KERNEL_SIGNATURE = "int64(float64, CPointer(float64), CPointer(float64), CPointer(int64))"
-SOURCE = Path(__file__).parent / "csrc" / "cm_loop.c"
+SOURCES = tuple(Path(__file__).parent / "csrc" / name for name in ("cm_loop.c", "cm_monitor.c"))
 SEGMENT = 4096  # ticks per call at most: Ctrl-C and progress are seen within about 0.05 s
 
 OP_KERNEL, OP_PYTHON, OP_FMU = 0, 1, 2
@@ -189,30 +189,34 @@ class _Loop(ctypes.Structure):
 
 @cache
 def library() -> ctypes.CDLL:
-    """``cm_loop.c`` compiled (once per source, kept in the user cache) and loaded.
+    """``csrc``'s loop and audit monitors compiled (once per source, kept in the user cache) and loaded.
+
+    Compiled without fused multiply-adds (``-ffp-contract=off``): the monitors'
+    figures are those of the numba code they replaced, bit for bit.
 
     Raises
     ------
     CosimError
         If no C compiler could build it.
     """
-    source = SOURCE.read_bytes()
-    digest = hashlib.sha256(source + sys.platform.encode()).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join(s.read_bytes() for s in SOURCES) + sys.platform.encode()).hexdigest()[:16]
     folder = cache_root() / "loop" / digest
     target = folder / ("cm_loop.dll" if sys.platform == "win32" else "cm_loop.so")
     if not target.exists():
         folder.mkdir(parents=True, exist_ok=True)
         partial = folder / f".cm_loop-{os.getpid()}.so"  # a parallel worker never loads half a library
         compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
-        done = subprocess.run(
-            [compiler, "-O3", "-shared", "-fPIC", "-o", str(partial), str(SOURCE)], capture_output=True, text=True
-        )
+        flags = ["-O3", "-ffp-contract=off", "-shared", "-fPIC"]
+        command = [compiler, *flags, "-o", str(partial), *map(str, SOURCES)]
+        done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
-            raise CosimError(f"could not compile {SOURCE} with {compiler}: {done.stderr.strip()[-2000:]}")
+            raise CosimError(f"could not compile {SOURCES[0].parent} with {compiler}: {done.stderr.strip()[-2000:]}")
         os.replace(partial, target)
     lib = ctypes.CDLL(str(target))  # a foreign call releases the GIL: the recorder's writer thread runs meanwhile
     lib.cm_loop_run.restype = ctypes.c_int64
     lib.cm_loop_run.argtypes = [ctypes.POINTER(_Loop), ctypes.c_int64]
+    for kernel in (lib.cm_monitor_output, lib.cm_monitor_update):
+        kernel.restype, kernel.argtypes = ctypes.c_int64, [ctypes.c_double] + [ctypes.c_void_p] * 3
     return lib
 
 

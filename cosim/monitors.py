@@ -11,7 +11,8 @@ their last row: the same verdict at any logging rate.
 
 The monitor reads and never writes anything the loop uses, so adding it
 leaves every other signal of the run bit for bit as it was. All audits of a
-case are updated by one compiled call per tick (numba), a few microseconds.
+case are updated by one compiled call per tick (C, ``csrc/cm_monitor.c``), a
+few microseconds.
 
 Sign convention as in :mod:`cosim.audits`: ``e . f`` is the power delivered
 into the port's receiving side. What each monitor keeps:
@@ -43,12 +44,13 @@ into the port's receiving side. What each monitor keeps:
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .block import Block, Port, RunContext, Signals
-from .fused import Kernel, kernel_ints
+from .fused import Kernel, kernel_ints, library
 
 MONITOR_BLOCK = "audit"
 BALANCE, POWER, HOLD = 0, 1, 2
@@ -158,24 +160,25 @@ class AuditMonitor(Block):
         self._ints = kernel_ints(memory, floats, m, width, *config.ravel(), *indices)
 
     def reset(self, ctx: RunContext) -> None:
-        from . import _monitor_kernel
-
-        self._kernels = _monitor_kernel
+        lib = library()
+        self._output_c, self._update_c = lib.cm_monitor_output, lib.cm_monitor_update
+        # the arrays' addresses, fixed for the run (bind laid them out): a call passes them as they are
+        self._pointers = tuple(array.ctypes.data for array in (self._memory, self._floats, self._ints))
         self._floats[0] = 0.0
         self._state[:] = 0.0
         self._next[:] = 0.0
         self._h = ctx.h
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
-        self._kernels.monitor_output(t, self._memory, self._floats, self._ints)
+        self._output_c(t, *self._pointers)
 
     def update(self, t: float, u: Signals) -> None:
-        self._kernels.monitor_update(t, self._memory, self._floats, self._ints)
+        self._update_c(t, *self._pointers)
 
     def kernel(self) -> Kernel:
         """The compiled output and update for the fused master (:mod:`cosim.fused`)."""
-        k = self._kernels
-        return Kernel(k.monitor_output_c.address, k.monitor_update_c.address, self._floats, self._ints)
+        address = ctypes.cast(self._output_c, ctypes.c_void_p).value, ctypes.cast(self._update_c, ctypes.c_void_p).value
+        return Kernel(*address, self._floats, self._ints)
 
     def metadata(self) -> dict:
         """The block's facts, with each monitor's audit and kind."""

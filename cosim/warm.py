@@ -20,7 +20,7 @@ logger = logging.getLogger("cosim.warm")
 
 def warm_up() -> None:
     """Import the engine and every registered block type's module, and warm each type."""
-    engine = ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", "cosim._monitor_kernel")
+    engine = ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep")
     for module in engine:
         importlib.import_module(module)
     from .registry import available, resolve

@@ -180,9 +180,6 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
         "from controllers.blocks.kernels import native\n"
         "v = [np.ones(2) for _ in range(6)]\n"
         "native().sinusoid(0.5, 6.28, v[0], v[1], v[2], 1.0, 0.0, 0.0, v[3], v[4], v[5])\n"
-        "from cosim._monitor_kernel import step\n"  # the engine's compiled audit monitors, too
-        "step(np.zeros(8), 0, 0.0, np.array([[0, 0, 0, 0, 0, 0, 1, 0, 0, 3]]), np.ones(1), np.arange(3),"
-        " np.zeros((1, 12)), np.zeros((1, 12)))\n"
         "print(numba.config.CACHE_DIR)\n"
     )
     done = subprocess.run(
