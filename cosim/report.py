@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from . import plot
 from .audits import AuditSpec, EnergyBalanceAudit, InterfaceAudit, PassivityAudit, Verdict, audit_spec
 from .monitors import monitored_signal
 from .recorder import Log, load_log
@@ -34,70 +35,8 @@ MAX_LINE_POINTS = 2000
 
 
 def envelope(t: np.ndarray, y: np.ndarray, points: int = MAX_LINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """A long series thinned for plotting: each bucket's minimum and maximum, in time order.
-
-    Every extreme of ``y`` stays on the plot (a spike is not averaged away);
-    a series of at most ``2 points`` samples is returned as it is.
-    """
-    n = len(t)
-    if n <= 2 * points:
-        return t, y
-    size = n // points
-    whole = (n // size) * size
-    tb, yb = t[:whole].reshape(-1, size), y[:whole].reshape(-1, size)
-    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
-    first, second, rows = np.minimum(lo, hi), np.maximum(lo, hi), np.arange(len(tb))
-    t_out = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
-    y_out = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
-    return np.concatenate([t_out, t[whole:]]), np.concatenate([y_out, y[whole:]])
-
-
-LEGEND_COLUMNS = 3
-
-
-def _legend_height(entries: int) -> float:
-    """Inches a legend of ``entries`` takes above its axes (:func:`_legend`)."""
-    return 0.2 * -(-entries // LEGEND_COLUMNS) + 0.05 if entries else 0.0
-
-
-def _figure(title: str, rows: int, width: float, axis_height: float, legends: list[int]):
-    """A figure of ``rows`` axes stacked on a shared time axis, its margins fixed in inches.
-
-    No layout pass (``tight_layout`` measured 0.1-0.2 s a figure, most of a
-    short run's report) and no pyplot: the labels fit the margins, the title
-    is the figure's, and each axes' legend (``legends[i]`` entries) goes above
-    them (:func:`_legend`), where it hides no line.
-    """
-    from matplotlib.figure import Figure
-
-    above = [_legend_height(n) for n in legends] + [0.0] * (rows - len(legends))
-    top, gap = 0.35 + above[0], 0.15 + max(above[1:], default=0.0)
-    height = top + 0.5 + rows * axis_height + gap * (rows - 1)
-    fig = Figure(figsize=(width, height))
-    fig.suptitle(title, x=0.95 / width, y=1 - 0.08 / height, ha="left", va="top", fontsize="medium")
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)
-    fig.subplots_adjust(
-        left=0.95 / width, right=1 - 0.2 / width, top=1 - top / height, bottom=0.5 / height, hspace=gap / axis_height
-    )
-    return fig, axes
-
-
-def log_scale(ax) -> None:
-    """A log y axis labelled in plain text ("1e-10"): matplotlib's default labels are mathtext, whose
-    parser takes about 0.5 s to build, once per process (most of a short run's report)."""
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-
-    ax.set_yscale("log")
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:.0e}"))
-    ax.yaxis.set_minor_formatter(NullFormatter())
-
-
-def _legend(ax) -> None:
-    """The axes' legend in a row above them, right-aligned (no search for an empty corner)."""
-    handles, labels = ax.get_legend_handles_labels()
-    if handles:
-        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(len(handles), LEGEND_COLUMNS),
-                  fontsize="small", frameon=False, borderaxespad=0.1)  # fmt: skip
+    """A long series thinned for plotting (:func:`cosim.plot.envelope`, at most ``2 points`` samples)."""
+    return plot.envelope(t, y, points)
 
 
 def _fmt(value: Any) -> str:
@@ -140,19 +79,19 @@ def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str
     cases = [c for c, log in logs.items() if _element(log, pair[0]) is not None and _element(log, pair[1]) is not None]
     if not cases:
         return False
-    fig, axes = _figure(f"{pair[1]} against {pair[0]}", 1, 6.0, 5.0, [len(cases)])
-    ax = axes[0, 0]
-    for case in cases:
+    ax = plot.Axes(equal=True)
+    for c, case in enumerate(cases):
         x, y = _element(logs[case], pair[0]), _element(logs[case], pair[1])
         (xu, xf), (yu, yf) = _display(x[1], units), _display(y[1], units)
-        ax.plot(xf * x[0], yf * y[0], label=case, linewidth=1)
-        ax.set_xlabel(f"{pair[0]} ({xu})")
-        ax.set_ylabel(f"{pair[1]} ({yu})")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    _legend(ax)
-    fig.savefig(path, dpi=90)
+        ax.lines.append(plot.Line(xf * x[0], yf * y[0], case, _colour(c), series=False))
+        ax.xlabel, ax.ylabel = f"{pair[0]} ({xu})", f"{pair[1]} ({yu})"
+    plot.Plot(f"{pair[1]} against {pair[0]}", [[ax]], width=6.0, axis_height=5.0).save(path)
     return True
+
+
+def _colour(index: int) -> str:
+    """A case's colour: the index-th of the cycle."""
+    return plot.CYCLE[index % len(plot.CYCLE)]
 
 
 def _series(log: Log, signal: str) -> tuple[list[tuple[np.ndarray, np.ndarray]], str] | None:
@@ -211,10 +150,9 @@ def _draw(
         return False
     n = min(max(sizes), MAX_ELEMENTS)
     bounds = None if limit is None else _limit_values(limit, logs, n)
-    entries = sum(v is not None for v in found.values()) + (bounds is not None)
-    fig, axes = _figure(title, n, 8.0, 1.3, [entries])
     unit = next(v[1] for v in found.values() if v is not None)
     shown, factor = _display(unit, units)
+    rows = [plot.Axes(ylabel=f"[{i + 1}] ({shown})" if n > 1 else f"({shown})" if shown else "") for i in range(n)]
     styles = ("-", "--", ":", "-.")
     for c, case in enumerate(logs):
         for s, (signal, label) in enumerate(lines):
@@ -223,30 +161,15 @@ def _draw(
                 continue
             name = f"{case}: {label}" if len(lines) > 1 else f"case {case}"
             for i, (t, values) in enumerate(series[0][:n]):
-                axes[i, 0].plot(
-                    t,
-                    factor * values,
-                    color=f"C{c}",
-                    linestyle=styles[s % len(styles)],
-                    linewidth=1,
-                    label=name if i == 0 else None,
-                )
-    for i in range(n):
-        ax = axes[i, 0]
-        if bounds is not None:
+                style = styles[s % len(styles)]
+                rows[i].lines.append(plot.Line(t, factor * values, name if i == 0 else None, _colour(c), style))
+    if bounds is not None:
+        for i, ax in enumerate(rows):
             for sign in (1.0, -1.0):
-                ax.axhline(
-                    sign * factor * bounds[i],
-                    color="r",
-                    linestyle="--",
-                    linewidth=0.8,
-                    label="limit" if i == 0 and sign > 0 else None,
-                )
-        ax.set_ylabel(f"[{i + 1}] ({shown})" if n > 1 else f"({shown})" if shown else "")
-        ax.grid(True, alpha=0.3)
-    _legend(axes[0, 0])
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.savefig(path, dpi=90)
+                label = "limit" if i == 0 and sign > 0 else None
+                ax.levels.append(plot.Level(sign * factor * bounds[i], plot.RED, "--", 0.8, label))
+    rows[-1].xlabel = "t (s)"
+    plot.Plot(title, [[ax] for ax in rows]).save(path)
     return True
 
 
@@ -305,36 +228,28 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
     if curves is None or not curves[1]:
         return False
     rise = verdict.detail.get("largest_rise_window")
-    shaded = rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0
-    below = len(curves[1]) + 1 + (verdict.value > 0)  # the curves, the bound, the worst window
-    fig, axes = _figure(f"{case}: {name}: {verdict.result}", 2, 8.0, 1.9, [len(curves[0]) + shaded, below])
-    top, bottom = axes[0, 0], axes[1, 0]
-    for t, y, label in curves[0]:
-        top.plot(*envelope(t, y), label=label)
-    if shaded:
-        top.axvspan(*rise, color="0.6", alpha=0.3, label=f"largest rise of V, {verdict.detail['largest_rise_J']:.3g} J")
+    top = plot.Axes(ylabel="J")
+    bottom = plot.Axes(ylabel="J", xlabel="t (s)", log=True)
+    top.lines = [plot.Line(t, y, label, _colour(i), width=1.5) for i, (t, y, label) in enumerate(curves[0])]
+    if rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0:
+        label = f"largest rise of V, {verdict.detail['largest_rise_J']:.3g} J"
+        top.bands.append(plot.Band(*rise, "x", plot.GREY, 0.3, label))
     # The audited value on a log scale of its own, under its bound: a residual of 1e-7 J is seen
     # against a 6e-4 J bound, not lost on the energies' 600 J axis.
     bound = verdict.bound
     floor = max(bound, 1e-300) * 1e-9
-    for t, y, label in curves[1]:
-        bottom.plot(*envelope(t, np.maximum(np.abs(y), floor)), color="k", label=label)
-    log_scale(bottom)
-    bottom.axhspan(floor, bound, color="g", alpha=0.12)
-    bottom.axhline(bound, color="g", linestyle="--", label=f"bound {bound:.3g} J")
+    bottom.lines = [
+        plot.Line(t, np.maximum(np.abs(y), floor), label, plot.BLACK, width=1.5) for t, y, label in curves[1]
+    ]
+    bottom.bands.append(plot.Band(floor, bound, "y", plot.GREEN, 0.12))
+    bottom.levels.append(plot.Level(bound, plot.GREEN, "--", 1.0, f"bound {bound:.3g} J"))
     lo, hi = verdict.window
     if verdict.value > 0:
         width = max(hi - lo, 2e-3 * (log.t[-1] - log.t[0]))  # a single instant still shows
-        color = "orange" if verdict.passed else "r"
         centre = 0.5 * (lo + hi)
-        bottom.axvspan(centre - width / 2, centre + width / 2, color=color, alpha=0.3, label="worst window")
-    top.set_ylabel("J")
-    bottom.set_ylabel("J")
-    bottom.set_xlabel("t (s)")
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
-        _legend(ax)
-    fig.savefig(path, dpi=80)
+        colour = plot.ORANGE if verdict.passed else plot.RED
+        bottom.bands.append(plot.Band(centre - width / 2, centre + width / 2, "x", colour, 0.3, "worst window"))
+    plot.Plot(f"{case}: {name}: {verdict.result}", [[top], [bottom]], axis_height=1.9).save(path)
     return True
 
 
@@ -400,10 +315,10 @@ def write_report(study: Study, result: StudyResult) -> Path:
     suffix = f".{study.report_images}"
     units = dict(study.report_units)
     images = []
-    for plot in study.report_plots:
-        path = plots / ("plot_" + _file_name(plot.title) + suffix)
-        if _draw(plot.title, list(zip(plot.signals, plot.labels, strict=True)), logs, path, units):
-            images.append((f"{plot.title} ({', '.join(plot.signals)})", path.relative_to(out).as_posix()))
+    for headline in study.report_plots:
+        path = plots / ("plot_" + _file_name(headline.title) + suffix)
+        if _draw(headline.title, list(zip(headline.signals, headline.labels, strict=True)), logs, path, units):
+            images.append((f"{headline.title} ({', '.join(headline.signals)})", path.relative_to(out).as_posix()))
     for signal in _signals_to_plot(study, logs):
         path = plots / (_file_name(signal) + suffix)
         title = f"signal {signal}"

@@ -209,7 +209,7 @@ class Study:
     extends: tuple[Path, ...] = ()  # the files this one extends, nearest first
     report_plots: tuple[ReportPlot, ...] = ()
     report_limits: Mapping[str, tuple[float, ...] | str] = field(default_factory=dict)  # signal -> +-limit
-    report_images: str = "png"
+    report_images: str = "svg"
 
     @property
     def folder(self) -> Path:
@@ -500,7 +500,7 @@ def _study_from(path: Path, data: dict, digest: str, chain: tuple[Path, ...], se
         report_units=MappingProxyType(_report_units(report.get("units", {}), path)),
         report_plots=_report_plots(report.get("plots", []), path),
         report_limits=MappingProxyType(_report_limits(report.get("limits", {}), path)),
-        report_images=_report_images(report.get("images", "png"), path),
+        report_images=_report_images(report.get("images", "svg"), path),
     )
 
 

@@ -76,6 +76,7 @@ class Sweep:
     runs: list[SweepPoint] = field(default_factory=list)
     plot_metrics: tuple[str, ...] = ()
     cases: tuple[str, ...] = ()  # the cases each run runs (all when empty)
+    images: str = "svg"  # the sweep report's figures (the study's report.images)
 
 
 def toml_value(value: Any) -> str:
@@ -201,7 +202,13 @@ def load_sweep(path: Path | str, base_settings: Iterable[str] = ()) -> Sweep:
     clash = set(points[0]) & set(samples[0])
     if clash:
         raise StudyError(f"{where}: {sorted(clash)} both in the grid and drawn at random")
-    sweep = Sweep(study_path=path.resolve(), keys=keys, plot_metrics=tuple(table.get("metrics", ())), cases=cases)
+    sweep = Sweep(
+        study_path=path.resolve(),
+        keys=keys,
+        plot_metrics=tuple(table.get("metrics", ())),
+        cases=cases,
+        images=base.report_images,
+    )
     for index, (point, sample) in enumerate(itertools.product(points, samples)):
         values = {**point, **sample}
         settings = tuple((k, values[k]) for k in keys)
@@ -551,11 +558,9 @@ def load_table(out: Path | str):
 def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
     """``sweep.md``: each metric against each numeric swept setting, one line per case.
 
-    Figures as in the run report: no pyplot, no layout pass, plain log labels (:mod:`cosim.report`).
+    Figures as in the run report (:mod:`cosim.plot`), in the study's ``report.images`` format.
     """
-    from matplotlib.figure import Figure
-
-    from .report import log_scale
+    from . import plot
 
     # A run whose audits were not as expected still ran: its metrics are plotted, and it is listed.
     done = ("ok", "audit_failed")
@@ -604,25 +609,20 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
             if not series:
                 continue
             width = max(np.size(v) for pts in series.values() for _, v in pts)
-            size = (3.2 * width + 1, 3.0)
-            fig = Figure(figsize=size)
-            axes = fig.subplots(1, width, squeeze=False)
-            fig.subplots_adjust(left=0.75 / size[0], right=1 - 0.15 / size[0], bottom=0.5 / 3.0, top=1 - 0.3 / 3.0,
-                                wspace=0.9 / 3.2)  # fmt: skip
-            for j, ax in enumerate(axes[0]):
-                for case, pts in series.items():
-                    xs = [x for x, _ in pts]
-                    ys = [np.atleast_1d(v)[j] if np.size(v) > j else np.nan for _, v in pts]
-                    ax.plot(xs, ys, "o-", label=case)
-                shown = [y for line in ax.get_lines() for y in line.get_ydata() if np.isfinite(y)]
-                if shown and min(shown) > 0 and max(shown) > 100 * min(shown):
-                    log_scale(ax)  # errors that span decades: a linear axis hides the small ones
-                ax.set_xlabel(key.split(".")[-1])
-                ax.set_title(name + (f"[{j}]" if width > 1 else ""), fontsize=9)
-                ax.grid(True, alpha=0.3)
-            axes[0][0].legend(fontsize=8)
-            file = plots / f"{name}_vs_{key.replace('.', '_')}.png"
-            fig.savefig(file, dpi=90)
+            grid = [[]]
+            for j in range(width):
+                ax = plot.Axes(xlabel=key.split(".")[-1], title=name + (f"[{j}]" if width > 1 else ""), legend=j == 0)
+                for c, (case, pts) in enumerate(series.items()):
+                    xs = np.array([x for x, _ in pts], dtype=float)
+                    ys = np.array([np.atleast_1d(v)[j] if np.size(v) > j else np.nan for _, v in pts], dtype=float)
+                    colour = plot.CYCLE[c % len(plot.CYCLE)]
+                    ax.lines.append(plot.Line(xs, ys, case, colour, markers=True, series=False))
+                shown = np.concatenate([line.y[np.isfinite(line.y)] for line in ax.lines])
+                # errors that span decades: a linear axis hides the small ones
+                ax.log = bool(shown.size and shown.min() > 0 and shown.max() > 100 * shown.min())
+                grid[0].append(ax)
+            file = plots / f"{name}_vs_{key.replace('.', '_')}.{sweep.images}"
+            plot.Plot("", grid, width=3.2 * width + 1, axis_height=2.0, left=0.75).save(file)
             lines += [f"![{name} against {key}](plots/{file.name})", ""]
     report = out / f"{TABLE_NAME}.md"
     report.write_text("\n".join(lines) + "\n")

@@ -37,7 +37,7 @@ def test_run_writes_summary_logs_and_report(tmp_path):
     assert set(summary["cases"]) == {"p", "pd"}
     assert summary["metrics"]["improvement"] > 1.0
     report = (tmp_path / "report.md").read_text()
-    assert "![plant.x](plots/plant_x.png)" in report and (tmp_path / "plots" / "plant_x.png").stat().st_size > 1000
+    assert "![plant.x](plots/plant_x.svg)" in report and (tmp_path / "plots" / "plant_x.svg").stat().st_size > 1000
     log = load_log(tmp_path / "pd" / "log")
     assert log.t[-1] == pytest.approx(3.0) and log.metadata["case"] == "pd"
     assert log.metadata["blocks"]["plant"]["fmu_sha256"]

@@ -188,7 +188,6 @@ def test_numba_compiles_outside_the_source_tree(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == str(tmp_path / "adaptive-cosim" / "numba")
     assert list((tmp_path / "adaptive-cosim" / "numba").rglob("native.sinusoid-*.nbi"))
-    assert list((tmp_path / "adaptive-cosim" / "numba").rglob("_monitor_kernel.step-*.nbi"))
     assert {*(ROOT / "controllers").rglob("*.nbi"), *(ROOT / "cosim").rglob("*.nbi")} == before
 
 
@@ -292,3 +291,21 @@ def test_checking_a_study_does_not_load_the_compiled_controllers():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_run_of_the_engine_alone_loads_neither_numba_nor_matplotlib(tmp_path):
+    """The msd study (an FMU, Python blocks, three audits, a report with nine figures): its audits'
+    monitors are C (``csrc/cm_monitor.c``) and its figures SVG the engine writes (:mod:`cosim.plot`),
+    so neither numba's first use nor matplotlib's import is paid by a run that needs neither."""
+    code = (
+        "import sys\n"
+        "from cosim.cli import main\n"
+        "status = main(['run', sys.argv[1], '--set', 'study.duration=2.5', '--out', sys.argv[2], '--quiet'])\n"
+        "assert status == 0, status\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'matplotlib', 'llvmlite')))\n"
+    )
+    args = [sys.executable, "-c", code, str(ROOT / "studies" / "msd_pd.toml"), str(tmp_path / "run")]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert len(list((tmp_path / "run" / "plots").glob("*.svg"))) == 9

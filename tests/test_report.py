@@ -129,18 +129,20 @@ def test_the_html_report_is_one_page_a_browser_shows_with_its_tables_and_plots(m
     assert dom.pre == 2 and "flowchart LR" in page.read_text()
     plots = [img for img in dom.images]
     assert len(plots) >= 3 + 6  # the signals and one per audit
-    assert all(img["src"].startswith("data:image/png;base64,") for img in plots)
+    assert all(img["src"].startswith("data:image/svg+xml;base64,") for img in plots)
     assert all(int(img["data-width"]) > 100 and int(img["data-height"]) > 100 for img in plots), plots
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 10_000
 
 
-def test_plots_on_request_as_svg_embedded_in_the_page(tmp_path):
-    settings = ["study.duration=3.0", "report.format=html", 'report.images="svg"']
+def test_plots_on_request_as_png_drawn_by_matplotlib_embedded_in_the_page(tmp_path):
+    """``images = "png"``: the same figures through matplotlib, 90 dpi, 8 inches wide."""
+    settings = ["study.duration=3.0", "report.format=html", 'report.images="png"']
     run = run_study(load_study(STUDIES / "msd_pd.toml", settings), tmp_path, ["pd"], progress=False)
     assert run.error is None and run.report_error is None, (run.error, run.report_error)
-    assert sorted(p.suffix for p in (tmp_path / "plots").iterdir()) == [".svg"] * 6
-    assert (tmp_path / "plots" / "plant_x.svg").read_text().lstrip().startswith("<?xml")
-    assert "data:image/svg+xml;base64," in (tmp_path / "report.html").read_text()
+    assert sorted(p.suffix for p in (tmp_path / "plots").iterdir()) == [".png"] * 6
+    png = (tmp_path / "plots" / "plant_x.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(png[16:20], "big") == 720
+    assert "data:image/png;base64," in (tmp_path / "report.html").read_text()
 
 
 def test_headline_plots_limits_and_labels_are_checked_with_the_study(tmp_path):
