@@ -403,8 +403,11 @@ def bench_startup(repeats: int = 5) -> dict:
     """A whole ``cosim run`` process of a 0.01 s msd study over ``python -c "import numpy, fmpy"``.
 
     Both run as fresh processes, in alternation, after one warm-up run of each (the FMU built and
-    cached, the bytecode compiled); the best of ``repeats`` each.
+    cached, the bytecode compiled); the best of ``repeats`` each. ``PYTHONDONTWRITEBYTECODE`` is
+    cleared for them: an installed package has its bytecode, and a process that compiles every
+    module of the engine again (about 0.2 s here) measures the machine's setting, not the start-up.
     """
+    import os
     import subprocess
     import sys
     import tempfile
@@ -412,12 +415,13 @@ def bench_startup(repeats: int = 5) -> dict:
     peer = [sys.executable, "-c", "import numpy, fmpy"]
     study = ["run", str(ROOT / "studies" / "msd_pd.toml"), "--set", "study.duration=0.01"]
     study += ["--set", "metrics.tracking_rms.start=0.0"]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     with tempfile.TemporaryDirectory() as out:
         runs = iter(range(1_000_000))
 
         def timed(command: list[str]) -> float:
             start = time.perf_counter()
-            subprocess.run(command, check=True, capture_output=True)
+            subprocess.run(command, check=True, capture_output=True, env=env)
             return time.perf_counter() - start
 
         def run() -> list[str]:  # each run its own result folder

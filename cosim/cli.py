@@ -332,7 +332,7 @@ def _export_ssp(args: argparse.Namespace) -> int:
 def _completion(args: argparse.Namespace) -> int:
     import shtab
 
-    print(shtab.complete(parser(), shell=args.shell))
+    print(shtab.complete(parser(_tools()), shell=args.shell))
     return 0
 
 
@@ -422,11 +422,25 @@ def _file(action: argparse.Action) -> None:
     action.complete = {"bash": "_shtab_compgen_files", "zsh": "_files", "tcsh": "f"}
 
 
-def parser() -> argparse.ArgumentParser:
-    """The argument parser of ``cosim``."""
+class _VersionAction(argparse.Action):
+    """``--version``, its text found only when asked (the packages' metadata costs a run's start-up)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(message=f"{parser.prog} {_version()}\n")
+
+
+def parser(tools: dict | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``cosim``; ``tools`` (:func:`_tools`) lists the registered tools too.
+
+    A built-in command is parsed without them: finding the tools and reading
+    their summaries from source is most of the parser's cost.
+    """
     p = argparse.ArgumentParser(prog="cosim", description="Co-simulation of FMU plants with Python controllers.")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    p.add_argument("--version", action=_VersionAction, help="show the version (with Python's and FMPy's) and exit")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a study file")
     _file(run.add_argument("study", help="the study's TOML file, or an SSP archive (.ssp) of FMUs"))
@@ -467,7 +481,7 @@ def parser() -> argparse.ArgumentParser:
         help="call every block from Python, not the fused C loop (the same results bit for bit; slower)",
     )
     run.set_defaults(func=_run)
-    for name, entry in sorted(_tools().items()):  # listed here; run by main() with their own parsers
+    for name, entry in sorted((tools or {}).items()):  # listed here; run by main() with their own parsers
         sub.add_parser(name, help=_tool_summary(entry).rstrip(".") + f" (cosim {name} --help)", add_help=False)
     export = sub.add_parser(
         "export", help="a run's logs as CSV, MAT (Dymola's format) or Parquet: time first, FMI names, units"
@@ -578,6 +592,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     _deliver_interrupts_from_finalizers()
     argv = sys.argv[1:] if argv is None else list(argv)
+    builtin = parser()
+    if argv and argv[0] in _commands(builtin):
+        return _parsed(builtin, argv)
     tools = _tools()
     if argv and argv[0] in tools:
         logging.basicConfig(level=logging.WARNING, format="cosim: %(levelname)s: %(message)s")
@@ -589,7 +606,17 @@ def _main(argv: list[str] | None) -> int:
         except KeyboardInterrupt:
             print("cosim: interrupted", file=sys.stderr)
             return 1
-    args = parser().parse_args(argv)
+    return _parsed(parser(tools), argv)
+
+
+def _commands(p: argparse.ArgumentParser) -> set[str]:
+    """The subcommands a parser knows."""
+    return {name for action in p._subparsers._group_actions for name in action.choices}
+
+
+def _parsed(p: argparse.ArgumentParser, argv: list[str]) -> int:
+    """Parse ``argv`` and run its command: exit status 2 for bad input, 1 for a Ctrl-C."""
+    args = p.parse_args(argv)
     if getattr(args, "fmi_version", 0) is None:
         args.fmi_version = [3]
     logging.basicConfig(

@@ -15,6 +15,7 @@ import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
@@ -36,8 +37,8 @@ from .study import BlockSpec, CaseConfig, Study, load_study, names_fmu_file
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
 
-def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages a result depends on."""
+@cache
+def _versions() -> dict[str, str]:
     versions = {"python": platform.python_version()}
     for name in _PACKAGES:
         try:
@@ -45,6 +46,11 @@ def package_versions() -> dict[str, str]:
         except importlib_metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a result depends on (read once per process)."""
+    return dict(_versions())
 
 
 class FmuFiles:
