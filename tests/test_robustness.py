@@ -344,9 +344,11 @@ def test_a_ctrl_c_inside_a_finalizer_is_delivered_not_lost(monkeypatch):
 def test_ctrl_c_at_random_moments_of_cosim_run_always_leaves_a_summary_and_verified_logs(tmp_path):
     rng = np.random.default_rng(20)
     statuses = set()
-    for attempt, delay in enumerate(rng.uniform(1.0, 4.0, size=5)):
+    # 60 s of the msd study run in about 3.5 s here (the start-up about 0.5 s): the moments fall in
+    # the imports, the runs and their bookkeeping
+    for attempt, delay in enumerate(rng.uniform(0.5, 4.0, size=5)):
         out = tmp_path / f"out{attempt}"
-        done = _interrupt_after(["run", MSD, "--out", out, "--quiet", "--set", "study.duration=4.0"], delay)
+        done = _interrupt_after(["run", MSD, "--out", out, "--quiet", "--set", "study.duration=60.0"], delay)
         summary = json.loads((out / "summary.json").read_text())
         statuses.add(summary["status"])
         assert done.returncode == (0 if summary["status"] == "ok" else 1), done.stderr

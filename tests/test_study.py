@@ -229,7 +229,7 @@ def test_html_report(tmp_path):
     text = BASE + '\n[report]\nformat = "html"\nsignals = ["plant.x"]\n'
     run = run_study(load_study(_study(tmp_path, text)), tmp_path / "out", progress=False)
     page = (tmp_path / "out" / "report.html").read_text()
-    assert run.error is None and '<img src="data:image/png;base64,' in page  # embedded: one file
+    assert run.error is None and '<img src="data:image/svg+xml;base64,' in page  # embedded: one file
     assert "<figcaption>plant.x</figcaption>" in page and "<table>" in page and "<pre>| case" not in page
 
 
