@@ -42,7 +42,8 @@ With ``--memory`` it also measures the peak RSS of the whole Figure-5 study
 (``cosim run``, report included) at 10 s and 60 s: ``rss_ratio_60s_vs_10s``.
 With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
 each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``,
-twice each in alternation: best wall times, speed-ups and whether the tables
+three times each in alternation: best wall times, ``pool_speedup`` and
+``dask_speedup`` (each attempt's in ``*_each``) and whether the tables
 agree. With ``--msd`` it also
 times, on the mass-spring-damper FMU (FMI 2.0 and 3.0), FmuBlock's own path
 against FMPy's ``setReal/doStep/getReal`` wrappers and ``simulate_fmu``.
@@ -483,12 +484,15 @@ cases = ["pd", "adaptive"]
 """
 
 
-def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
+def bench_sweep(workers: int = 2, repeats: int = 3) -> dict:
     """An 8-run sweep (the payload sweep, 3 s each) on 1 worker, a local pool and a Dask LocalCluster.
 
     Each configuration runs ``repeats`` times, in alternation, and keeps its
-    best wall time. Returns the times, the speed-ups over 1 worker and whether
-    the tables' metrics are identical.
+    best wall time (this machine's speed drifts by a third from one minute to
+    the next: a best of two was often one slow minute against a fast one).
+    Returns the times, the speed-ups over 1 worker (with each attempt's, over
+    the 1-worker run just before it) and whether the tables' metrics are
+    identical.
     """
     import tempfile
 
@@ -497,6 +501,7 @@ def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
     from .sweep import load_sweep, run_sweep, worker_environment
 
     best: dict[str, float] = {}
+    each: dict[str, list[float]] = {"pool": [], "dask": []}
     tables = {}
     with tempfile.TemporaryDirectory() as folder:
         study = Path(folder) / "sweep8.toml"
@@ -520,10 +525,15 @@ def bench_sweep(workers: int = 2, repeats: int = 2) -> dict:
                             f"error: the benchmark sweep on '{label}' ran {result.ran} runs, {result.failed} failed"
                         )
                     best[label] = min(best.get(label, float("inf")), result.wall_time_s)
+                    if label == "one":
+                        one = result.wall_time_s
+                    else:
+                        each[label].append(one / result.wall_time_s)
                     tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
     out = {f"sweep_{label}_wall_s": seconds for label, seconds in best.items()}
-    out["sweep_speedup_pool"] = best["one"] / best["pool"]
-    out["sweep_speedup_dask"] = best["one"] / best["dask"]
+    out["pool_speedup"] = best["one"] / best["pool"]
+    out["dask_speedup"] = best["one"] / best["dask"]
+    out["pool_speedup_each"], out["dask_speedup_each"] = each["pool"], each["dask"]
     out["sweep_tables_identical"] = bool(tables["one"].equals(tables["pool"]) and tables["one"].equals(tables["dask"]))
     return out
 
@@ -638,9 +648,11 @@ def main(argv: list[str] | None = None) -> dict:
         results.update(bench_sweep())
         print(
             f"8-run sweep: 1 worker {results['sweep_one_wall_s']:.1f} s, 2-process pool "
-            f"{results['sweep_pool_wall_s']:.1f} s (x{results['sweep_speedup_pool']:.2f}), Dask LocalCluster "
-            f"{results['sweep_dask_wall_s']:.1f} s (x{results['sweep_speedup_dask']:.2f}); tables identical: "
-            f"{results['sweep_tables_identical']}"
+            f"{results['sweep_pool_wall_s']:.1f} s (x{results['pool_speedup']:.2f}), Dask LocalCluster "
+            f"{results['sweep_dask_wall_s']:.1f} s (x{results['dask_speedup']:.2f}); tables identical: "
+            f"{results['sweep_tables_identical']}; each attempt over the 1-worker run before it: pool "
+            f"{', '.join(f'{x:.2f}' for x in results['pool_speedup_each'])}, Dask "
+            f"{', '.join(f'{x:.2f}' for x in results['dask_speedup_each'])}"
         )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")

@@ -218,7 +218,9 @@ class BlasProbe(Block):
     def metadata(self) -> dict:
         import os
 
-        warm = "controllers.blocks.native" in sys.modules  # loaded by the worker server (cosim.warm)
+        # loaded by the worker server (cosim.warm): the I/O kernels, and the recursion's machine code
+        compiled = sys.modules.get("controllers.dynamics.compiled")
+        warm = "controllers.blocks.native" in sys.modules and bool(compiled and compiled.slotine_li_tick.signatures)
         return {**super().metadata(), "blas": _blas_threads(), "pid": os.getpid(), "warm": warm}
 
 

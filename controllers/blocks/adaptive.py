@@ -420,8 +420,11 @@ class AdaptiveFeedforward(Block):
 
     @classmethod
     def warm(cls) -> None:
-        """Loads the compiled recursion (numba's cache), ahead of a sweep's runs."""
-        _implementation("compiled")
+        """Loads the compiled recursion (numba's cache), ahead of a sweep's runs: a pass on a 2-link
+        tree loads its machine code for the argument types every run uses (a first call does)."""
+        from ..dynamics.tree import random_tree
+
+        _implementation("compiled")(random_tree(2, np.random.default_rng(0), rotors=1))
 
     @cached_property
     def controller(self):
