@@ -17,8 +17,9 @@ its class names in ``output_cache``, values it computed for this firing's
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -99,8 +100,9 @@ class RunContext:
         The master's base step (s).
     dt
         This block's firing interval, ``period * h`` (s).
-    rng
-        A random generator seeded from the study seed and the block's name.
+    seed
+        The block's random generator, or its seed (the study seed and a
+        hash of the block's name, as the master gives it).
     end_run
         ``end_run(reason, reached)`` asks the master to end the run cleanly
         after this tick's updates, e.g. an FMU that ends the simulation on
@@ -112,8 +114,15 @@ class RunContext:
     t0: float
     h: float
     dt: float
-    rng: np.random.Generator
+    seed: np.random.Generator | Sequence[int]
     end_run: Callable[[str, bool], None] | None = None
+
+    @cached_property
+    def rng(self) -> np.random.Generator:
+        """The block's random generator, made at its first use from ``seed`` (``numpy.random``'s
+        import is about 10 ms of a short run's start, and most blocks draw nothing)."""
+        seed = self.seed
+        return np.random.default_rng(seed) if isinstance(seed, list | tuple) else seed
 
 
 class Signals:

@@ -7,7 +7,6 @@ and failed: an FMU error, a non-finite signal, an interrupt: exit 1).
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Iterable
 
 
@@ -100,6 +99,8 @@ def closest(name: str, candidates: Iterable[str], n: int = 3) -> str:
     if not candidates:
         return ""
     folded = {c.lower(): c for c in candidates}
+    import difflib  # only when a name is wrong
+
     near = [folded[m] for m in difflib.get_close_matches(name.lower(), list(folded), n=n, cutoff=0.6)]
     if near:
         return "; did you mean " + " or ".join(f"'{c}'" for c in near) + "?"

@@ -247,7 +247,7 @@ class Master:
                 self.t0,
                 self.h,
                 block.period * self.h,
-                np.random.default_rng([self.seed, zlib.crc32(block.name.encode())]),
+                (self.seed, zlib.crc32(block.name.encode())),  # its generator made at its first use
                 end_run,
             )
             for block in self.built.blocks

@@ -12,7 +12,6 @@ import importlib
 import sys
 from collections.abc import Iterable
 from functools import cache
-from importlib.metadata import entry_points
 from pathlib import Path
 
 from .block import Block
@@ -24,7 +23,15 @@ AUDIT_GROUP = "adaptive_cosim.audits"
 
 @cache
 def _entry_points() -> dict:
-    return {ep.name: ep for ep in entry_points(group=GROUP)}
+    return _group(GROUP)
+
+
+def _group(group: str) -> dict:
+    """An entry-point group by name; importlib.metadata loaded only then (an engine type needs
+    none, and its import is about 20 ms of a short run's start)."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=group)}
 
 
 def _builtin() -> dict[str, type[Block]]:
@@ -121,7 +128,7 @@ def resolve_audit(name: str):
     InputError
         For an unknown name, with the registered names.
     """
-    found = {ep.name: ep for ep in entry_points(group=AUDIT_GROUP)}
+    found = _group(AUDIT_GROUP)
     if name in found:
         return found[name].load()
     if ":" in name:

@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import os
 import platform
+import re
 import signal as signals_os
+import sys
 import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cache
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
@@ -37,15 +39,48 @@ from .study import BlockSpec, CaseConfig, Study, load_study, names_fmu_file
 _PACKAGES = ("adaptive-cosim", "fmpy", "numpy", "scipy", "pyarrow")
 
 
+def _normal(name: str) -> str:
+    """A distribution's name as its ``.dist-info`` folder spells it (PEP 503, with underscores)."""
+    return re.sub(r"[-_.]+", "_", name).lower()
+
+
+def installed_versions() -> dict[str, str]:
+    """Every distribution's version, from the names of the ``NAME-VERSION.dist-info`` folders on
+    ``sys.path``, the first of each name winning (as :mod:`importlib.metadata` finds them).
+
+    A listing of each folder: parsing each package's METADATA, as ``importlib.metadata.version``
+    does, imports the email parser and costs about 30 ms of a short run's start.
+    """
+    found: dict[str, str] = {}
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:  # a zip, a missing folder
+            continue
+        for folder in names:
+            if folder.endswith(".dist-info") and "-" in folder:
+                name, _, version = folder[: -len(".dist-info")].partition("-")
+                found.setdefault(_normal(name), version)
+    return found
+
+
 @cache
 def _versions() -> dict[str, str]:
     versions = {"python": platform.python_version()}
+    found = installed_versions()
     for name in _PACKAGES:
-        try:
-            versions[name] = importlib_metadata.version(name)
-        except importlib_metadata.PackageNotFoundError:
-            versions[name] = "not installed"
+        versions[name] = found.get(_normal(name)) or _metadata_version(name)
     return versions
+
+
+def _metadata_version(name: str) -> str:
+    """The version importlib.metadata finds (an egg, a layout without a dist-info folder)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def package_versions() -> dict[str, str]:

@@ -318,3 +318,31 @@ def test_the_loop_time_is_the_ticks_alone():
     end = Master(d, 1e-3).run(0.1)
     whole = time.perf_counter() - start
     assert whole > 0.2 and 0.0 < end.loop_s < whole - 0.19
+
+
+class _Draws(Block):
+    """Draws three numbers from its run's generator at each reset."""
+
+    outputs = (Port("y"),)
+
+    def reset(self, ctx) -> None:
+        self.drawn = ctx.rng.random(3)
+
+
+def test_each_block_draws_from_its_own_stream_of_the_study_seed_and_its_name():
+    """``ctx.rng`` is ``default_rng([seed, crc32(name)])``, made at its first use: adding a block or
+    renaming another leaves a block's numbers as they were, and another seed changes them."""
+    import zlib
+
+    def drawn(seed: int, names: list[str]) -> dict[str, np.ndarray]:
+        d = Diagram()
+        blocks = [d.add(_Draws(name)) for name in names]
+        Master(d, 0.1, seed=seed).run(0.1)
+        return {b.name: b.drawn for b in blocks}
+
+    alone, with_others = drawn(7, ["a"]), drawn(7, ["z", "a", "b"])
+    assert np.array_equal(alone["a"], with_others["a"])
+    assert np.array_equal(alone["a"], np.random.default_rng([7, zlib.crc32(b"a")]).random(3))
+    assert not np.array_equal(with_others["a"], with_others["b"]) and not np.array_equal(
+        alone["a"], drawn(8, ["a"])["a"]
+    )

@@ -53,3 +53,22 @@ def test_the_only_case_and_a_missing_case(msd_result):
     with pytest.raises(KeyError, match="no case 'pdd'"):
         msd_result.case("pdd")
     assert msd_result.case("pd").status == "ok"
+
+
+def test_the_versions_a_result_records_are_those_importlib_metadata_finds():
+    """Read from the dist-info folders' names (no METADATA parsed): for every installed distribution
+    with such a folder, the version importlib.metadata gives, the first on sys.path winning."""
+    from importlib import metadata
+
+    from cosim.runner import _normal, installed_versions, package_versions
+
+    found = installed_versions()
+    dists = [d for d in metadata.distributions() if str(getattr(d, "_path", "")).endswith(".dist-info")]
+    assert len(dists) > 20
+    for dist in dists:
+        name = dist.metadata["Name"]
+        assert found[_normal(name)] == metadata.version(name), name
+    versions = package_versions()
+    assert versions["numpy"] == metadata.version("numpy") and versions["adaptive-cosim"] == metadata.version(
+        "adaptive-cosim"
+    )
