@@ -36,17 +36,15 @@ import shutil
 import subprocess
 import tempfile
 import tomllib
+import uuid
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from .cache import fmu_cache_dir
 from .errors import BuildError, closest
 from .schema import check_table, key
-
-if TYPE_CHECKING:
-    import xml.etree.ElementTree as ET
 
 BUILDER_VERSION = "6"  # 2: power-port annotations; 3: [model] constants allow-list, one sub-step setting;
 # 4: a model may end the simulation (cm_request_termination: fmi2Discard + fmi2Terminated, terminateSimulation);
@@ -585,8 +583,6 @@ def _text_variable(table: dict, path: Path, where: str) -> VariableSpec:
 
 
 def _guid(digest: str) -> str:
-    import uuid  # here and ElementTree below: only a build needs them (a run's start-up does not)
-
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "adaptive-cosim:" + digest)) + "}"
 
 
@@ -733,8 +729,6 @@ def _indexed(scalars):
 
 def model_description(spec: PlantSpec, fmi_version: int, guid: str, source_files: list[str]) -> str:
     """The ``modelDescription.xml`` of a plant for FMI 2.0 or 3.0."""
-    import xml.etree.ElementTree as ET
-
     scalars = spec.scalars()
     units = sorted({var.unit for _, _, var in scalars if var.unit})
     if fmi_version == 2:
@@ -873,8 +867,6 @@ _INTERFACE_ELEMENTS = {
 
 def _interface_elements(root: ET.Element, spec: PlantSpec, fmi_version: int, source_files: list[str]) -> None:
     """The ``ModelExchange`` and ``CoSimulation`` elements the plant offers, in the schemas' order."""
-    import xml.etree.ElementTree as ET
-
     table = _INTERFACE_ELEMENTS[fmi_version]
     for interface in ("model_exchange", "co_simulation"):
         if interface not in spec.interfaces:
