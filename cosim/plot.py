@@ -211,6 +211,8 @@ def ticks(lo: float, hi: float, log: bool, most: int = 6) -> tuple[list[float], 
     """Tick positions in ``[lo, hi]`` and their labels: nice numbers, or powers of ten ("1e-10")."""
     if log:
         first, last = math.ceil(math.log10(lo) - 1e-9), math.floor(math.log10(hi) + 1e-9)
+        if last < first:  # no power of ten inside: nice numbers, on the log scale
+            return ticks(lo, hi, False, most)
         every = max(1, math.ceil((last - first + 1) / most))
         powers = list(range(first, last + 1, every))
         return [10.0**p for p in powers], [f"1e{p:+03d}".replace("+", "") for p in powers]

@@ -129,3 +129,14 @@ def test_png_and_pdf_draw_the_same_figure_through_matplotlib(tmp_path):
     assert int.from_bytes(png[16:20], "big") == int(root.get("width")) == 720
     assert int.from_bytes(png[20:24], "big") == int(root.get("height"))
     assert (tmp_path / "f.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_a_log_axis_within_one_decade_still_has_labelled_ticks_in_place():
+    t = np.linspace(0, 1, 50)
+    root = _svg(plot.Plot("", [[plot.Axes(lines=[plot.Line(t, 2.0 + 3.0 * t)], log=True)]]))
+    ticks = _ticks(root, "end")
+    values = np.array([float(text) for _, _, text in ticks])
+    assert len(values) >= 3 and np.all(np.diff(values) > 0) and 2.0 <= values[0] and values[-1] <= 5.0
+    pixels = np.array([y for _, y, _ in ticks])
+    fit = np.polyfit(np.log10(values), pixels, 1)  # the labels sit where the log scale puts them
+    assert np.allclose(np.polyval(fit, np.log10(values)), pixels, atol=0.1)
