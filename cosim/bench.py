@@ -28,7 +28,8 @@
   form) and at the reference (5 sub-steps, the loop's lag integrated), in
   alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick
   (``fig5_tick_us``: the two cases' ticks alone, their set-up excluded) over
-  the default's;
+  the default's bare step timed beside each of its repeats
+  (``fig5_plant_step_us``, best of three as the tick);
 - ``plant_accuracy_*``: Figure 5 on the unquantized loop at the default
   integration against the reference at half its step: the largest relative
   metric difference, the motor angles' largest difference in resolver
@@ -354,8 +355,13 @@ def bench_wam_libcosim(ticks: int, repeats: int = 5) -> dict | None:
     return {"master_fmi2_tick_us": master * 1e6, "libcosim_step_us": peer * 1e6, "ratio_vs_libcosim": master / peer}
 
 
-def bench_fig5() -> dict:
-    """Real-time factor of the Figure-5 study's P.D. and adaptive cases, and a profile of an adaptive tick."""
+def bench_fig5(fmu: Path, ticks: int) -> dict:
+    """Real-time factor of the Figure-5 study's P.D. and adaptive cases, and a profile of an adaptive tick.
+
+    The plant FMU's bare step (``fmu``, ``ticks`` steps) is timed beside each repeat of the cases'
+    ticks, so that both sides of ``fig5_tick_over_plant_step`` see the same moments of the host (whose
+    speed swings by up to 2x within seconds here).
+    """
     import tempfile
 
     from .runner import run_study
@@ -372,7 +378,12 @@ def bench_fig5() -> dict:
         # The ticks' wall time, best of three per case (the plant's step beside it is a best of 7),
         # the fused loop and every block from Python in alternation.
         best = {"fused": {}, "python": {}}
+        bare, close = plant_step_run(fmu, {}, ticks)
+        bare_best = float("inf")
         for repeat in range(3):
+            started = time.perf_counter()
+            bare()
+            bare_best = min(bare_best, (time.perf_counter() - started) / ticks)
             for mode, fused in (("fused", None), ("python", False)):
                 again = result if repeat == 0 and mode == "fused" else None
                 if again is None:
@@ -380,6 +391,7 @@ def bench_fig5() -> dict:
                     again = run_study(study, folder, ["pd", "adaptive"], False, False, fused=fused)
                 for name, case in again.cases.items():
                     best[mode][name] = min(best[mode].get(name, float("inf")), case.loop_time_s)
+        close()
         profiled = run_study(
             study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False, profile=True
         )
@@ -395,6 +407,7 @@ def bench_fig5() -> dict:
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
         "fig5_tick_us": ticks_wall / (simulated / WAM_STEP) * 1e6,
+        "fig5_plant_step_us": bare_best * 1e6,
         "fig5_energy_residual_J": max(abs(c.metrics["energy_residual"]) for c in cases.values()),
         "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),
     }
@@ -577,7 +590,7 @@ def main(argv: list[str] | None = None) -> dict:
     fmu = build_fmu(shipped_plants() / "wam4", 3)
     master, fmpy_step = bench_wam(fmu, args.ticks)
     results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
-    results.update(bench_fig5())
+    results.update(bench_fig5(fmu, args.ticks))
     print(
         f"WAM plant FMU alone, per 0.25 ms step (best of 7 x {args.ticks} steps, alternating; every output recorded):"
     )
@@ -605,14 +618,15 @@ def main(argv: list[str] | None = None) -> dict:
     print("Where an adaptive-case tick goes in the Python loop (the profile times each call from Python):")
     print(profile_table(results["fig5_profile_us_per_tick"]))
     results.update(bench_plant_step(fmu, args.ticks))
-    results["fig5_tick_over_plant_step"] = results["fig5_tick_us"] / results["plant_step_us"]
+    results["fig5_tick_over_plant_step"] = results["fig5_tick_us"] / results["fig5_plant_step_us"]
     print(
         f"The plant's bare doStep per 0.25 ms (best of 7 x {args.ticks}, alternating): default integration "
         f"{results['plant_step_us']:.2f} us, the 5-sub-step RK4 reference {results['plant_step_reference_us']:.2f} "
         f"us; plant_step_ratio_vs_reference = {results['plant_step_ratio_vs_reference']:.3f}"
     )
     print(
-        f"Figure-5 tick {results['fig5_tick_us']:.2f} us; fig5_tick_over_plant_step = "
+        f"Figure-5 tick {results['fig5_tick_us']:.2f} us over the bare step timed beside it "
+        f"{results['fig5_plant_step_us']:.2f} us; fig5_tick_over_plant_step = "
         f"{results['fig5_tick_over_plant_step']:.2f}"
     )
     results.update(bench_plant_accuracy())

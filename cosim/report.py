@@ -282,7 +282,7 @@ def _audit_section(result: StudyResult, logs: dict[str, Log], plots: Path, suffi
             if case in logs and name in specs:
                 path = plots / f"audit_{case}_{name}{suffix}"
                 if _audit_plot(case, name, v, audit_spec(name, specs[name]), logs[case], path):
-                    images.append(_image(f"{case} {name}", path.relative_to(result.out_dir).as_posix()))
+                    images.append(image_link(f"{case} {name}", path.relative_to(result.out_dir).as_posix()))
     return lines + [""] + images
 
 
@@ -301,7 +301,7 @@ def _file_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]+", "_", text).strip("_")
 
 
-def _image(alt: str, relative: str) -> str:
+def image_link(alt: str, relative: str) -> str:
     """The Markdown of a plot: an image, or a link for a PDF (which a page does not show inline)."""
     return f"[{alt} (PDF)]({relative})" if relative.endswith(".pdf") else f"![{alt}]({relative})"
 
@@ -353,7 +353,7 @@ def write_report(study: Study, result: StudyResult) -> Path:
             definition = f"{'.'.join(comp.left)} {comp.op} {'.'.join(comp.right)}"
             lines.append(f"| {comp.name} | {definition} | {_fmt(result.comparisons.get(comp.name))} |")
     lines += _wiring_section(logs)
-    lines += ["", "## Signals", ""] + [_image(s, p) for s, p in images]
+    lines += ["", "## Signals", ""] + [image_link(s, p) for s, p in images]
     lines += _audit_section(result, logs, plots, suffix)
     lines += ["", "## Versions", "", "```", json.dumps(dict(result.versions), indent=1), "```", ""]
     if study.report_format == "md":

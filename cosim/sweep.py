@@ -561,6 +561,7 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
     Figures as in the run report (:mod:`cosim.plot`), in the study's ``report.images`` format.
     """
     from . import plot
+    from .report import image_link
 
     # A run whose audits were not as expected still ran: its metrics are plotted, and it is listed.
     done = ("ok", "audit_failed")
@@ -623,7 +624,7 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
                 grid[0].append(ax)
             file = plots / f"{name}_vs_{key.replace('.', '_')}.{sweep.images}"
             plot.Plot("", grid, width=3.2 * width + 1, axis_height=2.0, left=0.75).save(file)
-            lines += [f"![{name} against {key}](plots/{file.name})", ""]
+            lines += [image_link(f"{name} against {key}", f"plots/{file.name}"), ""]
     report = out / f"{TABLE_NAME}.md"
     report.write_text("\n".join(lines) + "\n")
     return report

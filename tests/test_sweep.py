@@ -259,3 +259,22 @@ def test_pool_workers_run_with_one_blas_thread_and_the_parent_environment_is_lef
     probes = [load_log(log).metadata["blocks"]["probe"] for log in (tmp_path / "pool" / "runs").glob("*/pd/log")]
     assert len(probes) == 3 and all(p["blas"] == 1 and p["pid"] != os.getpid() and p["warm"] for p in probes)
     assert _blas_threads() == (os.cpu_count() or 1)  # this process: OpenBLAS's own default, left alone
+
+
+def test_the_sweep_report_draws_its_figures_in_the_studys_image_format(tmp_path):
+    """SVG by default; ``report.images = "pdf"``: PDFs, linked (a page shows no PDF inline)."""
+    from cosim.sweep import write_report
+
+    path = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 2.0]', extra='[report]\nimages = "pdf"\n')
+    result = run_sweep(load_sweep(path), tmp_path / "out")
+    assert sorted({p.suffix for p in (tmp_path / "out" / "plots").iterdir()}) == [".pdf"]
+    text = (tmp_path / "out" / "sweep.md").read_text()
+    assert "](plots/tracking_rms_vs_plant_parameters_m.pdf)" in text and "![" not in text
+    assert (tmp_path / "out" / "plots" / "tracking_rms_vs_plant_parameters_m.pdf").read_bytes()[:5] == b"%PDF-"
+    default = load_sweep(_study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 2.0]', "svg.toml"))
+    (tmp_path / "svg").mkdir()
+    write_report(default, result.rows, tmp_path / "svg")
+    assert (
+        "![tracking_rms against plant.parameters.m](plots/tracking_rms_vs_plant_parameters_m.svg)"
+        in (tmp_path / "svg" / "sweep.md").read_text()
+    )
