@@ -3,7 +3,7 @@
 A local sweep's workers fork from multiprocessing's "forkserver", a server
 process that lives as long as the sweeping process. Imported there (its
 preload), this module loads what every run would otherwise load again in
-each worker: the engine, Arrow, and every registered block type with what
+each worker: the engine, Arrow, FMPy, and every registered block type with what
 its first run loads (:meth:`cosim.block.Block.warm`: numba's cached
 kernels, the compiled recursion). A worker forked afterwards has all of it
 in memory. The server is started with one BLAS thread (``cosim.sweep``), as
@@ -20,7 +20,8 @@ logger = logging.getLogger("cosim.warm")
 
 def warm_up() -> None:
     """Import the engine and every registered block type's module, and warm each type."""
-    engine = ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep")
+    engine = ("numpy", "pyarrow", "pyarrow.parquet", "cosim.runner", "cosim.sweep", "cosim.tomlw")
+    engine += ("fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.model_description", "fmpy.validation")  # an FMU: 0.1 s
     for module in engine:
         importlib.import_module(module)
     from .registry import available, resolve
