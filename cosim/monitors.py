@@ -167,7 +167,6 @@ class AuditMonitor(Block):
         self._floats[0] = 0.0
         self._state[:] = 0.0
         self._next[:] = 0.0
-        self._h = ctx.h
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         self._output_c(t, *self._pointers)

@@ -26,6 +26,13 @@ import numpy as np
 
 # matplotlib's default cycle (tab10), so that an SVG and a PNG of a report colour their cases alike
 CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+
+def colour(index: int) -> str:
+    """The index-th colour of the cycle (a case's, a curve's)."""
+    return CYCLE[index % len(CYCLE)]
+
+
 BLACK, RED, GREEN, ORANGE, GREY = "#000000", "#ff0000", "#008000", "#ffa500", "#999999"
 DASHES = {"-": None, "--": (3.7, 1.6), ":": (1.0, 1.65), "-.": (6.4, 1.6, 1.0, 1.6)}  # matplotlib's, x width
 PX = 90.0  # pixels per inch of an SVG (and the PNGs' dpi)
@@ -110,11 +117,14 @@ class Axes:
         items = [*self.lines, *self.levels, *self.bands]
         return [(item.label, item) for item in items if item.label] if self.legend else []
 
+    def legend_height(self) -> float:
+        """Inches its legend takes above it (rows of up to :data:`LEGEND_COLUMNS` entries)."""
+        entries = len(self.legend_entries())
+        return LEGEND_ROW * -(-entries // LEGEND_COLUMNS) + 0.05 if entries else 0.0
+
     def above(self) -> float:
         """Inches its title and legend take above it."""
-        entries = len(self.legend_entries())
-        legend = LEGEND_ROW * -(-entries // LEGEND_COLUMNS) + 0.05 if entries else 0.0
-        return legend + (TITLE_ROW if self.title else 0.0)
+        return self.legend_height() + (TITLE_ROW if self.title else 0.0)
 
 
 @dataclass
@@ -144,14 +154,14 @@ class Plot:
         """The figure's height and each axes' box: margins fixed in inches, titles and legends above."""
         cols = max(len(row) for row in self.grid)
         above = [max(ax.above() for ax in row) for row in self.grid]
-        right, bottom, gap = 0.2, 0.5, 0.15
-        column = (self.width - cols * self.left - right - (cols - 1) * 0.15) / cols
+        right, bottom, gap = 0.2, 0.5, 0.15  # gap: between rows, and between a column and the next's labels
+        column = (self.width - cols * self.left - right - (cols - 1) * gap) / cols
         top = (0.35 if self.title else 0.1) + above[0]
         y, boxes = top, []
         for r, row in enumerate(self.grid):
             if r:
                 y += gap + above[r]
-            boxes.append([Box(self.left + c * (column + self.left + 0.15), y, column, self.axis_height)
+            boxes.append([Box(self.left + c * (column + self.left + gap), y, column, self.axis_height)
                           for c in range(len(row))])  # fmt: skip
             y += self.axis_height
         return y + bottom, boxes
@@ -375,8 +385,7 @@ def _axes_svg(ax: Axes, box: Box, limits: tuple, key: str, bottom_row: bool) -> 
         out.append(_text(x, y0 + h / 2, ax.ylabel, FONT, "middle", turn))
     entries = ax.legend_entries()
     if ax.title:
-        lift = (LEGEND_ROW * -(-len(entries) // LEGEND_COLUMNS) + 0.05 if entries else 0.0) * PX
-        out.append(_text(x0, y0 - lift - 5, ax.title, FONT))
+        out.append(_text(x0, y0 - ax.legend_height() * PX - 5, ax.title, FONT))
     if entries:
         out += _legend_svg(entries, x0 + w, y0)
     return out
@@ -448,8 +457,8 @@ def _save_matplotlib(plot: Plot, path: Path, dpi: float = PX) -> None:
             mpl.grid(True, alpha=0.3)
             entries = ax.legend_entries()
             if ax.title:
-                lift = LEGEND_ROW * -(-len(entries) // LEGEND_COLUMNS) + 0.05 if entries else 0.0
-                fig.text(rect[0], 1 - (box.top - lift - 0.05) / height, ax.title, ha="left", va="bottom")
+                above = box.top - ax.legend_height() - 0.05
+                fig.text(rect[0], 1 - above / height, ax.title, ha="left", va="bottom")
             if entries:
                 handles, labels = mpl.get_legend_handles_labels()
                 mpl.legend(handles, labels, loc="lower right", bbox_to_anchor=(1.0, 1.0),

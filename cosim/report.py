@@ -83,15 +83,10 @@ def _path_plot(pair: tuple[str, str], logs: dict[str, Log], units: dict[str, str
     for c, case in enumerate(cases):
         x, y = _element(logs[case], pair[0]), _element(logs[case], pair[1])
         (xu, xf), (yu, yf) = _display(x[1], units), _display(y[1], units)
-        ax.lines.append(plot.Line(xf * x[0], yf * y[0], case, _colour(c), series=False))
+        ax.lines.append(plot.Line(xf * x[0], yf * y[0], case, plot.colour(c), series=False))
         ax.xlabel, ax.ylabel = f"{pair[0]} ({xu})", f"{pair[1]} ({yu})"
     plot.Plot(f"{pair[1]} against {pair[0]}", [[ax]], width=6.0, axis_height=5.0).save(path)
     return True
-
-
-def _colour(index: int) -> str:
-    """A case's colour: the index-th of the cycle."""
-    return plot.CYCLE[index % len(plot.CYCLE)]
 
 
 def _series(log: Log, signal: str) -> tuple[list[tuple[np.ndarray, np.ndarray]], str] | None:
@@ -162,7 +157,7 @@ def _draw(
             name = f"{case}: {label}" if len(lines) > 1 else f"case {case}"
             for i, (t, values) in enumerate(series[0][:n]):
                 style = styles[s % len(styles)]
-                rows[i].lines.append(plot.Line(t, factor * values, name if i == 0 else None, _colour(c), style))
+                rows[i].lines.append(plot.Line(t, factor * values, name if i == 0 else None, plot.colour(c), style))
     if bounds is not None:
         for i, ax in enumerate(rows):
             for sign in (1.0, -1.0):
@@ -230,7 +225,7 @@ def _audit_plot(case: str, name: str, verdict: Verdict, spec: AuditSpec, log: Lo
     rise = verdict.detail.get("largest_rise_window")
     top = plot.Axes(ylabel="J")
     bottom = plot.Axes(ylabel="J", xlabel="t (s)", log=True)
-    top.lines = [plot.Line(t, y, label, _colour(i), width=1.5) for i, (t, y, label) in enumerate(curves[0])]
+    top.lines = [plot.Line(t, y, label, plot.colour(i), width=1.5) for i, (t, y, label) in enumerate(curves[0])]
     if rise is not None and verdict.detail.get("largest_rise_J", 0.0) > 0:
         label = f"largest rise of V, {verdict.detail['largest_rise_J']:.3g} J"
         top.bands.append(plot.Band(*rise, "x", plot.GREY, 0.3, label))

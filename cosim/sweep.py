@@ -616,8 +616,7 @@ def write_report(sweep: Sweep, rows: dict[int, SweepRow], out: Path) -> Path:
                 for c, (case, pts) in enumerate(series.items()):
                     xs = np.array([x for x, _ in pts], dtype=float)
                     ys = np.array([np.atleast_1d(v)[j] if np.size(v) > j else np.nan for _, v in pts], dtype=float)
-                    colour = plot.CYCLE[c % len(plot.CYCLE)]
-                    ax.lines.append(plot.Line(xs, ys, case, colour, markers=True, series=False))
+                    ax.lines.append(plot.Line(xs, ys, case, plot.colour(c), markers=True, series=False))
                 shown = np.concatenate([line.y[np.isfinite(line.y)] for line in ax.lines])
                 # errors that span decades: a linear axis hides the small ones
                 ax.log = bool(shown.size and shown.min() > 0 and shown.max() > 100 * shown.min())

@@ -629,7 +629,7 @@ def test_the_storage_balance_fails_on_a_plant_whose_ground_truth_does_not_hang_t
     ground truth it is built on: the same log with the plant's accelerations 2 % off (as a plant whose
     qdd output lagged or was mis-scaled would report them) no longer closes; and with a Lambda the loop
     did not run with, eq. 35's check fails."""
-    import pyarrow as pa
+    import pyarrow.compute as pc
 
     from controllers.audits import slotine_li_storage
     from cosim.recorder import Log
@@ -642,7 +642,7 @@ def test_the_storage_balance_fails_on_a_plant_whose_ground_truth_does_not_hang_t
     table = log.table()
     for i in range(4):
         column = f"plant.qdd[{i}]"
-        table = table.set_column(table.column_names.index(column), column, pa.compute.multiply(table[column], 1.02))
+        table = table.set_column(table.column_names.index(column), column, pc.multiply(table[column], 1.02))
     skewed = slotine_li_storage(Log(table, log.metadata), "lyapunov", spec)
     assert not skewed.checks[0].passed, skewed.describe()
     stale = json.loads(json.dumps(log.metadata))
