@@ -54,6 +54,7 @@ the logging rate cannot change a verdict. Audit kinds:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 import typing
@@ -341,6 +342,12 @@ def _expectation(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
     return {"expect": expect, "reason": reason}
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """A spec class's field types (``typing.get_type_hints`` evaluates every annotation: 0.5 ms)."""
+    return typing.get_type_hints(cls)
+
+
 def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
     """An audit's table (from a study or a log's metadata) as its kind's spec.
 
@@ -369,7 +376,7 @@ def audit_spec(name: str, table: Mapping[str, Any]) -> AuditSpec:
         options = {k: table[k] for k in given if k != "type" and k not in _COMMON_KEYS}
         return StorageAudit(type=table["type"], options=options, given=given, **expectation)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("given", *_COMMON_KEYS)}
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     for key in given:
         if key in _COMMON_KEYS:
             continue
@@ -412,27 +419,29 @@ def worst_drawdown(t: np.ndarray, x: np.ndarray) -> tuple[float, tuple[float, fl
     return float(fall[end]), (float(t[start]), float(t[end]))
 
 
-def _monitored(log: Log, name: str, port: str) -> np.ndarray:
-    """A monitor output of audit ``name`` along the log (its last row is the run's figure)."""
-    signal = monitored_signal(name, port)
-    if signal not in log:
-        raise StudyError(
-            f"audits.{name}: the log has no '{signal}' (the audit's on-line monitor): it was recorded "
-            "by an earlier version; run the study again to audit it"
-        )
-    return log[signal].reshape(len(log), -1)[:, 0]
+def _monitored(log: Log, name: str, *ports: str) -> list[float]:
+    """Audit ``name``'s on-line monitor figures at the run's end (its last row: the run's figures),
+    read together from the log's last part, however long the run was."""
+    signals = [monitored_signal(name, port) for port in ports]
+    for signal in signals:
+        if signal not in log:
+            raise StudyError(
+                f"audits.{name}: the log has no '{signal}' (the audit's on-line monitor): it was recorded "
+                "by an earlier version; run the study again to audit it"
+            )
+    ends = log.last(signals)
+    return [float(ends[signal][0]) for signal in signals]
 
 
 def energy_balance(log: Log, name: str, spec: EnergyBalanceAudit) -> Verdict:
     """Stored-energy change against supplied work minus dissipation, from its monitor."""
-    worst, scale = _monitored(log, name, "worst")[-1], _monitored(log, name, "scale")[-1]
-    at = float(_monitored(log, name, "worst_time")[-1])
-    checks = [Check("of the energies' largest change", float(worst), float(spec.tolerance), max(float(scale), 1e-12))]
-    detail: dict[str, Any] = {"residual_end_J": float(_monitored(log, name, "residual")[-1])}
-    if _recomputes(spec) is not None:
-        gap = float(_monitored(log, name, "work_gap")[-1])
+    ports = ("worst", "scale", "worst_time", "residual") + (("work_gap",) if _recomputes(spec) else ())
+    worst, scale, at, residual, *gap = _monitored(log, name, *ports)
+    checks = [Check("of the energies' largest change", worst, float(spec.tolerance), max(scale, 1e-12))]
+    detail: dict[str, Any] = {"residual_end_J": residual}
+    if gap:
         what = "of it: W against the work recomputed from effort and " + _recomputes(spec)
-        checks.append(Check(what, gap, float(spec.recompute_tolerance), checks[0].scale))
+        checks.append(Check(what, gap[0], float(spec.recompute_tolerance), checks[0].scale))
     return Verdict(name, "energy_balance", tuple(checks), (at, at), spec.expect, spec.reason, detail)
 
 
@@ -445,32 +454,22 @@ def _recomputes(spec: EnergyBalanceAudit) -> str | None:
 
 def passivity(log: Log, name: str, spec: PassivityAudit) -> Verdict:
     """The largest fall of a port's implied dissipation, from its monitor."""
-    fall = float(_monitored(log, name, "drawdown")[-1])
-    scale = max(float(_monitored(log, name, "scale")[-1]), 1e-12)
-    window = (float(_monitored(log, name, "window_start")[-1]), float(_monitored(log, name, "window_end")[-1]))
+    ports = ("drawdown", "scale", "window_start", "window_end", "supplied", "dissipation")
+    fall, scale, start, end, supplied, dissipation = _monitored(log, name, *ports)
     effort, flow = spec.effort, spec.flow
     if spec.bond is not None:  # a power port a block declared: the log's metadata has its signals
         effort, flow = bond_signals(name, spec.bond, log.metadata.get("bonds", {}))
-    detail = {
-        "effort": effort,
-        "flow": flow,
-        "supplied_end_J": float(_monitored(log, name, "supplied")[-1]),
-        "dissipation_end_J": float(_monitored(log, name, "dissipation")[-1]),
-    }
+    detail = {"effort": effort, "flow": flow, "supplied_end_J": supplied, "dissipation_end_J": dissipation}
     what = "through the port" if spec.stored is None else "through the port or its storage"
-    check = Check(what, fall, float(spec.tolerance), scale)
-    return Verdict(name, "passivity", (check,), window, spec.expect, spec.reason, detail)
+    check = Check(what, fall, float(spec.tolerance), max(scale, 1e-12))
+    return Verdict(name, "passivity", (check,), (start, end), spec.expect, spec.reason, detail)
 
 
 def interface(log: Log, name: str, spec: InterfaceAudit) -> Verdict:
     """The hold's injected energy against a correct hold's first-order term, from its monitor."""
-    injected = float(_monitored(log, name, "injected")[-1])
-    first = float(_monitored(log, name, "first_order")[-1])
-    magnitude = max(float(_monitored(log, name, "first_order_abs")[-1]), 1e-12)
-    work = float(_monitored(log, name, "received")[-1])
-    departure = float(_monitored(log, name, "departure")[-1])
-    at = float(_monitored(log, name, "departure_time")[-1])  # when the departure peaked
-    check = Check("of a correct hold's first-order injection", departure, float(spec.tolerance), magnitude)
+    ports = ("injected", "first_order", "first_order_abs", "received", "departure", "departure_time")
+    injected, first, magnitude, work, departure, at = _monitored(log, name, *ports)  # at: when it peaked
+    check = Check("of a correct hold's first-order injection", departure, float(spec.tolerance), max(magnitude, 1e-12))
     detail = {
         "injected_J": injected,
         "first_order_J": first,

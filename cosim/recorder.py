@@ -205,12 +205,13 @@ class Recorder:
         if self._row == self.chunk_rows:
             self.flush()
 
-    def flush(self) -> None:
+    def flush(self, last: bool = False) -> None:
         """Hand the rows sampled since the last flush to the writer thread, as one part file.
 
         Arrow encodes and writes the part with the GIL released, so the run
         goes on on another core while it is written; sampling continues into
-        the other of two chunk buffers. Parts are written in order, each
+        the other of two chunk buffers (none is made for the ``last`` part,
+        after which nothing is sampled). Parts are written in order, each
         under a hidden name and then renamed, so a reader never sees half a part.
         """
         if self._row == 0 or self._failed:  # after a failed write no later part: a log with a hole misleads
@@ -224,6 +225,10 @@ class Recorder:
             if self._writer is None:
                 self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-recorder")
             self._writing = self._writer.submit(self._write, chunk, n, part)
+            self._part += 1
+            self._row = 0
+            if last:
+                return
             if self._spare is None:
                 self._spare = (
                     np.empty_like(self._ticks),
@@ -234,8 +239,6 @@ class Recorder:
             self._ticks, self._times, self._values, self._texts = self._spare
             self._rows = list(self._values)
             self._spare = chunk
-            self._part += 1
-            self._row = 0
 
     def _write(self, chunk: tuple, n: int, final: Path) -> int:
         import pyarrow as pa
@@ -301,7 +304,7 @@ class Recorder:
         if not self.closed:
             self.closed = True
             try:
-                self.flush()
+                self.flush(last=True)
                 self._wait()
                 self._manifest["complete"] = True
                 write_manifest(self.folder, self._manifest)
@@ -329,6 +332,7 @@ class LogParts:
     def __init__(self, folder: Path, parts: list[Path], footers: list | None = None):
         self.folder, self.parts = folder, parts
         self._footers = footers if footers is not None else [self._footer(part) for part in parts]
+        self._schema = None  # the first part's Arrow schema, made once (0.1 ms a read otherwise)
 
     def _footer(self, part: Path):
         import pyarrow as pa
@@ -337,9 +341,10 @@ class LogParts:
         try:
             return pq.read_metadata(part)
         except (pa.ArrowInvalid, OSError) as exc:
-            raise LogDamaged(
-                f"{self.folder}: log part {part.name} cannot be read ({exc}): truncated or damaged"
-            ) from None
+            raise self._unreadable(part, exc) from None
+
+    def _unreadable(self, part: Path, exc: Exception) -> LogDamaged:
+        return LogDamaged(f"{self.folder}: log part {part.name} cannot be read ({exc}): truncated or damaged")
 
     @property
     def schemas(self) -> list:
@@ -368,7 +373,9 @@ class LogParts:
         import pyarrow as pa
 
         tables = self.tables(names)
-        schema = self._footers[0].schema.to_arrow_schema()
+        if self._schema is None:
+            self._schema = self._footers[0].schema.to_arrow_schema()
+        schema = self._schema
         return {
             name: pa.chunked_array([c for t in tables for c in t.column(name).chunks], type=schema.field(name).type)
             for name in names
@@ -381,6 +388,19 @@ class LogParts:
     def split(self) -> list[LogParts]:
         """One LogParts per part, in order (their footers shared, not read again)."""
         return [LogParts(self.folder, [p], [f]) for p, f in zip(self.parts, self._footers, strict=True)]
+
+    def last_part(self) -> LogParts:
+        """The last part that holds rows, alone (the footers say which: nothing is read).
+
+        Raises
+        ------
+        ValueError
+            If no part holds a row.
+        """
+        for part, footer in zip(reversed(self.parts), reversed(self._footers), strict=True):
+            if footer.num_rows:
+                return LogParts(self.folder, [part], [footer])
+        raise ValueError(f"{self.folder}: the log holds no rows")
 
     def read(self):
         """The whole log as one Arrow table."""
@@ -424,7 +444,32 @@ class Log:
 
     def __getitem__(self, signal: str) -> np.ndarray:
         self._check_recorded([signal])
-        return self._from(self._table, signal)
+        return self._from(self._table, [signal])[signal]
+
+    def read(self, signals: list[str]) -> dict[str, np.ndarray]:
+        """Several signals at once, as ``log[signal]`` gives each: one read of each part for all of them."""
+        self._check_recorded(signals)
+        return self._from(self._table, signals)
+
+    def last(self, signals: list[str]) -> dict[str, np.ndarray]:
+        """Each signal's last row (an array of its size), read from the log's last part alone.
+
+        What an audit's verdict needs of its on-line monitor: the figures at the run's end, which
+        cost one part's columns however long the run was.
+
+        Raises
+        ------
+        ValueError
+            If the log holds no rows.
+        """
+        self._check_recorded(signals)
+        source = self._table
+        if isinstance(source, LogParts):
+            source = source.last_part()
+        elif source.num_rows == 0:
+            raise ValueError("the log holds no rows")
+        rows = source.rows if isinstance(source, LogParts) else source.num_rows
+        return {signal: values.reshape(rows, -1)[-1] for signal, values in self._from(source, signals).items()}
 
     def chunks(self, signals: list[str]):
         """The signals part by part: ``(first_row, {signal: rows x size array})`` in row order.
@@ -437,7 +482,7 @@ class Log:
         first = 0
         for piece in pieces:
             rows = piece.rows if isinstance(piece, LogParts) else piece.num_rows
-            yield first, {signal: self._from(piece, signal).reshape(rows, -1) for signal in signals}
+            yield first, {signal: values.reshape(rows, -1) for signal, values in self._from(piece, signals).items()}
             first += rows
 
     def _check_recorded(self, signals: list[str]) -> None:
@@ -445,15 +490,19 @@ class Log:
             if signal not in self.layout:
                 raise KeyError(f"signal '{signal}' was not recorded" + closest(signal, self.layout))
 
-    def _from(self, source: Any, signal: str) -> np.ndarray:
-        """A signal's values from a Table or LogParts: a vector's columns in one read of each part."""
-        columns = self.layout[signal]["columns"]
+    def _from(self, source: Any, signals: list[str]) -> dict[str, np.ndarray]:
+        """Signals' values from a Table or LogParts: every column of them in one read of each part."""
+        wanted = list(dict.fromkeys(c for signal in signals for c in self.layout[signal]["columns"]))
         if isinstance(source, LogParts):
-            arrays = source.columns(columns)
-            values = [self._numpy(arrays[c]) for c in columns]
+            arrays = source.columns(wanted)
+            columns = {c: self._numpy(arrays[c]) for c in wanted}
         else:
-            values = [self._numpy(source.column(c)) for c in columns]
-        return values[0] if len(columns) == 1 else np.column_stack(values)
+            columns = {c: self._numpy(source.column(c)) for c in wanted}
+        out = {}
+        for signal in signals:
+            values = [columns[c] for c in self.layout[signal]["columns"]]
+            out[signal] = values[0] if len(values) == 1 else np.column_stack(values)
+        return out
 
     def _column(self, name: str) -> np.ndarray:
         return self._numpy(self._table.column(name))

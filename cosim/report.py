@@ -168,20 +168,28 @@ def _draw(
     return True
 
 
-def _monitor(log: Log, name: str, port: str) -> np.ndarray | None:
-    signal = monitored_signal(name, port)
-    return log[signal].reshape(len(log), -1)[:, 0] if signal in log else None
+def _audit_signals(name: str, spec: AuditSpec) -> list[str | None]:
+    """The signals an audit's figure draws: the energies it weighs and its monitor's figures."""
+    if isinstance(spec, EnergyBalanceAudit):
+        return [spec.stored, spec.supplied, spec.dissipated, monitored_signal(name, "residual")]
+    if isinstance(spec, PassivityAudit):
+        return [*spec.storages(), *(monitored_signal(name, p) for p in ("supplied", "dissipation"))]
+    if isinstance(spec, InterfaceAudit):
+        return [monitored_signal(name, p) for p in ("injected", "first_order", "received")]
+    return []
 
 
 def _audit_curves(name: str, verdict: Verdict, spec: AuditSpec, log: Log) -> tuple[list, list] | None:
     """The energies an audit weighs (upper axes) and the audited value along the run (lower axes)."""
     t = log.t
+    read = log.read([s for s in dict.fromkeys(_audit_signals(name, spec)) if s is not None and s in log])
+    element = {signal: values.reshape(len(log), -1)[:, 0] for signal, values in read.items()}  # their first elements
 
     def change(signal: str | None) -> np.ndarray | None:
-        if signal is None or signal not in log:
-            return None
-        x = log[signal].reshape(len(log), -1)[:, 0]
-        return x - x[0]
+        return None if signal not in element else element[signal] - element[signal][0]
+
+    def monitor(port: str) -> np.ndarray | None:
+        return element.get(monitored_signal(name, port))
 
     if isinstance(spec, EnergyBalanceAudit):
         upper = [
@@ -189,18 +197,18 @@ def _audit_curves(name: str, verdict: Verdict, spec: AuditSpec, log: Log) -> tup
             (change(spec.supplied), "supplied"),
             (change(spec.dissipated), "dissipated"),
         ]
-        lower = [(_monitor(log, name, "residual"), "|residual E - W + D| (J)")]
+        lower = [(monitor("residual"), "|residual E - W + D| (J)")]
     elif isinstance(spec, PassivityAudit):
-        dissipation = _monitor(log, name, "dissipation")
+        dissipation = monitor("dissipation")
         parts = [change(signal) for signal in spec.storages()]
         storage = None if not parts or any(p is None for p in parts) else sum(parts)
-        upper = [(_monitor(log, name, "supplied"), "energy into the port"), (storage, "storage change")]
+        upper = [(monitor("supplied"), "energy into the port"), (storage, "storage change")]
         upper.append((dissipation, "implied dissipation"))
         fall = None if dissipation is None else np.maximum.accumulate(dissipation) - dissipation
         lower = [(fall, "fall of the implied dissipation (J)")]
     elif isinstance(spec, InterfaceAudit):
-        injected, first = _monitor(log, name, "injected"), _monitor(log, name, "first_order")
-        upper = [(_monitor(log, name, "received"), "work through the hold"), (injected, "energy the hold injected")]
+        injected, first = monitor("injected"), monitor("first_order")
+        upper = [(monitor("received"), "work through the hold"), (injected, "energy the hold injected")]
         departure = None if injected is None or first is None else np.abs(injected - first)
         lower = [(departure, "|injected - first-order term| (J)")]
     elif verdict.kind == "storage" and "series" in verdict.detail:

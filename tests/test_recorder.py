@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from cosim import Diagram, FmuBlock, Master, Recorder, load_log
-from cosim.errors import InputError, RunError
+from cosim.errors import InputError, LogDamaged, RunError
 from cosim.library import Sine
 
 from .helpers import Raiser
@@ -77,6 +77,43 @@ def test_vector_signals_come_back_as_columns(tmp_path):
     assert schema_meta["signals"]["c.y"]["columns"] == ["c.y[0]", "c.y[1]", "c.y[2]"]
 
 
+def _sine_and_constant(tmp_path) -> tuple:
+    """A two-column sine and a constant, built, and their recorder in parts of 80 rows."""
+    from cosim.library import Constant
+
+    d = Diagram()
+    d.add(Sine("s", amplitude=[1.0, 2.0], frequency=3.0, unit="m"))
+    d.add(Constant("c", value=[5.0], unit="m"))
+    built = d.build()
+    return built, Recorder(tmp_path / "log", built, chunk_rows=80)
+
+
+def test_several_signals_read_at_once_and_the_last_rows_match_one_by_one(tmp_path):
+    """``log.read`` gives what ``log[s]`` gives for each signal; ``log.last`` each signal's last row,
+    reading the last part alone: the earlier parts may go missing once the log is open."""
+    built, recorder = _sine_and_constant(tmp_path)
+    with recorder:
+        Master(built, 1e-3).run(0.5, recorder=recorder)
+    log = load_log(tmp_path / "log")
+    signals = ["s.y", "c.y", "s.y"]
+    read = log.read(signals)
+    assert set(read) == {"s.y", "c.y"}
+    for signal in signals:
+        assert np.array_equal(read[signal], log[signal])
+    expected = {signal: log[signal].reshape(len(log), -1)[-1] for signal in signals}
+    parts = sorted((tmp_path / "log").glob("part-*.parquet"))
+    assert len(parts) == 7  # 501 rows in chunks of 80
+    for part in parts[:-1]:
+        part.unlink()
+    last = log.last(["s.y", "c.y"])
+    assert np.array_equal(last["s.y"], expected["s.y"]) and np.array_equal(last["c.y"], expected["c.y"])
+    assert last["s.y"].shape == (2,) and last["c.y"].shape == (1,)
+    with pytest.raises(LogDamaged, match="log part part-00000.parquet cannot be read"):  # a whole column needs them
+        log["s.y"]
+    with pytest.raises(KeyError, match="was not recorded"):
+        log.last(["s.z"])
+
+
 def test_log_survives_an_exception_mid_run(tmp_path):
     d = Diagram()
     d.add(Raiser("r", at=0.05))
@@ -109,13 +146,8 @@ def test_recorder_does_not_overwrite_an_existing_log(tmp_path):
 
 def test_parts_written_behind_the_run_come_back_complete_and_in_order(tmp_path):
     """The writer thread takes each chunk while sampling goes on: 1001 rows in 13 parts, none lost or reordered."""
-    from cosim.library import Constant
-
-    d = Diagram()
-    d.add(Sine("s", amplitude=[1.0, 2.0], frequency=3.0, unit="m"))
-    d.add(Constant("c", value=[5.0], unit="m"))
-    built = d.build()
-    with Recorder(tmp_path / "log", built, chunk_rows=80) as recorder:
+    built, recorder = _sine_and_constant(tmp_path)
+    with recorder:
         Master(built, 1e-3).run(1.0, recorder=recorder)
         assert not recorder.closed  # the master samples the recorder; its owner closes it
     assert recorder.closed and recorder.rows_written == 1001
