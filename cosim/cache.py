@@ -1,6 +1,7 @@
 """Where the project keeps what it builds, outside the source tree: plant FMUs and numba's
-compiled functions, both keyed by content so a stale entry is never used; and the content
-hash of a file (:func:`sha256_file`), which FMUs and log parts are identified by.
+compiled functions, both keyed by content so a stale entry is never used; which FMUs' model
+descriptions passed validation, by content; and the content hash of a file
+(:func:`sha256_file`), which FMUs and log parts are identified by.
 
 The root is ``$XDG_CACHE_HOME/adaptive-cosim`` (``~/.cache/adaptive-cosim``).
 ``$COSIM_CACHE_DIR`` moves the FMU cache and ``$NUMBA_CACHE_DIR`` numba's.
@@ -27,6 +28,12 @@ def cache_root() -> Path:
     """The user cache folder of the project."""
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "adaptive-cosim"
+
+
+def valid_fmus_dir() -> Path:
+    """Where :func:`cosim.fmu.open_fmu` notes the FMUs whose model description FMPy validated:
+    an empty file per FMU content hash and FMPy version (the schemas come with FMPy)."""
+    return cache_root() / "valid-fmus"
 
 
 def fmu_cache_dir() -> Path:

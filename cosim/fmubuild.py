@@ -188,8 +188,17 @@ def _parsed_toml(path: Path, mtime_ns: int, size: int) -> dict:
         raise BuildError(f"{path} does not exist") from None
 
 
+_SPECS: dict[Path, tuple[tuple, PlantSpec]] = {}  # folder -> (its files' stamps, the spec read from them)
+
+
 def load_plant_spec(folder: Path | str) -> PlantSpec:
     """Read and check a plant folder's ``fmu.toml`` (and its base and data file).
+
+    A run asks for its plants' specs several times (building, the robot file
+    its blocks name, content ids): while none of a spec's files (definitions
+    and sources) has changed, the spec read before is returned, the same
+    object. It is frozen; its ``data`` is the data file's tables, to be read,
+    never changed.
 
     Raises
     ------
@@ -198,6 +207,29 @@ def load_plant_spec(folder: Path | str) -> PlantSpec:
         does not resolve, or a source is absent.
     """
     folder = Path(folder).resolve()
+    known = _SPECS.get(folder)
+    if known is not None and known[0] == _stamps(known[1]):
+        return known[1]
+    spec = _read_plant_spec(folder)
+    _SPECS[folder] = (_stamps(spec), spec)
+    return spec
+
+
+def _stamps(spec: PlantSpec) -> tuple:
+    """Each of a spec's files with its modification time and size (None for a file gone)."""
+    files = [*spec.definition_files, *(spec.sources_dir / source for source in spec.sources)]
+    stamps = []
+    for file in files:
+        try:
+            status = file.stat()
+        except OSError:
+            return (None,)  # never equal to a stamp taken while the file was there
+        stamps.append((file, status.st_mtime_ns, status.st_size))
+    return tuple(stamps)
+
+
+def _read_plant_spec(folder: Path) -> PlantSpec:
+    """:func:`load_plant_spec`'s reading and checking, every time."""
     path = folder / "fmu.toml"
     if not path.is_file():
         raise BuildError(f"{folder} is not a plant folder: it has no fmu.toml")

@@ -117,7 +117,8 @@ def _limit_values(limit: tuple[float, ...] | str, logs: dict[str, Log], n: int) 
         return None
     from fmpy import read_model_description
 
-    starts = {v.name: v.start for v in read_model_description(meta["fmu"]).modelVariables}
+    # the run opened (and validated) this FMU: its schemas need not load again
+    starts = {v.name: v.start for v in read_model_description(meta["fmu"], validate=False).modelVariables}
     settings = meta.get("settings", {})
     out = []
     for i in range(n):

@@ -143,3 +143,32 @@ def test_an_fmu_that_would_extract_past_the_cap_is_refused_before_extracting(msd
     monkeypatch.setenv("COSIM_FMU_MAX_BYTES", "lots")
     with pytest.raises(FmuLoadError, match="COSIM_FMU_MAX_BYTES must be a whole number"):
         open_fmu(bomb)
+
+
+def test_a_validation_verdict_is_kept_per_fmu_content(msd_fmu, tmp_path, monkeypatch):
+    """The first open of an FMU's bytes validates them and notes it; an FMU of other bytes is validated
+    afresh (an invalid one refused though a valid one was noted), and a noted verdict is what skips it."""
+    from cosim.cache import sha256_file, valid_fmus_dir
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert not valid_fmus_dir().exists()
+    open_fmu(msd_fmu[3]).close()
+    noted = list(valid_fmus_dir().iterdir())
+    assert [p.name.split("-fmpy-")[0] for p in noted] == [sha256_file(msd_fmu[3])]
+    open_fmu(msd_fmu[3]).close()  # opened again: the same verdict, no other
+    assert list(valid_fmus_dir().iterdir()) == noted
+    bad = _rewrite(msd_fmu[3], tmp_path / "bad.fmu", replace={"modelDescription.xml": _unknown_attribute})
+    with pytest.raises(FmuLoadError, match="invalid modelDescription.xml"):
+        open_fmu(bad)
+    assert list(valid_fmus_dir().iterdir()) == noted  # no verdict for bytes that failed
+    # A verdict is trusted for exactly its bytes: noted for the bad FMU, its schema check is skipped
+    # (the XML still parses: only the schema rejects the attribute).
+    (valid_fmus_dir() / noted[0].name.replace(sha256_file(msd_fmu[3]), sha256_file(bad))).touch()
+    opened = open_fmu(bad)
+    assert opened.model_description.modelName == "msd"
+    opened.close()
+
+
+def _unknown_attribute(data: bytes) -> bytes:
+    """An attribute the FMI schema does not allow, in XML that still parses."""
+    return data.replace(b"<ModelVariables>", b'<ModelVariables notInTheSchema="1">', 1)

@@ -129,6 +129,25 @@ def test_cosim_fmu_build_builds_a_plant_folder_written_outside_fmus(tmp_path):
     assert built == reference
 
 
+def test_a_plant_spec_is_read_again_exactly_when_one_of_its_files_changed(tmp_path):
+    """Asked again with its files unchanged, the spec read before comes back (a run asks several times);
+    a changed definition is read afresh, and a source gone is refused, not served from memory."""
+    import shutil
+
+    folder = tmp_path / "msd"
+    shutil.copytree(ROOT / "fmus" / "msd", folder)
+    first = load_plant_spec(folder)
+    assert load_plant_spec(folder) is first
+    definition = folder / "fmu.toml"
+    definition.write_text(definition.read_text().replace("driven by a force", "driven by a force, edited"))
+    edited = load_plant_spec(folder)
+    assert edited is not first and edited.description == "Mass-spring-damper driven by a force, edited"
+    assert load_plant_spec(folder) is edited
+    (folder / "sources" / "msd.c").unlink()
+    with pytest.raises(BuildError, match=r"model.sources: no file .*msd.c"):
+        load_plant_spec(folder)
+
+
 def test_extends_errors_name_the_file_and_key(tmp_path):
     folder = tmp_path / "p"
     folder.mkdir()

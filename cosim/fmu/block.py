@@ -28,6 +28,7 @@ from .ports import (
     value_count,
     with_role,
 )
+from .prototypes import fmpy_class
 from .settings import INTEGER_RANGES, resolve_settings
 
 logger = logging.getLogger("cosim.fmu")
@@ -263,15 +264,11 @@ class FmuBlock(Block):
         exchange = self.interface == "model_exchange"
         try:
             if file.fmi_version == 2:
-                from fmpy.fmi2 import FMU2Model, FMU2Slave
-
-                self._slave = (FMU2Model if exchange else FMU2Slave)(**kwargs)
+                self._slave = fmpy_class(2, exchange)(**kwargs)
                 self._fmi2_callbacks = Fmi2Callbacks(self.fmu_log)  # this block's, routed to its log
                 self._slave.instantiate(callbacks=self._fmi2_callbacks.functions, loggingOn=self._logging)
             else:
-                from fmpy.fmi3 import FMU3Model, FMU3Slave
-
-                self._slave = (FMU3Model if exchange else FMU3Slave)(**kwargs)
+                self._slave = fmpy_class(3, exchange)(**kwargs)
                 self._slave.instantiate(loggingOn=self._logging, logMessage=self._fmi3_log)
         except Exception as exc:
             hint = (

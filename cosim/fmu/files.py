@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from ..cache import sha256_file
+from ..cache import sha256_file, valid_fmus_dir
 from ..errors import FmuLoadError
 
 
@@ -120,6 +120,11 @@ def _safe_members(zf: zipfile.ZipFile, path: Path) -> list[zipfile.ZipInfo]:
 def open_fmu(path: Path | str) -> FmuFile:
     """Check and extract an FMU.
 
+    FMPy validates the model description against the FMI schemas once per FMU
+    content (and FMPy version): the verdict is kept in the cache
+    (:func:`cosim.cache.valid_fmus_dir`), since loading the schemas costs more
+    than the rest of opening a small FMU.
+
     Parameters
     ----------
     path
@@ -152,14 +157,19 @@ def open_fmu(path: Path | str) -> FmuFile:
             if "modelDescription.xml" not in zf.namelist():
                 raise FmuLoadError(f"{path}: the archive has no modelDescription.xml")
             zf.extractall(unzip_dir, members)
+        digest = sha256_file(path)
+        verdict = _validation_verdict(digest)
+        validate = not verdict.exists()  # these bytes passed before: the schemas need not load again (18 ms)
         try:
-            md = read_model_description(str(unzip_dir), validate=True)
+            md = read_model_description(str(unzip_dir), validate=validate)
         except Exception as exc:  # FMPy raises several types for a bad XML
             raise FmuLoadError(f"{path}: invalid modelDescription.xml: {exc}") from exc
+        if validate:
+            _note_valid(verdict)
         version = {"2.0": 2}.get(md.fmiVersion, 3 if str(md.fmiVersion).startswith("3.") else 0)
         if not version:
             raise FmuLoadError(f"{path}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
-        file = FmuFile(path, sha256_file(path), md, unzip_dir, version)
+        file = FmuFile(path, digest, md, unzip_dir, version)
         if not file.interfaces:
             raise FmuLoadError(
                 f"{path}: neither co-simulation nor model exchange ({_interfaces(md)}); the master runs "
@@ -171,6 +181,23 @@ def open_fmu(path: Path | str) -> FmuFile:
     except BaseException:
         shutil.rmtree(unzip_dir, ignore_errors=True)
         raise
+
+
+def _validation_verdict(digest: str) -> Path:
+    """The file whose presence says that the FMU of this content hash passed FMPy's validation of
+    its model description (and build description) under this FMPy version."""
+    from fmpy import __version__
+
+    return valid_fmus_dir() / f"{digest}-fmpy-{__version__}"
+
+
+def _note_valid(verdict: Path) -> None:
+    """Note a passed validation; a cache that cannot be written only means validating again."""
+    try:
+        verdict.parent.mkdir(parents=True, exist_ok=True)
+        verdict.touch()
+    except OSError:
+        pass
 
 
 EXTRACTION_PREFIX = "cosim-fmu-"  # then the extracting process's id: a folder whose process is gone is stale
