@@ -10,6 +10,8 @@
 - ``settings``: parameters and start values from the study, checked against
   the variables' types;
 - ``messages``: the FMU's log, routed to its block;
+- ``prototypes``: FMPy's FMU classes with the C functions' prototypes worked
+  out once per class, not per instance;
 - ``block``: :class:`FmuBlock` steps the FMU. Value references are resolved
   once; the per-tick path calls the FMU's C functions through FMPy's loaded
   library with preallocated buffers that alias the master's signal memory,
