@@ -552,3 +552,35 @@ def test_every_option_of_the_adaptive_block_is_used_by_a_study_or_a_test():
         if not any(re.search(rf"\b{name}\s*=", text) for text in texts)
     ]
     assert unused == [], f"options no study or test sets: {unused}"
+
+
+def test_adaptive_blocks_of_one_robot_file_version_share_its_base_set_and_gains(tmp_path):
+    """The base set and eq. 40's gains are derived once per robot-file version: blocks with the same gain
+    settings share them (read-only), other settings get their own, equal to a fresh computation, and an
+    edited robot file is derived again."""
+    import shutil
+
+    from controllers.blocks.adaptive import sinusoid_gains
+    from controllers.dynamics.gains import AdaptationGains
+    from controllers.dynamics.parameters import checked_base
+    from controllers.dynamics.robot_files import robot_file
+
+    robot = tmp_path / "robot.toml"
+    shutil.copyfile(robot_file("wam4"), robot)
+    trajectory = {"centre": [0.0, 0.6, 0.0, 1.6], "amplitude": 0.5, "cycle": 1.0}
+
+    def block(name: str, gamma: float) -> AdaptiveFeedforward:
+        return AdaptiveFeedforward(name, robot=str(robot), gain_trajectory=trajectory, gamma=gamma)
+
+    first, second, other = block("a", 10.0), block("b", 10.0), block("c", 20.0)
+    assert second.base is first.base and not first.base.mapping.flags.writeable
+    assert np.array_equal(second.gains.P, first.gains.P)
+    fresh = sinusoid_gains(from_robot(find_robot(str(robot))), trajectory, 20.0, 0.05, "c.gain_trajectory")
+    assert np.array_equal(other.gains.P, AdaptationGains.of(fresh, other.base, "projected").P)
+    # Y holds the kinematics alone: another link length (after the base pitch joint) changes the gains
+    text = robot.read_text()
+    pitch = text.index('name = "base pitch"')
+    robot.write_text(text[:pitch] + text[pitch:].replace("a = 0.0", "a = 0.1", 1))
+    edited = block("d", 10.0)
+    assert edited.base is not first.base and not np.array_equal(edited.gains.P, first.gains.P)
+    assert np.array_equal(edited.base.mapping, checked_base(from_robot(find_robot(str(robot))))[0].mapping)

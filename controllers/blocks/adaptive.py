@@ -212,6 +212,27 @@ def sinusoid_gains(model: TreeModel, trajectory: Mapping, gamma: float, friction
     )
 
 
+# What blocks derive from a robot model, per model: find_robot shares one model per version of a
+# robot file, so a study's cases and a sweep worker's runs compute the base set (verified on 42
+# regressors) and eq. 40's gains (200 regressors) once, not the 0.1 s of each adaptive block's set-up.
+_DERIVED: dict[int, tuple[object, dict]] = {}
+
+
+def _derived_from(robot_model) -> dict:
+    """The memo of what is derived from this robot model (a new file version: a new model, a new memo)."""
+    entry = _DERIVED.get(id(robot_model))
+    if entry is None or entry[0] is not robot_model:  # an id can be reused once a model is gone
+        entry = _DERIVED[id(robot_model)] = (robot_model, {})
+    return entry[1]
+
+
+def _read_only_base(base: BaseParameters) -> BaseParameters:
+    """A base set to share between blocks: its arrays cannot be changed through one of them."""
+    base.independent.setflags(write=False)
+    base.mapping.setflags(write=False)
+    return base
+
+
 Implementation = Literal["compiled", "numpy"]
 RegressorOn = Literal["actual", "desired"]
 Projection = Literal["none", "nonnegative"]
@@ -345,7 +366,10 @@ class AdaptiveFeedforward(Block):
         model = from_robot(robot_model)
         self.parametrization = parametrization
         # the base set, verified by its torques (the rules', else QR's on geometry the rules misread)
-        self.base: BaseParameters | None = checked_base(model)[0] if parametrization == "base" else None
+        derived = _derived_from(robot_model)
+        self.base: BaseParameters | None = None
+        if parametrization == "base":
+            self.base = derived.get("base") or derived.setdefault("base", _read_only_base(checked_base(model)[0]))
         self.initial = None
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
@@ -360,11 +384,14 @@ class AdaptiveFeedforward(Block):
         self.dead_zone = float(dead_zone)
         if gamma < 0 or self.dead_zone < 0:
             raise InputError(f"{name}: gamma and dead_zone must be >= 0")
-        P_full = (
-            sinusoid_gains(model, gain_trajectory or {}, gamma, friction_eps, f"{name}.gain_trajectory")
-            if adapt
-            else np.zeros(p)
-        )
+        P_full = np.zeros(p)
+        if adapt:
+            key = ("eq40", repr(sorted((gain_trajectory or {}).items())), float(gamma), float(friction_eps))
+            if key not in derived:
+                gains = sinusoid_gains(model, gain_trajectory or {}, gamma, friction_eps, f"{name}.gain_trajectory")
+                gains.setflags(write=False)
+                derived[key] = gains
+            P_full = derived[key]
         self.gains = AdaptationGains.of(P_full, self.base, base_gains)
         self.nonnegative = self._nonnegative_indices() if projection == "nonnegative" else None
         self.mirror = None
