@@ -36,8 +36,10 @@
   counts and both energy residuals (``fig5_energy_residual_J`` is the
   study's own);
 - ``startup_ratio``: a whole ``cosim run`` process of a 0.01 s msd study
-  over ``python -c "import numpy, fmpy"``, both fresh processes
-  (``startup_run_s``, ``startup_import_s``).
+  over ``python -c "import numpy, fmpy"``, both fresh processes, the
+  median over nine alternated pairs of each pair's ratio (each in
+  ``startup_ratio_each``; ``startup_ratio_best``: the best run over the best
+  peer, ``startup_run_s`` over ``startup_import_s``).
 
 With ``--memory`` it also measures the peak RSS of the whole Figure-5 study
 (``cosim run``, report included) at 10 s and 60 s: ``rss_ratio_60s_vs_10s``.
@@ -413,15 +415,20 @@ def bench_fig5(fmu: Path, ticks: int) -> dict:
     }
 
 
-def bench_startup(repeats: int = 5) -> dict:
+def bench_startup(pairs: int = 9) -> dict:
     """A whole ``cosim run`` process of a 0.01 s msd study over ``python -c "import numpy, fmpy"``.
 
-    Both run as fresh processes, in alternation, after one warm-up run of each (the FMU built and
-    cached, the bytecode compiled); the best of ``repeats`` each. ``PYTHONDONTWRITEBYTECODE`` is
-    cleared for them: an installed package has its bytecode, and a process that compiles every
-    module of the engine again (about 0.2 s here) measures the machine's setting, not the start-up.
+    Both run as fresh processes, in ``pairs`` alternated pairs (a run, then the peer), after one
+    warm-up run of each (the FMU built and cached, the bytecode compiled). ``startup_ratio`` is the
+    median of the pairs' ratios: this machine's speed swings by half within seconds, and a pair's two
+    processes, back to back, see nearly the same speed, where the best of each can come from moments
+    far apart (``startup_ratio_best``, the best run over the best peer, for comparison; it was the
+    key's estimator before 2026-12-24). ``PYTHONDONTWRITEBYTECODE`` is cleared for them: an installed
+    package has its bytecode, and a process that compiles every module of the engine again (about
+    0.2 s here) measures the machine's setting, not the start-up.
     """
     import os
+    import statistics
     import subprocess
     import sys
     import tempfile
@@ -442,11 +449,16 @@ def bench_startup(repeats: int = 5) -> dict:
             return [sys.executable, "-m", "cosim", *study, "--out", str(Path(out) / f"run{next(runs)}")]
 
         timed(run()), timed(peer)
-        best = {"run": float("inf"), "peer": float("inf")}
-        for _ in range(repeats):
-            best["run"] = min(best["run"], timed(run()))
-            best["peer"] = min(best["peer"], timed(peer))
-    return {"startup_run_s": best["run"], "startup_import_s": best["peer"], "startup_ratio": best["run"] / best["peer"]}
+        measured = [(timed(run()), timed(peer)) for _ in range(pairs)]
+    best_run, best_peer = min(r for r, _ in measured), min(p for _, p in measured)
+    ratios = [r / p for r, p in measured]
+    return {
+        "startup_run_s": best_run,
+        "startup_import_s": best_peer,
+        "startup_ratio": statistics.median(ratios),
+        "startup_ratio_best": best_run / best_peer,
+        "startup_ratio_each": ratios,
+    }
 
 
 def peak_rss_mb(command: list[str]) -> tuple[float, int]:
