@@ -44,10 +44,10 @@
 With ``--memory`` it also measures the peak RSS of the whole Figure-5 study
 (``cosim run``, report included) at 10 s and 60 s: ``rss_ratio_60s_vs_10s``.
 With ``--sweep`` it also runs an 8-run sweep (the payload sweep, 3 s
-each) on 1 worker, a 2-process pool and a 2-worker Dask ``LocalCluster``,
-three times each in alternation: best wall times, ``pool_speedup`` and
-``dask_speedup`` (each attempt's in ``*_each``) and whether the tables
-agree. With ``--msd`` it also
+each) on 1 worker and a 2-process pool, once to warm up and then four times
+in alternation, then on 1 worker and a 2-worker Dask ``LocalCluster`` the
+same (the pool runs with no idle cluster beside it): best wall times, ``pool_speedup`` and ``dask_speedup``
+(each attempt's in ``*_each``) and whether the tables agree. With ``--msd`` it also
 times, on the mass-spring-damper FMU (FMI 2.0 and 3.0), FmuBlock's own path
 against FMPy's ``setReal/doStep/getReal`` wrappers and ``simulate_fmu``.
 Every figure is the best of several repeats: this machine's timings vary by
@@ -509,21 +509,28 @@ cases = ["pd", "adaptive"]
 """
 
 
-def bench_sweep(workers: int = 2, repeats: int = 3) -> dict:
+def bench_sweep(workers: int = 2, repeats: int = 4) -> dict:
     """An 8-run sweep (the payload sweep, 3 s each) on 1 worker, a local pool and a Dask LocalCluster.
 
-    Each configuration runs ``repeats`` times, in alternation, and keeps its
-    best wall time (this machine's speed drifts by a third from one minute to
-    the next: a best of two was often one slow minute against a fast one).
-    Returns the times, the speed-ups over 1 worker (with each attempt's, over
-    the 1-worker run just before it) and whether the tables' metrics are
-    identical.
+    1 worker and the pool run once untimed (the pool's server starts and warms,
+    about 1.5 s once per process; the Dask workers import the engine on their
+    first run) and then ``repeats`` times in alternation, then, with the
+    cluster up, 1 worker and Dask the same; each keeps its best wall time (this
+    machine's speed drifts by a third from one minute to the next: a best of
+    two was often one slow minute against a fast one). The pool runs with no
+    cluster beside it, as ``cosim sweep --workers`` does: an idle
+    LocalCluster's heartbeats and memory monitors take about an eighth of a
+    core (4.9 % in the scheduler's process, 3.4-3.5 % in each worker,
+    measured), which the pool's two busy workers would pay for and a single
+    worker, with a core to spare, would not. Returns the times, the speed-ups
+    over 1 worker (with each attempt's, over the 1-worker run just before it)
+    and whether the tables' metrics are identical.
     """
     import tempfile
 
     import pandas as pd
 
-    from .sweep import load_sweep, run_sweep, worker_environment
+    from .sweep import dask_worker_settings, load_sweep, run_sweep, worker_environment
 
     best: dict[str, float] = {}
     each: dict[str, list[float]] = {"pool": [], "dask": []}
@@ -531,33 +538,43 @@ def bench_sweep(workers: int = 2, repeats: int = 3) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         study = Path(folder) / "sweep8.toml"
         study.write_text(SWEEP_STUDY.format(base=ROOT / "studies" / "payload_sweep.toml"))
-        # Its workers start with one BLAS thread each, as cosim sweep's own pool does (start Dask
-        # workers with OPENBLAS_NUM_THREADS=1 for the same reason).
+
+        def alternate(label: str, options: dict) -> None:
+            """Once untimed, then ``repeats`` times: the sweep on 1 worker, then on ``label``'s workers."""
+            for attempt in range(-1, repeats):
+                walls = {}
+                for name, chosen in (("one", {}), (label, options)):
+                    target = Path(folder) / f"{name}-{label}{attempt}"
+                    result = run_sweep(load_sweep(study), target, **chosen)
+                    if result.failed or result.ran != 8:
+                        raise SystemExit(
+                            f"error: the benchmark sweep on '{name}' ran {result.ran} runs, {result.failed} failed"
+                        )
+                    walls[name] = result.wall_time_s
+                    tables[name] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
+                if attempt < 0:
+                    continue
+                best[f"one_beside_{label}"] = min(best.get(f"one_beside_{label}", float("inf")), walls["one"])
+                best[label] = min(best.get(label, float("inf")), walls[label])
+                each[label].append(walls["one"] / walls[label])
+
+        alternate("pool", {"workers": workers})
+        # Its workers start with one BLAS thread each, as cosim sweep's own pool does, and without
+        # Dask's trim threshold (cosim.sweep.dask_worker_settings), as the README says to start them.
         from distributed import LocalCluster
 
         cluster_options = {"threads_per_worker": 1, "processes": True, "dashboard_address": None}
-        with LocalCluster(n_workers=workers, env=worker_environment(), **cluster_options) as cluster:
-            for attempt in range(repeats):
-                for label, options in (
-                    ("one", {}),
-                    ("pool", {"workers": workers}),
-                    ("dask", {"scheduler": cluster.scheduler_address}),
-                ):
-                    target = Path(folder) / f"{label}{attempt}"
-                    result = run_sweep(load_sweep(study), target, **options)
-                    if result.failed or result.ran != 8:
-                        raise SystemExit(
-                            f"error: the benchmark sweep on '{label}' ran {result.ran} runs, {result.failed} failed"
-                        )
-                    best[label] = min(best.get(label, float("inf")), result.wall_time_s)
-                    if label == "one":
-                        one = result.wall_time_s
-                    else:
-                        each[label].append(one / result.wall_time_s)
-                    tables[label] = pd.read_parquet(target / "sweep.parquet").drop(columns=["wall_time_s"])
-    out = {f"sweep_{label}_wall_s": seconds for label, seconds in best.items()}
-    out["pool_speedup"] = best["one"] / best["pool"]
-    out["dask_speedup"] = best["one"] / best["dask"]
+        with dask_worker_settings():
+            cluster = LocalCluster(n_workers=workers, env=worker_environment(), **cluster_options)
+        with cluster:
+            alternate("dask", {"scheduler": cluster.scheduler_address})
+    out = {
+        "sweep_one_wall_s": min(best["one_beside_pool"], best["one_beside_dask"]),
+        "sweep_pool_wall_s": best["pool"],
+        "sweep_dask_wall_s": best["dask"],
+        "pool_speedup": best["one_beside_pool"] / best["pool"],
+        "dask_speedup": best["one_beside_dask"] / best["dask"],
+    }
     out["pool_speedup_each"], out["dask_speedup_each"] = each["pool"], each["dask"]
     out["sweep_tables_identical"] = bool(tables["one"].equals(tables["pool"]) and tables["one"].equals(tables["dask"]))
     return out
@@ -653,8 +670,10 @@ def main(argv: list[str] | None = None) -> dict:
     results.update(bench_startup())
     print(
         f"Start-up: cosim run of a 0.01 s msd study {results['startup_run_s']:.2f} s, python -c 'import numpy, "
-        f"fmpy' {results['startup_import_s']:.2f} s (whole processes, best of 5); startup_ratio = "
-        f"{results['startup_ratio']:.2f}"
+        f"fmpy' {results['startup_import_s']:.2f} s (whole processes, best of 9); startup_ratio = "
+        f"{results['startup_ratio']:.2f} (median of the pairs: "
+        f"{', '.join(f'{x:.2f}' for x in results['startup_ratio_each'])}; best over best "
+        f"{results['startup_ratio_best']:.2f})"
     )
     if args.memory:
         results.update(bench_memory())

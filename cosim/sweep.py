@@ -38,9 +38,11 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import logging
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -49,6 +51,8 @@ import numpy as np
 
 from .errors import CosimError, InputError, StudyError
 from .results import SweepRow
+
+logger = logging.getLogger("cosim.sweep")
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice")
 TABLE_NAME = "sweep"
@@ -445,6 +449,73 @@ def worker_start(environment: dict[str, str]) -> None:
         importlib.import_module(module)
 
 
+# Dask's nanny starts each worker with MALLOC_TRIM_THRESHOLD_=65536 (its pre-spawn-environ). Setting
+# it turns off glibc's dynamic mmap threshold (mallopt(3)), so every array of 128 KiB or more is
+# mapped and unmapped, its pages faulted in afresh: a run of the payload sweep took 0.34-0.39 s
+# under it against 0.29-0.31 s without it (best of six runs, three processes each, alternated).
+TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+
+
+def dask_worker_config() -> dict[str, None]:
+    """The Dask configuration for a cluster that runs sweeps: Dask's ``MALLOC_TRIM_THRESHOLD_``
+    left out of the workers' environment (it slows the runs by 10-20 %).
+
+    For a cluster made in this process, :func:`dask_worker_settings` applies it.
+    For ``dask worker`` on other hosts, put it in a Dask YAML file
+    (``~/.config/dask/cosim.yaml``)::
+
+        distributed:
+          nanny:
+            pre-spawn-environ:
+              MALLOC_TRIM_THRESHOLD_: null
+    """
+    return {f"distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}": None}
+
+
+@contextmanager
+def dask_worker_settings() -> Iterator[None]:
+    """While a ``LocalCluster`` (or a ``Nanny``) is made, have its workers start as sweeps want them:
+    ``with dask_worker_settings(): cluster = LocalCluster(env=worker_environment())``.
+
+    Besides :func:`dask_worker_config`, the variable is taken out of this
+    process's environment meanwhile: a nanny puts its pre-spawn environment into
+    the environment of the process it runs in, for good, so after an earlier
+    cluster every worker would inherit the threshold from there.
+    """
+    import os
+
+    import dask
+
+    saved = os.environ.pop(TRIM_VARIABLE, None)
+    try:
+        with dask.config.set(dask_worker_config()):
+            yield
+    finally:
+        if saved is not None:
+            os.environ[TRIM_VARIABLE] = saved
+
+
+def _trim_threshold() -> str | None:
+    """A worker's ``MALLOC_TRIM_THRESHOLD_`` (run there by ``Client.run``)."""
+    import os
+
+    return os.environ.get(TRIM_VARIABLE)
+
+
+def _warn_of_trimming_workers(client) -> None:
+    """Log once per sweep which workers run under a trim threshold, and how to start them without."""
+    trimming = sorted(address for address, value in client.run(_trim_threshold).items() if value is not None)
+    if trimming:
+        logger.warning(
+            "%d of the Dask workers run with %s set (Dask's default: %s): each run costs 10-20 %% more there; "
+            "start them under cosim.sweep.dask_worker_settings() (dask_worker_config() shows the YAML for "
+            "dask worker)",
+            len(trimming),
+            TRIM_VARIABLE,
+            ", ".join(trimming),
+        )
+
+
 DASK_CONNECT_TIMEOUT_S = 20
 
 
@@ -458,6 +529,7 @@ def _run_on_dask(pending: list[SweepPoint], args, finish, scheduler: str) -> Non
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc})") from None
     with client:
+        _warn_of_trimming_workers(client)
         futures = {
             client.submit(run_one, *args(run), pure=False, key=f"cosim-run-{run.run_id}-{time.time_ns()}"): run
             for run in pending

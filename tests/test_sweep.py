@@ -140,19 +140,55 @@ def test_an_interrupted_sweep_completes_only_the_missing_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_one_worker_a_process_pool_and_a_dask_cluster_give_identical_tables(tmp_path):
+def test_one_worker_a_process_pool_and_a_dask_cluster_give_identical_tables(tmp_path, caplog):
+    """The same table everywhere; Dask's default workers run under its trim threshold, which the
+    sweep names once, with the setting that leaves it out."""
     from distributed import LocalCluster
 
     path = _study(tmp_path, GRID)
     run_sweep(load_sweep(path), tmp_path / "one")
     run_sweep(load_sweep(path), tmp_path / "pool", workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        result = run_sweep(load_sweep(path), tmp_path / "dask", scheduler=cluster.scheduler_address)
+        with caplog.at_level("WARNING", logger="cosim.sweep"):
+            result = run_sweep(load_sweep(path), tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert result.ran == 6 and result.failed == 0
+    warnings = [r.getMessage() for r in caplog.records if r.name == "cosim.sweep"]
+    assert len(warnings) == 1 and "2 of the Dask workers run with MALLOC_TRIM_THRESHOLD_ set" in warnings[0]
+    assert "dask_worker_settings()" in warnings[0]
     one = _metrics(tmp_path / "one")
     pd.testing.assert_frame_equal(_metrics(tmp_path / "pool"), one)  # bit for bit: exact comparison
     pd.testing.assert_frame_equal(_metrics(tmp_path / "dask"), one, check_exact=True)
     assert (one["status"] == "ok").all() and one["improvement"].min() > 1.0
+
+
+@pytest.mark.slow
+def test_dask_workers_started_under_the_sweep_config_run_without_the_trim_threshold(tmp_path, caplog, monkeypatch):
+    """dask_worker_settings() leaves MALLOC_TRIM_THRESHOLD_ out of the workers' environment (and nothing
+    else: one BLAS thread stays), even after an earlier cluster put it into this process's, and the
+    sweep has nothing to warn of."""
+    from distributed import Client, LocalCluster
+
+    from cosim.sweep import dask_worker_settings, worker_environment
+
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")  # as an earlier LocalCluster's nanny leaves it
+
+    def environment() -> dict:
+        import os
+
+        return {name: os.environ.get(name) for name in ("MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS")}
+
+    options = {"threads_per_worker": 1, "processes": True, "dashboard_address": None}
+    with dask_worker_settings():
+        cluster = LocalCluster(n_workers=2, env=worker_environment(), **options)
+    with cluster, Client(cluster) as client:
+        seen = client.run(environment)
+        with caplog.at_level("WARNING", logger="cosim.sweep"):
+            path = _study(tmp_path, '[sweep.grid]\n"plant.parameters.m" = [0.5, 1.0]')
+            result = run_sweep(load_sweep(path), tmp_path / "dask", scheduler=cluster.scheduler_address)
+    assert len(seen) == 2
+    assert all(env == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"} for env in seen.values())
+    assert result.ran == 2 and result.failed == 0
+    assert not [r for r in caplog.records if r.name == "cosim.sweep"]
 
 
 def test_cosim_sweep_cli_writes_the_table_and_names_bad_input(tmp_path):
