@@ -183,8 +183,10 @@ def _audit_signals(name: str, spec: AuditSpec) -> list[str | None]:
 def _audit_curves(name: str, verdict: Verdict, spec: AuditSpec, log: Log) -> tuple[list, list] | None:
     """The energies an audit weighs (upper axes) and the audited value along the run (lower axes)."""
     t = log.t
-    read = log.read([s for s in dict.fromkeys(_audit_signals(name, spec)) if s is not None and s in log])
-    element = {signal: values.reshape(len(log), -1)[:, 0] for signal, values in read.items()}  # their first elements
+    # Each signal's first element, read one signal at a time and copied out: reading them all at once,
+    # or keeping views, would hold every column of every vector signal at once (13 MB more at 60 s).
+    signals = [s for s in dict.fromkeys(_audit_signals(name, spec)) if s is not None and s in log]
+    element = {signal: log[signal].reshape(len(log), -1)[:, 0].copy() for signal in signals}
 
     def change(signal: str | None) -> np.ndarray | None:
         return None if signal not in element else element[signal] - element[signal][0]
