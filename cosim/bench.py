@@ -21,15 +21,15 @@
   (:class:`cosim.master.TickProfile`, which runs every block from Python);
   ``fig5_tick_python_loop_us``: the tick with every block called from
   Python (``fused=False``), beside ``fig5_tick_us`` in the fused C loop
-  (:mod:`cosim.fused`, ``fig5_fused``), each the best of three runs;
+  (:mod:`cosim.fused`, ``fig5_fused``), each the best of five runs;
 - ``plant_step_us``, ``plant_step_reference_us`` and
   ``plant_step_ratio_vs_reference``: the WAM plant's bare ``doStep`` loop
   at its default integration (2 RK4 sub-steps, the current loop in closed
   form) and at the reference (5 sub-steps, the loop's lag integrated), in
-  alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick
-  (``fig5_tick_us``: the two cases' ticks alone, their set-up excluded) over
-  the default's bare step timed beside each of its repeats
-  (``fig5_plant_step_us``, best of three as the tick);
+  alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick (the two
+  cases' ticks alone, their set-up excluded) over the default's bare step
+  timed over as many steps just before it, the median over five repeats
+  (``fig5_tick_us`` and ``fig5_plant_step_us``: the best of each);
 - ``plant_accuracy_*``: Figure 5 on the unquantized loop at the default
   integration against the reference at half its step: the largest relative
   metric difference, the motor angles' largest difference in resolver
@@ -357,13 +357,16 @@ def bench_wam_libcosim(ticks: int, repeats: int = 5) -> dict | None:
     return {"master_fmi2_tick_us": master * 1e6, "libcosim_step_us": peer * 1e6, "ratio_vs_libcosim": master / peer}
 
 
-def bench_fig5(fmu: Path, ticks: int) -> dict:
+def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
     """Real-time factor of the Figure-5 study's P.D. and adaptive cases, and a profile of an adaptive tick.
 
-    The plant FMU's bare step (``fmu``, ``ticks`` steps) is timed beside each repeat of the cases'
-    ticks, so that both sides of ``fig5_tick_over_plant_step`` see the same moments of the host (whose
-    speed swings by up to 2x within seconds here).
+    The plant FMU's bare step (``fmu``) is timed over as many steps as a case has, just before each
+    repeat of the cases' ticks, so that both sides of a repeat's ratio see the same moments of the host
+    (whose speed swings by up to 2x within seconds here); ``fig5_tick_over_plant_step`` is the median
+    of the ``repeats`` ratios (each in ``..._each``; ``..._best``, the best tick over the best bare
+    step, the estimator before 2026-12-24, which pairs moments seconds apart).
     """
+    import statistics
     import tempfile
 
     from .runner import run_study
@@ -377,22 +380,23 @@ def bench_fig5(fmu: Path, ticks: int) -> dict:
         if result.error is not None:
             raise SystemExit(f"error: the Figure-5 study failed: {result.error}")
         cases = result.cases
-        # The ticks' wall time, best of three per case (the plant's step beside it is a best of 7),
-        # the fused loop and every block from Python in alternation.
+        # Five repeats, each the plant's bare step over as many ticks as a case has (the same span of
+        # the host's swings) just before the two cases' ticks, fused and then every block from Python.
+        case_ticks = round(max(c.sim_time_s for c in cases.values()) / WAM_STEP)
         best = {"fused": {}, "python": {}}
-        bare, close = plant_step_run(fmu, {}, ticks)
-        bare_best = float("inf")
-        for repeat in range(3):
+        bare, close = plant_step_run(fmu, {}, case_ticks)
+        bare_each, ratio_each = [], []
+        for repeat in range(repeats):
             started = time.perf_counter()
             bare()
-            bare_best = min(bare_best, (time.perf_counter() - started) / ticks)
+            bare_each.append((time.perf_counter() - started) / case_ticks)
             for mode, fused in (("fused", None), ("python", False)):
-                again = result if repeat == 0 and mode == "fused" else None
-                if again is None:
-                    folder = Path(out) / f"{mode}{repeat}"
-                    again = run_study(study, folder, ["pd", "adaptive"], False, False, fused=fused)
+                again = run_study(study, Path(out) / f"{mode}{repeat}", ["pd", "adaptive"], False, False, fused=fused)
                 for name, case in again.cases.items():
                     best[mode][name] = min(best[mode].get(name, float("inf")), case.loop_time_s)
+                if mode == "fused":
+                    tick = sum(c.loop_time_s for c in again.cases.values()) / (len(again.cases) * case_ticks)
+                    ratio_each.append(tick / bare_each[-1])
         close()
         profiled = run_study(
             study, Path(out) / "profile", cases=["adaptive"], progress=False, report=False, profile=True
@@ -409,7 +413,10 @@ def bench_fig5(fmu: Path, ticks: int) -> dict:
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
         "fig5_tick_us": ticks_wall / (simulated / WAM_STEP) * 1e6,
-        "fig5_plant_step_us": bare_best * 1e6,
+        "fig5_plant_step_us": min(bare_each) * 1e6,
+        "fig5_tick_over_plant_step": statistics.median(ratio_each),
+        "fig5_tick_over_plant_step_best": ticks_wall / (simulated / WAM_STEP) / min(bare_each),
+        "fig5_tick_over_plant_step_each": ratio_each,
         "fig5_energy_residual_J": max(abs(c.metrics["energy_residual"]) for c in cases.values()),
         "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),
     }
@@ -619,7 +626,7 @@ def main(argv: list[str] | None = None) -> dict:
     fmu = build_fmu(shipped_plants() / "wam4", 3)
     master, fmpy_step = bench_wam(fmu, args.ticks)
     results = {"master_tick_us": master * 1e6, "fmpy_step_us": fmpy_step * 1e6, "ratio_vs_fmpy": master / fmpy_step}
-    results.update(bench_fig5(fmu, args.ticks))
+    results.update(bench_fig5(fmu))
     print(
         f"WAM plant FMU alone, per 0.25 ms step (best of 7 x {args.ticks} steps, alternating; every output recorded):"
     )
@@ -647,7 +654,6 @@ def main(argv: list[str] | None = None) -> dict:
     print("Where an adaptive-case tick goes in the Python loop (the profile times each call from Python):")
     print(profile_table(results["fig5_profile_us_per_tick"]))
     results.update(bench_plant_step(fmu, args.ticks))
-    results["fig5_tick_over_plant_step"] = results["fig5_tick_us"] / results["fig5_plant_step_us"]
     print(
         f"The plant's bare doStep per 0.25 ms (best of 7 x {args.ticks}, alternating): default integration "
         f"{results['plant_step_us']:.2f} us, the 5-sub-step RK4 reference {results['plant_step_reference_us']:.2f} "
@@ -655,8 +661,10 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print(
         f"Figure-5 tick {results['fig5_tick_us']:.2f} us over the bare step timed beside it "
-        f"{results['fig5_plant_step_us']:.2f} us; fig5_tick_over_plant_step = "
-        f"{results['fig5_tick_over_plant_step']:.2f}"
+        f"{results['fig5_plant_step_us']:.2f} us (bests); fig5_tick_over_plant_step = "
+        f"{results['fig5_tick_over_plant_step']:.2f} (median of the repeats: "
+        f"{', '.join(f'{x:.2f}' for x in results['fig5_tick_over_plant_step_each'])}; best over best "
+        f"{results['fig5_tick_over_plant_step_best']:.2f})"
     )
     results.update(bench_plant_accuracy())
     print(
