@@ -7,7 +7,7 @@ import pytest
 
 from controllers.dynamics.closed_forms import coriolis_matrix, gravity_vector, mass_matrix, rnea, rotor_inertia_matrix
 from controllers.dynamics.robot_files import find_robot
-from controllers.dynamics.slotine_li import SlotineLi, regressor, true_parameters
+from controllers.dynamics.slotine_li import SlotineLi, regressor, regressors, true_parameters
 from controllers.dynamics.spatial import crf, crm, inertia_bilinear, inertia_from_parameters, placement_matrices
 from controllers.dynamics.tree import from_robot, random_tree
 
@@ -189,3 +189,25 @@ def test_tick_equals_pinocchio_rnea_and_regressor_routes(which):
     assert np.max(np.abs(tau_y - tau)) < 1e-9 * np.max(np.abs(tau))
     if which != "wam4":  # same body frames: the rates compare entry by entry
         assert np.max(np.abs(rate_y - rate)) < 1e-9 * np.max(np.abs(rate))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_regressors_of_many_states_at_once_are_each_states_regressor(seed):
+    """On seeded random trees (branches, prismatic joints, rotors) and the WAM, with and without friction
+    smoothing: the stacked regressors equal each state's own to round-off, and give the torques of the
+    true parameters, as eq. 4 says."""
+    rng = np.random.default_rng(seed)
+    models = [random_tree(int(rng.integers(1, 8)), rng, rotors=int(rng.integers(0, 3)))]
+    models += [from_robot(find_robot("wam4"))] if seed == 0 else []
+    for model in models:
+        m, n = 9, model.n
+        q, qd, qd_r, qdd_r = rng.uniform(-np.pi, np.pi, (m, n)), *rng.normal(0.0, 2.0, (3, m, n))
+        for eps in (0.0, 0.05):
+            stacked = regressors(model, q, qd, qd_r, qdd_r, eps)
+            each = np.array([regressor(model, q[i], qd[i], qd_r[i], qdd_r[i], eps) for i in range(m)])
+            assert stacked.shape == each.shape == (m, n, each.shape[2])
+            assert np.max(np.abs(stacked - each)) <= 1e-13 * max(1.0, np.max(np.abs(each)))
+        # eq. 4 at qd_r = qd: Y a = H qdd + C qd + G of the links, plus the rotors' inertia
+        moving = regressors(model, q, qd, qd, qdd_r)
+        torque = [rnea(model, q[i], qd[i], qdd_r[i]) + rotor_inertia_matrix(model) @ qdd_r[i] for i in range(m)]
+        assert np.allclose(moving @ true_parameters(model), np.array(torque), rtol=1e-10, atol=1e-10)

@@ -9,7 +9,7 @@ from typing import Literal
 import numpy as np
 
 from .parameters import BaseParameters
-from .slotine_li import regressor
+from .slotine_li import regressors
 from .tree import TreeModel
 
 BaseGains = Literal["projected", "diagonal", "eq40"]
@@ -34,10 +34,9 @@ def eq40_gains(
         inertias enter through j2mp^2), so the floor is near round-off.
     """
     dt = float(times[1] - times[0]) if len(times) > 1 else 1.0
-    total = np.zeros(model.n * 13 + len(model.rotor_inertia))
-    for t in times:
-        Y = regressor(model, q_d(t), qd_d(t), qd_d(t), qdd_d(t), friction_eps)
-        total += np.sum(Y * Y, axis=0) * dt
+    q, qd, qdd = (np.array([f(t) for t in times]) for f in (q_d, qd_d, qdd_d))
+    Y = regressors(model, q, qd, qd, qdd, friction_eps)  # every sample's at once: (samples, n, p)
+    total = np.sum(Y * Y, axis=(0, 1)) * dt
     excited = total > floor * total.max()
     P = np.zeros_like(total)
     P[excited] = gamma / total[excited]

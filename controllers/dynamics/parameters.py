@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .slotine_li import ParameterLayout, regressor
+from .slotine_li import ParameterLayout, regressors
 from .spatial import placement_matrices
 from .tree import PRISMATIC, TreeModel, joint_transform
 
@@ -464,11 +464,9 @@ def stacked_regressor(
 ) -> np.ndarray:
     """Regressors at random states, stacked: shape (samples * n, p)."""
     n = model.n
-    rows = []
-    for _ in range(samples):
-        q, qd, qd_r, qdd_r = rng.uniform(-np.pi, np.pi, n), *rng.normal(0.0, 2.0, (3, n))
-        rows.append(regressor(model, q, qd, qd_r, qdd_r, friction_eps))
-    return np.vstack(rows)
+    states = [(rng.uniform(-np.pi, np.pi, n), *rng.normal(0.0, 2.0, (3, n))) for _ in range(samples)]
+    q, qd, qd_r, qdd_r = (np.array(column) for column in zip(*states, strict=True))
+    return regressors(model, q, qd, qd_r, qdd_r, friction_eps).reshape(samples * n, -1)
 
 
 def _default_samples(model: TreeModel) -> int:

@@ -48,7 +48,7 @@ from .spatial import (
     inertia_from_parameters,
     placement_matrices,
 )
-from .tree import TreeModel, joint_transform
+from .tree import REVOLUTE, TreeModel, joint_transform
 
 FRICTION_NAMES = ("Ds_pos", "Ds_neg", "Dv")
 _PLACEMENT = placement_matrices()
@@ -290,3 +290,92 @@ def regressor(model: TreeModel, q, qd, qd_r, qdd_r, friction_eps: float = 0.0) -
         pos, neg = friction_basis(qd_r[k], friction_eps)
         Y[k, friction[k]] = pos, neg, qd_r[k]
     return Y
+
+
+def regressors(model: TreeModel, q, qd, qd_r, qdd_r, friction_eps: float = 0.0) -> np.ndarray:
+    """:func:`regressor` at many states at once: rows of ``q, qd, qd_r, qdd_r`` (shape (m, n)) give
+    the regressors' stack, shape (m, n, p).
+
+    The same passes with every sample along a leading axis, for eq. 40's integral along a trajectory
+    (200 samples) and the base parameters' check: one pass in numpy instead of one Python pass per
+    sample (a tenth of the time on the WAM). The arithmetic is regressor's, in another order of
+    summation: the two agree to round-off (``tests/test_slotine_li.py``).
+    """
+    n = model.n
+    layout = ParameterLayout(n, len(model.rotor_inertia))
+    q, qd, qd_r, qdd_r = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qd_r, qdd_r))
+    m = q.shape[0]
+    axes, Y = model.axes, np.zeros((m, n, layout.size))
+    Xup, v, w, wd = np.empty((m, n, 6, 6)), np.empty((m, n, 6)), np.empty((m, n, 6)), np.empty((m, n, 6))
+    for k in range(n):
+        X = model.X_after[k] @ _joint_transforms(int(model.joint_type[k]), q[:, k]) @ model.X_before[k]
+        d, p = axes[k], int(model.parent[k])
+        Xup[:, k] = X
+        v[:, k] = (_apply(X, v[:, p]) if p >= 0 else 0.0) + d * qd[:, k, None]
+        w[:, k] = (_apply(X, w[:, p]) if p >= 0 else 0.0) + d * qd_r[:, k, None]
+        carried = _apply(X, wd[:, p]) if p >= 0 else X @ model.base_acceleration
+        wd[:, k] = carried + d * qdd_r[:, k, None] + _cross_motions(v[:, k], d * qd_r[:, k, None])
+    for k in range(n):
+        Iw = np.einsum("pij,mj->mpi", _PLACEMENT, w[:, k])  # (m, 10, 6): R_i w, R_i v
+        Iv = np.einsum("pij,mj->mpi", _PLACEMENT, v[:, k])
+        drive = wd[:, k] + 0.5 * _cross_motions(w[:, k], v[:, k])
+        A = np.einsum("pij,mj->mip", _PLACEMENT, drive)  # (m, 6, 10)
+        A = A + 0.5 * (_cross_forces(v[:, k]) @ Iw.transpose(0, 2, 1) + _cross_forces(w[:, k]) @ Iv.transpose(0, 2, 1))
+        j = k
+        while j >= 0:  # the force loads joint k and its ancestors
+            Y[:, j, 10 * k : 10 * k + 10] = np.einsum("i,mip->mp", axes[j], A)
+            A = Xup[:, j].transpose(0, 2, 1) @ A
+            j = int(model.parent[j])
+    for i, g in enumerate(model.rotor_map):
+        Y[:, :, 10 * n + i] = (qdd_r @ g)[:, None] * g
+    _, _, friction = layout.split(np.arange(layout.size))
+    sign = np.tanh(qd_r / friction_eps) if friction_eps > 0.0 else np.sign(qd_r) * 1.0
+    for k in range(n):
+        Y[:, k, friction[k]] = np.stack([np.maximum(sign[:, k], 0.0), np.minimum(sign[:, k], 0.0), qd_r[:, k]], axis=1)
+    return Y
+
+
+def _apply(X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Each sample's (6, 6) transform times its 6-vector: (m, 6, 6) and (m, 6) to (m, 6)."""
+    return np.einsum("mij,mj->mi", X, x)
+
+
+def _joint_transforms(joint_type: int, q: np.ndarray) -> np.ndarray:
+    """:func:`joint_transform` at each of the angles (or offsets) ``q``: shape (m, 6, 6)."""
+    X = np.zeros((len(q), 6, 6))
+    if joint_type == REVOLUTE:
+        c, s = np.cos(q), np.sin(q)
+        for block in (slice(0, 3), slice(3, 6)):
+            E = X[:, block, block]
+            E[:, 0, 0], E[:, 0, 1], E[:, 1, 0], E[:, 1, 1], E[:, 2, 2] = c, s, -s, c, 1.0
+        return X
+    X[:, range(6), range(6)] = 1.0
+    X[:, 3, 1], X[:, 4, 0] = q, -q  # -E skew(r) with E = 1, r = (0, 0, q)
+    return X
+
+
+def _cross_motions(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for each sample's motion vectors: (m, 6) each."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, :3] = np.cross(a[:, :3], b[:, :3])
+    out[:, 3:] = np.cross(a[:, :3], b[:, 3:]) + np.cross(a[:, 3:], b[:, :3])
+    return out
+
+
+def _cross_forces(v: np.ndarray) -> np.ndarray:
+    """Each sample's ``crf(v) = -crm(v)^T``: (m, 6) to (m, 6, 6)."""
+    m = len(v)
+    w, u = _skews(v[:, :3]), _skews(v[:, 3:])
+    crm = np.zeros((m, 6, 6))
+    crm[:, :3, :3] = w
+    crm[:, 3:, 3:] = w
+    crm[:, 3:, :3] = u
+    return -crm.transpose(0, 2, 1)
+
+
+def _skews(x: np.ndarray) -> np.ndarray:
+    """Each row's ``[x]x``: (m, 3) to (m, 3, 3)."""
+    out = np.zeros((len(x), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -x[:, 2], x[:, 1], -x[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = x[:, 2], -x[:, 1], x[:, 0]
+    return out
