@@ -50,8 +50,9 @@ same (the pool runs with no idle cluster beside it): best wall times, ``pool_spe
 (each attempt's in ``*_each``) and whether the tables agree. With ``--msd`` it also
 times, on the mass-spring-damper FMU (FMI 2.0 and 3.0), FmuBlock's own path
 against FMPy's ``setReal/doStep/getReal`` wrappers and ``simulate_fmu``.
-Every figure is the best of several repeats: this machine's timings vary by
-tens of per cent from run to run.
+Every time is the best of several repeats, and the start-up and tick ratios
+are medians of paired repeats: this machine's timings vary by tens of per
+cent from run to run.
 """
 
 from __future__ import annotations
@@ -403,7 +404,7 @@ def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
         )
     simulated = sum(c.sim_time_s for c in cases.values())
     master_wall = sum(c.wall_time_s for c in cases.values())
-    ticks_wall = sum(best["fused"].values())  # the ticks alone: no set-up, no reduction
+    best_tick = sum(best["fused"].values()) / (simulated / WAM_STEP)  # the ticks alone: no set-up, no reduction
     python_wall = sum(best["python"].values())
     return {
         "fig5_fused": all(c.fused for c in cases.values()),
@@ -412,10 +413,10 @@ def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
         "fig5_simulated_s": simulated,
         "fig5_master_wall_s": master_wall,
         "fig5_study_wall_s": wall,
-        "fig5_tick_us": ticks_wall / (simulated / WAM_STEP) * 1e6,
+        "fig5_tick_us": best_tick * 1e6,
         "fig5_plant_step_us": min(bare_each) * 1e6,
         "fig5_tick_over_plant_step": statistics.median(ratio_each),
-        "fig5_tick_over_plant_step_best": ticks_wall / (simulated / WAM_STEP) / min(bare_each),
+        "fig5_tick_over_plant_step_best": best_tick / min(bare_each),
         "fig5_tick_over_plant_step_each": ratio_each,
         "fig5_energy_residual_J": max(abs(c.metrics["energy_residual"]) for c in cases.values()),
         "fig5_profile_us_per_tick": dict(profiled.cases["adaptive"].profile),

@@ -446,11 +446,6 @@ class Log:
         self._check_recorded([signal])
         return self._from(self._table, [signal])[signal]
 
-    def read(self, signals: list[str]) -> dict[str, np.ndarray]:
-        """Several signals at once, as ``log[signal]`` gives each: one read of each part for all of them."""
-        self._check_recorded(signals)
-        return self._from(self._table, signals)
-
     def last(self, signals: list[str]) -> dict[str, np.ndarray]:
         """Each signal's last row (an array of its size), read from the log's last part alone.
 

@@ -169,30 +169,23 @@ def _draw(
     return True
 
 
-def _audit_signals(name: str, spec: AuditSpec) -> list[str | None]:
-    """The signals an audit's figure draws: the energies it weighs and its monitor's figures."""
-    if isinstance(spec, EnergyBalanceAudit):
-        return [spec.stored, spec.supplied, spec.dissipated, monitored_signal(name, "residual")]
-    if isinstance(spec, PassivityAudit):
-        return [*spec.storages(), *(monitored_signal(name, p) for p in ("supplied", "dissipation"))]
-    if isinstance(spec, InterfaceAudit):
-        return [monitored_signal(name, p) for p in ("injected", "first_order", "received")]
-    return []
-
-
 def _audit_curves(name: str, verdict: Verdict, spec: AuditSpec, log: Log) -> tuple[list, list] | None:
-    """The energies an audit weighs (upper axes) and the audited value along the run (lower axes)."""
+    """The energies an audit weighs (upper axes) and the audited value along the run (lower axes).
+
+    Each signal is read when it is drawn, one at a time: read together they held every column of
+    every vector signal at once (13 MB more at 60 s).
+    """
     t = log.t
-    # Each signal's first element, read one signal at a time and copied out: reading them all at once,
-    # or keeping views, would hold every column of every vector signal at once (13 MB more at 60 s).
-    signals = [s for s in dict.fromkeys(_audit_signals(name, spec)) if s is not None and s in log]
-    element = {signal: log[signal].reshape(len(log), -1)[:, 0].copy() for signal in signals}
 
     def change(signal: str | None) -> np.ndarray | None:
-        return None if signal not in element else element[signal] - element[signal][0]
+        if signal is None or signal not in log:
+            return None
+        x = log[signal].reshape(len(log), -1)[:, 0]
+        return x - x[0]
 
     def monitor(port: str) -> np.ndarray | None:
-        return element.get(monitored_signal(name, port))
+        signal = monitored_signal(name, port)
+        return log[signal].reshape(len(log), -1)[:, 0] if signal in log else None
 
     if isinstance(spec, EnergyBalanceAudit):
         upper = [

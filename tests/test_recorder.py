@@ -88,19 +88,14 @@ def _sine_and_constant(tmp_path) -> tuple:
     return built, Recorder(tmp_path / "log", built, chunk_rows=80)
 
 
-def test_several_signals_read_at_once_and_the_last_rows_match_one_by_one(tmp_path):
-    """``log.read`` gives what ``log[s]`` gives for each signal; ``log.last`` each signal's last row,
-    reading the last part alone: the earlier parts may go missing once the log is open."""
+def test_the_last_rows_come_from_the_last_part_alone_and_match_the_whole_columns(tmp_path):
+    """``log.last`` gives each signal's last row, as the whole column's last row, reading the last part
+    alone: the earlier parts may go missing once the log is open."""
     built, recorder = _sine_and_constant(tmp_path)
     with recorder:
         Master(built, 1e-3).run(0.5, recorder=recorder)
     log = load_log(tmp_path / "log")
-    signals = ["s.y", "c.y", "s.y"]
-    read = log.read(signals)
-    assert set(read) == {"s.y", "c.y"}
-    for signal in signals:
-        assert np.array_equal(read[signal], log[signal])
-    expected = {signal: log[signal].reshape(len(log), -1)[-1] for signal in signals}
+    expected = {signal: log[signal].reshape(len(log), -1)[-1] for signal in ("s.y", "c.y")}
     parts = sorted((tmp_path / "log").glob("part-*.parquet"))
     assert len(parts) == 7  # 501 rows in chunks of 80
     for part in parts[:-1]:

@@ -367,9 +367,9 @@ class AdaptiveFeedforward(Block):
         self.parametrization = parametrization
         # the base set, verified by its torques (the rules', else QR's on geometry the rules misread)
         derived = _derived_from(robot_model)
-        self.base: BaseParameters | None = None
-        if parametrization == "base":
-            self.base = derived.get("base") or derived.setdefault("base", _read_only_base(checked_base(model)[0]))
+        if parametrization == "base" and "base" not in derived:
+            derived["base"] = _read_only_base(checked_base(model)[0])
+        self.base: BaseParameters | None = derived["base"] if parametrization == "base" else None
         self.initial = None
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None

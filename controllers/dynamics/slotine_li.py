@@ -298,8 +298,10 @@ def regressors(model: TreeModel, q, qd, qd_r, qdd_r, friction_eps: float = 0.0) 
 
     The same passes with every sample along a leading axis, for eq. 40's integral along a trajectory
     (200 samples) and the base parameters' check: one pass in numpy instead of one Python pass per
-    sample (a tenth of the time on the WAM). The arithmetic is regressor's, in another order of
-    summation: the two agree to round-off (``tests/test_slotine_li.py``).
+    sample (a tenth of the time on the WAM for 200). One state's goes through :func:`regressor`, a third
+    of this one's cost for a single sample (the desired-compensation block forms one per firing).
+    The arithmetic is regressor's, in another order of summation: the two agree to round-off
+    (``tests/test_slotine_li.py``).
     """
     n = model.n
     layout = ParameterLayout(n, len(model.rotor_inertia))
