@@ -24,9 +24,10 @@
   (:mod:`cosim.fused`, ``fig5_fused``), each the best of five runs;
 - ``plant_step_us``, ``plant_step_reference_us`` and
   ``plant_step_ratio_vs_reference``: the WAM plant's bare ``doStep`` loop
-  at its default integration (2 RK4 sub-steps, the current loop in closed
-  form) and at the reference (5 sub-steps, the loop's lag integrated), in
-  alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick (the two
+  at its default integration (one fifth-order sub-step, two where a joint
+  is within its Coulomb friction's smoothing; the current loop in closed
+  form) and at the reference (5 RK4 sub-steps, the loop's lag integrated),
+  in alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick (the two
   cases' ticks alone, their set-up excluded) over the default's bare step
   timed over as many steps just before it, the median over five repeats
   (``fig5_tick_us`` and ``fig5_plant_step_us``: the best of each);
@@ -241,24 +242,33 @@ def _alternate(pairs, ticks: int, repeats: int) -> list[float]:
     """Best per-step seconds of each ``(run, close)``, timed in alternation.
 
     Alternating puts every peer through the same slow and fast spells of a
-    shared machine, so their ratios are steadier than any one time.
+    shared machine, so their ratios are steadier than any one time. A run
+    that returns a number has timed itself (its set-up left out); otherwise
+    the whole call is timed.
     """
     best = [np.inf] * len(pairs)
     try:
         for _ in range(repeats):
             for i, (fn, _) in enumerate(pairs):
                 start = time.perf_counter()
-                fn()
-                best[i] = min(best[i], time.perf_counter() - start)
+                took = fn()
+                took = time.perf_counter() - start if took is None else took
+                best[i] = min(best[i], took)
     finally:
         for _, close in pairs:
             close()
     return [b / ticks for b in best]
 
 
-# The WAM plant's integration before its current loop was solved in closed form: the loop's lag
-# integrated with everything else by 5 RK4 sub-steps per 0.25 ms (the reference of plant_step_ratio).
-REFERENCE_INTEGRATION = {"internal_step": 5e-5, "current_loop_exact": 0.0}
+# The WAM plant's first integration, before its current loop was solved in closed form and before
+# the fifth-order sub-step: the loop's lag integrated with everything else by 5 RK4 sub-steps per
+# 0.25 ms, as many at every step (the reference of plant_step_ratio).
+REFERENCE_INTEGRATION = {
+    "internal_step": 5e-5,
+    "internal_order": 4.0,
+    "friction_substep_band": 0.0,
+    "current_loop_exact": 0.0,
+}
 FIG5_START = {"q0": [0.0, 0.6, 0.0, 1.6], "start_in_equilibrium": 1.0}
 
 
@@ -267,17 +277,22 @@ def plant_step_run(fmu: Path, parameters: dict, ticks: int):
 
     The call is FmuBlock's own (one ctypes call on preallocated arguments), a
     command held, nothing set, read or recorded: the plant's own cost per step.
+    Each run resets the plant to the same start and returns the loop's own
+    seconds: the default integration's cost depends on the motion (a step in
+    the friction band takes two sub-steps), so every run times the same steps.
     """
     built, block = _held_wam(fmu, {**FIG5_START, **parameters}, [0.2, -0.3, 0.1, 0.05])
-    Master(built, WAM_STEP).run(WAM_STEP)  # instantiated, initialised and stepped once; left open
-    step, component, tail, t, dt = block._step_fn, block._comp, block._step_tail, block._t, block._dt
-    t.value += WAM_STEP
 
-    def run():
+    def run() -> float:
+        Master(built, WAM_STEP).run(WAM_STEP)  # reset, initialised and stepped once; left open
+        step, component, tail, t, dt = block._step_fn, block._comp, block._step_tail, block._t, block._dt
+        t.value += WAM_STEP
+        start = time.perf_counter()
         for _ in range(ticks):
             if step(component, t, dt, *tail):
                 raise SystemExit(f"error: the plant's doStep failed at t={t.value:g} s")
             t.value += WAM_STEP
+        return time.perf_counter() - start
 
     return run, block.close
 
@@ -361,8 +376,9 @@ def bench_wam_libcosim(ticks: int, repeats: int = 5) -> dict | None:
 def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
     """Real-time factor of the Figure-5 study's P.D. and adaptive cases, and a profile of an adaptive tick.
 
-    The plant FMU's bare step (``fmu``) is timed over as many steps as a case has, just before each
-    repeat of the cases' ticks, so that both sides of a repeat's ratio see the same moments of the host
+    The plant FMU's bare step (``fmu``, one sub-step at every step) is timed over as many steps as a
+    case has, just before each repeat of the cases' ticks, so that both sides of a repeat's ratio see
+    the same moments of the host
     (whose speed swings by up to 2x within seconds here); ``fig5_tick_over_plant_step`` is the median
     of the ``repeats`` ratios (each in ``..._each``; ``..._best``, the best tick over the best bare
     step, the estimator before 2026-12-24, which pairs moments seconds apart).
@@ -385,12 +401,13 @@ def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
         # the host's swings) just before the two cases' ticks, fused and then every block from Python.
         case_ticks = round(max(c.sim_time_s for c in cases.values()) / WAM_STEP)
         best = {"fused": {}, "python": {}}
-        bare, close = plant_step_run(fmu, {}, case_ticks)
+        # The bare step with one sub-step at every step, the least the default integration's step
+        # costs: the held command's loop spends a tenth of its steps in the friction band, which
+        # takes two sub-steps, against 1.8 % for Figure 5's own motion (fmus/wam4/robot.toml).
+        bare, close = plant_step_run(fmu, {"friction_substep_band": 0.0}, case_ticks)
         bare_each, ratio_each = [], []
         for repeat in range(repeats):
-            started = time.perf_counter()
-            bare()
-            bare_each.append((time.perf_counter() - started) / case_ticks)
+            bare_each.append(bare() / case_ticks)
             for mode, fused in (("fused", None), ("python", False)):
                 again = run_study(study, Path(out) / f"{mode}{repeat}", ["pd", "adaptive"], False, False, fused=fused)
                 for name, case in again.cases.items():

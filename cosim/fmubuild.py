@@ -12,12 +12,14 @@ sources, so one set of sources builds plants from different data files:
 folder names it (by plant name, ``extends = "arm"``, or by a relative path)
 beside its own robot file.
 ``[model] interfaces`` lists what the FMU offers: co-simulation (the
-wrapper integrates with fixed-step RK4) and model exchange (the importer's
+wrapper integrates with fixed-step Runge-Kutta sub-steps) and model exchange (the importer's
 solver integrates the variables marked ``state = true``, each with a
 generated ``der(x)``; ``events = true`` adds event indicators and an event
 update, for model exchange only); ``step_end = true`` says the model
 implements ``cm_model_step_end``, for a part it solves in closed form over
-each co-simulation step (cosim/csrc/cm_model.h).
+each co-simulation step, and ``substeps = true`` that it implements
+``cm_model_substeps``, which may ask for more sub-steps over a step its
+fixed sub-step does not resolve (cosim/csrc/cm_model.h).
 The builder generates the model description and
 ``cm_config.h`` from ``fmu.toml`` (so a value reference is never typed twice),
 adds the engine's FMI wrapper, compiles with FMPy's CMake project and the
@@ -62,7 +64,7 @@ _MODEL_KEYS = {
     "states": key(int, str, required=True),  # a count, or a C expression over cm_data.h
     "max_substep": key(float),  # or a parameter named internal_step: one of the two
     "constants": key(list),  # data-file keys the C sources use as compile-time constants
-    "constant_defaults": key(dict),  # {"tool.origin" = [0, 0, 0]}: a constant's value where the data file has none
+    "data_defaults": key(dict),  # {"tool.origin" = [0, 0, 0]}: a data-file key's value where the data file has none
     "step_size": key(float),
     "stop_time": key(float),
     "sources": key(list, required=True),
@@ -72,6 +74,7 @@ _MODEL_KEYS = {
     "events": key(bool),  # the model implements cm_model_event_indicators / cm_model_event_update
     "event_indicators": key(int),
     "step_end": key(bool),  # the model implements cm_model_step_end (a part solved in closed form per step)
+    "substeps": key(bool),  # the model implements cm_model_substeps (more sub-steps where it asks)
 }
 INTERFACES = ("co_simulation", "model_exchange")
 _VARIABLE_KEYS = {
@@ -150,6 +153,7 @@ class PlantSpec:
     interfaces: tuple[str, ...] = ("co_simulation",)
     events: bool = False
     step_end: bool = False  # cm_model_step_end runs after each co-simulation step's sub-steps
+    substeps: bool = False  # cm_model_substeps sets each co-simulation step's sub-step count
     event_indicators: int = 0
 
     @property
@@ -265,7 +269,7 @@ def _read_plant_spec(folder: Path) -> PlantSpec:
     values = _read_toml(data_file) if data_file else {}
     if data_file:
         files.append(data_file)
-    values = _with_defaults(values, model.get("constant_defaults", {}), model.get("constants", []), path)
+    values = _with_defaults(values, model.get("data_defaults", {}), model.get("constants", []), variables_raw, path)
     if isinstance(model["states"], int) and model["states"] < 0:
         raise BuildError(f"{path}: model.states must be >= 0")
     _check_substep(model, variables_raw, path)
@@ -300,6 +304,7 @@ def _read_plant_spec(folder: Path) -> PlantSpec:
         events=events,
         event_indicators=indicators,
         step_end=bool(model.get("step_end", False)),
+        substeps=bool(model.get("substeps", False)),
     )
 
 
@@ -318,7 +323,7 @@ def _interfaces(model: dict, variables: list[VariableSpec], path: Path) -> tuple
     if events and "co_simulation" in interfaces:
         raise BuildError(
             f'{path}: model.events: events need model exchange only (interfaces = ["model_exchange"]): the '
-            "co-simulation wrapper's fixed-step RK4 does not locate them"
+            "co-simulation wrapper's fixed-step Runge-Kutta does not locate them"
         )
     states = sum(v.size for v in variables if v.state)
     for var in variables:
@@ -391,7 +396,7 @@ def _check_dimensions(variables: list[VariableSpec], path: Path) -> None:
 
 
 def _check_substep(model: dict, variables: list, path: Path) -> None:
-    """The RK4 sub-step is set once: ``[model] max_substep`` (fixed at build) or a parameter named
+    """The Runge-Kutta sub-step is set once: ``[model] max_substep`` (fixed at build) or a parameter named
     ``internal_step`` (set per run), not both and not neither."""
     if "co_simulation" not in model.get("interfaces", ["co_simulation"]):
         return  # model exchange only: the importer's solver integrates
@@ -443,32 +448,37 @@ def _constants(names: list, values: dict, variables: list, path: Path) -> tuple[
     return tuple(names)
 
 
-def _with_defaults(values: dict, defaults: dict, constants: list, path: Path) -> dict:
-    """The data file's tables with ``[model] constant_defaults`` filled in where a key is absent.
+def _with_defaults(values: dict, defaults: dict, constants: list, variables: list, path: Path) -> dict:
+    """The data file's tables with ``[model] data_defaults`` filled in where a key is absent.
 
     A key through an array of tables (``joint.prismatic``) takes its default in every table that
-    lacks it. Only constants take defaults (a default is the C code's, not a parameter's): a default
-    for a key the plant does not list in ``model.constants`` (a robot folder that lists fewer than
-    its base) is not used.
+    lacks it. A default is used for a key the plant reads: one of its ``model.constants``, or a
+    parameter's start (``"@simulation.internal_order"``). A default for a key it does not read (a
+    robot folder that lists fewer constants than its base) is not used.
 
     Raises
     ------
     BuildError
-        Naming ``model.constant_defaults`` for a key whose table the data file does not have.
+        Naming ``model.data_defaults`` for a key whose table the data file does not have.
     """
+    started = {
+        v["start"][1:]
+        for v in variables
+        if isinstance(v, dict) and isinstance(v.get("start"), str) and v["start"].startswith("@")
+    }
     filled = copy.deepcopy(values)
     for dotted, default in defaults.items():
-        if dotted not in constants:
+        if dotted not in constants and dotted not in started:
             continue
         *tables, last = dotted.split(".")
         try:
             holders = lookup(filled, ".".join(tables)) if tables else filled
         except KeyError as exc:
-            where = f"{path}: model.constant_defaults: '{dotted}'"
+            where = f"{path}: model.data_defaults: '{dotted}'"
             raise BuildError(f"{where}: the data file has no {exc.args[0]}") from None
         for holder in holders if isinstance(holders, list) else [holders]:
             if not isinstance(holder, dict):
-                raise BuildError(f"{path}: model.constant_defaults: '{dotted}' is not in a table of the data file")
+                raise BuildError(f"{path}: model.data_defaults: '{dotted}' is not in a table of the data file")
             holder.setdefault(last, copy.deepcopy(default))
     return filled
 
@@ -655,6 +665,10 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
         lines.append("#define CM_INTERNAL_STEP_VR VR_internal_step  /* the sub-step is a parameter */")
     else:
         lines.append(f"#define CM_MAX_SUBSTEP {spec.max_substep!r}")
+    if "co_simulation" in spec.interfaces and any(
+        v.name == "internal_order" and v.causality == "parameter" for v in spec.variables
+    ):
+        lines.append("#define CM_INTERNAL_ORDER_VR VR_internal_order  /* the sub-steps' order is a parameter */")
     seen = set()
     for vr, _, var in scalars:
         if var.name not in seen:
@@ -674,6 +688,7 @@ def config_header(spec: PlantSpec, guid: str, fmi_version: int = 3) -> str:
         f"#define CM_MODEL_EXCHANGE {int('model_exchange' in spec.interfaces)}",
         f"#define CM_HAS_EVENTS {int(spec.events)}",
         f"#define CM_HAS_STEP_END {int(spec.step_end)}",
+        f"#define CM_HAS_SUBSTEPS {int(spec.substeps)}",
         f"#define CM_NUM_EVENT_INDICATORS {spec.event_indicators}",
         f"#define CM_NUM_STATE_VRS {len(state_vrs)}",
         f"#define CM_NUM_STRINGS {len(texts)}",

@@ -400,6 +400,43 @@ def test_dead_zone_stops_every_adaptation_rate_inside_it(implementation, paramet
         assert (not np.array_equal(before, block.a_hat)) == moves
 
 
+def test_the_compiled_integration_step_is_numpys_bit_for_bit():
+    """With the compiled recursion the dead zone and the Adams-Bashforth step (with its Euler
+    restart after a held step and the nonnegative clip) are compiled kernels; the estimates they
+    integrate equal the numpy form's (the block's without its kernels) to the bit, firing after
+    firing."""
+    from cosim.block import Signals
+
+    blocks = [
+        AdaptiveFeedforward(
+            "a",
+            gain_trajectory={"centre": [0.0, 0.6, 0.0, 1.6]},
+            gamma=200.0,
+            dead_zone=0.01,
+            projection="nonnegative",
+            freeze_when_saturated=True,
+        )
+        for _ in range(2)
+    ]
+    for block in blocks:
+        block.reset(RunContext(0.0, 2.5e-4, 5e-3, np.random.default_rng(0)))
+    assert blocks[0]._native is not None
+    blocks[1]._native = None  # the numpy form of the same arithmetic, on the same recursion
+    rng = np.random.default_rng(5)
+    y = Signals({"tau_ff": np.zeros(4), "a_hat": np.zeros(blocks[0].a_hat.size)})
+    clipped = blocks[0].nonnegative
+    for firing in range(40):
+        q, qd_r, qdd_r, s = rng.uniform(-1, 1, 4), rng.normal(size=4), rng.normal(size=4), rng.normal(size=4) * 0.1
+        saturated = np.array([1.0, 0, 0, 0]) if firing == 20 else np.zeros(4)  # held: Euler again after
+        u = Signals({"q": q, "qd": qd_r + s, "qd_r": qd_r, "qdd_r": qdd_r, "s": s, "saturated": saturated})
+        for block in blocks:
+            block.output(0.0, u, y)
+            block.update(0.0, u)
+        assert np.array_equal(blocks[0].a_hat, blocks[1].a_hat), firing
+    assert np.any(blocks[0].a_hat != 0.0) and np.any(blocks[0].a_hat[clipped] == 0.0)  # it moved, and clipped
+    assert blocks[0].frozen_steps == blocks[1].frozen_steps == 1
+
+
 def test_sliding_pd_reports_saturation_and_sliding_variable_extrapolates():
     from controllers.blocks.adaptive import SlidingVariable
     from cosim.block import Signals

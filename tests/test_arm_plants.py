@@ -12,6 +12,7 @@ from fmpy.validation import validate_fmu
 from controllers.dynamics.arm_dynamics import forward_dynamics
 from controllers.dynamics.robot import load_robot
 from cosim import Diagram, FmuBlock, Master, Recorder, load_log
+from cosim.errors import CosimError
 from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Sine
 
@@ -209,13 +210,14 @@ def test_bad_plant_parameter_is_rejected_at_initialization(wam_fmu):
 def test_the_current_loop_is_solved_in_closed_form_over_each_step(wam_fmu, tmp_path):
     """With its command held over a step, the current loop's torque obeys
     tau(t + h) = u + (tau(t) - u) exp(-omega h) to round-off (ripple off, so tau_m is the loop's
-    torque), at any sub-step; the first version's RK4-integrated lag (current_loop_exact = 0)
-    misses it by its truncation, which a command changing every tick exposes."""
+    torque), at any sub-step and either order; the first version's RK4-integrated lag
+    (current_loop_exact = 0) misses it by its truncation, which a command changing every tick exposes."""
     source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[900.0, 700.0, 1300.0, 1100.0], unit="N.m")
     omega = tomllib.loads((WAM / "robot.toml").read_text())["motor"]["current_loop_bandwidth"]
     misses = {}
-    for exact, step in ((1.0, 1.25e-4), (1.0, 2.5e-4), (0.0, 5e-5)):
+    for exact, step, order in ((1.0, 1.25e-4, 4.0), (1.0, 2.5e-4, 5.0), (0.0, 5e-5, 4.0)):
         params = {"q0": [0.0, 0.6, 0.0, 1.6], "ripple": 0.0, "current_loop_exact": exact, "internal_step": step}
+        params["internal_order"] = order
         folder = tmp_path / f"lag{exact}-{step}"
         log = run_logged(wam_fmu[3], params, source, 0.2, folder, decimation=1, signals=["plant.*", "u.*"])
         tau, u = log["plant.tau_m"], log["u.y"]  # row k: the torque at t_k, the command held over [t_k, t_k+1]
@@ -240,21 +242,74 @@ def test_the_plant_with_the_closed_form_loop_converges_to_the_rk4_lag(wam_fmu, t
     assert np.max(np.abs(finals[1.0] - finals[0.0])) < 1e-6 * swing
 
 
-def test_internal_step_is_a_parameter_and_the_default_has_converged(wam_fmu, tmp_path):
-    """The default step (2 RK4 sub-steps per 0.25 ms, the current loop in closed form) keeps the
-    motor angles, which the resolvers read, within a tenth of a count of a five times finer step over
-    1 s of motion (a quarter count is the bar the plant's integration is chosen by); one sub-step
-    per 0.25 ms is several times further off."""
+def test_the_default_integration_has_converged(wam_fmu, tmp_path):
+    """The default (the robot file's: one fifth-order sub-step per 0.25 ms, two where a joint is
+    within the Coulomb friction's smoothing; the current loop in closed form) keeps the motor
+    angles, which the resolvers read, within a fiftieth of a count of RK4 at a tenth of that step
+    over 1 s of open-loop swinging (a quarter count is the bar the plant's integration is chosen
+    by); one RK4 sub-step per 0.25 ms is many times further off. Both internal_step and
+    internal_order are parameters: each changes the motion."""
     source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[1.0, 0.7, 1.3, 0.9], unit="N.m")
     robot_file = tomllib.loads((WAM / "robot.toml").read_text())
     count = 2 * np.pi / robot_file["sensor"]["resolver_counts"]
     default = robot_file["simulation"]["internal_step"]
+    assert robot_file["simulation"]["internal_order"] == 5
+    settings = {
+        "default": {},
+        "fine": {"internal_step": default / 10, "internal_order": 4.0},
+        "rk4": {"internal_step": 2.5e-4, "internal_order": 4.0},
+        "half": {"internal_step": default / 2},
+        "no_band": {"friction_substep_band": 0.0},
+    }
     angles = {}
-    for step in (2.5e-4, default, default / 5):
-        params = {"q0": [0.0, 0.6, 0.0, 1.6], "internal_step": step}
-        angles[step] = run_logged(wam_fmu[3], params, source, 1.0, tmp_path / f"s{step}")["plant.theta_m"]
-    coarse = np.max(np.abs(angles[2.5e-4] - angles[default / 5])) / count
-    converged = np.max(np.abs(angles[default] - angles[default / 5])) / count
-    assert converged > 0  # the parameter changes the integration
-    assert converged < 0.1  # counts over 1 s (measured 0.024)
-    assert converged < coarse / 4  # measured 8 times better than one RK4 step per 0.25 ms
+    for name, integration in settings.items():
+        params = {"q0": [0.0, 0.6, 0.0, 1.6], **integration}
+        angles[name] = run_logged(wam_fmu[3], params, source, 1.0, tmp_path / name)["plant.theta_m"]
+    miss = {name: np.max(np.abs(angles[name] - angles["fine"])) / count for name in settings if name != "fine"}
+    assert 0 < miss["half"] < miss["default"], miss  # the step is a parameter and changes the motion
+    assert miss["default"] < 0.02, miss  # counts over 1 s (measured 0.006)
+    assert miss["no_band"] > 4 * miss["default"], miss  # measured 0.087: the friction band's sub-steps pay
+    assert miss["default"] < miss["rk4"] / 4, miss  # measured 35 times better than one RK4 sub-step
+
+
+def _final_state(fmu, integration, tmp_path):
+    """The motor and link angles after 0.2 s of fast motion (ripple on, the loop in closed form),
+    without Coulomb friction: its smoothing's steep turn at zero velocity, which a step crosses at
+    a random phase, would hide the integrators' order below its own error."""
+    source = Sine("u", amplitude=[0.5, 0.8, 0.4, 0.3], frequency=[9.0, 7.0, 13.0, 11.0], unit="N.m")
+    params = {"q0": [0.0, 0.6, 0.0, 1.6], "coulomb_positive": [0.0] * 4, "coulomb_negative": [0.0] * 4}
+    params.update(integration)
+    log = run_logged(fmu, params, source, 0.2, tmp_path, decimation=1)
+    return np.concatenate([log["plant.theta_m"][-1], log["plant.q"][-1]])
+
+
+@pytest.mark.parametrize("order", [4, 5])
+def test_the_sub_steps_converge_at_their_order(wam_fmu, tmp_path, order):
+    """Halving the sub-step divides the error by 2^order: 16 for RK4, 32 for Dormand and Prince's
+    fifth order (against RK4 at 1/400 of the step). A wrong coefficient in either tableau drops its
+    order, and a stage evaluated at the wrong time does too."""
+    reference = _final_state(wam_fmu[3], {"internal_step": 6.25e-7, "internal_order": 4.0}, tmp_path / "ref")
+    errors = []
+    for step in (2.5e-4, 1.25e-4):
+        state = _final_state(wam_fmu[3], {"internal_step": step, "internal_order": float(order)}, tmp_path / f"{step}")
+        errors.append(np.max(np.abs(state - reference)))
+    measured = np.log2(errors[0] / errors[1])
+    assert errors[1] > 1e-12  # truncation, well above round-off
+    assert abs(measured - order) < 0.4, (errors, measured)
+
+
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ({"internal_order": 3.0}, r"internal_order must be 4 \(RK4\) or 5 \(Dormand-Prince\), got 3"),
+        ({"friction_substep_band": -1.0}, r"friction_substep_band must be >= 0, got -1"),
+    ],
+)
+def test_a_bad_integration_setting_is_refused(wam_fmu, setting, message):
+    d = Diagram()
+    block = d.add(FmuBlock("plant", wam_fmu[3], parameters=setting))
+    d.add(Constant("u", value=[0.0] * 4, unit="N.m"))
+    d.connect("u.y", "plant.tau_cmd")
+    with pytest.raises(CosimError, match=message):
+        Master(d, 2.5e-4).run(2.5e-4)
+    block.close()

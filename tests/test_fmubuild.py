@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import tomllib
 import zipfile
 
 import pytest
@@ -174,6 +175,24 @@ def test_only_the_listed_constants_reach_the_c_code():
         assert shadow not in header
     parameters = {v.name for v in spec.variables if v.causality == "parameter"}
     assert {"torque_limit", "cable_stiffness", "internal_step"} <= parameters
+
+
+def test_a_parameter_start_takes_its_data_default_where_the_robot_file_has_none():
+    """internal_order comes from [simulation] where a robot file gives it (the WAM: 5) and from the
+    arm's [model.data_defaults] where it does not (the other arms, and robot files written before it
+    existed: RK4, as they were chosen with)."""
+    orders = {}
+    for name in ("wam4", "panda", "ur5", "planar2"):
+        spec = load_plant_spec(ROOT / "fmus" / name)
+        has_key = "internal_order" in tomllib.loads(spec.data_file.read_text())["simulation"]
+        (order,) = [v.start for v in spec.variables if v.name == "internal_order"]
+        orders[name] = (has_key, order)
+    assert orders == {
+        "wam4": (True, (5.0,)),
+        "panda": (False, (4.0,)),
+        "ur5": (False, (4.0,)),
+        "planar2": (False, (4.0,)),
+    }
 
 
 def _robot_folder(tmp_path, model_lines: str) -> object:

@@ -447,11 +447,15 @@ class AdaptiveFeedforward(Block):
 
     @classmethod
     def warm(cls) -> None:
-        """Loads the compiled recursion (numba's cache), ahead of a sweep's runs: a pass on a 2-link
-        tree loads its machine code for the argument types every run uses (a first call does)."""
+        """Loads the compiled recursion and the integration's kernels (numba's cache), ahead of a
+        sweep's runs: a pass on a 2-link tree and a step on two parameters load their machine code
+        for the argument types every run uses (a first call does)."""
         from ..dynamics.tree import random_tree
 
         _implementation("compiled")(random_tree(2, np.random.default_rng(0), rotors=1))
+        kernels, two = native(), np.zeros(2)
+        kernels.dead_zone(two, 0.0, two.copy())
+        kernels.adams_bashforth(two, two.copy(), two.copy(), 0.0, True, np.zeros(0, dtype=np.int64))
 
     @cached_property
     def controller(self):
@@ -460,6 +464,12 @@ class AdaptiveFeedforward(Block):
 
     def reset(self, ctx: RunContext) -> None:
         _ = self.controller  # built before the first firing: output leaves the block as it was
+        # With the compiled recursion the dead zone and the integration step are compiled too (the
+        # same operations as the numpy form below them, so the same bits); the readable reference
+        # (implementation = "numpy") keeps numpy's.
+        self._native = native() if self.implementation == "compiled" else None
+        self._zoned = np.zeros(self.model.n)
+        self._clipped = np.zeros(0, dtype=np.int64) if self.nonnegative is None else self.nonnegative
         self.dt = ctx.dt
         size = self.layout.size
         self.a_hat = np.zeros(size) if self.initial is None else self.initial.copy()
@@ -473,7 +483,10 @@ class AdaptiveFeedforward(Block):
 
     def output(self, t: float, u: Signals, y: Signals) -> None:
         s = u.s
-        if self.dead_zone > 0:
+        if self.dead_zone > 0 and self._native is not None:
+            self._native.dead_zone(s, self.dead_zone, self._zoned)
+            s = self._zoned
+        elif self.dead_zone > 0:
             s = np.sign(s) * np.maximum(np.abs(s) - self.dead_zone, 0.0)
         if self.regressor_on == "desired":  # Y(q_d, qd_d, qd_d, qdd_d) formed, then the gains
             Y = regressor(self.model, u.q_d, u.qd_d, u.qd_d, u.qdd_d, self.friction_eps)
@@ -494,6 +507,12 @@ class AdaptiveFeedforward(Block):
         if self.freeze_when_saturated and np.any(u.saturated):
             self.frozen_steps += 1
             self.previous_rate = None  # restart Adams-Bashforth with Euler afterwards
+            return
+        if self._native is not None and self.mirror is None:
+            first = self.previous_rate is None
+            if first:
+                self.previous_rate = np.empty_like(self.rate)
+            self._native.adams_bashforth(self.a_hat, self.rate, self.previous_rate, self.dt, first, self._clipped)
             return
         integrated = self.a_hat if self.mirror is None else self.theta
         if self.previous_rate is None:  # first step: Euler

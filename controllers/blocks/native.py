@@ -322,3 +322,30 @@ def joint_to_motor_output(t, memory, floats, ints):
 @cfunc(KERNEL_SIGNATURE, cache=True)
 def joint_to_motor_output_c(t, memory, floats, ints):
     return joint_to_motor_output(t, *_arrays(memory, floats, ints))
+
+
+# --- AdaptiveFeedforward's 200 Hz arithmetic around the compiled recursion: the element-wise
+# operations of its numpy form in the same order, one call each instead of a few numpy calls
+# (about 5 us a firing, a quarter of a microsecond a Figure-5 tick).
+
+
+@njit(cache=True)
+def dead_zone(s, width, out):
+    """``out = sign(s) max(|s| - width, 0)``: the adaptation's soft threshold on ``s``."""
+    for i in range(s.shape[0]):
+        out[i] = np.sign(s[i]) * np.maximum(np.abs(s[i]) - width, 0.0)
+
+
+@njit(cache=True)
+def adams_bashforth(integrated, rate, previous, dt, first, nonnegative):
+    """One step of eq. 7's integration in place: Euler on the first step, second-order
+    Adams-Bashforth after; ``previous`` takes ``rate``, and the entries ``nonnegative`` are
+    clipped at zero (the ``projection = "nonnegative"`` of the block)."""
+    for i in range(integrated.shape[0]):
+        if first:
+            integrated[i] += dt * rate[i]
+        else:
+            integrated[i] += dt * (1.5 * rate[i] - 0.5 * previous[i])
+        previous[i] = rate[i]
+    for k in nonnegative:
+        integrated[k] = np.maximum(integrated[k], 0.0)

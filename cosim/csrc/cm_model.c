@@ -1,5 +1,6 @@
 /* Integration and bookkeeping shared by every plant: defaults, logging and
- * fixed-step RK4 with sub-steps (the FMU's internal solver). */
+ * fixed-step Runge-Kutta sub-steps, RK4 or Dormand and Prince's fifth order
+ * (the FMU's internal solver). */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -84,6 +85,47 @@ static void rk4_substep(cm_instance *inst, double t, double dt) {
     for (i = 0; i < CM_NUM_STATES; i++) {
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
+}
+
+/* Dormand and Prince's fifth-order solution (Hairer, Norsett and Wanner, Solving ODEs I,
+ * table II.5.2): six stages. The pair's seventh stage, first-same-as-last, serves only its
+ * error estimate, which a fixed step does not use. A sub-step costs six derivatives against
+ * RK4's four, for one order more: where RK4 needs two sub-steps, one may do. */
+static const double DP5_C[6] = {0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0};
+static const double DP5_A[6][5] = {
+    {0.0},
+    {1.0 / 5.0},
+    {3.0 / 40.0, 9.0 / 40.0},
+    {44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0},
+    {19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0},
+    {9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0},
+};
+static const double DP5_B[6] = {35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0};
+
+static void dp5_substep(cm_instance *inst, double t, double dt) {
+    double *k1 = inst->work[0], *k2 = inst->work[1], *k3 = inst->work[2], *k4 = inst->work[3];
+    double *k5 = inst->work[4], *k6 = inst->work[5], *xs = inst->work[6];
+    double *x = inst->x;
+    const double(*a)[5] = DP5_A;
+    const double *b = DP5_B;
+    int i;
+    /* Each stage's sum written out (no loop over the stages before it): the compiler then
+     * vectorises it over the states, and the combinations cost a tenth of a derivative. */
+    cm_model_derivatives(inst, t, x, k1);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + dt * (a[1][0] * k1[i]);
+    cm_model_derivatives(inst, t + DP5_C[1] * dt, xs, k2);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + dt * (a[2][0] * k1[i] + a[2][1] * k2[i]);
+    cm_model_derivatives(inst, t + DP5_C[2] * dt, xs, k3);
+    for (i = 0; i < CM_NUM_STATES; i++) xs[i] = x[i] + dt * (a[3][0] * k1[i] + a[3][1] * k2[i] + a[3][2] * k3[i]);
+    cm_model_derivatives(inst, t + DP5_C[3] * dt, xs, k4);
+    for (i = 0; i < CM_NUM_STATES; i++)
+        xs[i] = x[i] + dt * (a[4][0] * k1[i] + a[4][1] * k2[i] + a[4][2] * k3[i] + a[4][3] * k4[i]);
+    cm_model_derivatives(inst, t + DP5_C[4] * dt, xs, k5);
+    for (i = 0; i < CM_NUM_STATES; i++)
+        xs[i] = x[i] + dt * (a[5][0] * k1[i] + a[5][1] * k2[i] + a[5][2] * k3[i] + a[5][3] * k4[i] + a[5][4] * k5[i]);
+    cm_model_derivatives(inst, t + DP5_C[5] * dt, xs, k6);
+    for (i = 0; i < CM_NUM_STATES; i++)  /* b[1] is zero */
+        x[i] += dt * (b[0] * k1[i] + b[2] * k3[i] + b[3] * k4[i] + b[4] * k5[i] + b[5] * k6[i]);
 }
 
 #if CM_NUM_STATE_VRS > 0
@@ -209,8 +251,21 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
 #else
     double max_substep = CM_MAX_SUBSTEP;  /* [model] max_substep */
 #endif
+#ifdef CM_INTERNAL_ORDER_VR
+    const double order = inst->r[CM_INTERNAL_ORDER_VR];  /* the plant's parameter internal_order */
+    if (order != 4.0 && order != 5.0) {
+        cm_log(inst, CM_ERROR, "logStatusError",
+               "internal_order must be 4 (RK4) or 5 (Dormand-Prince), got %g", order);
+        return CM_ERROR;
+    }
+#else
+    const double order = 4.0;
+#endif
     n = (long)ceil(h / max_substep - 1e-9);
     if (n < 1) n = 1;
+#if CM_HAS_SUBSTEPS
+    n = cm_model_substeps(inst, n);
+#endif
     dt = h / (double)n;
 #if CM_HAS_STEP_END
     inst->step_t0 = t;
@@ -218,7 +273,8 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     inst->in_step = 1;
 #endif
     for (j = 0; j < n; j++) {
-        rk4_substep(inst, t + j * dt, dt);
+        if (order == 5.0) dp5_substep(inst, t + j * dt, dt);
+        else rk4_substep(inst, t + j * dt, dt);
     }
 #if CM_HAS_STEP_END
     inst->in_step = 0;

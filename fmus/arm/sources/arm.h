@@ -21,16 +21,17 @@ typedef struct {
 /* multibody.c: rigid-body chain ------------------------------------------ */
 void mb_inertia(const double *payload_mass, const double *payload_com,
                 const double *payload_inertia, arm_inertia *out);
-void mb_link_transform(int i, double q, double R[9], double p[3]);
 void mb_rnea(const arm_inertia *in, const double *q, const double *qd, const double *qdd,
              int with_gravity, double *tau);
 void mb_mass_matrix(const arm_inertia *in, const double *q, double *H);
 /* Both at once, the link transforms computed once: H(q) and the bias C(q, qd) qd + G(q). */
 void mb_mass_matrix_and_bias(const arm_inertia *in, const double *q, const double *qd, double *H, double *bias);
 int mb_cholesky_solve(double *A, double *b, int n);
-double mb_potential_energy(const arm_inertia *in, const double *q);
-void mb_tip_position(const double *q, double tip[3]);
-void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]);  /* row-major */
+/* World frames (rotation and origin of frame i in the base frame; [NJ]: the tool), once per
+ * configuration: the potential energy, the tip and its Jacobian read them. */
+void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]);
+double mb_potential_energy(const arm_inertia *in, double W[NJ + 1][9], double o[NJ + 1][3]);
+void mb_tip_jacobian(double W[NJ + 1][9], double o[NJ + 1][3], double tip[3], double J[3 * NJ]);  /* row-major */
 /* A point's velocity for a unit rate of joint j (axis z, arm from the axis's origin to the point). */
 void mb_axis_velocity(int j, const double z[3], const double arm[3], double col[3]);
 
@@ -86,7 +87,6 @@ typedef struct {
     double energy, dissipation; /* contact springs (J), contact losses (W) */
     int touching, touching_last; /* balls in contact, of them on the last segment */
 } box_result;
-void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]);
 void box_contact(const box_params *bp, const double state[6], const double *q, const double *qd,
                  double *tau_joint, box_result *out);
 void box_rates(const box_params *bp, const double state[6], const box_result *contact, double rates[3],

@@ -45,12 +45,6 @@ static void turn_about_y(double beta, double R[9]) {
     }
 }
 
-void mb_link_transform(int i, double q, double R[9], double p[3]) {
-    if (JOINT_PRISMATIC[i] != 0.0) dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i] + q, JOINT_THETA_OFFSET[i], R, p);
-    else dh(JOINT_ALPHA[i], JOINT_A[i], JOINT_D[i], q + JOINT_THETA_OFFSET[i], R, p);
-    if (JOINT_BETA[i] != 0.0) turn_about_y(JOINT_BETA[i], R);
-}
-
 /* The tool frame in frame n: the DH part, then TOOL_ROTATION and TOOL_ORIGIN in the frame it reaches. */
 static void tool_transform(double R[9], double p[3]) {
     double Rd[9], pd[3], po[3];
@@ -313,17 +307,19 @@ int mb_cholesky_solve(double *A, double *b, int n) {
     return 0;
 }
 
-/* World frames: rotation W and origin o of frame i, accumulated up the chain. */
-static void world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]) {
-    double Rw[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, pw[3] = {0, 0, 0};
+/* World frames: rotation W and origin o of frame i (W[NJ], o[NJ]: the tool's), accumulated up
+ * the chain from the link transforms. */
+void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]) {
+    double R[NJ + 1][9], p[NJ + 1][3], Rw[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, pw[3] = {0, 0, 0};
     int i, r, s;
+    link_transforms(q, R, p);
+    tool_transform(R[NJ], p[NJ]);
     for (i = 0; i <= NJ; i++) {
-        double R[9], p[3], Rn[9], dp[3];
-        if (i < NJ) mb_link_transform(i, q[i], R, p); else tool_transform(R, p);
-        mat_vec(Rw, p, dp);
+        double Rn[9], dp[3];
+        mat_vec(Rw, p[i], dp);
         for (r = 0; r < 3; r++)
             for (s = 0; s < 3; s++)
-                Rn[3 * r + s] = Rw[3 * r] * R[s] + Rw[3 * r + 1] * R[3 + s] + Rw[3 * r + 2] * R[6 + s];
+                Rn[3 * r + s] = Rw[3 * r] * R[i][s] + Rw[3 * r + 1] * R[i][3 + s] + Rw[3 * r + 2] * R[i][6 + s];
         memcpy(Rw, Rn, sizeof Rw);
         for (r = 0; r < 3; r++) pw[r] += dp[r];
         memcpy(W[i], Rw, sizeof Rw);
@@ -331,10 +327,9 @@ static void world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][
     }
 }
 
-double mb_potential_energy(const arm_inertia *in, const double *q) {
-    double W[NJ + 1][9], o[NJ + 1][3], V = 0;
+double mb_potential_energy(const arm_inertia *in, double W[NJ + 1][9], double o[NJ + 1][3]) {
+    double V = 0;
     int i, k;
-    world_frames(q, W, o);
     for (i = 0; i < NJ; i++) {
         double c[3];
         mat_vec(W[i], in->c[i], c);
@@ -343,18 +338,10 @@ double mb_potential_energy(const arm_inertia *in, const double *q) {
     return V;
 }
 
-void mb_tip_position(const double *q, double tip[3]) {
-    double W[NJ + 1][9], o[NJ + 1][3];
-    world_frames(q, W, o);
-    memcpy(tip, o[NJ], 3 * sizeof(double));
-}
-
 /* Tool-point Jacobian: column i is z_(i-1) x (tip - o_(i-1)), joint i turning about z of frame i-1,
  * or z_(i-1) for a slide. */
-void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
-    double W[NJ + 1][9], o[NJ + 1][3];
+void mb_tip_jacobian(double W[NJ + 1][9], double o[NJ + 1][3], double tip[3], double J[3 * NJ]) {
     int i, k;
-    world_frames(q, W, o);
     memcpy(tip, o[NJ], 3 * sizeof(double));
     for (i = 0; i < NJ; i++) {
         double z[3] = {0, 0, 1}, origin[3] = {0, 0, 0}, arm[3], col[3];
@@ -366,5 +353,3 @@ void mb_tip_jacobian(const double *q, double tip[3], double J[3 * NJ]) {
         for (k = 0; k < 3; k++) J[NJ * k + i] = col[k];
     }
 }
-
-void mb_world_frames(const double *q, double W[NJ + 1][9], double o[NJ + 1][3]) { world_frames(q, W, o); }

@@ -30,6 +30,7 @@ typedef struct {
     box_result box;
     double box_acc[3], p_floor;
     double H_links[NJ * NJ];    /* the links' mass matrix (outputs only: for the kinetic energy) */
+    double potential;           /* outputs only: the gravitational potential energy */
 } arm_rates;
 
 static const double *P(const cm_instance *inst, int vr) { return &inst->r[vr]; }
@@ -40,7 +41,6 @@ static void arm_inertia_now(const cm_instance *inst, arm_inertia *in) {
 
 static int rigid(const cm_instance *inst) { return inst->r[VR_rigid] != 0.0; }
 
-/* The contact force on the tool and its joint torques J^T F (added to tau_joint). */
 static int box_on(const cm_instance *inst) { return inst->r[VR_box] != 0.0; }
 
 static void box_params_of(const cm_instance *inst, box_params *bp) {
@@ -54,12 +54,14 @@ static void box_params_of(const cm_instance *inst, box_params *bp) {
     bp->points = (int)r[VR_link_contact_points];
 }
 
-static void contact_at(const cm_instance *inst, const double *q, const double *qd, double *tau_joint,
-                       arm_rates *out) {
+/* The tip and its velocity, the contact force on the tool and its joint torques J^T F (added to
+ * tau_joint), from the world frames at q. */
+static void contact_at(const cm_instance *inst, double W[NJ + 1][9], double o[NJ + 1][3], const double *qd,
+                       double *tau_joint, arm_rates *out) {
     const double *r = inst->r;
     double J[3 * NJ];
     int i, k;
-    mb_tip_jacobian(q, out->tip, J);
+    mb_tip_jacobian(W, o, out->tip, J);
     for (k = 0; k < 3; k++) {
         out->tip_velocity[k] = 0.0;
         for (i = 0; i < NJ; i++) out->tip_velocity[k] += J[NJ * k + i] * qd[i];
@@ -81,7 +83,7 @@ static int lag_solved_per_step(const cm_instance *inst) {
 static int lag_in_closed_form(const cm_instance *inst) { return inst->in_step && lag_solved_per_step(inst); }
 
 /* The lag's decay exp(-bandwidth (t - t0)) since the step's start (its closed form, used at
- * every RK4 stage: the stiff 1 kHz loop then costs the sub-steps no accuracy). */
+ * every Runge-Kutta stage: the stiff 1 kHz loop then costs the sub-steps no accuracy). */
 static double lag_decay(const cm_instance *inst, double t) {
     return exp(-inst->r[VR_current_loop_bandwidth] * (t - inst->step_t0));
 }
@@ -110,8 +112,24 @@ void cm_model_step_end(cm_instance *inst, double t_end) {
     }
 }
 
+/* Within a few v of zero velocity the smoothed Coulomb friction tanh(qd / v) is a stiff damper
+ * (its slope Fc / v is 25-140 N.m.s/rad on the WAM's joints) that turns over steeply; beyond, it is
+ * flat (at 5 v, 1 - tanh(5) = 9e-5). One sub-step resolves neither a joint resting or creeping in
+ * it nor one crossing it fast, so a step that starts with a joint's |qd| under
+ * friction_substep_band times v takes twice the sub-steps (the robot file's [simulation]
+ * friction_substep_band; 0: never, the default). */
+long cm_model_substeps(cm_instance *inst, long n) {
+    const double *r = inst->r, band = r[VR_friction_substep_band] * r[VR_friction_velocity];
+    int i;
+    for (i = 0; i < NJ; i++) {
+        const int coulomb = r[VR_coulomb_positive + i] != 0.0 || r[VR_coulomb_negative + i] != 0.0;
+        if (coulomb && fabs(inst->x[QD + i]) < band) return 2 * n;
+    }
+    return n;
+}
+
 /* What a pass through the arm is for: the integrator's state derivatives (into dx), or the
- * outputs (no dx; the pass also leaves the link inertia H and the tip for them). */
+ * outputs (no dx; the pass also leaves the link inertia H, the tip and the potential energy for them). */
 typedef enum { ARM_DERIVATIVES, ARM_OUTPUTS } arm_pass;
 
 static void arm_rates_at(cm_instance *inst, double t, const double *x, arm_pass pass, double *dx, arm_rates *out) {
@@ -158,8 +176,12 @@ static void arm_rates_at(cm_instance *inst, double t, const double *x, arm_pass 
         }
         diff_motor_to_joint_torque(cable, tau_joint);
     }
-    if (inst->r[VR_surface] != 0.0 || for_outputs)    /* the tip's Jacobian only when contact or outputs need it */
-        contact_at(inst, q, qd, tau_joint, out);
+    if (inst->r[VR_surface] != 0.0 || for_outputs) {  /* the world frames only when contact or outputs need them */
+        double W[NJ + 1][9], o[NJ + 1][3];
+        mb_world_frames(q, W, o);
+        contact_at(inst, W, o, qd, tau_joint, out);
+        if (for_outputs) out->potential = mb_potential_energy(&in, W, o);
+    }
     if (box_on(inst)) {
         box_params bp;
         box_params_of(inst, &bp);
@@ -236,6 +258,7 @@ cm_status cm_model_check(cm_instance *inst) {
         {VR_ripple, 1, 0.0, 0, "ripple"},
         {VR_resolver_counts, 1, 1.0, 0, "resolver_counts"},
         {VR_internal_step, 1, 0.0, 1, "internal_step"},
+        {VR_friction_substep_band, 1, 0.0, 0, "friction_substep_band"},
     };
     size_t k;
     for (k = 0; k < sizeof rules / sizeof rules[0]; k++) {
@@ -351,7 +374,6 @@ cm_status cm_model_outputs(cm_instance *inst) {
     double *r = inst->r;
     const double *x = inst->x;
     arm_rates rates;
-    arm_inertia in;
     double H[NJ * NJ], measured[NJ], kinetic = 0, cable = 0;
     int i, j;
     for (i = 0; i < CM_NUM_STATES; i++) {
@@ -362,7 +384,6 @@ cm_status cm_model_outputs(cm_instance *inst) {
         }
     }
     arm_rates_at(inst, inst->time, x, ARM_OUTPUTS, NULL, &rates);
-    arm_inertia_now(inst, &in);
     memcpy(H, rates.H_links, sizeof H);
     for (i = 0; i < NJ; i++) {
         r[VR_q + i] = x[Q + i];
@@ -385,7 +406,7 @@ cm_status cm_model_outputs(cm_instance *inst) {
     memcpy(&r[VR_q_meas], measured, sizeof measured);
     memcpy(&r[VR_tip], rates.tip, sizeof rates.tip);
     r[VR_E_kinetic] = kinetic;
-    r[VR_E_potential] = mb_potential_energy(&in, &x[Q]);
+    r[VR_E_potential] = rates.potential;
     r[VR_E_cable] = cable;
     r[VR_E_contact] = rates.contact.energy + rates.box.energy;
     {
