@@ -327,7 +327,9 @@ class AdaptiveFeedforward(Block):
     """
 
     plant_data = ("robot",)  # see Block.plant_data
-    output_cache = ("rate",)  # this firing's adaptation rate, integrated by update (cosim.contract)
+    # This firing's adaptation rate, which update integrates, and its s through the dead zone: per
+    # firing, not state (cosim.contract).
+    output_cache = ("rate", "_zoned")
 
     feedthrough = True
 
