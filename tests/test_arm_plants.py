@@ -12,7 +12,6 @@ from fmpy.validation import validate_fmu
 from controllers.dynamics.arm_dynamics import forward_dynamics
 from controllers.dynamics.robot import load_robot
 from cosim import Diagram, FmuBlock, Master, Recorder, load_log
-from cosim.errors import CosimError
 from cosim.fmubuild import build_fmu
 from cosim.library import Constant, Sine
 
@@ -301,15 +300,37 @@ def test_the_sub_steps_converge_at_their_order(wam_fmu, tmp_path, order):
 @pytest.mark.parametrize(
     ("setting", "message"),
     [
-        ({"internal_order": 3.0}, r"internal_order must be 4 \(RK4\) or 5 \(Dormand-Prince\), got 3"),
+        ({"internal_order": 3.0}, r"parameter internal_order must be 4 \(RK4\) or 5 \(Dormand-Prince\), got 3"),
         ({"friction_substep_band": -1.0}, r"friction_substep_band must be >= 0, got -1"),
     ],
 )
-def test_a_bad_integration_setting_is_refused(wam_fmu, setting, message):
+def test_a_bad_integration_setting_is_refused_at_initialization(wam_fmu, setting, message):
+    from cosim.errors import FmuInitError
+
     d = Diagram()
     block = d.add(FmuBlock("plant", wam_fmu[3], parameters=setting))
     d.add(Constant("u", value=[0.0] * 4, unit="N.m"))
     d.connect("u.y", "plant.tau_cmd")
-    with pytest.raises(CosimError, match=message):
-        Master(d, 2.5e-4).run(2.5e-4)
+    with pytest.raises(FmuInitError, match=message):
+        Master(d, 2.5e-4).run(0.0)
     block.close()
+
+
+def test_an_internal_order_set_after_initialization_is_refused_at_the_next_step(wam_fmu, tmp_path):
+    """The wrappers let a parameter be set between steps; the step checks the order again."""
+    from fmpy import extract, instantiate_fmu, read_model_description
+    from fmpy.fmi1 import FMICallException
+
+    md = read_model_description(str(wam_fmu[2]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = instantiate_fmu(extract(str(wam_fmu[2]), str(tmp_path / "wam")), md)
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 2.5e-4)
+        fmu.setReal([vr["internal_order"]], [6.0])
+        with pytest.raises(FMICallException):
+            fmu.doStep(2.5e-4, 2.5e-4)
+    finally:
+        fmu.freeInstance()

@@ -160,8 +160,25 @@ cm_status cm_set_text(cm_instance *inst, unsigned int vr, const char *text) {
     return CM_OK;
 }
 
+#ifdef CM_INTERNAL_ORDER_VR
+/* The sub-steps' order (the plant's parameter internal_order): 4 or 5, else 0 and an error. */
+static int internal_order(cm_instance *inst) {
+    const double order = inst->r[CM_INTERNAL_ORDER_VR];
+    if (order == 4.0 || order == 5.0) return (int)order;
+    cm_log(inst, CM_ERROR, "logStatusError",
+           "parameter internal_order must be 4 (RK4) or 5 (Dormand-Prince), got %g", order);
+    return 0;
+}
+#else
+static int internal_order(cm_instance *inst) {
+    (void)inst;
+    return 4;
+}
+#endif
+
 cm_status cm_finish_initialization(cm_instance *inst) {
     cm_status status = cm_model_check(inst);
+    if (status <= CM_WARNING && !internal_order(inst)) status = CM_ERROR;
     if (status > CM_WARNING) return status;
     cm_model_start(inst);
     inst->initialized = 1;
@@ -251,16 +268,8 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
 #else
     double max_substep = CM_MAX_SUBSTEP;  /* [model] max_substep */
 #endif
-#ifdef CM_INTERNAL_ORDER_VR
-    const double order = inst->r[CM_INTERNAL_ORDER_VR];  /* the plant's parameter internal_order */
-    if (order != 4.0 && order != 5.0) {
-        cm_log(inst, CM_ERROR, "logStatusError",
-               "internal_order must be 4 (RK4) or 5 (Dormand-Prince), got %g", order);
-        return CM_ERROR;
-    }
-#else
-    const double order = 4.0;
-#endif
+    const int order = internal_order(inst);  /* checked again: a parameter can be set after initialization */
+    if (!order) return CM_ERROR;
     n = (long)ceil(h / max_substep - 1e-9);
     if (n < 1) n = 1;
 #if CM_HAS_SUBSTEPS
@@ -273,7 +282,7 @@ cm_status cm_step(cm_instance *inst, double t, double h) {
     inst->in_step = 1;
 #endif
     for (j = 0; j < n; j++) {
-        if (order == 5.0) dp5_substep(inst, t + j * dt, dt);
+        if (order == 5) dp5_substep(inst, t + j * dt, dt);
         else rk4_substep(inst, t + j * dt, dt);
     }
 #if CM_HAS_STEP_END
