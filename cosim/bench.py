@@ -27,10 +27,13 @@
   at its default integration (one fifth-order sub-step, two where a joint
   is within its Coulomb friction's smoothing; the current loop in closed
   form) and at the reference (5 RK4 sub-steps, the loop's lag integrated),
-  in alternation; ``fig5_tick_over_plant_step``: the Figure-5 tick (the two
-  cases' ticks alone, their set-up excluded) over the default's bare step
-  timed over as many steps just before it, the median over five repeats
-  (``fig5_tick_us`` and ``fig5_plant_step_us``: the best of each);
+  each run from the same start, the ratio the median over nine pairs of
+  each pair's ratio (``..._each``; ``..._best``: the best over the best);
+  ``fig5_tick_over_plant_step``: the Figure-5 tick (the two cases' ticks
+  alone, their set-up excluded) over the default's bare step with one
+  sub-step at every step, timed over as many steps just before it, the
+  median over five repeats (``fig5_tick_us`` and ``fig5_plant_step_us``:
+  the best of each);
 - ``plant_accuracy_*``: Figure 5 on the unquantized loop at the default
   integration against the reference at half its step: the largest relative
   metric difference, the motor angles' largest difference in resolver
@@ -297,15 +300,37 @@ def plant_step_run(fmu: Path, parameters: dict, ticks: int):
     return run, block.close
 
 
-def bench_plant_step(fmu: Path, ticks: int, repeats: int = 7) -> dict:
-    """The plant's bare step at its default integration and at the reference one, in alternation."""
-    default, reference = _alternate(
-        [plant_step_run(fmu, {}, ticks), plant_step_run(fmu, REFERENCE_INTEGRATION, ticks)], ticks, repeats
-    )
+def bench_plant_step(fmu: Path, ticks: int, pairs: int = 9) -> dict:
+    """The plant's bare step at its default integration and at the reference one, in pairs.
+
+    ``plant_step_ratio_vs_reference`` is the median over ``pairs`` of each pair's ratio (each in
+    ``..._each``; which of the two runs first alternates), so that both sides of a ratio see the
+    same moments of the host, whose speed swings by up to 2x within seconds here;
+    ``..._best`` is the best default over the best reference, the estimator before 2026-12-24.
+    """
+    import statistics
+
+    default_run, close_default = plant_step_run(fmu, {}, ticks)
+    reference_run, close_reference = plant_step_run(fmu, REFERENCE_INTEGRATION, ticks)
+    defaults, references = [], []
+    try:
+        for pair in range(pairs):
+            if pair % 2:
+                references.append(reference_run())
+                defaults.append(default_run())
+            else:
+                defaults.append(default_run())
+                references.append(reference_run())
+    finally:
+        close_default()
+        close_reference()
+    each = [d / r for d, r in zip(defaults, references, strict=True)]
     return {
-        "plant_step_us": default * 1e6,
-        "plant_step_reference_us": reference * 1e6,
-        "plant_step_ratio_vs_reference": default / reference,
+        "plant_step_us": min(defaults) / ticks * 1e6,
+        "plant_step_reference_us": min(references) / ticks * 1e6,
+        "plant_step_ratio_vs_reference": statistics.median(each),
+        "plant_step_ratio_vs_reference_best": min(defaults) / min(references),
+        "plant_step_ratio_vs_reference_each": each,
     }
 
 
@@ -673,9 +698,12 @@ def main(argv: list[str] | None = None) -> dict:
     print(profile_table(results["fig5_profile_us_per_tick"]))
     results.update(bench_plant_step(fmu, args.ticks))
     print(
-        f"The plant's bare doStep per 0.25 ms (best of 7 x {args.ticks}, alternating): default integration "
-        f"{results['plant_step_us']:.2f} us, the 5-sub-step RK4 reference {results['plant_step_reference_us']:.2f} "
-        f"us; plant_step_ratio_vs_reference = {results['plant_step_ratio_vs_reference']:.3f}"
+        f"The plant's bare doStep per 0.25 ms (9 pairs of {args.ticks} steps from the same start; bests): default "
+        f"integration {results['plant_step_us']:.2f} us, the 5-sub-step RK4 reference "
+        f"{results['plant_step_reference_us']:.2f} us; plant_step_ratio_vs_reference = "
+        f"{results['plant_step_ratio_vs_reference']:.3f} (median of the pairs: "
+        f"{', '.join(f'{x:.3f}' for x in results['plant_step_ratio_vs_reference_each'])}; best over best "
+        f"{results['plant_step_ratio_vs_reference_best']:.3f})"
     )
     print(
         f"Figure-5 tick {results['fig5_tick_us']:.2f} us over the bare step timed beside it "
