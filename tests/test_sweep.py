@@ -314,3 +314,24 @@ def test_the_sweep_report_draws_its_figures_in_the_studys_image_format(tmp_path)
         "![tracking_rms against plant.parameters.m](plots/tracking_rms_vs_plant_parameters_m.svg)"
         in (tmp_path / "svg" / "sweep.md").read_text()
     )
+
+
+def test_the_worker_server_warms_a_first_run_without_a_thread_or_pandas():
+    """cosim.warm loads what a worker's first run would load (FMPy's XML parser, the C loop, the
+    shipped plants' specs, the shipped robots' base sets, a first Parquet table) and starts no
+    thread, since the server forks afterwards, and never imports pandas (0.4 s)."""
+    probe = """
+import sys, threading
+import cosim.warm
+from cosim.fmubuild import _SPECS, shipped_plants
+from controllers.blocks.adaptive import _derived_from
+from controllers.dynamics.robot_files import find_robot
+assert threading.active_count() == 1, threading.enumerate()
+assert "pandas" not in sys.modules
+assert "lxml.etree" in sys.modules
+assert (shipped_plants() / "wam4").resolve() in {p.resolve() for p in _SPECS}
+assert "base" in _derived_from(find_robot("wam4"))
+print("warm")
+"""
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and done.stdout.strip() == "warm", done.stderr[-2000:]

@@ -226,11 +226,16 @@ def _derived_from(robot_model) -> dict:
     return entry[1]
 
 
-def _read_only_base(base: BaseParameters) -> BaseParameters:
-    """A base set to share between blocks: its arrays cannot be changed through one of them."""
-    base.independent.setflags(write=False)
-    base.mapping.setflags(write=False)
-    return base
+def _base_set(robot_model, model: TreeModel) -> BaseParameters:
+    """The robot's base set, verified by its torques (the rules', else QR's on geometry the rules
+    misread), derived once per robot-file version and shared read-only between blocks."""
+    derived = _derived_from(robot_model)
+    if "base" not in derived:
+        base = checked_base(model)[0]
+        base.independent.setflags(write=False)
+        base.mapping.setflags(write=False)
+        derived["base"] = base
+    return derived["base"]
 
 
 Implementation = Literal["compiled", "numpy"]
@@ -367,11 +372,8 @@ class AdaptiveFeedforward(Block):
         self.robot = robot  # as given: the storage audit loads the same model from the log's metadata
         model = from_robot(robot_model)
         self.parametrization = parametrization
-        # the base set, verified by its torques (the rules', else QR's on geometry the rules misread)
         derived = _derived_from(robot_model)
-        if parametrization == "base" and "base" not in derived:
-            derived["base"] = _read_only_base(checked_base(model)[0])
-        self.base: BaseParameters | None = derived["base"] if parametrization == "base" else None
+        self.base: BaseParameters | None = _base_set(robot_model, model) if parametrization == "base" else None
         self.initial = None
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
@@ -451,13 +453,19 @@ class AdaptiveFeedforward(Block):
     def warm(cls) -> None:
         """Loads the compiled recursion and the integration's kernels (numba's cache), ahead of a
         sweep's runs: a pass on a 2-link tree and a step on two parameters load their machine code
-        for the argument types every run uses (a first call does)."""
+        for the argument types every run uses (a first call does); and derives the shipped robots'
+        base sets (14 ms for the WAM), which a run of a robot file unchanged since then reuses."""
+        from cosim.fmubuild import shipped_plants
+
         from ..dynamics.tree import random_tree
 
         _implementation("compiled")(random_tree(2, np.random.default_rng(0), rotors=1))
         kernels, two = native(), np.zeros(2)
         kernels.dead_zone(two, 0.0, two.copy())
         kernels.adams_bashforth(two, two.copy(), two.copy(), 0.0, True, np.zeros(0, dtype=np.int64))
+        for robot in sorted(shipped_plants().glob("*/robot.toml")):  # their base sets, which a first run derives
+            robot_model = find_robot(robot.parent.name)
+            _base_set(robot_model, from_robot(robot_model))
 
     @cached_property
     def controller(self):
