@@ -245,18 +245,15 @@ def _alternate(pairs, ticks: int, repeats: int) -> list[float]:
     """Best per-step seconds of each ``(run, close)``, timed in alternation.
 
     Alternating puts every peer through the same slow and fast spells of a
-    shared machine, so their ratios are steadier than any one time. A run
-    that returns a number has timed itself (its set-up left out); otherwise
-    the whole call is timed.
+    shared machine, so their ratios are steadier than any one time.
     """
     best = [np.inf] * len(pairs)
     try:
         for _ in range(repeats):
             for i, (fn, _) in enumerate(pairs):
                 start = time.perf_counter()
-                took = fn()
-                took = time.perf_counter() - start if took is None else took
-                best[i] = min(best[i], took)
+                fn()
+                best[i] = min(best[i], time.perf_counter() - start)
     finally:
         for _, close in pairs:
             close()
@@ -403,8 +400,8 @@ def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
 
     The plant FMU's bare step (``fmu``, one sub-step at every step) is timed over as many steps as a
     case has, just before each repeat of the cases' ticks, so that both sides of a repeat's ratio see
-    the same moments of the host
-    (whose speed swings by up to 2x within seconds here); ``fig5_tick_over_plant_step`` is the median
+    the same moments of the host (whose speed swings by up to 2x within seconds here);
+    ``fig5_tick_over_plant_step`` is the median
     of the ``repeats`` ratios (each in ``..._each``; ``..._best``, the best tick over the best bare
     step, the estimator before 2026-12-24, which pairs moments seconds apart).
     """
@@ -427,8 +424,8 @@ def bench_fig5(fmu: Path, repeats: int = 5) -> dict:
         case_ticks = round(max(c.sim_time_s for c in cases.values()) / WAM_STEP)
         best = {"fused": {}, "python": {}}
         # The bare step with one sub-step at every step, the least the default integration's step
-        # costs: the held command's loop spends a tenth of its steps in the friction band, which
-        # takes two sub-steps, against 1.8 % for Figure 5's own motion (fmus/wam4/robot.toml).
+        # costs: the held command's loop spends 17 % of its first 5 s in the friction band, which
+        # takes two sub-steps, against 1.8 % of Figure 5's own steps (fmus/wam4/robot.toml).
         bare, close = plant_step_run(fmu, {"friction_substep_band": 0.0}, case_ticks)
         bare_each, ratio_each = [], []
         for repeat in range(repeats):

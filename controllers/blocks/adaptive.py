@@ -226,10 +226,10 @@ def _derived_from(robot_model) -> dict:
     return entry[1]
 
 
-def _base_set(robot_model, model: TreeModel) -> BaseParameters:
+def _base_set(derived: dict, model: TreeModel) -> BaseParameters:
     """The robot's base set, verified by its torques (the rules', else QR's on geometry the rules
-    misread), derived once per robot-file version and shared read-only between blocks."""
-    derived = _derived_from(robot_model)
+    misread), kept in the robot model's memo ``derived`` (:func:`_derived_from`) and shared
+    read-only between blocks."""
     if "base" not in derived:
         base = checked_base(model)[0]
         base.independent.setflags(write=False)
@@ -373,7 +373,7 @@ class AdaptiveFeedforward(Block):
         model = from_robot(robot_model)
         self.parametrization = parametrization
         derived = _derived_from(robot_model)
-        self.base: BaseParameters | None = _base_set(robot_model, model) if parametrization == "base" else None
+        self.base: BaseParameters | None = _base_set(derived, model) if parametrization == "base" else None
         self.initial = None
         if initial == "robot_file":
             friction = robot_friction(robot_model) if initial_friction == "robot_file" else None
@@ -465,7 +465,7 @@ class AdaptiveFeedforward(Block):
         kernels.adams_bashforth(two, two.copy(), two.copy(), 0.0, True, np.zeros(0, dtype=np.int64))
         for robot in sorted(shipped_plants().glob("*/robot.toml")):  # their base sets, which a first run derives
             robot_model = find_robot(robot.parent.name)
-            _base_set(robot_model, from_robot(robot_model))
+            _base_set(_derived_from(robot_model), from_robot(robot_model))
 
     @cached_property
     def controller(self):
